@@ -1,0 +1,13 @@
+//! Proximity sensing: the ideal per-obstacle model the paper uses (closest point of each
+//! obstacle within range) and a 72 × 5° horizontal scan carrying exactly what MAVLink's
+//! OBSTACLE_DISTANCE carries.
+//!
+//! Both see the world's cylinders and the other vehicles; another vehicle is sensed as a
+//! vertical cylinder of its collision radius around its position (the scan is horizontal,
+//! so only horizontal geometry matters, as in the paper's d_i).
+
+mod proximity;
+mod scan;
+
+pub use proximity::{ObstacleId, ProximityReading, Vehicle2d, ideal_proximity};
+pub use scan::{OBSTACLE_DISTANCE_UNKNOWN, Scan, ScanConfig, scan};

@@ -1,0 +1,101 @@
+//! Ideal proximity: the closest point of each obstacle within the sensing range d.
+
+use crate::math::Vec3;
+use crate::world::World;
+
+/// Which obstacle a reading is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObstacleId {
+    /// Cylinder index in the world.
+    Cylinder(usize),
+    /// Vehicle index in the world.
+    Vehicle(usize),
+}
+
+/// Another vehicle as the sensors see it: a vertical circle in the horizontal plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vehicle2d {
+    /// Vehicle index in the world.
+    pub index: usize,
+    /// Its position, world frame (m).
+    pub position_m: Vec3,
+    /// Its collision radius (m).
+    pub radius_m: f64,
+}
+
+/// One obstacle within range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProximityReading {
+    /// The obstacle.
+    pub id: ObstacleId,
+    /// o_i: its closest point, world frame, at the sensing vehicle's height (m).
+    pub closest_point_m: Vec3,
+    /// d_i: horizontal distance from the vehicle to o_i (m); 0 when inside.
+    pub horizontal_distance_m: f64,
+}
+
+fn reading(id: ObstacleId, p: &Vec3, cx: f64, cy: f64, radius: f64) -> ProximityReading {
+    let (dx, dy) = (p.x - cx, p.y - cy);
+    let r = dx.hypot(dy);
+    let (ux, uy) = if r > 0.0 { (dx / r, dy / r) } else { (1.0, 0.0) };
+    let on_surface = Vec3::new(cx + radius * ux, cy + radius * uy, p.z);
+    if r <= radius {
+        // Inside: the vehicle is on (in) the obstacle; report it at distance 0.
+        return ProximityReading { id, closest_point_m: Vec3::new(p.x, p.y, p.z), horizontal_distance_m: 0.0 };
+    }
+    ProximityReading { id, closest_point_m: on_surface, horizontal_distance_m: r - radius }
+}
+
+/// Readings for the vehicle at `p`: every cylinder (whose height span covers `p.z`) and
+/// every other vehicle whose closest point is within `range_m` horizontally, cylinders
+/// first then vehicles, each in world order. Clears `out` first, so a caller can reuse the
+/// buffer on every control step.
+pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f64, out: &mut Vec<ProximityReading>) {
+    out.clear();
+    let floor = world.room.floor_m;
+    for (i, c) in world.cylinders.iter().enumerate() {
+        if p.z > floor + c.height_m || p.z < floor {
+            continue;
+        }
+        let r = reading(ObstacleId::Cylinder(i), p, c.x_m, c.y_m, c.radius_m);
+        if r.horizontal_distance_m <= range_m {
+            out.push(r);
+        }
+    }
+    for o in others {
+        let r = reading(ObstacleId::Vehicle(o.index), p, o.position_m.x, o.position_m.y, o.radius_m);
+        if r.horizontal_distance_m <= range_m {
+            out.push(r);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::Cylinder;
+
+    #[test]
+    fn closest_points_and_range() {
+        let w = World::new(
+            "t",
+            vec![],
+            vec![
+                Cylinder { x_m: 2.0, y_m: 0.0, radius_m: 1.0, height_m: 5.0 },
+                Cylinder { x_m: -4.0, y_m: 0.0, radius_m: 1.0, height_m: 5.0 },
+            ],
+        );
+        let others = [Vehicle2d { index: 1, position_m: Vec3::new(0.0, 1.5, 3.0), radius_m: 0.06 }];
+        let mut out = Vec::new();
+        ideal_proximity(&w, &Vec3::new(0.0, 0.0, 2.0), &others, 2.0, &mut out);
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert_eq!(out[0].id, ObstacleId::Cylinder(0));
+        assert!((out[0].horizontal_distance_m - 1.0).abs() < 1e-12);
+        assert!((out[0].closest_point_m - Vec3::new(1.0, 0.0, 2.0)).norm() < 1e-12);
+        assert_eq!(out[1].id, ObstacleId::Vehicle(1));
+        assert!((out[1].horizontal_distance_m - 1.44).abs() < 1e-12);
+        // Cylinder 1 is 3 m away: out of the 2 m range.
+        ideal_proximity(&w, &Vec3::new(0.0, 0.0, 2.0), &others, 3.0, &mut out);
+        assert_eq!(out.len(), 3);
+    }
+}

@@ -1,0 +1,354 @@
+//! The multi-vehicle simulation core: fixed-step physics at `physics_hz`, commands and
+//! collision checks on a 50 Hz control grid, no clocks. [`Sim::step`] advances exactly one
+//! control period; whoever drives it (a trial runner, the MAVLink simulator, lockstep)
+//! owns time.
+
+mod trial;
+
+pub use trial::{Outcome, TrialLimits, TrialResult, VehicleResult, run_trial};
+
+use crate::error::ConfigError;
+use crate::math::Vec3;
+use crate::sensors::Vehicle2d;
+use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
+use crate::world::{Hit, World, collision_of};
+
+/// Control and physics rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SimConfig {
+    control_hz: u32,
+    physics_hz: u32,
+}
+
+impl Default for SimConfig {
+    /// 50 Hz control (the paper's 0.02 s step), 500 Hz physics.
+    fn default() -> Self {
+        Self { control_hz: 50, physics_hz: 500 }
+    }
+}
+
+impl SimConfig {
+    /// Checks that both rates are positive and physics is an integer multiple of control.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the problem.
+    pub fn try_new(control_hz: u32, physics_hz: u32) -> Result<Self, ConfigError> {
+        if control_hz == 0 || physics_hz == 0 {
+            return Err(ConfigError("control and physics rates must be > 0 Hz".into()));
+        }
+        if physics_hz % control_hz != 0 {
+            return Err(ConfigError(format!(
+                "physics rate {physics_hz} Hz must be an integer multiple of the control rate {control_hz} Hz"
+            )));
+        }
+        Ok(Self { control_hz, physics_hz })
+    }
+
+    /// Control rate (Hz).
+    pub fn control_hz(&self) -> u32 {
+        self.control_hz
+    }
+
+    /// Physics rate (Hz).
+    pub fn physics_hz(&self) -> u32 {
+        self.physics_hz
+    }
+
+    /// Control period (s).
+    pub fn control_dt(&self) -> f64 {
+        1.0 / f64::from(self.control_hz)
+    }
+
+    /// Physics step (s).
+    pub fn physics_dt(&self) -> f64 {
+        1.0 / f64::from(self.physics_hz)
+    }
+
+    /// Physics steps per control step.
+    pub fn substeps(&self) -> u32 {
+        self.physics_hz / self.control_hz
+    }
+}
+
+/// Whether a vehicle is still flying.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VehicleStatus {
+    /// Flying.
+    Flying,
+    /// Hit something; frozen where it hit, still an obstacle for the others.
+    Crashed {
+        /// What it hit.
+        hit: Hit,
+        /// Simulated time of the hit (s).
+        time_s: f64,
+    },
+    /// The state stopped being finite (never expected for finite commands); frozen.
+    Diverged {
+        /// Simulated time (s).
+        time_s: f64,
+    },
+}
+
+/// One simulated vehicle.
+#[derive(Debug, Clone)]
+pub struct SimVehicle {
+    model: Quadrotor,
+    state: RigidBodyState,
+    rpm_target: [f64; 4],
+    status: VehicleStatus,
+    rejected_commands: u64,
+}
+
+impl SimVehicle {
+    /// Current state.
+    pub fn state(&self) -> &RigidBodyState {
+        &self.state
+    }
+
+    /// Its model.
+    pub fn model(&self) -> &Quadrotor {
+        &self.model
+    }
+
+    /// Flying, crashed or diverged.
+    pub fn status(&self) -> VehicleStatus {
+        self.status
+    }
+
+    /// Number of commands refused because they were not finite.
+    pub fn rejected_commands(&self) -> u64 {
+        self.rejected_commands
+    }
+
+    /// Steady-state rotor targets currently applied (rpm).
+    pub fn rpm_target(&self) -> [f64; 4] {
+        self.rpm_target
+    }
+}
+
+/// A collision that happened during a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionEvent {
+    /// Index of the vehicle that collided.
+    pub vehicle: usize,
+    /// What it hit.
+    pub hit: Hit,
+    /// Simulated time (s).
+    pub time_s: f64,
+}
+
+/// The world plus its vehicles, stepped together.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    config: SimConfig,
+    world: World,
+    vehicles: Vec<SimVehicle>,
+    physics_steps: u64,
+}
+
+impl Sim {
+    /// Every vehicle of `world` flies `model`, starting at rest at its start pose with
+    /// rotors at hover speed.
+    pub fn new(world: World, model: &Quadrotor, config: SimConfig) -> Self {
+        let models = vec![model.clone(); world.vehicles.len()];
+        Self::with_models(world, models, config)
+    }
+
+    /// One model per vehicle of `world`, in order.
+    ///
+    /// # Panics
+    /// If `models.len()` differs from the number of vehicles in the world.
+    pub fn with_models(world: World, models: Vec<Quadrotor>, config: SimConfig) -> Self {
+        assert_eq!(models.len(), world.vehicles.len(), "one model per vehicle");
+        let vehicles = world
+            .vehicles
+            .iter()
+            .zip(models)
+            .map(|(spec, model)| {
+                let hover = model.params().hover_rpm();
+                let s = RigidBodyState::at_rest(Vec3::from(spec.start_m), spec.start_yaw_rad, hover);
+                SimVehicle {
+                    model,
+                    state: s,
+                    rpm_target: [hover; 4],
+                    status: VehicleStatus::Flying,
+                    rejected_commands: 0,
+                }
+            })
+            .collect();
+        Self { config, world, vehicles, physics_steps: 0 }
+    }
+
+    /// Rates.
+    pub fn config(&self) -> SimConfig {
+        self.config
+    }
+
+    /// The world (static part).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The vehicles, in world order.
+    pub fn vehicles(&self) -> &[SimVehicle] {
+        &self.vehicles
+    }
+
+    /// Replaces the state of vehicle `i` (e.g. to start a test from a given condition).
+    pub fn set_state(&mut self, i: usize, state: RigidBodyState) {
+        self.vehicles[i].state = state;
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.physics_steps as f64 * self.config.physics_dt()
+    }
+
+    /// Control steps taken so far.
+    pub fn control_steps(&self) -> u64 {
+        self.physics_steps / u64::from(self.config.substeps())
+    }
+
+    /// The other vehicles as the sensors of vehicle `i` see them.
+    pub fn others_2d(&self, i: usize, out: &mut Vec<Vehicle2d>) {
+        out.clear();
+        out.extend(self.vehicles.iter().enumerate().filter(|(j, _)| *j != i).map(|(j, v)| Vehicle2d {
+            index: j,
+            position_m: v.state.position_m,
+            radius_m: v.model.params().body.collision_radius_m,
+        }));
+    }
+
+    /// Advances one control period. `commands[i]` drives vehicle i (missing entries keep
+    /// the previous command; a non-finite command is refused, counted, and the previous
+    /// one kept). Returns the collisions that happened, in time then vehicle order.
+    pub fn step(&mut self, commands: &[MotorCommand]) -> Vec<CollisionEvent> {
+        for (v, c) in self.vehicles.iter_mut().zip(commands) {
+            match c.steady_state_rpm(v.model.params()) {
+                Ok(rpm) => v.rpm_target = rpm,
+                Err(_) => v.rejected_commands += 1,
+            }
+        }
+        let dt = self.config.physics_dt();
+        let mut events = Vec::new();
+        for _ in 0..self.config.substeps() {
+            for v in self.vehicles.iter_mut().filter(|v| v.status == VehicleStatus::Flying) {
+                v.state = v.model.step(&v.state, &v.rpm_target, dt);
+            }
+            self.physics_steps += 1;
+            let t = self.time_s();
+            for i in 0..self.vehicles.len() {
+                if self.vehicles[i].status != VehicleStatus::Flying {
+                    continue;
+                }
+                if !self.vehicles[i].state.is_finite() {
+                    self.vehicles[i].status = VehicleStatus::Diverged { time_s: t };
+                    continue;
+                }
+                let p = self.vehicles[i].state.position_m;
+                let r = self.vehicles[i].model.params().body.collision_radius_m;
+                let others = self
+                    .vehicles
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != i)
+                    .map(|(j, o)| (j, o.state.position_m, o.model.params().body.collision_radius_m));
+                if let Some(hit) = collision_of(&self.world, &p, r, others) {
+                    self.vehicles[i].status = VehicleStatus::Crashed { hit, time_s: t };
+                    events.push(CollisionEvent { vehicle: i, hit, time_s: t });
+                    if let Hit::Vehicle(j) = hit {
+                        if self.vehicles[j].status == VehicleStatus::Flying {
+                            self.vehicles[j].status = VehicleStatus::Crashed { hit: Hit::Vehicle(i), time_s: t };
+                            events.push(CollisionEvent { vehicle: j, hit: Hit::Vehicle(i), time_s: t });
+                        }
+                    }
+                }
+            }
+        }
+        events
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::VehicleParams;
+    use crate::world::{Cylinder, VehicleSpec};
+
+    fn spec(name: &str, start: [f64; 3]) -> VehicleSpec {
+        VehicleSpec { name: name.into(), start_m: start, start_yaw_rad: 0.0, target_m: start, target_yaw_rad: 0.0 }
+    }
+
+    #[test]
+    fn rates_must_divide() {
+        assert!(SimConfig::try_new(50, 500).is_ok());
+        assert!(SimConfig::try_new(50, 520).is_err());
+        assert!(SimConfig::try_new(0, 500).is_err());
+        assert_eq!(SimConfig::default().substeps(), 10);
+    }
+
+    #[test]
+    fn non_finite_commands_are_refused_and_counted() {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let mut sim = Sim::new(World::new("t", vec![spec("a", [0.0, 0.0, 2.0])], vec![]), &model, SimConfig::default());
+        let before = sim.vehicles()[0].rpm_target();
+        sim.step(&[MotorCommand::Pwm([f64::NAN, 30_000.0, 30_000.0, 30_000.0])]);
+        assert_eq!(sim.vehicles()[0].rejected_commands(), 1);
+        assert_eq!(sim.vehicles()[0].rpm_target(), before);
+        assert!(sim.vehicles()[0].state().is_finite());
+    }
+
+    #[test]
+    fn falling_onto_the_floor_and_flying_into_each_other_are_reported() {
+        let mut params = VehicleParams::cf2x();
+        params.motor.time_constant_s = 0.0;
+        let model = Quadrotor::new(params);
+        let w = World::new(
+            "t",
+            vec![spec("a", [0.0, 0.0, 0.5]), spec("b", [3.0, 0.0, 2.0]), spec("c", [3.1, 0.0, 2.0])],
+            vec![],
+        );
+        // b and c start 0.1 m apart (< 2 × 0.06): they collide on the first substep.
+        let mut sim = Sim::new(w, &model, SimConfig::default());
+        let ev = sim.step(&[]);
+        assert_eq!(ev.len(), 2);
+        assert_eq!((ev[0].vehicle, ev[0].hit), (1, Hit::Vehicle(2)));
+        assert_eq!((ev[1].vehicle, ev[1].hit), (2, Hit::Vehicle(1)));
+        // a: motors off, free fall from 0.5 m hits the floor when z = r_c, t = sqrt(2 (0.5 - 0.06) / g) ≈ 0.30 s.
+        let off = MotorCommand::uniform_rpm(0.0);
+        let mut t_hit = None;
+        for _ in 0..50 {
+            for e in sim.step(&[off]) {
+                t_hit = Some((e.vehicle, e.hit, e.time_s));
+            }
+        }
+        let (v, hit, t) = t_hit.unwrap();
+        assert_eq!((v, hit), (0, Hit::Floor));
+        // The first step held hover (no command given), so the fall starts at t = 0.02 s.
+        assert!((t - 0.02 - (2.0 * 0.44 / 9.8f64).sqrt()).abs() <= 0.002, "{t}");
+        assert!(matches!(sim.vehicles()[0].status(), VehicleStatus::Crashed { hit: Hit::Floor, .. }));
+    }
+
+    #[test]
+    fn hitting_a_cylinder_names_it() {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let w = World::new(
+            "t",
+            vec![spec("a", [0.0, 0.0, 2.0])],
+            vec![
+                Cylinder { x_m: 9.0, y_m: 9.0, radius_m: 0.5, height_m: 5.0 },
+                Cylinder { x_m: 0.6, y_m: 0.0, radius_m: 0.5, height_m: 5.0 },
+            ],
+        );
+        let mut sim = Sim::new(w, &model, SimConfig::default());
+        let mut s = *sim.vehicles()[0].state();
+        s.velocity_mps = Vec3::new(1.0, 0.0, 0.0);
+        sim.set_state(0, s);
+        let hover = MotorCommand::uniform_rpm(model.params().hover_rpm());
+        let ev: Vec<_> = (0..10).flat_map(|_| sim.step(&[hover])).collect();
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].hit, Hit::Cylinder(1));
+        // Surface at x = 0.1, sphere radius 0.06: contact at x = 0.04, t = 0.04 s.
+        assert!((ev[0].time_s - 0.04).abs() < 0.0021, "{}", ev[0].time_s);
+    }
+}

@@ -1,0 +1,196 @@
+//! One trial: fly every vehicle of a world to its target with a controller each, and
+//! score it as the paper does (§5.2): success = within 0.1 m of the target without a
+//! collision within 3000 control steps of 0.02 s.
+
+use super::{Sim, SimConfig, VehicleStatus};
+use crate::control::{Controller, PositionTarget};
+use crate::math::Vec3;
+use crate::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
+use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::world::{Hit, World, horizontal_clearance};
+
+/// When a trial ends and what counts as reaching.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrialLimits {
+    /// Control steps before the trial is cut off (the paper: 3000).
+    pub max_steps: u64,
+    /// Distance to the target that counts as reached (m; the paper: 0.1).
+    pub reach_radius_m: f64,
+}
+
+impl Default for TrialLimits {
+    fn default() -> Self {
+        Self { max_steps: 3000, reach_radius_m: 0.1 }
+    }
+}
+
+/// How one vehicle's flight ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Came within the reach radius of its target (3-D distance) without colliding.
+    Reached {
+        /// Time of the first control step within the radius (s).
+        time_s: f64,
+    },
+    /// Collided before reaching.
+    Collided {
+        /// What it hit.
+        hit: Hit,
+        /// When (s).
+        time_s: f64,
+    },
+    /// Neither reached nor collided within the step limit.
+    TimedOut,
+    /// Its state stopped being finite.
+    Diverged {
+        /// When (s).
+        time_s: f64,
+    },
+}
+
+impl Outcome {
+    /// True for [`Outcome::Reached`].
+    pub fn is_success(&self) -> bool {
+        matches!(self, Self::Reached { .. })
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Reached { time_s } => write!(f, "reached at {time_s:.2} s"),
+            Self::Collided { hit, time_s } => write!(f, "collided with {hit} at {time_s:.2} s"),
+            Self::TimedOut => write!(f, "timed out"),
+            Self::Diverged { time_s } => write!(f, "diverged at {time_s:.2} s"),
+        }
+    }
+}
+
+/// One vehicle's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleResult {
+    /// Name from the world file.
+    pub name: String,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Distance to the target at the end of the trial (m).
+    pub final_error_m: f64,
+    /// Smallest gap between its collision sphere and any cylinder or other vehicle's
+    /// sphere, sampled every control step (m; negative = overlap).
+    pub min_clearance_m: f64,
+    /// Sharp turns (|κ| > 1000, Eq. 26) from the start until it reached (or the end).
+    pub sharp_turns: usize,
+    /// Mean |κ| over the same stretch (1/m).
+    pub mean_abs_curvature: f64,
+    /// Positions at every control step, starting with the initial one (m).
+    pub path_m: Vec<Vec3>,
+}
+
+/// All vehicles' results.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialResult {
+    /// Per vehicle, in world order.
+    pub vehicles: Vec<VehicleResult>,
+    /// Control steps simulated.
+    pub steps: u64,
+}
+
+impl TrialResult {
+    /// True when every vehicle reached its target.
+    pub fn all_reached(&self) -> bool {
+        self.vehicles.iter().all(|v| v.outcome.is_success())
+    }
+
+    /// True when any vehicle collided.
+    pub fn any_collision(&self) -> bool {
+        self.vehicles.iter().any(|v| matches!(v.outcome, Outcome::Collided { .. }))
+    }
+}
+
+fn clearance(sim: &Sim, i: usize) -> f64 {
+    let v = &sim.vehicles()[i];
+    let p = v.state().position_m;
+    let r = v.model().params().body.collision_radius_m;
+    let cyl = sim.world().cylinders.iter().map(|c| horizontal_clearance(&p, c) - r);
+    let veh = sim
+        .vehicles()
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(_, o)| (o.state().position_m - p).norm() - r - o.model().params().body.collision_radius_m);
+    cyl.chain(veh).fold(f64::INFINITY, f64::min)
+}
+
+/// Flies `world` with `controllers[i]` steering vehicle i to its target until every
+/// vehicle has reached or failed, or `limits.max_steps` control steps have passed.
+/// Vehicles that reached keep holding their target (and stay obstacles for the others).
+///
+/// # Panics
+/// If there is not one controller per vehicle.
+pub fn run_trial(
+    world: &World,
+    model: &Quadrotor,
+    controllers: &mut [Box<dyn Controller>],
+    config: SimConfig,
+    limits: TrialLimits,
+) -> TrialResult {
+    assert_eq!(controllers.len(), world.vehicles.len(), "one controller per vehicle");
+    let mut sim = Sim::new(world.clone(), model, config);
+    let n = world.vehicles.len();
+    let targets: Vec<PositionTarget> =
+        world.vehicles.iter().map(|v| PositionTarget::hold(Vec3::from(v.target_m), v.target_yaw_rad)).collect();
+    let mut outcome: Vec<Option<Outcome>> = vec![None; n];
+    let mut paths: Vec<Vec<Vec3>> = sim.vehicles().iter().map(|v| vec![v.state().position_m]).collect();
+    let mut reach_step: Vec<Option<usize>> = vec![None; n];
+    let mut min_clear: Vec<f64> = (0..n).map(|i| clearance(&sim, i)).collect();
+    for c in controllers.iter_mut() {
+        c.reset();
+    }
+    let dt = config.control_dt();
+    let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
+    let mut steps = 0;
+    while steps < limits.max_steps && outcome.iter().any(Option::is_none) {
+        for i in 0..n {
+            if sim.vehicles()[i].status() == VehicleStatus::Flying {
+                commands[i] = controllers[i].update(sim.vehicles()[i].state(), &targets[i], dt);
+            }
+        }
+        sim.step(&commands);
+        steps += 1;
+        for i in 0..n {
+            let v = &sim.vehicles()[i];
+            paths[i].push(v.state().position_m);
+            min_clear[i] = min_clear[i].min(clearance(&sim, i));
+            if outcome[i].is_some() {
+                continue;
+            }
+            outcome[i] = match v.status() {
+                VehicleStatus::Crashed { hit, time_s } => Some(Outcome::Collided { hit, time_s }),
+                VehicleStatus::Diverged { time_s } => Some(Outcome::Diverged { time_s }),
+                VehicleStatus::Flying => {
+                    let d = (v.state().position_m - targets[i].position_m).norm();
+                    (d <= limits.reach_radius_m).then(|| {
+                        reach_step[i] = Some(paths[i].len());
+                        Outcome::Reached { time_s: steps as f64 * dt }
+                    })
+                }
+            };
+        }
+    }
+    let vehicles = (0..n)
+        .map(|i| {
+            let upto = reach_step[i].unwrap_or(paths[i].len());
+            let kappa = curvatures(&paths[i][..upto], dt);
+            VehicleResult {
+                name: world.vehicles[i].name.clone(),
+                outcome: outcome[i].unwrap_or(Outcome::TimedOut),
+                final_error_m: (sim.vehicles()[i].state().position_m - targets[i].position_m).norm(),
+                min_clearance_m: min_clear[i],
+                sharp_turns: sharp_turns(&kappa, SHARP_TURN_CURVATURE),
+                mean_abs_curvature: mean_abs(&kappa),
+                path_m: std::mem::take(&mut paths[i]),
+            }
+        })
+        .collect();
+    TrialResult { vehicles, steps }
+}

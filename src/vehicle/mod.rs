@@ -1,0 +1,15 @@
+//! The quadrotor: parameters from a vehicle file, the motor model (Eq. 4), the mixer
+//! (Eq. 5) and the rigid-body dynamics (Eq. 3).
+
+mod dynamics;
+mod mixer;
+mod motor;
+mod params;
+
+pub use dynamics::{Quadrotor, RigidBodyState};
+pub use mixer::{Mixer, Wrench};
+pub use motor::{MotorCommand, NonFiniteCommand, rotor_acceleration};
+pub use params::{AeroParams, BodyParams, CF2X_TOML, MotorParams, MotorPlacement, RotorParams, VehicleParams};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,222 @@
+//! Worlds: the room (floor, ceiling), vertical cylinders and the vehicles' starts and
+//! targets, as data (`missions/worlds/*.toml`) or from the seeded generators in
+//! [`scenario`].
+
+mod collision;
+pub mod scenario;
+
+pub use collision::{Hit, collision_of, horizontal_clearance};
+
+use crate::error::{DataError, check_finite, check_positive};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Floor and ceiling of the room (world z, m). The room is open horizontally.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Room {
+    /// Height of the floor (m).
+    pub floor_m: f64,
+    /// Height of the ceiling (m).
+    pub ceiling_m: f64,
+}
+
+impl Default for Room {
+    /// The paper's room (§5.2): floor at 0 m, ceiling at 5 m.
+    fn default() -> Self {
+        Self { floor_m: 0.0, ceiling_m: 5.0 }
+    }
+}
+
+/// A vertical cylinder standing on the floor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cylinder {
+    /// Axis x (m).
+    pub x_m: f64,
+    /// Axis y (m).
+    pub y_m: f64,
+    /// Radius (m).
+    pub radius_m: f64,
+    /// Height above the floor (m).
+    pub height_m: f64,
+}
+
+/// A vehicle of the world: where it starts and where it must go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSpec {
+    /// Name (unique in the world).
+    pub name: String,
+    /// Start position, world ENU (m).
+    pub start_m: [f64; 3],
+    /// Heading at the start (rad, from +x counter-clockwise).
+    #[serde(default)]
+    pub start_yaw_rad: f64,
+    /// Target position, world ENU (m).
+    pub target_m: [f64; 3],
+    /// Heading to hold at the target (rad).
+    #[serde(default)]
+    pub target_yaw_rad: f64,
+}
+
+/// How a generated world was made (kept in the file so it can be made again).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// Scenario name (`crossing`, `trap`, `single`).
+    pub scenario: String,
+    /// Master seed.
+    pub seed: u64,
+    /// The command line that reproduces the file.
+    pub command: String,
+}
+
+/// A complete world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct World {
+    /// Must be `"fieldpilot-world"`.
+    pub format: String,
+    /// Schema version, currently 1.
+    pub version: u32,
+    /// Short name.
+    pub name: String,
+    /// Set when a generator made this world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generated_by: Option<Provenance>,
+    /// Floor and ceiling.
+    #[serde(default)]
+    pub room: Room,
+    /// Vehicles (vehicle i is MAVLink system 1+i later on).
+    #[serde(default)]
+    pub vehicles: Vec<VehicleSpec>,
+    /// Static obstacles.
+    #[serde(default)]
+    pub cylinders: Vec<Cylinder>,
+}
+
+impl World {
+    /// An empty paper room with the given vehicles.
+    pub fn new(name: &str, vehicles: Vec<VehicleSpec>, cylinders: Vec<Cylinder>) -> Self {
+        Self {
+            format: "fieldpilot-world".into(),
+            version: 1,
+            name: name.into(),
+            generated_by: None,
+            room: Room::default(),
+            vehicles,
+            cylinders,
+        }
+    }
+
+    /// Parses and validates a world file's text; `what` names it in errors.
+    ///
+    /// # Errors
+    /// [`DataError::Parse`] for malformed TOML or unknown keys, [`DataError::Invalid`]
+    /// for values out of range.
+    pub fn from_toml_str(text: &str, what: &str) -> Result<Self, DataError> {
+        let w: Self = toml::from_str(text)
+            .map_err(|e| DataError::Parse { what: format!("world file {what}"), source: Box::new(e) })?;
+        w.validate().map_err(|reason| DataError::Invalid { what: format!("world file {what}"), reason })?;
+        Ok(w)
+    }
+
+    /// Reads and validates a world file.
+    ///
+    /// # Errors
+    /// As [`Self::from_toml_str`], plus [`DataError::Read`].
+    pub fn from_file(path: &Path) -> Result<Self, DataError> {
+        let text = std::fs::read_to_string(path).map_err(|source| DataError::Read { path: path.to_owned(), source })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The world as TOML. Floats are written in shortest round-trip form, so parsing
+    /// the text gives back the same bits.
+    pub fn to_toml_string(&self) -> String {
+        let body = toml::to_string(self).unwrap_or_else(|e| panic!("a World always serialises: {e}"));
+        format!("# fieldpilot world (schema: missions/README.md)\n{body}")
+    }
+
+    /// Checks every value; the error names the item.
+    ///
+    /// # Errors
+    /// A message naming the first invalid entry.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.format != "fieldpilot-world" {
+            return Err(format!("format must be \"fieldpilot-world\" (got {:?})", self.format));
+        }
+        if self.version != 1 {
+            return Err(format!("version {} is not supported (this build reads 1)", self.version));
+        }
+        check_finite("room.floor_m", self.room.floor_m)?;
+        check_finite("room.ceiling_m", self.room.ceiling_m)?;
+        if self.room.ceiling_m <= self.room.floor_m {
+            return Err("room.ceiling_m must be above room.floor_m".into());
+        }
+        for (i, c) in self.cylinders.iter().enumerate() {
+            check_finite(&format!("cylinders[{i}].x_m"), c.x_m)?;
+            check_finite(&format!("cylinders[{i}].y_m"), c.y_m)?;
+            check_positive(&format!("cylinders[{i}].radius_m"), c.radius_m)?;
+            check_positive(&format!("cylinders[{i}].height_m"), c.height_m)?;
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            for (k, x) in v.start_m.iter().chain(v.target_m.iter()).enumerate() {
+                check_finite(&format!("vehicles[{i}] ({}) coordinate {k}", v.name), *x)?;
+            }
+            check_finite(&format!("vehicles[{i}].start_yaw_rad"), v.start_yaw_rad)?;
+            check_finite(&format!("vehicles[{i}].target_yaw_rad"), v.target_yaw_rad)?;
+            for (what, p) in [("start_m", v.start_m), ("target_m", v.target_m)] {
+                if p[2] <= self.room.floor_m || p[2] >= self.room.ceiling_m {
+                    return Err(format!("vehicles[{i}].{what} z = {} is not inside the room", p[2]));
+                }
+            }
+            if self.vehicles[..i].iter().any(|o| o.name == v.name) {
+                return Err(format!("vehicles[{i}]: the name {:?} is used twice", v.name));
+            }
+        }
+        Ok(())
+    }
+
+    /// The same world without its cylinders.
+    pub fn without_cylinders(&self) -> Self {
+        Self { cylinders: Vec::new(), ..self.clone() }
+    }
+
+    /// The same world with only vehicle `i`.
+    pub fn only_vehicle(&self, i: usize) -> Self {
+        Self { vehicles: self.vehicles.get(i).cloned().into_iter().collect(), ..self.clone() }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_round_trip_is_bit_exact() {
+        let w = scenario::crossing(&scenario::CrossingParams::paper(0.7, 12), 3).unwrap();
+        let text = w.to_toml_string();
+        let back = World::from_toml_str(&text, "t").unwrap();
+        assert_eq!(back, w);
+    }
+
+    #[test]
+    fn invalid_worlds_are_rejected_with_a_reason() {
+        let w = World::new("x", vec![], vec![Cylinder { x_m: 0.0, y_m: 0.0, radius_m: -1.0, height_m: 5.0 }]);
+        assert!(World::from_toml_str(&w.to_toml_string(), "t").unwrap_err().to_string().contains("radius_m"));
+        let v = VehicleSpec {
+            name: "a".into(),
+            start_m: [0.0, 0.0, 7.0],
+            start_yaw_rad: 0.0,
+            target_m: [1.0, 0.0, 1.0],
+            target_yaw_rad: 0.0,
+        };
+        let w = World::new("x", vec![v], vec![]);
+        assert!(w.validate().unwrap_err().contains("inside the room"));
+        assert!(
+            World::from_toml_str("format = \"fieldpilot-world\"\nversion = 1\nname = \"x\"\nbogus = 3\n", "t").is_err()
+        );
+        assert!(World::from_toml_str("format = \"other\"\nversion = 1\nname = \"x\"\n", "t").is_err());
+    }
+}
