@@ -112,7 +112,7 @@ struct VehicleOpt {
     #[arg(long)]
     vehicle: Option<PathBuf>,
     /// Override the motor time constant T_m of Eq. (4) (s); 0 = instantaneous motors.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     motor_time_constant: Option<f64>,
 }
 
@@ -169,6 +169,10 @@ struct RunArgs {
     /// Distance to the target that counts as reached (m; the paper: 0.1).
     #[arg(long, default_value_t = 0.1)]
     reach_radius: f64,
+    /// Seconds to keep flying after every vehicle has an outcome, so that the final
+    /// error shows where the vehicles settle (0 = stop at once, as the paper scores).
+    #[arg(long, default_value_t = 2.0)]
+    settle: f64,
     #[command(flatten)]
     rates: RateArgs,
     /// Write every vehicle's path (t, vehicle, x, y, z) to this CSV.
@@ -299,7 +303,11 @@ fn run(a: RunArgs) -> Result<ExitCode> {
     if !(a.reach_radius.is_finite() && a.reach_radius > 0.0) {
         bail!("--reach-radius must be a positive number of metres");
     }
-    let limits = TrialLimits { max_steps: a.max_steps, reach_radius_m: a.reach_radius };
+    if !(a.settle.is_finite() && a.settle >= 0.0) {
+        bail!("--settle must be a non-negative number of seconds");
+    }
+    let settle_steps = (a.settle * f64::from(config.control_hz())).round() as u64;
+    let limits = TrialLimits { max_steps: a.max_steps, reach_radius_m: a.reach_radius, settle_steps };
     let make = |n: usize| -> Vec<Box<dyn Controller>> {
         (0..n)
             .map(|_| match a.controller {

@@ -12,7 +12,8 @@
 //! τ     = J(−k_R e_R − k_ω e_ω) + ω × Jω                          torque (N·m)
 //! ```
 //!
-//! then rotor speeds by inverting Eq. (5) with thrust > roll/pitch > yaw priority, then PWM.
+//! then rotor speeds by inverting Eq. (5) with roll/pitch > thrust > yaw priority
+//! ([`crate::vehicle::Mixer::allocate`]), then PWM.
 //! `sat` clamps the horizontal and vertical position error so that long flights cruise at
 //! a bounded speed instead of demanding huge accelerations.
 

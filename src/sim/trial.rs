@@ -16,11 +16,14 @@ pub struct TrialLimits {
     pub max_steps: u64,
     /// Distance to the target that counts as reached (m; the paper: 0.1).
     pub reach_radius_m: f64,
+    /// Control steps to keep flying after every vehicle has an outcome (0 = stop at
+    /// once, the paper's protocol); lets `final_error_m` show where the vehicles settle.
+    pub settle_steps: u64,
 }
 
 impl Default for TrialLimits {
     fn default() -> Self {
-        Self { max_steps: 3000, reach_radius_m: 0.1 }
+        Self { max_steps: 3000, reach_radius_m: 0.1, settle_steps: 0 }
     }
 }
 
@@ -122,7 +125,8 @@ fn clearance(sim: &Sim, i: usize) -> f64 {
 }
 
 /// Flies `world` with `controllers[i]` steering vehicle i to its target until every
-/// vehicle has reached or failed, or `limits.max_steps` control steps have passed.
+/// vehicle has reached or failed, or `limits.max_steps` control steps have passed, then
+/// `limits.settle_steps` more.
 /// Vehicles that reached keep holding their target (and stay obstacles for the others).
 ///
 /// # Panics
@@ -149,7 +153,17 @@ pub fn run_trial(
     let dt = config.control_dt();
     let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
     let mut steps = 0;
-    while steps < limits.max_steps && outcome.iter().any(Option::is_none) {
+    let mut settle_left = limits.settle_steps;
+    loop {
+        if steps >= limits.max_steps.saturating_add(limits.settle_steps) {
+            break;
+        }
+        if steps >= limits.max_steps || outcome.iter().all(Option::is_some) {
+            if settle_left == 0 {
+                break;
+            }
+            settle_left -= 1;
+        }
         for i in 0..n {
             if sim.vehicles()[i].status() == VehicleStatus::Flying {
                 commands[i] = controllers[i].update(sim.vehicles()[i].state(), &targets[i], dt);
@@ -161,7 +175,7 @@ pub fn run_trial(
             let v = &sim.vehicles()[i];
             paths[i].push(v.state().position_m);
             min_clear[i] = min_clear[i].min(clearance(&sim, i));
-            if outcome[i].is_some() {
+            if outcome[i].is_some() || steps > limits.max_steps {
                 continue;
             }
             outcome[i] = match v.status() {

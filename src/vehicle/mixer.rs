@@ -75,29 +75,74 @@ impl Mixer {
     }
 
     /// Feasible rotor speeds (rpm) within `[rpm_min, rpm_max]` for a desired wrench, with
-    /// priorities thrust > roll/pitch torque > yaw torque:
+    /// priorities roll/pitch torque > thrust > yaw torque, the order PX4's multicopter
+    /// mixer desaturates in:
     ///
     /// 1. the thrust is clamped to what four rotors in range can give;
-    /// 2. roll/pitch torque is scaled by the largest factor in [0, 1] that keeps every
-    ///    rotor in range on top of the thrust;
-    /// 3. yaw torque is scaled the same way on top of both.
+    /// 2. roll/pitch torque is added; if that pushes a rotor out of range, the collective
+    ///    thrust is shifted by the smallest amount that brings every rotor back, and only
+    ///    when no shift can (the torque spans more than the range) is the torque scaled down;
+    /// 3. yaw torque is scaled by the largest factor in [0, 1] that fits on top, without
+    ///    moving the thrust again.
     ///
     /// A wrench inside the motors' envelope comes out exactly.
     pub fn allocate(&self, w: &Wrench, rpm_min: f64, rpm_max: f64) -> [f64; 4] {
         let (lo, hi) = (rpm_min * rpm_min, rpm_max * rpm_max);
         let col = |v: Vector4<f64>| self.inverse * v;
-        let sum_thrust_col: f64 = col(Vector4::new(1.0, 0.0, 0.0, 0.0)).iter().sum();
-        // Thrust that keeps the hover split inside [lo, hi]: f ∈ [4 lo, 4 hi] / (sum of the thrust column).
-        let f = w.thrust_n.clamp(lo * 4.0 / sum_thrust_col, hi * 4.0 / sum_thrust_col);
-        let base = col(Vector4::new(f, 0.0, 0.0, 0.0));
+        // Squared speeds per newton of pure thrust (every entry > 0 for a real airframe).
+        let thrust_col = col(Vector4::new(1.0, 0.0, 0.0, 0.0));
+        let (f_lo, f_hi) = thrust_range(&thrust_col, lo, hi);
+        let f = w.thrust_n.clamp(f_lo, f_hi);
+        let base = thrust_col * f;
         let rp = col(Vector4::new(0.0, w.torque_nm.x, w.torque_nm.y, 0.0));
-        let s_rp = max_scale(&base, &rp, lo, hi);
-        let with_rp = base + rp * s_rp;
+        // Largest torque scale for which some thrust shift fits (bisection on a monotone test).
+        let fits = |k: f64| shift_interval(&(base + rp * k), &thrust_col, lo, hi).is_some();
+        let k = if fits(1.0) {
+            1.0
+        } else {
+            let (mut a, mut b) = (0.0, 1.0);
+            for _ in 0..40 {
+                let m = 0.5 * (a + b);
+                if fits(m) { a = m } else { b = m }
+            }
+            a
+        };
+        let u = base + rp * k;
+        let with_rp = match shift_interval(&u, &thrust_col, lo, hi) {
+            Some((d0, d1)) => u + thrust_col * (0.0f64).clamp(d0, d1),
+            None => u,
+        };
         let yaw = col(Vector4::new(0.0, 0.0, 0.0, w.torque_nm.z));
         let s_y = max_scale(&with_rp, &yaw, lo, hi);
         let sq = with_rp + yaw * s_y;
         std::array::from_fn(|i| sq[i].clamp(lo, hi).sqrt())
     }
+}
+
+/// Thrust range for which `thrust_col · f` keeps every rotor in [lo, hi].
+fn thrust_range(c: &Vector4<f64>, lo: f64, hi: f64) -> (f64, f64) {
+    let mut r = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..4 {
+        if c[i] > 0.0 {
+            r.0 = r.0.max(lo / c[i]);
+            r.1 = r.1.min(hi / c[i]);
+        }
+    }
+    if r.0 > r.1 { (r.0, r.0) } else { r }
+}
+
+/// Interval of thrust shifts δ with lo ≤ u + δ·c ≤ hi for every rotor, if any.
+fn shift_interval(u: &Vector4<f64>, c: &Vector4<f64>, lo: f64, hi: f64) -> Option<(f64, f64)> {
+    let (mut d0, mut d1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..4 {
+        if c[i] > 0.0 {
+            d0 = d0.max((lo - u[i]) / c[i]);
+            d1 = d1.min((hi - u[i]) / c[i]);
+        } else if u[i] < lo || u[i] > hi {
+            return None;
+        }
+    }
+    (d0 <= d1).then_some((d0, d1))
 }
 
 /// Largest s in [0, 1] with lo ≤ base + s·d ≤ hi for every entry (base assumed in range).
@@ -159,7 +204,7 @@ mod tests {
     }
 
     #[test]
-    fn allocation_keeps_thrust_then_roll_pitch_then_yaw() {
+    fn allocation_keeps_roll_pitch_then_thrust_then_yaw() {
         let (p, m) = cf2x();
         let (lo, hi) = p.pwm_rpm_range();
         let hover = p.weight_n();
@@ -173,6 +218,16 @@ mod tests {
         for r in rpm {
             assert!(r >= lo - 1e-9 && r <= hi + 1e-9);
         }
+        // At minimum thrust a roll demand raises the collective instead of being dropped.
+        let roll = 2e-3;
+        let rpm = m.allocate(&Wrench { thrust_n: 0.0, torque_nm: Vec3::new(roll, 0.0, 0.0) }, lo, hi);
+        let got = m.wrench(&rpm);
+        assert!((got.torque_nm.x - roll).abs() < 1e-9, "{}", got.torque_nm.x);
+        assert!(got.thrust_n > m.wrench(&[lo; 4]).thrust_n);
+        // A roll demand larger than the whole range is scaled, never lost.
+        let rpm = m.allocate(&Wrench { thrust_n: hover, torque_nm: Vec3::new(1.0, 0.0, 0.0) }, lo, hi);
+        let got = m.wrench(&rpm);
+        assert!(got.torque_nm.x > 0.9 * m.wrench(&[lo, lo, hi, hi]).torque_nm.x);
         // An impossible thrust is clamped to the top of the range.
         let rpm = m.allocate(&Wrench { thrust_n: 100.0, torque_nm: Vec3::zeros() }, lo, hi);
         for r in rpm {
