@@ -72,7 +72,7 @@ struct WorldArgs {
     scenario: ScenarioKind,
     /// Minimum surface gap between cylinders, d_min (m). Crossing default 0.7; trap
     /// default 0.7 (fieldpilot's choice, the paper gives none); single is fixed at 0.6.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     dmin: Option<f64>,
     /// Number of cylinders N (crossing only; the paper uses 9, 12 and 15).
     #[arg(long, default_value_t = 12)]

@@ -71,12 +71,11 @@ mod tests {
 
     #[test]
     fn golden_first_values_pin_the_stream() {
-        // If this changes, every seeded world changes: re-mint missions/worlds/*_seed*.toml.
-        let mut r = component_rng(3, "crossing");
-        let u = unit_f64(&mut r);
-        let again = unit_f64(&mut component_rng(3, "crossing"));
-        assert_eq!(u.to_bits(), again.to_bits());
-        assert!((0.0..1.0).contains(&u));
+        // If this changes, every seeded world changes: the committed worlds under
+        // missions/worlds/ stop matching (see tests/world_cli.rs) and must be re-minted.
+        let mut r = component_rng(3, "world/crossing");
+        let got: Vec<u64> = (0..3).map(|_| r.next_u64()).collect();
+        assert_eq!(got, [16_630_275_673_672_274_617, 2_522_266_791_890_458_385, 3_938_173_599_832_016_951]);
     }
 
     #[test]

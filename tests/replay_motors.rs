@@ -2,6 +2,8 @@
 //! rpm excess follows constant-acceleration kinematics, and differential schedules turn
 //! the vehicle the right way by the right amount, in the paper's frame and in NED/FRD.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
 mod common;
 
 use common::{Csv, fieldpilot, scratch_dir};

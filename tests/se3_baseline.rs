@@ -1,6 +1,8 @@
 //! The SE(3) geometric baseline: flies the paper's crossing vehicles to their targets,
 //! converges from many initial conditions, and is bitwise repeatable.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
 use fieldpilot::control::{Controller, PositionTarget, Se3Controller, Se3Gains};
 use fieldpilot::math::{Vec3, quaternion_from_euler_zyx};
 use fieldpilot::sim::{Outcome, Sim, SimConfig, TrialLimits, run_trial};

@@ -125,8 +125,9 @@ fn ring_vehicles(k: usize, r_start: f64, r_target: f64, z: f64) -> Vec<VehicleSp
         .map(|i| {
             let a = TAU * i as f64 / k as f64;
             let (s, c) = (libm::sin(a), libm::cos(a));
-            let start = [r_start * s, r_start * c, z];
-            let target = [-r_target * s, -r_target * c, z];
+            // `+ 0.0` turns −0.0 into 0.0 so that files read naturally.
+            let start = [r_start * s + 0.0, r_start * c + 0.0, z];
+            let target = [-r_target * s + 0.0, -r_target * c + 0.0, z];
             let yaw = libm::atan2(target[1] - start[1], target[0] - start[0]);
             VehicleSpec {
                 name: format!("uav{i}"),

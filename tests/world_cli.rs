@@ -1,0 +1,134 @@
+//! `fieldpilot world`, the bundled worlds, and the CLI surface.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+mod common;
+
+use common::{fieldpilot, scratch_dir};
+use fieldpilot::world::World;
+use fieldpilot::world::scenario::{CrossingParams, crossing, single_agent, trap};
+
+const BUNDLED: &[(&str, &[&str])] = &[
+    (
+        "missions/worlds/crossing_dmin0.7_n12_seed3.toml",
+        &["--scenario", "crossing", "--dmin", "0.7", "--n", "12", "--seed", "3"],
+    ),
+    ("missions/worlds/trap_dmin0.7_seed1.toml", &["--scenario", "trap", "--seed", "1"]),
+    ("missions/worlds/single_seed2.toml", &["--scenario", "single", "--seed", "2"]),
+];
+
+#[test]
+fn generated_worlds_are_reproduced_byte_for_byte() {
+    // The committed files were written by the commands below. If this fails, the generator
+    // or the RNG stream changed: every seeded world of every user changes with it. Re-mint
+    // only on purpose (`fieldpilot world ... > FILE` for each row) and say so in the commit.
+    for (file, args) in BUNDLED {
+        let committed = std::fs::read_to_string(format!("{}/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let mut a = vec!["world"];
+        a.extend_from_slice(args);
+        let o = fieldpilot(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            String::from_utf8(o.stdout).unwrap(),
+            committed,
+            "{file} is no longer what `fieldpilot world {}` writes",
+            args.join(" ")
+        );
+    }
+}
+
+#[test]
+fn world_files_load_and_match_the_library_generators() {
+    let dir = env!("CARGO_MANIFEST_DIR");
+    let load = |f: &str| World::from_file(std::path::Path::new(&format!("{dir}/{f}"))).unwrap();
+    assert_eq!(load(BUNDLED[0].0), crossing(&CrossingParams::paper(0.7, 12), 3).unwrap());
+    assert_eq!(load(BUNDLED[1].0), trap(0.7, 1).unwrap());
+    assert_eq!(load(BUNDLED[2].0), single_agent(2).unwrap());
+    let open = load("missions/worlds/open_crossing.toml");
+    assert_eq!(open.vehicles.len(), 3);
+    assert!(open.cylinders.is_empty());
+}
+
+#[test]
+fn world_writes_to_a_file_and_rejects_bad_options() {
+    let d = scratch_dir("world");
+    let out = d.join("w.toml");
+    let o = fieldpilot(&[
+        "world",
+        "--scenario",
+        "crossing",
+        "--dmin",
+        "0.9",
+        "--n",
+        "9",
+        "--agents",
+        "6",
+        "--seed",
+        "11",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(o.status.success());
+    let w = World::from_file(&out).unwrap();
+    assert_eq!((w.cylinders.len(), w.vehicles.len()), (9, 6));
+    for (args, needle) in [
+        (vec!["world", "--scenario", "crossing", "--n", "200", "--dmin", "0.9"], "cannot place"),
+        (vec!["world", "--scenario", "crossing", "--dmin", "-1"], "non-negative"),
+        (vec!["world", "--scenario", "single", "--dmin", "0.8"], "fixed d_min"),
+        (vec!["world", "--agents", "0"], "--agents"),
+    ] {
+        let o = fieldpilot(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(needle), "{args:?}: {e}");
+    }
+}
+
+#[test]
+fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
+    let o = fieldpilot(&["--help"]);
+    assert!(o.status.success());
+    let help = String::from_utf8(o.stdout).unwrap();
+    for sub in ["sim", "bridge", "train", "eval", "fly", "world", "replay-motors", "run", "vehicle"] {
+        assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
+    }
+    for (sub, issue) in [("sim", 5), ("bridge", 6), ("train", 3), ("eval", 4), ("fly", 6)] {
+        let o = fieldpilot(&[sub, "--some-option", "1"]);
+        assert_eq!(o.status.code(), Some(2), "{sub}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains("not built yet") && e.contains(&format!("#{issue}")), "{sub}: {e}");
+    }
+}
+
+#[test]
+fn run_flies_the_bundled_default_and_a_crossing_world_alone_without_cylinders() {
+    // The README's main-job command.
+    let o = fieldpilot(&["run"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("3/3 reached"), "{out}");
+    // The acceptance case through the CLI.
+    let w = format!("{}/{}", env!("CARGO_MANIFEST_DIR"), BUNDLED[0].0);
+    let o = fieldpilot(&["run", "--world", &w, "--without-cylinders", "--one-at-a-time"]);
+    assert!(o.status.success());
+    assert!(String::from_utf8(o.stdout).unwrap().contains("3/3 reached"));
+    // With the cylinders and no avoidance, the baseline crashes: exit status 1, and the hit is named.
+    let o = fieldpilot(&["run", "--world", &w]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("collided with cylinder"), "{out}");
+}
+
+#[test]
+fn vehicle_prints_the_derived_numbers() {
+    let o = fieldpilot(&["vehicle"]);
+    assert!(o.status.success());
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("hover rpm") && out.contains("14468."), "{out}");
+    let d = scratch_dir("veh");
+    let bad = d.join("v.toml");
+    std::fs::write(&bad, fieldpilot::vehicle::CF2X_TOML.replace("yaw_torque_sign = 1", "yaw_torque_sign = 2")).unwrap();
+    let o = fieldpilot(&["vehicle", "--vehicle", &bad.display().to_string()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("yaw_torque_sign"));
+}
