@@ -56,7 +56,6 @@ fn same_seed_gives_bitwise_identical_trials() {
             assert!(p.iter().zip(q.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
         }
     }
-    assert_ne!(a.vehicles.iter().map(|v| v.outcome).collect::<Vec<_>>().len(), 0);
     assert!(a.vehicles.iter().zip(&c.vehicles).any(|(x, y)| x.path_m != y.path_m), "another seed, another world");
 }
 

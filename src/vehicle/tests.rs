@@ -176,3 +176,20 @@ proptest! {
         prop_assert!((m.determinant() - 1.0).abs() < 1e-12);
     }
 }
+
+#[test]
+fn rk4_converges_with_the_physics_rate() {
+    // GIVEN an aggressive open-loop manoeuvre (unequal rotors, spinning start),
+    // WHEN it is integrated at 500 Hz and at 4 kHz for 1 s,
+    // THEN the two agree to well under a millimetre: 500 Hz is converged for this model.
+    let q = model_with_lag(0.015);
+    let h = q.params().hover_rpm();
+    let mut s0 = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.0), 0.2, h);
+    s0.body_rate_radps = Vec3::new(1.0, -2.0, 0.5);
+    let rpm = [1.1 * h, 0.95 * h, 1.02 * h, 0.9 * h];
+    let coarse = fly(&q, s0, rpm, 1.0, 1.0 / 500.0);
+    let fine = fly(&q, s0, rpm, 1.0, 1.0 / 4000.0);
+    let dp = (coarse.position_m - fine.position_m).norm();
+    assert!(dp < 1e-5, "500 Hz vs 4 kHz: {dp} m");
+    assert!(coarse.attitude.angle_to(&fine.attitude) < 1e-6);
+}
