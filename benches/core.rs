@@ -7,9 +7,11 @@
 
 use fieldpilot::control::{Controller, PositionTarget, Se3Controller};
 use fieldpilot::math::Vec3;
+use fieldpilot::nn::{Mlp, OutputActivation};
 use fieldpilot::rng::component_rng;
 use fieldpilot::sensors::{ScanConfig, ideal_proximity, scan};
 use fieldpilot::sim::{SimConfig, TrialLimits, run_trial};
+use fieldpilot::train::td3::{ReplayBuffer, Td3, Td3Config};
 use fieldpilot::vehicle::{Quadrotor, RigidBodyState, VehicleParams};
 use fieldpilot::world::scenario::{CrossingParams, crossing};
 use std::hint::black_box;
@@ -76,6 +78,26 @@ fn main() {
     let mut rng = component_rng(0, "bench");
     bench("72-sector scan", 31, 2_000, || {
         black_box(scan(black_box(&world), black_box(&p), 0.3, &[], &cfg, &mut rng));
+    });
+
+    let actor = Mlp::new(&[6, 32, 32, 1], OutputActivation::Tanh, &mut component_rng(0, "bench-net"));
+    let x = [0.3f32, -0.2, 0.1, 0.05, 0.02, -0.4];
+    let mut y = [0f32];
+    bench("MLP 6-32-32-1 inference (one evaluation)", 31, 100_000, || {
+        actor.forward_one(black_box(&x), &mut y);
+        black_box(&y);
+    });
+
+    let mut agent = Td3::new(6, 1, Td3Config::default(), 0, "bench");
+    let mut buf = ReplayBuffer::new(6, 1, 10_000);
+    let mut r = component_rng(1, "bench-buf");
+    for _ in 0..10_000 {
+        let s: Vec<f32> = (0..6).map(|_| fieldpilot::rng::uniform(&mut r, -1.0, 1.0) as f32).collect();
+        let a = [fieldpilot::rng::uniform(&mut r, -1.0, 1.0) as f32];
+        buf.push(&s, &a, 0.01, &s, false);
+    }
+    bench("TD3 update, batch 512, 6-dim state (2 critics, actor every 2nd)", 11, 50, || {
+        black_box(agent.update(&buf));
     });
 
     let open = world.without_cylinders();

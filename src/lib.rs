@@ -24,12 +24,16 @@
 
 pub mod control;
 pub mod error;
+pub mod eval;
 pub mod frames;
 pub mod math;
 pub mod metrics;
+pub mod nn;
+pub mod plot;
 pub mod replay;
 pub mod rng;
 pub mod sensors;
 pub mod sim;
+pub mod train;
 pub mod vehicle;
 pub mod world;

@@ -32,10 +32,10 @@ enum Command {
     Sim(NotBuilt),
     /// Companion-computer bridge: proximity in, APF + DRL, setpoints out (not built yet).
     Bridge(NotBuilt),
-    /// Train the three TD3 motion controllers (not built yet).
-    Train(NotBuilt),
-    /// Reproduce the paper's experiments, Tables 2-7 (not built yet).
-    Eval(NotBuilt),
+    /// Train the three TD3 motion controllers (paper §4.1, Table 1) and write policy files.
+    Train(TrainArgs),
+    /// Evaluations: `eval controllers` (built); the paper's Tables 2-7 (not built yet).
+    Eval(EvalArgs),
     /// Simulator and bridges together on loopback, one command (not built yet).
     Fly(NotBuilt),
     /// Write a world file: a seeded scenario generator from the paper.
@@ -145,6 +145,8 @@ struct ReplayArgs {
 enum ControllerKind {
     /// SE(3) geometric tracking control (Lee et al.), no avoidance.
     Se3,
+    /// The paper's DRL cascade with the shipped policies (isotropic frame), no avoidance yet.
+    Drl,
 }
 
 #[derive(Args, Debug)]
@@ -181,6 +183,95 @@ struct RunArgs {
 }
 
 #[derive(Args, Debug)]
+struct EvalArgs {
+    #[command(subcommand)]
+    what: Option<EvalWhat>,
+}
+
+#[derive(Subcommand, Debug)]
+enum EvalWhat {
+    /// Step responses and point-to-point flights: DRL cascade beside the SE(3) baseline.
+    Controllers(ControllersArgs),
+    /// The paper's tables (not built yet).
+    #[command(external_subcommand)]
+    Other(Vec<String>),
+}
+
+#[derive(Args, Debug)]
+struct ControllersArgs {
+    /// Seed of the random targets.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Attitude, vertical and horizontal steps per section.
+    #[arg(long, default_value_t = 20)]
+    steps: usize,
+    /// 3-D point-to-point flights.
+    #[arg(long, default_value_t = 100)]
+    flights: usize,
+    /// Directory with angular.toml, vertical.toml, horizontal.toml (default: the shipped policies).
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    #[command(flatten)]
+    vehicle: VehicleOpt,
+    /// Write controllers.md and controllers.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum TrainWhich {
+    /// The angular network α_a (pitch prototype).
+    Angular,
+    /// The vertical network α_v.
+    Vertical,
+    /// The horizontal network α_h (flies through the angular and vertical networks of --policies).
+    Horizontal,
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Master seed; the same seeds give bit-identical policy files on the same machine.
+    /// The shipped policies come from `--seed 1 --angular-seed 3` (see README).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Seed of the angular network only (default: --seed).
+    #[arg(long)]
+    angular_seed: Option<u64>,
+    /// Seed of the vertical network only (default: --seed).
+    #[arg(long)]
+    vertical_seed: Option<u64>,
+    /// Seed of the horizontal network only (default: --seed).
+    #[arg(long)]
+    horizontal_seed: Option<u64>,
+    /// Episodes per controller (the paper: 200).
+    #[arg(long, default_value_t = 200)]
+    episodes: usize,
+    /// Output directory for the policy files, learning curve CSV and SVG.
+    #[arg(long, default_value = "train-out")]
+    out: PathBuf,
+    /// Train only one controller.
+    #[arg(long, value_enum)]
+    only: Option<TrainWhich>,
+    /// Directory with angular.toml and vertical.toml for `--only horizontal` (default: the shipped ones).
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    #[command(flatten)]
+    vehicle: VehicleOpt,
+    /// Print a line every N episodes (0 = only the summary).
+    #[arg(long, default_value_t = 1)]
+    print_every: usize,
+    /// Uniformly random actions for this many steps before the actor acts (default: the Td3Config default).
+    #[arg(long)]
+    random_steps: Option<usize>,
+    /// Exploration noise σ on the actor's action, for every network (default: 0.1, and 0.2 for the horizontal one).
+    #[arg(long)]
+    exploration_noise: Option<f32>,
+    /// Adam learning rate (the paper: 1e-3).
+    #[arg(long)]
+    learning_rate: Option<f32>,
+}
+
+#[derive(Args, Debug)]
 struct VehicleArgs {
     #[command(flatten)]
     vehicle: VehicleOpt,
@@ -201,8 +292,23 @@ fn dispatch(cmd: Command) -> Result<ExitCode> {
     match cmd {
         Command::Sim(_) => not_built("sim", 5),
         Command::Bridge(_) => not_built("bridge", 6),
-        Command::Train(_) => not_built("train", 3),
-        Command::Eval(_) => not_built("eval", 4),
+        Command::Train(a) => train(a),
+        Command::Eval(a) => match a.what {
+            Some(EvalWhat::Controllers(c)) => eval_controllers(c),
+            Some(EvalWhat::Other(args)) => {
+                let what = args.first().map_or("", String::as_str);
+                eprintln!(
+                    "fieldpilot eval {what}: not built yet (tracked in issue #4); `fieldpilot eval controllers` is built"
+                );
+                Ok(ExitCode::from(2))
+            }
+            None => {
+                eprintln!(
+                    "fieldpilot eval: the paper's tables are not built yet (tracked in issue #4); `fieldpilot eval controllers` is built"
+                );
+                Ok(ExitCode::from(2))
+            }
+        },
         Command::Fly(_) => not_built("fly", 6),
         Command::World(a) => world(a),
         Command::ReplayMotors(a) => replay_motors(a),
@@ -312,6 +418,9 @@ fn run(a: RunArgs) -> Result<ExitCode> {
         (0..n)
             .map(|_| match a.controller {
                 ControllerKind::Se3 => Box::new(Se3Controller::new(model.clone())) as Box<dyn Controller>,
+                ControllerKind::Drl => {
+                    Box::new(fieldpilot::control::DrlCascade::shipped(model.clone())) as Box<dyn Controller>
+                }
             })
             .collect()
     };
@@ -399,6 +508,183 @@ fn vehicle(a: VehicleArgs) -> Result<ExitCode> {
     let m = q.mixer().matrix();
     for r in 0..4 {
         println!("  [{:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e}]", m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn train(a: TrainArgs) -> Result<ExitCode> {
+    use fieldpilot::control::DrlPolicies;
+    use fieldpilot::plot::{Series, line_chart};
+    use fieldpilot::train::{EpisodeLog, TrainConfig, Trained, train_angular, train_horizontal, train_vertical};
+    use std::time::Instant;
+
+    let model = load_vehicle(&a.vehicle)?;
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let mut cfg = TrainConfig {
+        episodes: a.episodes,
+        seed: a.seed,
+        seed_overrides: [a.angular_seed, a.vertical_seed, a.horizontal_seed],
+        ..TrainConfig::default()
+    };
+    if let Some(v) = a.random_steps {
+        cfg.td3.random_steps = v;
+    }
+    if let Some(v) = a.exploration_noise {
+        cfg.td3.exploration_noise = v;
+        cfg.horizontal_exploration_noise = v;
+    }
+    if let Some(v) = a.learning_rate {
+        cfg.td3.learning_rate = v;
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let start = Instant::now();
+    let every = a.print_every;
+    let print = move |l: &EpisodeLog| {
+        if every > 0 && (l.episode % every == 0 || l.episode == 1) {
+            let secs = start.elapsed().as_secs_f64();
+            eprintln!(
+                "{:<10} episode {:>4}  return {:>8.4}  final |e| {:>8.4}  critic loss {:>10.3e}  {:>6} steps  {:>7.1} s",
+                l.controller.name(),
+                l.episode,
+                l.episode_return,
+                l.final_abs_error,
+                l.critic_loss,
+                l.total_steps,
+                secs
+            );
+        }
+    };
+    let timed = |f: &dyn Fn() -> Trained| {
+        let t = Instant::now();
+        let r = f();
+        (r, t.elapsed().as_secs_f64())
+    };
+    let mut results: Vec<(Trained, f64)> = Vec::new();
+    let which = a.only;
+    if which.is_none() || which == Some(TrainWhich::Angular) || which == Some(TrainWhich::Vertical) {
+        let (ang, ver) = std::thread::scope(|sc| {
+            let h = (which != Some(TrainWhich::Vertical))
+                .then(|| sc.spawn(|| timed(&|| train_angular(&model, &cfg, &mut |l| print(l)))));
+            let v = (which != Some(TrainWhich::Angular))
+                .then(|| timed(&|| train_vertical(&model, &cfg, &mut |l| print(l))));
+            (h.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))), v)
+        });
+        results.extend(ang);
+        results.extend(ver);
+    }
+    if which.is_none() || which == Some(TrainWhich::Horizontal) {
+        let (angular, vertical) = match (
+            results.iter().find(|r| r.0.kind.name() == "angular"),
+            results.iter().find(|r| r.0.kind.name() == "vertical"),
+        ) {
+            (Some(an), Some(ve)) => (an.0.actor.clone(), ve.0.actor.clone()),
+            _ => match &a.policies {
+                Some(d) => (
+                    fieldpilot::control::drl::load_policy(d, "angular", 2)?,
+                    fieldpilot::control::drl::load_policy(d, "vertical", 2)?,
+                ),
+                None => {
+                    let p = DrlPolicies::shipped();
+                    (p.angular, p.vertical)
+                }
+            },
+        };
+        results.push(timed(&|| train_horizontal(&model, &angular, &vertical, &cfg, &mut |l| print(l))));
+    }
+    let mut command = format!("fieldpilot train --seed {} --episodes {}", a.seed, a.episodes);
+    for (flag, v) in [("angular", a.angular_seed), ("vertical", a.vertical_seed), ("horizontal", a.horizontal_seed)] {
+        if let Some(v) = v {
+            command.push_str(&format!(" --{flag}-seed {v}"));
+        }
+    }
+    if let Some(w) = which {
+        command.push_str(&format!(" --only {}", format!("{w:?}").to_lowercase()));
+    }
+    for (flag, v) in [
+        ("random-steps", a.random_steps.map(|v| v.to_string())),
+        ("exploration-noise", a.exploration_noise.map(|v| v.to_string())),
+        ("learning-rate", a.learning_rate.map(|v| v.to_string())),
+    ] {
+        if let Some(v) = v {
+            command.push_str(&format!(" --{flag} {v}"));
+        }
+    }
+    let mut csv = String::from("controller,episode,return,final_abs_error,critic_loss,total_steps\n");
+    let mut panels = Vec::new();
+    println!(
+        "{:<10} {:>9} {:>10} {:>10} {:>12} {:>13} {:>13}",
+        "network", "episodes", "env steps", "updates", "wall time", "env steps/s", "updates/s"
+    );
+    for (t, secs) in &results {
+        let steps = t.env_steps / t.log.len().max(1);
+        let file = t.policy_file(&cfg, &model.params().name, steps, &command);
+        let path = a.out.join(format!("{}.toml", t.kind.name()));
+        std::fs::write(&path, file.to_toml_string()).with_context(|| format!("cannot write {}", path.display()))?;
+        for l in &t.log {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                t.kind.name(),
+                l.episode,
+                l.episode_return,
+                l.final_abs_error,
+                l.critic_loss,
+                l.total_steps
+            ));
+        }
+        panels.push((
+            format!("{} network", t.kind.name()),
+            vec![
+                Series {
+                    name: "return".into(),
+                    points: t.log.iter().map(|l| (l.episode as f64, l.episode_return)).collect(),
+                },
+                Series {
+                    name: "final |e|".into(),
+                    points: t.log.iter().map(|l| (l.episode as f64, l.final_abs_error)).collect(),
+                },
+            ],
+        ));
+        println!(
+            "{:<10} {:>9} {:>10} {:>10} {:>10.1} s {:>13.0} {:>13.0}",
+            t.kind.name(),
+            t.log.len(),
+            t.env_steps,
+            t.updates,
+            secs,
+            t.env_steps as f64 / secs,
+            t.updates as f64 / secs
+        );
+    }
+    std::fs::write(a.out.join("learning_curve.csv"), csv)?;
+    std::fs::write(
+        a.out.join("learning_curve.svg"),
+        line_chart("fieldpilot train: learning curves", "episode", "return / final |e|", &panels),
+    )?;
+    println!(
+        "total wall time {:.1} s; policies, learning_curve.csv and learning_curve.svg in {}",
+        start.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
+    use fieldpilot::control::{DrlCascade, DrlPolicies};
+    let model = load_vehicle(&a.vehicle)?;
+    let policies = match &a.policies {
+        Some(d) => DrlPolicies::from_dir(d)?,
+        None => DrlPolicies::shipped(),
+    };
+    let drl = DrlCascade::new(model.clone(), policies);
+    let report = fieldpilot::eval::controllers::run(&model, &drl, a.seed, a.steps, a.flights);
+    let md = report.to_markdown();
+    print!("{md}");
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::write(dir.join("controllers.md"), &md)?;
+        std::fs::write(dir.join("controllers.json"), report.to_json())?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -92,8 +92,9 @@ fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
     for sub in ["sim", "bridge", "train", "eval", "fly", "world", "replay-motors", "run", "vehicle"] {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
     }
-    for (sub, issue) in [("sim", 5), ("bridge", 6), ("train", 3), ("eval", 4), ("fly", 6)] {
-        let o = fieldpilot(&[sub, "--some-option", "1"]);
+    for (sub, issue) in [("sim", 5), ("bridge", 6), ("eval", 4), ("fly", 6)] {
+        let args: &[&str] = if sub == "eval" { &["eval", "table2"] } else { &[sub, "--some-option", "1"] };
+        let o = fieldpilot(args);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(e.contains("not built yet") && e.contains(&format!("#{issue}")), "{sub}: {e}");

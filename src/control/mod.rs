@@ -3,8 +3,10 @@
 //! Every controller implements [`Controller`]; the simulator, the trainer, the evaluator
 //! and (later) the companion bridge all drive them the same way, once per control step.
 
+pub mod drl;
 mod se3;
 
+pub use drl::{DrlAttitude, DrlCascade, DrlPolicies, HorizontalFrame};
 pub use se3::{Se3Controller, Se3Gains};
 
 use crate::math::Vec3;

@@ -157,22 +157,35 @@ impl Se3Controller {
         let b2 = b3.cross(&b1c).normalize();
         let b1 = b2.cross(&b3);
         let rd = Matrix3::from_columns(&[b1, b2, b3]);
-        let e_r = attitude_error(&r, &rd);
+        self.attitude_wrench(s, &rd, thrust)
+    }
+
+    /// The attitude loop on its own: `τ = J(−k_R e_R − k_ω ω) + ω × Jω` towards `r_d`
+    /// (body → world), with the given collective thrust (N).
+    pub fn attitude_wrench(&self, s: &RigidBodyState, r_d: &Matrix3<f64>, thrust_n: f64) -> Wrench {
+        let g = &self.gains;
+        let r = *s.attitude.to_rotation_matrix().matrix();
+        let e_r = attitude_error(&r, r_d);
         let w = s.body_rate_radps;
         let j = self.model.inertia();
         let jw = j.component_mul(&w);
         let torque = j.component_mul(&(-g.attitude * e_r - g.rate * w)) + w.cross(&jw);
-        Wrench { thrust_n: thrust.max(0.0), torque_nm: torque }
+        Wrench { thrust_n: thrust_n.max(0.0), torque_nm: torque }
+    }
+
+    /// Motor command for a wrench (inverse Eq. 5, PX4 desaturation order, then PWM).
+    pub fn motor_command(&self, w: &Wrench) -> MotorCommand {
+        let p = self.model.params();
+        let (lo, hi) = p.pwm_rpm_range();
+        let rpm = self.model.mixer().allocate(w, lo, hi);
+        MotorCommand::Pwm(rpm.map(|r| p.rpm_to_pwm(r)))
     }
 }
 
 impl Controller for Se3Controller {
     fn update(&mut self, state: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
         let w = self.wrench(state, target, dt);
-        let p = self.model.params();
-        let (lo, hi) = p.pwm_rpm_range();
-        let rpm = self.model.mixer().allocate(&w, lo, hi);
-        MotorCommand::Pwm(rpm.map(|r| p.rpm_to_pwm(r)))
+        self.motor_command(&w)
     }
 
     fn reset(&mut self) {
