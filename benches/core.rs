@@ -67,6 +67,11 @@ fn main() {
         black_box(ctrl.update(black_box(&s), black_box(&target), 0.02));
     });
 
+    let mut drl = fieldpilot::control::DrlCascade::shipped(model.clone());
+    bench("DRL cascade update (shipped policies, 11 network evaluations)", 31, 20_000, || {
+        black_box(drl.update(black_box(&s), black_box(&target), 0.02));
+    });
+
     let mut out = Vec::new();
     let p = Vec3::new(1.0, 2.0, 2.5);
     bench("ideal proximity (all obstacles, d = 2 m)", 31, 20_000, || {

@@ -194,7 +194,7 @@ pub fn run(model: &Quadrotor, drl: &DrlCascade, seed: u64, n_steps: usize, n_fli
     let mut rng = component_rng(seed, "eval/controllers");
     let half = std::f64::consts::FRAC_PI_2;
     let pitch: Vec<f64> = (0..n_steps).map(|_| uniform(&mut rng, -half * 0.999, half * 0.999)).collect();
-    let dz: Vec<f64> = (0..n_steps).map(|_| uniform(&mut rng, -2.4, 2.4)).collect();
+    let dz: Vec<f64> = (0..n_steps).map(|_| uniform(&mut rng, -5.0, 5.0)).collect();
     let dx: Vec<f64> = (0..n_steps).map(|_| uniform(&mut rng, -5.0, 5.0)).collect();
     let flights: Vec<Vec3> = (0..n_flights)
         .map(|_| {
@@ -225,7 +225,7 @@ pub fn run(model: &Quadrotor, drl: &DrlCascade, seed: u64, n_steps: usize, n_fli
         let r = pos(which, &vt, 500);
         let s = summarise(&r, 10.0, 0.3);
         sections.push((
-            "vertical steps, |Δz| ≤ 2.4 m, 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)".into(),
+            "vertical steps, |Δz| ≤ 5 m (free space, no floor), 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)".into(),
             which,
             r,
             s,
