@@ -78,6 +78,12 @@ impl Body {
     fn hover_thrust(&self) -> f64 {
         self.model.params().weight_n()
     }
+
+    /// The step's result after `apply`: reward Eq. (16) from the error before (`e0`) and
+    /// after (`e1`), termination on a non-finite state, truncation at `limit` steps.
+    fn result(&self, e0: f64, e1: f64, state: Vec<f32>, limit: usize) -> Step {
+        Step { reward: reward(e0, e1), state, terminated: !self.state.is_finite(), truncated: self.steps >= limit }
+    }
 }
 
 /// Angular environment (pitch prototype): target θ_d uniform in (−π/2, π/2), 100 steps,
@@ -133,13 +139,7 @@ impl Env for AngularEnv {
         };
         self.body.apply(&w);
         let state = self.observe();
-        let bad = !self.body.state.is_finite();
-        Step {
-            reward: reward(e0, self.error),
-            state,
-            terminated: bad,
-            truncated: self.body.steps >= self.episode_steps(),
-        }
+        self.body.result(e0, self.error, state, self.episode_steps())
     }
 }
 
@@ -186,13 +186,7 @@ impl Env for VerticalEnv {
         let thrust = p.body.mass_kg * (C_T * f64::from(action) + p.body.gravity_mps2);
         self.body.apply(&Wrench { thrust_n: thrust, torque_nm: Vec3::zeros() });
         let state = self.observe();
-        let bad = !self.body.state.is_finite();
-        Step {
-            reward: reward(e0, self.error),
-            state,
-            terminated: bad,
-            truncated: self.body.steps >= self.episode_steps(),
-        }
+        self.body.result(e0, self.error, state, self.episode_steps())
     }
 }
 
@@ -262,12 +256,6 @@ impl Env for HorizontalEnv {
         let w = self.attitude.wrench(&s, &rotation_from_euler_zyx(roll, pitch, 0.0), fz);
         self.body.apply(&w);
         let state = self.observe();
-        let bad = !self.body.state.is_finite();
-        Step {
-            reward: reward(e0, self.error),
-            state,
-            terminated: bad,
-            truncated: self.body.steps >= self.episode_steps(),
-        }
+        self.body.result(e0, self.error, state, self.episode_steps())
     }
 }
