@@ -145,8 +145,14 @@ struct ReplayArgs {
 enum ControllerKind {
     /// SE(3) geometric tracking control (Lee et al.), no avoidance.
     Se3,
-    /// The paper's DRL cascade with the shipped policies (isotropic frame), no avoidance yet.
+    /// The paper's DRL cascade with the shipped policies (isotropic frame), no avoidance.
     Drl,
+    /// APF + DRL, the paper's controller 1 (full method).
+    Apf1,
+    /// APF + DRL, controller 2 (no radial cancellation, Eq. 24 off).
+    Apf2,
+    /// APF + DRL, controller 3 (no velocity terms).
+    Apf3,
 }
 
 #[derive(Args, Debug)]
@@ -420,6 +426,23 @@ fn run(a: RunArgs) -> Result<ExitCode> {
                 ControllerKind::Se3 => Box::new(Se3Controller::new(model.clone())) as Box<dyn Controller>,
                 ControllerKind::Drl => {
                     Box::new(fieldpilot::control::DrlCascade::shipped(model.clone())) as Box<dyn Controller>
+                }
+                ControllerKind::Apf1 | ControllerKind::Apf2 | ControllerKind::Apf3 => {
+                    use fieldpilot::control::apf::{ApfParams, ApfVariant};
+                    let variant = match a.controller {
+                        ControllerKind::Apf1 => ApfVariant::Full,
+                        ControllerKind::Apf2 => ApfVariant::NoRadialCancellation,
+                        _ => ApfVariant::NoVelocity,
+                    };
+                    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+                    let d = ApfParams::default();
+                    // ṽ is a property of the trained network: measure it as the paper did.
+                    let v_tilde_mps =
+                        fieldpilot::control::natural_velocity(&cascade, d.clip_m).unwrap_or(d.v_tilde_mps);
+                    let params = ApfParams { variant, v_tilde_mps, ..d };
+                    let c = fieldpilot::control::ApfDrlController::try_new(cascade, params)
+                        .unwrap_or_else(|e| panic!("default APF parameters are valid: {e}"));
+                    Box::new(c) as Box<dyn Controller>
                 }
             })
             .collect()

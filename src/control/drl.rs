@@ -138,17 +138,27 @@ pub fn vertical_state(e_z: f64, v_z: f64) -> [f32; 2] {
 /// where tilt = arctan(z_bᵀu / z_b^z) (Eq. 11) and its rate follows from Ṙ = R ω̂.
 /// `e` is position − target and `v` the velocity error, world frame.
 pub fn horizontal_state(s: &RigidBodyState, e: &Vec3, v: &Vec3, u: &Vec3) -> [f32; 6] {
+    let (tilt, rate) = tilt_towards(s, u);
+    horizontal_state_from(e.dot(u), v.dot(u), e.z, v.z, tilt, rate)
+}
+
+/// Tilt of the body z axis towards the horizontal unit vector `u`, arctan(z_bᵀu / z_b^z)
+/// (Eq. 11, 19), and its rate from Ṙ = R ω̂ (rad, rad/s).
+pub fn tilt_towards(s: &RigidBodyState, u: &Vec3) -> (f64, f64) {
     let r = s.attitude.to_rotation_matrix();
     let zb = r * Vec3::z();
     let w = s.body_rate_radps;
     let zb_dot = r * Vec3::new(w.y, -w.x, 0.0);
     let (a, b) = (zb.dot(u), zb.z);
     let (ad, bd) = (zb_dot.dot(u), zb_dot.z);
-    let tilt = (a / b).atan();
-    let tilt_rate = (b * ad - a * bd) / (a * a + b * b);
-    let eu = e.dot(u);
-    let sg = sgn(eu);
-    [eu as f32, v.dot(u) as f32, (sg * e.z) as f32, (sg * v.z) as f32, tilt as f32, tilt_rate as f32]
+    ((a / b).atan(), (b * ad - a * bd) / (a * a + b * b))
+}
+
+/// `[e_u, v_u, sign(e_u) e^z, sign(e_u) v^z, tilt, tilt rate]` from its parts: Eq. (10)
+/// with per-axis errors, Eq. (18)/(25) with the APF's pushed errors and velocity entries.
+pub fn horizontal_state_from(e_u: f64, v_u: f64, e_z: f64, v_z: f64, tilt: f64, tilt_rate: f64) -> [f32; 6] {
+    let sg = sgn(e_u);
+    [e_u as f32, v_u as f32, (sg * e_z) as f32, (sg * v_z) as f32, tilt as f32, tilt_rate as f32]
 }
 
 /// Desired roll and pitch from desired world forces and yaw, Eq. (14).
@@ -295,11 +305,25 @@ impl DrlCascade {
 
     /// Desired attitude (Eq. 14) and wrench (Eq. 15) for a position target.
     pub fn wrench(&self, s: &RigidBodyState, t: &PositionTarget) -> (Matrix3<f64>, Wrench) {
-        let f = self.desired_force(s, t);
-        let (roll, pitch) = desired_roll_pitch(&f, t.yaw_rad);
-        let r_d = rotation_from_euler_zyx(roll, pitch, t.yaw_rad);
+        self.wrench_for_force(s, &self.desired_force(s, t), t.yaw_rad)
+    }
+
+    /// Desired attitude (Eq. 14) and wrench (Eq. 15) for a desired world force and yaw.
+    pub fn wrench_for_force(&self, s: &RigidBodyState, f: &Vec3, yaw: f64) -> (Matrix3<f64>, Wrench) {
+        let (roll, pitch) = desired_roll_pitch(f, yaw);
+        let r_d = rotation_from_euler_zyx(roll, pitch, yaw);
         let w = self.attitude.wrench(s, &r_d, f.z);
         (r_d, w)
+    }
+
+    /// μ_h(s) (the horizontal network).
+    pub fn horizontal(&self, state: &[f32; 6]) -> f64 {
+        eval(&self.horizontal, state)
+    }
+
+    /// `f^z` of Eq. (13) for a vertical error and velocity (N).
+    pub fn vertical_force(&self, e_z: f64, v_z: f64) -> f64 {
+        vertical_force(&self.vertical, &self.attitude.model, e_z, v_z)
     }
 }
 

@@ -3,9 +3,12 @@
 //! Every controller implements [`Controller`]; the simulator, the trainer, the evaluator
 //! and (later) the companion bridge all drive them the same way, once per control step.
 
+pub mod apf;
+mod apf_drl;
 pub mod drl;
 mod se3;
 
+pub use apf_drl::{ApfDrlController, natural_velocity};
 pub use drl::{DrlAttitude, DrlCascade, DrlPolicies, HorizontalFrame};
 pub use se3::{Se3Controller, Se3Gains};
 
@@ -37,4 +40,11 @@ pub trait Controller {
     fn update(&mut self, state: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand;
     /// Forgets internal state (integrators, filters) before a new flight.
     fn reset(&mut self);
+    /// The range within which this controller wants obstacles reported (m), or `None` if
+    /// it does not use them. Runners that sense call [`Self::sense`] before each update.
+    fn sensing_range_m(&self) -> Option<f64> {
+        None
+    }
+    /// The obstacles sensed for the coming update.
+    fn sense(&mut self, _obstacles: &[crate::sensors::ProximityReading]) {}
 }

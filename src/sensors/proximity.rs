@@ -32,6 +32,10 @@ pub struct ProximityReading {
     pub closest_point_m: Vec3,
     /// d_i: horizontal distance from the vehicle to o_i (m); 0 when inside.
     pub horizontal_distance_m: f64,
+    /// Radius of curvature of the obstacle's surface at o_i (m): the cylinder's radius, the
+    /// other vehicle's collision radius; `f64::INFINITY` for a flat or unknown surface.
+    /// Only the analytic target velocity (the Hessian of Eq. 22) needs it.
+    pub surface_radius_m: f64,
 }
 
 fn reading(id: ObstacleId, p: &Vec3, cx: f64, cy: f64, radius: f64) -> ProximityReading {
@@ -41,9 +45,14 @@ fn reading(id: ObstacleId, p: &Vec3, cx: f64, cy: f64, radius: f64) -> Proximity
     let on_surface = Vec3::new(cx + radius * ux, cy + radius * uy, p.z);
     if r <= radius {
         // Inside: the vehicle is on (in) the obstacle; report it at distance 0.
-        return ProximityReading { id, closest_point_m: Vec3::new(p.x, p.y, p.z), horizontal_distance_m: 0.0 };
+        return ProximityReading {
+            id,
+            closest_point_m: Vec3::new(p.x, p.y, p.z),
+            horizontal_distance_m: 0.0,
+            surface_radius_m: radius,
+        };
     }
-    ProximityReading { id, closest_point_m: on_surface, horizontal_distance_m: r - radius }
+    ProximityReading { id, closest_point_m: on_surface, horizontal_distance_m: r - radius, surface_radius_m: radius }
 }
 
 /// Readings for the vehicle at `p`: every cylinder (whose height span covers `p.z`) and

@@ -6,6 +6,7 @@ use super::{Sim, SimConfig, VehicleStatus};
 use crate::control::{Controller, PositionTarget};
 use crate::math::Vec3;
 use crate::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
+use crate::sensors::ideal_proximity;
 use crate::vehicle::{MotorCommand, Quadrotor};
 use crate::world::{Hit, World, horizontal_clearance};
 
@@ -128,6 +129,8 @@ fn clearance(sim: &Sim, i: usize) -> f64 {
 /// vehicle has reached or failed, or `limits.max_steps` control steps have passed, then
 /// `limits.settle_steps` more.
 /// Vehicles that reached keep holding their target (and stay obstacles for the others).
+/// Controllers that ask for obstacles ([`Controller::sensing_range_m`]) get the ideal
+/// proximity readings (cylinders and the other vehicles) before every update.
 ///
 /// # Panics
 /// If there is not one controller per vehicle.
@@ -152,6 +155,7 @@ pub fn run_trial(
     }
     let dt = config.control_dt();
     let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
+    let (mut others, mut sensed) = (Vec::new(), Vec::new());
     let mut steps = 0;
     let mut settle_left = limits.settle_steps;
     loop {
@@ -166,6 +170,11 @@ pub fn run_trial(
         }
         for i in 0..n {
             if sim.vehicles()[i].status() == VehicleStatus::Flying {
+                if let Some(range) = controllers[i].sensing_range_m() {
+                    sim.others_2d(i, &mut others);
+                    ideal_proximity(sim.world(), &sim.vehicles()[i].state().position_m, &others, range, &mut sensed);
+                    controllers[i].sense(&sensed);
+                }
                 commands[i] = controllers[i].update(sim.vehicles()[i].state(), &targets[i], dt);
             }
         }

@@ -1,0 +1,96 @@
+//! The paper's full controller: the APF layer (Eq. 17–25) feeding the DRL cascade
+//! (Eq. 10–15), in the variants 1, 2, 3 of §5.2.
+
+use super::apf::{Apf, ApfOutput, ApfParams};
+use super::drl::{C_T, DrlCascade, horizontal_state_from, tilt_towards};
+use super::{Controller, PositionTarget};
+use crate::error::ConfigError;
+use crate::math::Vec3;
+use crate::sensors::ProximityReading;
+use crate::vehicle::{MotorCommand, RigidBodyState};
+
+/// APF + DRL for one vehicle.
+#[derive(Debug, Clone)]
+pub struct ApfDrlController {
+    cascade: DrlCascade,
+    apf: Apf,
+    obstacles: Vec<ProximityReading>,
+    last: Option<ApfOutput>,
+}
+
+impl ApfDrlController {
+    /// The controller with APF parameters (variant, λ, d, d_c, v̄, ṽ).
+    ///
+    /// # Errors
+    /// [`ConfigError`] for invalid APF parameters.
+    pub fn try_new(cascade: DrlCascade, params: ApfParams) -> Result<Self, ConfigError> {
+        Ok(Self { cascade, apf: Apf::try_new(params)?, obstacles: Vec::new(), last: None })
+    }
+
+    /// What the APF layer computed on the last update (for status messages and plots).
+    pub fn last_output(&self) -> Option<&ApfOutput> {
+        self.last.as_ref()
+    }
+}
+
+/// The horizontal network's natural velocity bound ṽ at radial error `e_rad` (§4.2): the
+/// approach speed at which μ_h([e_rad, −ṽ, 0, 0, 0, 0]) changes sign, found by scanning
+/// 0–5 m/s in 1 cm/s steps and bisecting. The paper found ṽ = 1.5 m/s for its networks at
+/// d_c = 0.5 m "through experiments"; this is that experiment for ours. `None` if the
+/// network never decelerates in that range.
+pub fn natural_velocity(cascade: &DrlCascade, e_rad: f64) -> Option<f64> {
+    let mu = |v: f64| cascade.horizontal(&horizontal_state_from(e_rad, -v, 0.0, 0.0, 0.0, 0.0));
+    let mut lo = 0.0;
+    if mu(lo) >= 0.0 {
+        return None;
+    }
+    for k in 1..=500 {
+        let hi = f64::from(k) * 0.01;
+        if mu(hi) >= 0.0 {
+            let (mut a, mut b) = (lo, hi);
+            for _ in 0..40 {
+                let m = 0.5 * (a + b);
+                if mu(m) >= 0.0 { b = m } else { a = m }
+            }
+            return Some(0.5 * (a + b));
+        }
+        lo = hi;
+    }
+    None
+}
+
+impl Controller for ApfDrlController {
+    /// Eq. (25) states through the horizontal network, Eq. (20) forces, then Eq. (14)–(15).
+    fn update(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
+        let p = s.position_m;
+        let v = s.velocity_mps;
+        let e_d = p - target.position_m;
+        let out = self.apf.step(&p, &v, &e_d, &self.obstacles, dt);
+        let e = &out.errors;
+        let (tilt_h, rate_h) = tilt_towards(s, &e.h);
+        let (tilt_t, rate_t) = tilt_towards(s, &e.t);
+        let s_rad = horizontal_state_from(e.e_rad, out.velocity_rad, e_d.z, v.z, tilt_h, rate_h);
+        let s_tan = horizontal_state_from(e.e_tan, out.velocity_tan, e_d.z, v.z, tilt_t, rate_t);
+        let m = self.cascade.attitude().model().params().body.mass_kg;
+        let f_h = (e.h * self.cascade.horizontal(&s_rad) + e.t * self.cascade.horizontal(&s_tan)) * (m * C_T);
+        let f = Vec3::new(f_h.x, f_h.y, self.cascade.vertical_force(e_d.z, v.z));
+        let (_, w) = self.cascade.wrench_for_force(s, &f, target.yaw_rad);
+        self.last = Some(out);
+        self.cascade.attitude().motor_command(&w)
+    }
+
+    fn reset(&mut self) {
+        self.apf.reset();
+        self.obstacles.clear();
+        self.last = None;
+    }
+
+    fn sensing_range_m(&self) -> Option<f64> {
+        Some(self.apf.params().sensing_range_m)
+    }
+
+    fn sense(&mut self, obstacles: &[ProximityReading]) {
+        self.obstacles.clear();
+        self.obstacles.extend_from_slice(obstacles);
+    }
+}
