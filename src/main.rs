@@ -186,6 +186,31 @@ struct RunArgs {
     /// Write every vehicle's path (t, vehicle, x, y, z) to this CSV.
     #[arg(long)]
     path_csv: Option<PathBuf>,
+    #[command(flatten)]
+    apf: ApfArgs,
+}
+
+/// APF parameters for the apf1/apf2/apf3 controllers (defaults: the paper's §5.2).
+#[derive(Args, Debug)]
+struct ApfArgs {
+    /// λ of Eq. (23).
+    #[arg(long, default_value_t = 0.18)]
+    lambda: f64,
+    /// Sensing range d (m).
+    #[arg(long, default_value_t = 2.0)]
+    sensing_range: f64,
+    /// Clipping bound d_c (m).
+    #[arg(long, default_value_t = 0.5)]
+    clip: f64,
+    /// v̄, the test-time velocity bound (m/s).
+    #[arg(long, default_value_t = 2.0)]
+    v_bar: f64,
+    /// ṽ, the network's natural velocity bound (m/s); default: measured from the shipped network at e_rad = d_c.
+    #[arg(long)]
+    v_tilde: Option<f64>,
+    /// Target velocity (Eq. 22) by the analytic Hessian instead of the paper's time difference.
+    #[arg(long)]
+    hessian: bool,
 }
 
 #[derive(Args, Debug)]
@@ -435,14 +460,33 @@ fn run(a: RunArgs) -> Result<ExitCode> {
                         _ => ApfVariant::NoVelocity,
                     };
                     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-                    let d = ApfParams::default();
+                    let ap = &a.apf;
                     // ṽ is a property of the trained network: measure it as the paper did.
-                    let v_tilde_mps =
-                        fieldpilot::control::natural_velocity(&cascade, d.clip_m).unwrap_or(d.v_tilde_mps);
-                    let params = ApfParams { variant, v_tilde_mps, ..d };
-                    let c = fieldpilot::control::ApfDrlController::try_new(cascade, params)
-                        .unwrap_or_else(|e| panic!("default APF parameters are valid: {e}"));
-                    Box::new(c) as Box<dyn Controller>
+                    let v_tilde_mps = ap.v_tilde.unwrap_or_else(|| {
+                        fieldpilot::control::natural_velocity(&cascade, ap.clip)
+                            .unwrap_or(ApfParams::default().v_tilde_mps)
+                    });
+                    let params = ApfParams {
+                        variant,
+                        lambda: ap.lambda,
+                        sensing_range_m: ap.sensing_range,
+                        clip_m: ap.clip,
+                        v_bar_mps: ap.v_bar,
+                        v_tilde_mps,
+                        target_velocity: if ap.hessian {
+                            fieldpilot::control::apf::TargetVelocityMethod::Hessian
+                        } else {
+                            fieldpilot::control::apf::TargetVelocityMethod::TimeDifference
+                        },
+                        ..ApfParams::default()
+                    };
+                    match fieldpilot::control::ApfDrlController::try_new(cascade, params) {
+                        Ok(c) => Box::new(c) as Box<dyn Controller>,
+                        Err(e) => {
+                            eprintln!("fieldpilot run: {e}");
+                            std::process::exit(1);
+                        }
+                    }
                 }
             })
             .collect()
