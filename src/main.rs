@@ -223,9 +223,35 @@ struct EvalArgs {
 enum EvalWhat {
     /// Step responses and point-to-point flights: DRL cascade beside the SE(3) baseline.
     Controllers(ControllersArgs),
+    /// The paper's Tables 2 and 3: crossing trials of APF + DRL controllers 1-3 in the four forests.
+    Table2(Table2Args),
     /// The paper's tables (not built yet).
     #[command(external_subcommand)]
     Other(Vec<String>),
+}
+
+#[derive(Args, Debug)]
+struct Table2Args {
+    /// Trials per (environment, controller); the paper's protocol is 1000.
+    #[arg(long, default_value_t = 20)]
+    trials: usize,
+    /// Master seed of the worlds.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Only this environment, as D_MIN,N (repeatable); default the paper's four.
+    #[arg(long = "env", value_name = "D_MIN,N")]
+    envs: Vec<String>,
+    /// Only these controllers (1, 2, 3; repeatable); default all three.
+    #[arg(long = "controller")]
+    controllers: Vec<u8>,
+    /// Write table2.md and trials.csv here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    apf: ApfArgs,
 }
 
 #[derive(Args, Debug)]
@@ -326,6 +352,7 @@ fn dispatch(cmd: Command) -> Result<ExitCode> {
         Command::Train(a) => train(a),
         Command::Eval(a) => match a.what {
             Some(EvalWhat::Controllers(c)) => eval_controllers(c),
+            Some(EvalWhat::Table2(t)) => eval_table2(t),
             Some(EvalWhat::Other(args)) => {
                 let what = args.first().map_or("", String::as_str);
                 eprintln!(
@@ -460,26 +487,7 @@ fn run(a: RunArgs) -> Result<ExitCode> {
                         _ => ApfVariant::NoVelocity,
                     };
                     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-                    let ap = &a.apf;
-                    // ṽ is a property of the trained network: measure it as the paper did.
-                    let v_tilde_mps = ap.v_tilde.unwrap_or_else(|| {
-                        fieldpilot::control::natural_velocity(&cascade, ap.clip)
-                            .unwrap_or(ApfParams::default().v_tilde_mps)
-                    });
-                    let params = ApfParams {
-                        variant,
-                        lambda: ap.lambda,
-                        sensing_range_m: ap.sensing_range,
-                        clip_m: ap.clip,
-                        v_bar_mps: ap.v_bar,
-                        v_tilde_mps,
-                        target_velocity: if ap.hessian {
-                            fieldpilot::control::apf::TargetVelocityMethod::Hessian
-                        } else {
-                            fieldpilot::control::apf::TargetVelocityMethod::TimeDifference
-                        },
-                        ..ApfParams::default()
-                    };
+                    let params = ApfParams { variant, ..apf_params(&a.apf, &cascade) };
                     match fieldpilot::control::ApfDrlController::try_new(cascade, params) {
                         Ok(c) => Box::new(c) as Box<dyn Controller>,
                         Err(e) => {
@@ -752,6 +760,74 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         std::fs::write(dir.join("controllers.md"), &md)?;
         std::fs::write(dir.join("controllers.json"), report.to_json())?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// APF parameters from the command line; ṽ measured from the network unless given.
+fn apf_params(ap: &ApfArgs, cascade: &fieldpilot::control::DrlCascade) -> fieldpilot::control::apf::ApfParams {
+    use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
+    // ṽ is a property of the trained network: measure it as the paper did.
+    let v_tilde_mps = ap.v_tilde.unwrap_or_else(|| {
+        fieldpilot::control::natural_velocity(cascade, ap.clip).unwrap_or(ApfParams::default().v_tilde_mps)
+    });
+    ApfParams {
+        lambda: ap.lambda,
+        sensing_range_m: ap.sensing_range,
+        clip_m: ap.clip,
+        v_bar_mps: ap.v_bar,
+        v_tilde_mps,
+        target_velocity: if ap.hessian { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference },
+        ..ApfParams::default()
+    }
+}
+
+fn eval_table2(a: Table2Args) -> Result<ExitCode> {
+    use fieldpilot::control::apf::ApfVariant;
+    use fieldpilot::eval::crossing::{CrossingEval, PAPER_ENVIRONMENTS, run_crossing, to_csv, to_markdown};
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let apf = apf_params(&a.apf, &cascade);
+    apf.validate()?;
+    let environments = if a.envs.is_empty() {
+        PAPER_ENVIRONMENTS.to_vec()
+    } else {
+        a.envs
+            .iter()
+            .map(|e| {
+                let (d, n) = e.split_once(',').ok_or_else(|| anyhow::anyhow!("--env {e}: expected D_MIN,N"))?;
+                Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
+            })
+            .collect::<Result<Vec<_>>>()?
+    };
+    let variants = if a.controllers.is_empty() {
+        vec![ApfVariant::Full, ApfVariant::NoRadialCancellation, ApfVariant::NoVelocity]
+    } else {
+        a.controllers
+            .iter()
+            .map(|k| match k {
+                1 => Ok(ApfVariant::Full),
+                2 => Ok(ApfVariant::NoRadialCancellation),
+                3 => Ok(ApfVariant::NoVelocity),
+                _ => Err(anyhow::anyhow!("--controller {k}: the paper's controllers are 1, 2 and 3")),
+            })
+            .collect::<Result<Vec<_>>>()?
+    };
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let e = CrossingEval { environments, variants, trials: a.trials, seed: a.seed, threads, apf };
+    let start = std::time::Instant::now();
+    let records = run_crossing(&model, &cascade, &e, &|done, total| {
+        if done % (total / 20).max(1) == 0 || done == total {
+            eprintln!("fieldpilot eval table2: {done}/{total} trials, {:.1} s", start.elapsed().as_secs_f64());
+        }
+    });
+    let md = to_markdown(&e, &records);
+    print!("{md}");
+    println!("\n{} trials in {:.1} s on {} thread(s)", records.len(), start.elapsed().as_secs_f64(), threads);
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::write(dir.join("table2.md"), &md)?;
+        std::fs::write(dir.join("trials.csv"), to_csv(&e, &records))?;
     }
     Ok(ExitCode::SUCCESS)
 }

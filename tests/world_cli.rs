@@ -93,7 +93,7 @@ fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
     }
     for (sub, issue) in [("sim", 5), ("bridge", 6), ("eval", 4), ("fly", 6)] {
-        let args: &[&str] = if sub == "eval" { &["eval", "table2"] } else { &[sub, "--some-option", "1"] };
+        let args: &[&str] = if sub == "eval" { &["eval", "table4"] } else { &[sub, "--some-option", "1"] };
         let o = fieldpilot(args);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         let e = String::from_utf8_lossy(&o.stderr);
