@@ -220,31 +220,25 @@ pub fn run(model: &Quadrotor, drl: &DrlCascade, seed: u64, n_steps: usize, n_fli
     };
     let vt: Vec<Vec3> = dz.iter().map(|d| start() + Vec3::new(0.0, 0.0, *d)).collect();
     let ht: Vec<Vec3> = dx.iter().map(|d| start() + Vec3::new(*d, 0.0, 0.0)).collect();
-    const POS: [Which; 3] = [Which::Drl, Which::DrlAxes, Which::Se3];
-    for which in POS {
-        let r = pos(which, &vt, 500);
-        let s = summarise(&r, 10.0, 0.3);
-        sections.push((
-            "vertical steps, |Δz| ≤ 5 m (free space, no floor), 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)".into(),
-            which,
-            r,
-            s,
-        ));
-    }
-    for which in POS {
-        let r = pos(which, &ht, 500);
-        let s = summarise(&r, 10.0, 0.3);
-        sections.push((
-            "horizontal steps, |Δx| ≤ 5 m, 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)".into(),
-            which,
-            r,
-            s,
-        ));
-    }
-    for which in POS {
-        let r = pos(which, &flights, 750);
-        let s = summarise(&r, 10.0, 0.3);
-        sections.push(("3-D point-to-point, ≤ 5 m horizontal, ≤ 2 m vertical, 15 s (pass: within 0.1 m for good before 10 s, overshoot < 0.3 m)".into(), which, r, s));
+    let position_sections: [(&str, &[Vec3], usize); 3] = [
+        (
+            "vertical steps, |Δz| ≤ 5 m (free space, no floor), 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)",
+            &vt,
+            500,
+        ),
+        ("horizontal steps, |Δx| ≤ 5 m, 10 s, band 0.1 m (pass: settled < 10 s, overshoot < 0.3 m)", &ht, 500),
+        (
+            "3-D point-to-point, ≤ 5 m horizontal, ≤ 2 m vertical, 15 s (pass: within 0.1 m for good before 10 s, overshoot < 0.3 m)",
+            &flights,
+            750,
+        ),
+    ];
+    for (title, targets, steps) in position_sections {
+        for which in [Which::Drl, Which::DrlAxes, Which::Se3] {
+            let r = pos(which, targets, steps);
+            let s = summarise(&r, 10.0, 0.3);
+            sections.push((title.to_string(), which, r, s));
+        }
     }
     Report { seed, sections }
 }

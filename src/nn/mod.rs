@@ -34,19 +34,7 @@ pub struct Policy {
 impl Policy {
     /// μ(s) for a single-output policy.
     pub fn eval1(&self, x: &[f32]) -> f32 {
-        let mut y = [0f32];
-        self.net.forward_one(x, &mut y);
-        if !self.odd {
-            return y[0];
-        }
-        let mut neg = [0f32; 16];
-        let n = x.len().min(16);
-        for (d, v) in neg[..n].iter_mut().zip(x) {
-            *d = -v;
-        }
-        let mut y2 = [0f32];
-        self.net.forward_one(&neg[..n], &mut y2);
-        0.5 * (y[0] - y2[0])
+        eval_single(&self.net, self.odd, x)
     }
 
     /// Input width.
@@ -100,6 +88,47 @@ pub enum OutputActivation {
     Tanh,
     /// None: critics.
     Linear,
+}
+
+/// One dense layer for one sample: `out = act(b + xᵀW)`, ReLU on hidden layers and the
+/// network's output activation on the last. Shared by the single and batched passes so
+/// that both compute the same bits.
+#[inline]
+fn dense_one(l: &Layer, x: &[f32], out: &mut [f32], last: bool, output: OutputActivation) {
+    out.copy_from_slice(&l.b);
+    for (i, &xi) in x[..l.inputs].iter().enumerate() {
+        let row = &l.w[i * l.outputs..(i + 1) * l.outputs];
+        for (o, w) in out.iter_mut().zip(row) {
+            *o += xi * w;
+        }
+    }
+    if !last {
+        for v in out.iter_mut() {
+            *v = v.max(0.0);
+        }
+    } else if output == OutputActivation::Tanh {
+        for v in out.iter_mut() {
+            *v = v.tanh();
+        }
+    }
+}
+
+/// `(net(x) − net(−x)) / 2` when `odd`, else `net(x)`, for a single-output network
+/// (inputs up to 16 wide on the stack).
+pub fn eval_single(net: &Mlp, odd: bool, x: &[f32]) -> f32 {
+    let mut y = [0f32];
+    net.forward_one(x, &mut y);
+    if !odd {
+        return y[0];
+    }
+    let mut neg = [0f32; 16];
+    let n = x.len().min(16);
+    for (d, v) in neg[..n].iter_mut().zip(x) {
+        *d = -v;
+    }
+    let mut y2 = [0f32];
+    net.forward_one(&neg[..n], &mut y2);
+    0.5 * (y[0] - y2[0])
 }
 
 /// A ReLU MLP.
@@ -242,23 +271,7 @@ impl Mlp {
         let last = self.layers.len() - 1;
         for (k, l) in self.layers.iter().enumerate() {
             let (src, dst) = if k % 2 == 0 { (&a, &mut b) } else { (&b, &mut a) };
-            let out = &mut dst[..l.outputs];
-            out.copy_from_slice(&l.b);
-            for (i, &xi) in src[..l.inputs].iter().enumerate() {
-                let row = &l.w[i * l.outputs..(i + 1) * l.outputs];
-                for (o, w) in out.iter_mut().zip(row) {
-                    *o += xi * w;
-                }
-            }
-            if k < last {
-                for v in out.iter_mut() {
-                    *v = v.max(0.0);
-                }
-            } else if self.output == OutputActivation::Tanh {
-                for v in out.iter_mut() {
-                    *v = v.tanh();
-                }
-            }
+            dense_one(l, src, &mut dst[..l.outputs], k == last, self.output);
         }
         let res = if last % 2 == 0 { &b } else { &a };
         y.copy_from_slice(&res[..y.len()]);
@@ -279,24 +292,8 @@ impl Mlp {
             let dst = &mut after[0];
             dst.resize(batch * l.outputs, 0.0);
             for s in 0..batch {
-                let out = &mut dst[s * l.outputs..(s + 1) * l.outputs];
-                out.copy_from_slice(&l.b);
                 let xin = &src[s * l.inputs..(s + 1) * l.inputs];
-                for (i, &xi) in xin.iter().enumerate() {
-                    let row = &l.w[i * l.outputs..(i + 1) * l.outputs];
-                    for (o, w) in out.iter_mut().zip(row) {
-                        *o += xi * w;
-                    }
-                }
-                if k < last {
-                    for v in out.iter_mut() {
-                        *v = v.max(0.0);
-                    }
-                } else if self.output == OutputActivation::Tanh {
-                    for v in out.iter_mut() {
-                        *v = v.tanh();
-                    }
-                }
+                dense_one(l, xin, &mut dst[s * l.outputs..(s + 1) * l.outputs], k == last, self.output);
             }
         }
     }

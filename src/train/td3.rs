@@ -213,18 +213,7 @@ impl Td3 {
 
     /// μ_α(s) for one state (single action).
     pub fn act(&self, s: &[f32]) -> f32 {
-        if self.cfg.odd_actor {
-            let mut y = [0f32];
-            let mut z = [0f32];
-            let neg: Vec<f32> = s.iter().map(|v| -v).collect();
-            self.actor.forward_one(s, &mut y);
-            self.actor.forward_one(&neg, &mut z);
-            0.5 * (y[0] - z[0])
-        } else {
-            let mut y = [0f32];
-            self.actor.forward_one(s, &mut y);
-            y[0]
-        }
+        crate::nn::eval_single(&self.actor, self.cfg.odd_actor, s)
     }
 
     /// Batched actor output into `b.out` (n × action_dim); for an odd actor the network
