@@ -9,7 +9,7 @@ use fieldpilot::control::{Controller, PositionTarget, Se3Controller};
 use fieldpilot::math::Vec3;
 use fieldpilot::nn::{Mlp, OutputActivation};
 use fieldpilot::rng::component_rng;
-use fieldpilot::sensors::{ScanConfig, ideal_proximity, scan};
+use fieldpilot::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
 use fieldpilot::sim::{SimConfig, TrialLimits, run_trial};
 use fieldpilot::train::td3::{ReplayBuffer, Td3, Td3Config};
 use fieldpilot::vehicle::{Quadrotor, RigidBodyState, VehicleParams};
@@ -111,4 +111,54 @@ fn main() {
             (0..3).map(|_| Box::new(Se3Controller::new(model.clone())) as Box<dyn Controller>).collect();
         black_box(run_trial(&open, &model, &mut c, SimConfig::default(), TrialLimits::default()));
     });
+
+    // The paper's controller per vehicle and control step (issue #4's µs/vehicle step).
+    let mut apf = fieldpilot::control::ApfDrlController::try_new(
+        fieldpilot::control::DrlCascade::shipped(model.clone()),
+        fieldpilot::control::apf::ApfParams::default(),
+    )
+    .unwrap();
+    let mut sensed = Vec::new();
+    let near = Vec3::new(-3.0, 0.5, 2.5);
+    ideal_proximity(&world, &near, &[], 2.0, &mut sensed);
+    let s_near = RigidBodyState { position_m: near, ..s };
+    println!("  ({} obstacles within 2 m of the APF test point)", sensed.len());
+    bench("APF + DRL update (Eq. 17-25 + cascade)", 31, 20_000, || {
+        apf.sense(black_box(&sensed));
+        black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
+    });
+    bench("APF + DRL vehicle step incl. ideal proximity", 31, 20_000, || {
+        ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
+        apf.sense(&out);
+        black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
+    });
+    let sc = scan(&world, &near, 0.3, &[], &cfg, &mut rng);
+    bench("scan clustering into obstacles", 31, 20_000, || {
+        scan_obstacles(black_box(&sc), &near, 0.3, &ClusterParams::default(), 2.0, &mut out);
+        black_box(&out);
+    });
+
+    // Trials/s of the paper's crossing protocol, 1 vs 2 worker threads, same 8 trials.
+    use fieldpilot::eval::experiment::{Experiment, run};
+    use fieldpilot::eval::tables::{Table, cells};
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let c = cells(Table::Crossing, &fieldpilot::control::apf::ApfParams::default(), &[(0.7, 12)], &[]);
+    let c1 = vec![c[0].clone()];
+    for threads in [1, 2] {
+        let e = Experiment { cells: c1.clone(), trials: 8, seed: 1, threads };
+        let mut per_trial = Vec::new();
+        for _ in 0..5 {
+            let t = Instant::now();
+            black_box(run(&model, &cascade, &e, &|_, _| {}));
+            per_trial.push(t.elapsed().as_secs_f64() / 8.0);
+        }
+        per_trial.sort_by(f64::total_cmp);
+        println!(
+            "{:<48} median {:>7.1} trials/s   (min {:.1}, max {:.1}, 5 runs × 8 trials of (0.7, 12) c1)",
+            format!("crossing trials, {threads} thread(s)"),
+            1.0 / per_trial[2],
+            1.0 / per_trial[4],
+            1.0 / per_trial[0]
+        );
+    }
 }

@@ -29,6 +29,7 @@ pub mod frames;
 pub mod math;
 pub mod metrics;
 pub mod nn;
+pub mod plan;
 pub mod plot;
 pub mod replay;
 pub mod rng;

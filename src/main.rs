@@ -34,8 +34,10 @@ enum Command {
     Bridge(NotBuilt),
     /// Train the three TD3 motion controllers (paper §4.1, Table 1) and write policy files.
     Train(TrainArgs),
-    /// Evaluations: `eval controllers` (built); the paper's Tables 2-7 (not built yet).
+    /// The paper's experiments (Tables 2-7, `--table K`) and `eval controllers`.
     Eval(EvalArgs),
+    /// Top view SVG of one trial (cylinders, paths, targets, collisions), like the paper's Figs. 7, 10, 11.
+    Plot(PlotArgs),
     /// Simulator and bridges together on loopback, one command (not built yet).
     Fly(NotBuilt),
     /// Write a world file: a seeded scenario generator from the paper.
@@ -205,51 +207,92 @@ struct ApfArgs {
     /// v̄, the test-time velocity bound (m/s).
     #[arg(long, default_value_t = 2.0)]
     v_bar: f64,
-    /// ṽ, the network's natural velocity bound (m/s); default: measured from the shipped network at e_rad = d_c.
-    #[arg(long)]
-    v_tilde: Option<f64>,
+    /// ṽ of Eq. (18) (m/s): the paper's 1.5. `--v-tilde measured` uses the shipped network's
+    /// own natural velocity at e_rad = d_c (0.59 m/s; see the README for both).
+    #[arg(long, default_value = "1.5")]
+    v_tilde: String,
     /// Target velocity (Eq. 22) by the analytic Hessian instead of the paper's time difference.
     #[arg(long)]
     hessian: bool,
+    /// Beyond the paper: damp the repulsion within this distance of the target (m; 0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    gnron_radius: f64,
+    /// Beyond the paper: vortex gain (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    vortex: f64,
 }
 
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 struct EvalArgs {
     #[command(subcommand)]
     what: Option<EvalWhat>,
+    #[command(flatten)]
+    tables: TablesArgs,
 }
 
 #[derive(Subcommand, Debug)]
 enum EvalWhat {
     /// Step responses and point-to-point flights: DRL cascade beside the SE(3) baseline.
     Controllers(ControllersArgs),
-    /// The paper's Tables 2 and 3: crossing trials of APF + DRL controllers 1-3 in the four forests.
-    Table2(Table2Args),
-    /// The paper's tables (not built yet).
-    #[command(external_subcommand)]
-    Other(Vec<String>),
 }
 
+/// The paper's experiments: `fieldpilot eval --table 2 --trials 1000` is its protocol.
 #[derive(Args, Debug)]
-struct Table2Args {
-    /// Trials per (environment, controller); the paper's protocol is 1000.
-    #[arg(long, default_value_t = 20)]
+struct TablesArgs {
+    /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, or `extras` (beyond the paper);
+    /// repeatable; default 2, 4, 5 and 6.
+    #[arg(long = "table")]
+    tables: Vec<String>,
+    /// Trials per cell; the paper's protocol is 1000.
+    #[arg(long, default_value_t = 100)]
     trials: usize,
-    /// Master seed of the worlds.
+    /// Master seed of the worlds (trial k of every cell flies the same world).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Only this environment, as D_MIN,N (repeatable); default the paper's four.
+    /// Table 2 only: this environment, as D_MIN,N (repeatable); default the paper's four.
     #[arg(long = "env", value_name = "D_MIN,N")]
     envs: Vec<String>,
-    /// Only these controllers (1, 2, 3; repeatable); default all three.
+    /// Tables 2 and 4 only: these controllers (1, 2, 3; repeatable); default all three.
     #[arg(long = "controller")]
-    controllers: Vec<u8>,
-    /// Write table2.md and trials.csv here.
+    controllers: Vec<usize>,
+    /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here.
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    apf: ApfArgs,
+}
+
+/// `fieldpilot plot`: one trial, flown in-process, drawn from above.
+#[derive(Args, Debug)]
+struct PlotArgs {
+    /// Which of the paper's scenarios (ignored with --world).
+    #[arg(long, value_enum, default_value_t = ScenarioKind::Crossing)]
+    scenario: ScenarioKind,
+    /// Crossing: minimum surface gap d_min (m).
+    #[arg(long, default_value_t = 0.7)]
+    dmin: f64,
+    /// Crossing: number of cylinders N.
+    #[arg(long, default_value_t = 12)]
+    n: usize,
+    /// World seed, as `fieldpilot world --seed` and the `world_seed` column of eval's CSV.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Fly this world file instead of a generated one.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Controller: 1, 2, 3 (the paper's APF + DRL variants) or `astar` (A* + SE(3)).
+    #[arg(long, default_value = "1")]
+    controller: String,
+    /// Feed the controllers the clustered 72-sector scan instead of ideal proximity.
+    #[arg(long)]
+    scan: bool,
+    /// Output SVG (default trial.svg).
+    #[arg(long, default_value = "trial.svg")]
+    out: PathBuf,
     #[command(flatten)]
     apf: ApfArgs,
 }
@@ -352,21 +395,9 @@ fn dispatch(cmd: Command) -> Result<ExitCode> {
         Command::Train(a) => train(a),
         Command::Eval(a) => match a.what {
             Some(EvalWhat::Controllers(c)) => eval_controllers(c),
-            Some(EvalWhat::Table2(t)) => eval_table2(t),
-            Some(EvalWhat::Other(args)) => {
-                let what = args.first().map_or("", String::as_str);
-                eprintln!(
-                    "fieldpilot eval {what}: not built yet (tracked in issue #4); `fieldpilot eval controllers` is built"
-                );
-                Ok(ExitCode::from(2))
-            }
-            None => {
-                eprintln!(
-                    "fieldpilot eval: the paper's tables are not built yet (tracked in issue #4); `fieldpilot eval controllers` is built"
-                );
-                Ok(ExitCode::from(2))
-            }
+            None => eval_tables(a.tables),
         },
+        Command::Plot(a) => plot(a),
         Command::Fly(_) => not_built("fly", 6),
         Command::World(a) => world(a),
         Command::ReplayMotors(a) => replay_motors(a),
@@ -472,6 +503,7 @@ fn run(a: RunArgs) -> Result<ExitCode> {
     }
     let settle_steps = (a.settle * f64::from(config.control_hz())).round() as u64;
     let limits = TrialLimits { max_steps: a.max_steps, reach_radius_m: a.reach_radius, settle_steps };
+    let apf_base = apf_params(&a.apf, &fieldpilot::control::DrlCascade::shipped(model.clone()))?;
     let make = |n: usize| -> Vec<Box<dyn Controller>> {
         (0..n)
             .map(|_| match a.controller {
@@ -487,7 +519,7 @@ fn run(a: RunArgs) -> Result<ExitCode> {
                         _ => ApfVariant::NoVelocity,
                     };
                     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-                    let params = ApfParams { variant, ..apf_params(&a.apf, &cascade) };
+                    let params = ApfParams { variant, ..apf_base };
                     match fieldpilot::control::ApfDrlController::try_new(cascade, params) {
                         Ok(c) => Box::new(c) as Box<dyn Controller>,
                         Err(e) => {
@@ -764,70 +796,181 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// APF parameters from the command line; ṽ measured from the network unless given.
-fn apf_params(ap: &ApfArgs, cascade: &fieldpilot::control::DrlCascade) -> fieldpilot::control::apf::ApfParams {
+/// APF parameters from the command line.
+fn apf_params(ap: &ApfArgs, cascade: &fieldpilot::control::DrlCascade) -> Result<fieldpilot::control::apf::ApfParams> {
     use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
-    // ṽ is a property of the trained network: measure it as the paper did.
-    let v_tilde_mps = ap.v_tilde.unwrap_or_else(|| {
-        fieldpilot::control::natural_velocity(cascade, ap.clip).unwrap_or(ApfParams::default().v_tilde_mps)
-    });
-    ApfParams {
+    let v_tilde_mps = if ap.v_tilde == "measured" {
+        fieldpilot::control::natural_velocity(cascade, ap.clip)
+            .ok_or_else(|| anyhow::anyhow!("--v-tilde measured: the network never decelerates at d_c = {}", ap.clip))?
+    } else {
+        ap.v_tilde.parse::<f64>().with_context(|| format!("--v-tilde {}: expected m/s or `measured`", ap.v_tilde))?
+    };
+    let p = ApfParams {
         lambda: ap.lambda,
         sensing_range_m: ap.sensing_range,
         clip_m: ap.clip,
         v_bar_mps: ap.v_bar,
         v_tilde_mps,
         target_velocity: if ap.hessian { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference },
+        gnron_radius_m: ap.gnron_radius,
+        vortex_gain: ap.vortex,
         ..ApfParams::default()
-    }
+    };
+    p.validate()?;
+    Ok(p)
 }
 
-fn eval_table2(a: Table2Args) -> Result<ExitCode> {
-    use fieldpilot::control::apf::ApfVariant;
-    use fieldpilot::eval::crossing::{CrossingEval, PAPER_ENVIRONMENTS, run_crossing, to_csv, to_markdown};
+fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
+    use fieldpilot::eval::experiment::{Experiment, run, summarize, to_csv, to_jsonl};
+    use fieldpilot::eval::tables::{Table, cells, markdown, variant_of};
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-    let apf = apf_params(&a.apf, &cascade);
-    apf.validate()?;
-    let environments = if a.envs.is_empty() {
-        PAPER_ENVIRONMENTS.to_vec()
-    } else {
-        a.envs
-            .iter()
-            .map(|e| {
-                let (d, n) = e.split_once(',').ok_or_else(|| anyhow::anyhow!("--env {e}: expected D_MIN,N"))?;
-                Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
-            })
-            .collect::<Result<Vec<_>>>()?
-    };
-    let variants = if a.controllers.is_empty() {
-        vec![ApfVariant::Full, ApfVariant::NoRadialCancellation, ApfVariant::NoVelocity]
-    } else {
-        a.controllers
-            .iter()
-            .map(|k| match k {
-                1 => Ok(ApfVariant::Full),
-                2 => Ok(ApfVariant::NoRadialCancellation),
-                3 => Ok(ApfVariant::NoVelocity),
-                _ => Err(anyhow::anyhow!("--controller {k}: the paper's controllers are 1, 2 and 3")),
-            })
-            .collect::<Result<Vec<_>>>()?
-    };
-    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let e = CrossingEval { environments, variants, trials: a.trials, seed: a.seed, threads, apf };
-    let start = std::time::Instant::now();
-    let records = run_crossing(&model, &cascade, &e, &|done, total| {
-        if done % (total / 20).max(1) == 0 || done == total {
-            eprintln!("fieldpilot eval table2: {done}/{total} trials, {:.1} s", start.elapsed().as_secs_f64());
+    let base = apf_params(&a.apf, &cascade)?;
+    let envs = a
+        .envs
+        .iter()
+        .map(|e| {
+            let (d, n) = e.split_once(',').ok_or_else(|| anyhow::anyhow!("--env {e}: expected D_MIN,N"))?;
+            Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let variants = a
+        .controllers
+        .iter()
+        .map(|&k| {
+            variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: the paper's controllers are 1, 2 and 3"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let names =
+        if a.tables.is_empty() { vec!["2".into(), "4".into(), "5".into(), "6".into()] } else { a.tables.clone() };
+    let mut tables: Vec<Table> = Vec::new();
+    for t in &names {
+        let t = Table::parse(t).ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7 or extras"))?;
+        if !tables.contains(&t) {
+            tables.push(t);
         }
-    });
-    let md = to_markdown(&e, &records);
-    print!("{md}");
-    println!("\n{} trials in {:.1} s on {} thread(s)", records.len(), start.elapsed().as_secs_f64(), threads);
-    if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        std::fs::write(dir.join("table2.md"), &md)?;
-        std::fs::write(dir.join("trials.csv"), to_csv(&e, &records))?;
+    }
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    for table in tables {
+        let e = Experiment { cells: cells(table, &base, &envs, &variants), trials: a.trials, seed: a.seed, threads };
+        let total = e.cells.len() * e.trials;
+        let start = std::time::Instant::now();
+        let name = table.name();
+        // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
+        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let records = run(&model, &cascade, &e, &|done, total| {
+            let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
+            if done % every == 0 || done == total {
+                let el = start.elapsed().as_secs_f64();
+                let eta = el / done as f64 * (total - done) as f64;
+                let bar: String = (0..30).map(|i| if i * total < 30 * done { '#' } else { '.' }).collect();
+                let line =
+                    format!("fieldpilot eval {name}: [{bar}] {done}/{total} trials, {el:.1} s, ~{eta:.0} s left");
+                if tty { eprint!("\r{line}") } else { eprintln!("{line}") }
+            }
+        });
+        if tty {
+            eprintln!();
+        }
+        let md = markdown(table, &e, &records);
+        let elapsed = start.elapsed().as_secs_f64();
+        print!("{md}");
+        println!("\n{total} trials in {elapsed:.1} s on {threads} thread(s)\n");
+        if let Some(dir) = &a.out {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            let cmd = format!(
+                "fieldpilot eval --table {} --trials {} --seed {}{}",
+                if table == Table::Extras { "extras" } else { &name[5..] },
+                a.trials,
+                a.seed,
+                if a.envs.is_empty() && a.controllers.is_empty() {
+                    ""
+                } else {
+                    " (restricted: see --env/--controller)"
+                }
+            );
+            let doc =
+                format!("<!-- made by `{cmd}`; {total} trials in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
+            std::fs::write(dir.join(format!("{name}.md")), doc)?;
+            std::fs::write(dir.join(format!("{name}_trials.csv")), to_csv(&e, &records))?;
+            std::fs::write(dir.join(format!("{name}_trials.jsonl")), to_jsonl(&e, &records))?;
+            let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
+            let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
+            let svg = fieldpilot::plot::bar_chart(
+                &format!("{name}: success rate per vehicle ({} trials per cell)", e.trials),
+                "SCR",
+                &groups,
+                &[("SCR".into(), sums.iter().map(|m| m.scr()).collect())],
+            );
+            std::fs::write(dir.join(format!("{name}_scr.svg")), svg)?;
+        }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn plot(a: PlotArgs) -> Result<ExitCode> {
+    use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly};
+    use fieldpilot::eval::tables::variant_of;
+    use fieldpilot::plot::{Track, top_view};
+    use fieldpilot::sim::Outcome;
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let base = apf_params(&a.apf, &cascade)?;
+    let scenario = match a.scenario {
+        ScenarioKind::Crossing => Scenario::Crossing { d_min_m: a.dmin, n: a.n },
+        ScenarioKind::Trap => Scenario::Trap,
+        ScenarioKind::Single => Scenario::Single,
+    };
+    let world = match &a.world {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            World::from_toml_str(&text, &p.display().to_string())?
+        }
+        None => scenario.world(a.seed)?,
+    };
+    let method = if a.controller == "astar" {
+        Method::AstarSe3(fieldpilot::plan::PlannerParams::default())
+    } else {
+        let k: usize = a
+            .controller
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--controller {}: expected 1, 2, 3 or astar", a.controller))?;
+        let variant = variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 or astar"))?;
+        Method::Apf(fieldpilot::control::apf::ApfParams { variant, ..base })
+    };
+    let sensor = if a.scan { SensorChoice::Scan { noise_std_m: 0.0 } } else { SensorChoice::Ideal };
+    let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000 };
+    let Some(r) = fly(&model, &cascade, &cell, &world, a.seed) else {
+        bail!("A* found no path in this world");
+    };
+    let dt = SimConfig::default().control_dt();
+    let tracks: Vec<Track> = r
+        .vehicles
+        .iter()
+        .zip(&world.vehicles)
+        .map(|(v, spec)| {
+            let collision = match v.outcome {
+                Outcome::Collided { time_s, .. } => {
+                    let k = ((time_s / dt).round() as usize).min(v.path_m.len().saturating_sub(1));
+                    v.path_m.get(k).map(|p| (p.x, p.y))
+                }
+                _ => None,
+            };
+            Track {
+                name: format!("{}: {}", v.name, v.outcome),
+                points: v.path_m.iter().map(|p| (p.x, p.y)).collect(),
+                target: (spec.target_m[0], spec.target_m[1]),
+                collision,
+            }
+        })
+        .collect();
+    let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
+    let title = format!("{} — controller {}{}", world.name, a.controller, if a.scan { ", scan" } else { "" });
+    std::fs::write(&a.out, top_view(&title, &circles, &tracks))
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    for v in &r.vehicles {
+        println!("{}: {} (min clearance {:.3} m, {} sharp turns)", v.name, v.outcome, v.min_clearance_m, v.sharp_turns);
+    }
+    println!("wrote {}", a.out.display());
+    Ok(if r.any_collision() { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }

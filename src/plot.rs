@@ -1,4 +1,5 @@
-//! Minimal SVG line charts (no dependencies): learning curves and step responses.
+//! Minimal SVG charts (no dependencies): line charts (learning curves, step responses),
+//! grouped bar charts (the tables) and top views of trials (the paper's Figs. 7, 10, 11).
 
 use std::fmt::Write as _;
 
@@ -100,6 +101,196 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, panels: &[(String, 
     s
 }
 
+/// A grouped bar chart: one group per label, one bar per series (NaN bars are skipped).
+pub fn bar_chart(title: &str, y_label: &str, groups: &[String], series: &[(String, Vec<f64>)]) -> String {
+    let (w, h) = (720.0, 340.0);
+    let (ml, mr, mt, mb) = (70.0, 20.0, 40.0, 70.0);
+    let ymax = series.iter().flat_map(|(_, v)| v.iter().copied()).filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let ymax = if ymax > 0.0 { ymax * 1.1 } else { 1.0 };
+    let (pw, ph) = (w - ml - mr, h - mt - mb);
+    let gw = pw / groups.len().max(1) as f64;
+    let bw = gw * 0.8 / series.len().max(1) as f64;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    let _ = writeln!(s, r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#, w / 2.0, esc(title));
+    for k in 0..=4 {
+        let v = ymax * f64::from(k) / 4.0;
+        let y = mt + ph - ph * v / ymax;
+        let _ = writeln!(
+            s,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
+            ml + pw,
+            ml - 6.0,
+            y + 4.0,
+            fmt(v)
+        );
+    }
+    for (g, label) in groups.iter().enumerate() {
+        let x0 = ml + g as f64 * gw + gw * 0.1;
+        for (k, (_, vals)) in series.iter().enumerate() {
+            let Some(&v) = vals.get(g) else { continue };
+            if !v.is_finite() {
+                continue;
+            }
+            let bh = ph * v / ymax;
+            let _ = writeln!(
+                s,
+                r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{bh:.1}" fill="{}"/>"#,
+                x0 + k as f64 * bw,
+                mt + ph - bh,
+                bw * 0.95,
+                COLOURS[k % COLOURS.len()]
+            );
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            ml + (g as f64 + 0.5) * gw,
+            mt + ph + 16.0,
+            esc(label)
+        );
+    }
+    for (k, (name, _)) in series.iter().enumerate() {
+        let x = ml + k as f64 * 150.0;
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="{:.1}" width="12" height="12" fill="{}"/><text x="{:.1}" y="{:.1}">{}</text>"#,
+            h - 26.0,
+            COLOURS[k % COLOURS.len()],
+            x + 16.0,
+            h - 16.0,
+            esc(name)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="16" y="{:.1}" transform="rotate(-90 16 {:.1})" text-anchor="middle">{}</text></svg>"#,
+        mt + ph / 2.0,
+        mt + ph / 2.0,
+        esc(y_label)
+    );
+    s
+}
+
+/// One vehicle's track in a top view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    /// Legend text.
+    pub name: String,
+    /// Horizontal path (m, world ENU).
+    pub points: Vec<(f64, f64)>,
+    /// Its target (m).
+    pub target: (f64, f64),
+    /// Where it collided, if it did (m).
+    pub collision: Option<(f64, f64)>,
+}
+
+/// A top view (x east right, y north up, 1:1) of circles `(x, y, r)` and tracks: targets as
+/// stars, collisions as red crosses.
+pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> String {
+    let mut lo = (f64::INFINITY, f64::INFINITY);
+    let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let mut grow = |x: f64, y: f64, r: f64| {
+        if x.is_finite() && y.is_finite() {
+            lo = (lo.0.min(x - r), lo.1.min(y - r));
+            hi = (hi.0.max(x + r), hi.1.max(y + r));
+        }
+    };
+    for &(x, y, r) in circles {
+        grow(x, y, r);
+    }
+    for t in tracks {
+        for &(x, y) in &t.points {
+            grow(x, y, 0.3);
+        }
+        grow(t.target.0, t.target.1, 0.3);
+    }
+    if !lo.0.is_finite() {
+        lo = (-1.0, -1.0);
+        hi = (1.0, 1.0);
+    }
+    let size = 640.0;
+    let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-3);
+    let k = size / span;
+    let (mx, my) = (20.0, 40.0);
+    let px = |x: f64| mx + (x - lo.0) * k;
+    let py = |y: f64| my + size - (y - lo.1) * k;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#,
+        size + 2.0 * mx,
+        size + my + 50.0
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#,
+        mx + size / 2.0,
+        esc(title)
+    );
+    for &(x, y, r) in circles {
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#ccc" stroke="#666"/>"##,
+            px(x),
+            py(y),
+            r * k
+        );
+    }
+    for (i, t) in tracks.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<String> = t
+            .points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+            .collect();
+        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.5"/>"#, pts.join(" "));
+        let (tx, ty) = (px(t.target.0), py(t.target.1));
+        let star: Vec<String> = (0..10)
+            .map(|j| {
+                let a = std::f64::consts::PI * (0.5 + f64::from(j) / 5.0);
+                let r = if j % 2 == 0 { 9.0 } else { 4.0 };
+                format!("{:.1},{:.1}", tx + r * a.cos(), ty - r * a.sin())
+            })
+            .collect();
+        let _ = writeln!(s, r#"<polygon points="{}" fill="{c}"/>"#, star.join(" "));
+        if let Some((x, y)) = t.collision {
+            let (cx, cy) = (px(x), py(y));
+            let _ = writeln!(
+                s,
+                r#"<path d="M{:.1},{:.1}L{:.1},{:.1}M{:.1},{:.1}L{:.1},{:.1}" stroke="red" stroke-width="3"/>"#,
+                cx - 7.0,
+                cy - 7.0,
+                cx + 7.0,
+                cy + 7.0,
+                cx - 7.0,
+                cy + 7.0,
+                cx + 7.0,
+                cy - 7.0
+            );
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" fill="{c}">{}</text>"#,
+            mx + i as f64 * 210.0,
+            my + size + 30.0,
+            esc(&t.name)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="end">grid: 1 m = {:.1} px</text></svg>"#,
+        mx + size,
+        my + size + 30.0,
+        k
+    );
+    s
+}
+
 fn fmt(v: f64) -> String {
     if v.abs() >= 100.0 {
         format!("{v:.0}")
@@ -125,5 +316,24 @@ mod tests {
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
         assert!(svg.contains("a&lt;b"));
         assert!(svg.contains("M70.0,") && !svg.contains("NaN"));
+    }
+
+    #[test]
+    fn bar_chart_and_top_view_are_well_formed() {
+        let b = bar_chart("t", "SCR", &["a".into(), "b".into()], &[("c1".into(), vec![0.9, f64::NAN])]);
+        assert!(b.starts_with("<svg") && b.trim_end().ends_with("</svg>"));
+        assert_eq!(b.matches("<rect x=").count(), 2, "one bar (NaN skipped) and one legend swatch");
+        let t = top_view(
+            "t",
+            &[(0.0, 0.0, 1.0)],
+            &[Track {
+                name: "v".into(),
+                points: vec![(0.0, 3.0), (1.5, 0.0)],
+                target: (0.0, -3.0),
+                collision: Some((1.5, 0.0)),
+            }],
+        );
+        assert!(t.contains("<circle") && t.contains("<polyline") && t.contains("stroke=\"red\""));
+        assert!(t.trim_end().ends_with("</svg>"));
     }
 }

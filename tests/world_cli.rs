@@ -89,12 +89,11 @@ fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
     let o = fieldpilot(&["--help"]);
     assert!(o.status.success());
     let help = String::from_utf8(o.stdout).unwrap();
-    for sub in ["sim", "bridge", "train", "eval", "fly", "world", "replay-motors", "run", "vehicle"] {
+    for sub in ["sim", "bridge", "train", "eval", "plot", "fly", "world", "replay-motors", "run", "vehicle"] {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
     }
-    for (sub, issue) in [("sim", 5), ("bridge", 6), ("eval", 4), ("fly", 6)] {
-        let args: &[&str] = if sub == "eval" { &["eval", "table4"] } else { &[sub, "--some-option", "1"] };
-        let o = fieldpilot(args);
+    for (sub, issue) in [("sim", 5), ("bridge", 6), ("fly", 6)] {
+        let o = fieldpilot(&[sub, "--some-option", "1"]);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(e.contains("not built yet") && e.contains(&format!("#{issue}")), "{sub}: {e}");
@@ -132,4 +131,77 @@ fn vehicle_prints_the_derived_numbers() {
     let o = fieldpilot(&["vehicle", "--vehicle", &bad.display().to_string()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("yaw_torque_sign"));
+}
+
+#[test]
+fn eval_writes_the_tables_and_every_trial_and_rejects_bad_options() {
+    let d = scratch_dir("eval");
+    let out = d.join("out");
+    let o = fieldpilot(&[
+        "eval",
+        "--table",
+        "2",
+        "--trials",
+        "2",
+        "--env",
+        "0.9,9",
+        "--controller",
+        "1",
+        "--threads",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = String::from_utf8(o.stdout).unwrap();
+    for needle in ["**Table 2**", "**Table 3**", "**Table 7**", "| (0.9, 9) | 1 |", "(0.989)"] {
+        assert!(md.contains(needle), "{needle} missing:\n{md}");
+    }
+    let csv = std::fs::read_to_string(out.join("table2_trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 3, "one row per vehicle of every trial:\n{csv}");
+    let jsonl = std::fs::read_to_string(out.join("table2_trials.jsonl")).unwrap();
+    assert_eq!(jsonl.lines().count(), 2);
+    assert!(jsonl.lines().all(|l| l.starts_with('{') && l.ends_with('}') && l.contains("\"world_seed\":")));
+    assert!(
+        std::fs::read_to_string(out.join("table2.md")).unwrap().starts_with("<!-- made by `fieldpilot eval --table 2")
+    );
+    assert!(std::fs::read_to_string(out.join("table2_scr.svg")).unwrap().starts_with("<svg"));
+    for (args, needle) in [
+        (vec!["eval", "--table", "9"], "--table 9"),
+        (vec!["eval", "--controller", "4"], "--controller 4"),
+        (vec!["eval", "--env", "0.7"], "--env 0.7"),
+        (vec!["eval", "--lambda=-1"], "lambda"),
+        (vec!["eval", "--v-tilde", "fast"], "--v-tilde fast"),
+    ] {
+        let o = fieldpilot(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn plot_draws_a_trial_from_above() {
+    let d = scratch_dir("plot");
+    let svg = d.join("t.svg");
+    let o = fieldpilot(&[
+        "plot",
+        "--scenario",
+        "single",
+        "--seed",
+        "2",
+        "--controller",
+        "astar",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(s.matches("<circle").count(), 12, "twelve cylinders");
+    assert!(s.contains("<polyline") && s.contains("reached at"));
+    let o = fieldpilot(&["plot", "--controller", "7", "--out", svg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
 }

@@ -54,6 +54,16 @@ pub struct ApfParams {
     /// Smallest d_i used in Eq. (23) (m): keeps the force finite when a reading is at or
     /// inside the surface (d_i = 0 would be infinite). 1 mm.
     pub min_distance_m: f64,
+    /// Beyond the paper — the GNRON fix §6.1 proposes: within this horizontal distance of the
+    /// target (m) the repulsion is damped by (|e_h|/r_g)², so obstacles next to a goal cannot
+    /// hold the vehicle off it (after Ge & Cui's goal-distance factor, the paper's ref. 29).
+    /// 0 = off (the paper's method).
+    pub gnron_radius_m: f64,
+    /// Beyond the paper — a vortex term (§6.1, the paper's refs. 36, 37): each obstacle's force that
+    /// pushes away from the target (F_iᵀh > 0) gets `vortex_gain ·` F_i turned 90°
+    /// counter-clockwise (seen from above, ENU), so the vehicle slides round obstacles and out
+    /// of U-shaped traps instead of stalling head-on. 0 = off (the paper's method).
+    pub vortex_gain: f64,
 }
 
 impl Default for ApfParams {
@@ -67,6 +77,8 @@ impl Default for ApfParams {
             variant: ApfVariant::Full,
             target_velocity: TargetVelocityMethod::TimeDifference,
             min_distance_m: 1e-3,
+            gnron_radius_m: 0.0,
+            vortex_gain: 0.0,
         }
     }
 }
@@ -87,6 +99,11 @@ impl ApfParams {
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError(format!("apf.{n} must be finite and > 0 (got {v})")));
+            }
+        }
+        for (n, v) in [("gnron_radius_m", self.gnron_radius_m), ("vortex_gain", self.vortex_gain)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError(format!("apf.{n} must be finite and >= 0 (got {v})")));
             }
         }
         if self.min_distance_m >= self.sensing_range_m {
@@ -123,6 +140,34 @@ pub fn repulsive_force_of(p: &Vec3, r: &ProximityReading, a: &ApfParams) -> Vec3
 /// F_rep = Σ_i F_i over every reading (Eq. 23); other vehicles repel like cylinders.
 pub fn repulsive_force(p: &Vec3, obstacles: &[ProximityReading], a: &ApfParams) -> Vec3 {
     obstacles.iter().map(|r| repulsive_force_of(p, r, a)).sum()
+}
+
+/// The force that pushes the target: Eq. (23) summed over the readings, plus the optional
+/// vortex term, times the optional GNRON damping (both off by default: then this is exactly
+/// [`repulsive_force`]). `e_d = p − p_d` gives the direction to the target.
+pub fn shaped_force(p: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], a: &ApfParams) -> Vec3 {
+    if a.vortex_gain == 0.0 && a.gnron_radius_m == 0.0 {
+        return repulsive_force(p, obstacles, a);
+    }
+    let (h, _) = crate::control::drl::radial_tangential(e_d);
+    let mut f = Vec3::zeros();
+    for r in obstacles {
+        let fi = repulsive_force_of(p, r, a);
+        f += fi;
+        if a.vortex_gain > 0.0 && fi.dot(&h) > 0.0 {
+            f += Vec3::new(-fi.y, fi.x, 0.0) * a.vortex_gain;
+        }
+    }
+    f * gnron_damping(e_d, a)
+}
+
+/// The GNRON damping factor min(1, (|e_h|/r_g)²) (1 when off).
+pub fn gnron_damping(e_d: &Vec3, a: &ApfParams) -> f64 {
+    if a.gnron_radius_m == 0.0 {
+        return 1.0;
+    }
+    let q = e_d.xy().norm() / a.gnron_radius_m;
+    (q * q).min(1.0)
 }
 
 /// The analytic Eq. (22) for static obstacles: `Ḟ_rep = Σ_i (∂F_i/∂p) v`, where for a
@@ -238,10 +283,11 @@ impl Apf {
     /// no previous force, so its time-difference target velocity is zero.
     pub fn step(&mut self, p: &Vec3, v: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], dt: f64) -> ApfOutput {
         let a = &self.params;
-        let f = repulsive_force(p, obstacles, a);
+        let f = shaped_force(p, e_d, obstacles, a);
         let v_tar = match (a.variant, a.target_velocity) {
             (ApfVariant::NoVelocity, _) => Vec3::zeros(),
-            (_, TargetVelocityMethod::Hessian) => repulsive_force_rate(p, v, obstacles, a),
+            // The Hessian is that of Eq. (23); with the extras on it covers their Eq. 23 part.
+            (_, TargetVelocityMethod::Hessian) => repulsive_force_rate(p, v, obstacles, a) * gnron_damping(e_d, a),
             (_, TargetVelocityMethod::TimeDifference) => self.previous_force.map_or(Vec3::zeros(), |f0| (f - f0) / dt),
         };
         self.previous_force = Some(f);
@@ -376,5 +422,63 @@ mod tests {
         let expect = (o1.repulsive_force - o0.repulsive_force) / 0.02;
         assert!((o1.target_velocity - expect).norm() < 1e-12);
         assert!(ApfParams { clip_m: -1.0, ..ApfParams::default() }.validate().is_err());
+    }
+
+    #[test]
+    fn extras_are_off_by_default_and_shape_the_force_when_on() {
+        let w = cylinder_world(0.0, 0.0, 1.0);
+        let p = Vec3::new(1.5, 0.0, 2.0);
+        let obs = sense(&w, &p);
+        // Target straight through the cylinder: the obstacle pushes away from it (+x = +h).
+        let e_d = Vec3::new(6.5, 0.0, 0.0);
+        let plain = repulsive_force(&p, &obs, &ApfParams::default());
+        assert_eq!(shaped_force(&p, &e_d, &obs, &ApfParams::default()), plain);
+        let v = ApfParams { vortex_gain: 1.0, ..ApfParams::default() };
+        let f = shaped_force(&p, &e_d, &obs, &v);
+        assert!((f.x - plain.x).abs() < 1e-15 && (f.y - plain.x).abs() < 1e-15, "turned 90° CCW and added: {f}");
+        // With the target on this side the force pulls no one away from it: no vortex.
+        let e_near = Vec3::new(-3.0, 0.0, 0.0);
+        assert_eq!(shaped_force(&p, &e_near, &obs, &v), plain);
+        // GNRON damping: (|e|/r_g)² inside r_g, 1 outside.
+        let g = ApfParams { gnron_radius_m: 1.0, ..ApfParams::default() };
+        let close = Vec3::new(0.5, 0.0, 0.0);
+        assert!((shaped_force(&p, &close, &obs, &g) - plain * 0.25).norm() < 1e-15);
+        assert_eq!(shaped_force(&p, &e_d, &obs, &g), plain);
+        assert!(ApfParams { vortex_gain: f64::NAN, ..ApfParams::default() }.validate().is_err());
+        assert!(ApfParams { gnron_radius_m: -1.0, ..ApfParams::default() }.validate().is_err());
+    }
+
+    /// The largest push-back F_repᵀh met on the axis of a gap `gap` m wide between two
+    /// cylinders of radius `r`, flying towards a target far beyond it.
+    fn gap_push(gap: f64, r: f64) -> f64 {
+        let c = gap / 2.0 + r;
+        let w = World::new(
+            "gap",
+            vec![],
+            vec![
+                Cylinder { x_m: -c, y_m: 0.0, radius_m: r, height_m: 5.0 },
+                Cylinder { x_m: c, y_m: 0.0, radius_m: r, height_m: 5.0 },
+            ],
+        );
+        let a = ApfParams::default();
+        let e_d = Vec3::new(0.0, 10.0, 0.0); // the target is 10 m ahead (−y) of the gap line
+        (1..400)
+            .map(|k| {
+                let p = Vec3::new(0.0, 0.005 * f64::from(k), 2.0);
+                let f = repulsive_force(&p, &sense(&w, &p), &a);
+                pushed_errors(&(e_d + p), &f, a.clip_m).h.dot(&f)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn with_the_papers_lambda_and_d_c_narrow_gaps_are_equilibria() {
+        // Eq. 21: the vehicle stalls where F_repᵀh reaches d_c. On a gap's axis the two
+        // cylinders' lateral pushes cancel and their push-back adds up, so a gap is passable
+        // only if the push-back stays below d_c = 0.5 m all the way in. This is why the
+        // d_min = 0.7 forests are much harder here than in the paper (README, Table 2).
+        assert!(gap_push(0.7, 1.0) > 0.5, "r = 1 m, 0.7 m gap: {}", gap_push(0.7, 1.0));
+        assert!(gap_push(0.9, 1.0) < 0.5, "r = 1 m, 0.9 m gap: {}", gap_push(0.9, 1.0));
+        assert!(gap_push(0.6, 0.4) > 0.5 && gap_push(1.0, 0.4) < 0.5);
     }
 }

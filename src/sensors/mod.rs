@@ -6,8 +6,10 @@
 //! vertical cylinder of its collision radius around its position (the scan is horizontal,
 //! so only horizontal geometry matters, as in the paper's d_i).
 
+mod cluster;
 mod proximity;
 mod scan;
 
+pub use cluster::{ClusterParams, scan_obstacles};
 pub use proximity::{ObstacleId, ProximityReading, Vehicle2d, ideal_proximity};
 pub use scan::{OBSTACLE_DISTANCE_UNKNOWN, Scan, ScanConfig, scan};

@@ -10,6 +10,8 @@ pub enum ObstacleId {
     Cylinder(usize),
     /// Vehicle index in the world.
     Vehicle(usize),
+    /// The k-th obstacle clustered from a scan (not stable from one scan to the next).
+    Sensed(usize),
 }
 
 /// Another vehicle as the sensors see it: a vertical circle in the horizontal plane.

@@ -5,7 +5,7 @@
 
 mod trial;
 
-pub use trial::{Outcome, TrialLimits, TrialResult, VehicleResult, run_trial};
+pub use trial::{Outcome, Sensing, TrialLimits, TrialResult, VehicleResult, run_trial, run_trial_sensed};
 
 use crate::error::ConfigError;
 use crate::math::Vec3;

@@ -6,7 +6,8 @@ use super::{Sim, SimConfig, VehicleStatus};
 use crate::control::{Controller, PositionTarget};
 use crate::math::Vec3;
 use crate::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
-use crate::sensors::ideal_proximity;
+use crate::rng::{ComponentRng, component_rng};
+use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
 use crate::vehicle::{MotorCommand, Quadrotor};
 use crate::world::{Hit, World, horizontal_clearance};
 
@@ -26,6 +27,23 @@ impl Default for TrialLimits {
     fn default() -> Self {
         Self { max_steps: 3000, reach_radius_m: 0.1, settle_steps: 0 }
     }
+}
+
+/// What the sensing controllers are fed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Sensing {
+    /// The paper's model: the exact closest point of every obstacle within range.
+    Ideal,
+    /// A 72-sector OBSTACLE_DISTANCE-shaped scan (cm truncation, optional noise and
+    /// dropout) clustered into obstacles — what the bridge gets from a real sensor.
+    Scan {
+        /// The scanner (its `max_distance_m` should be the controller's sensing range).
+        config: ScanConfig,
+        /// Sector clustering.
+        cluster: ClusterParams,
+        /// Seed of the scanners' noise (vehicle i draws from `(seed, "scan/vehicle/i")`).
+        seed: u64,
+    },
 }
 
 /// How one vehicle's flight ended.
@@ -141,6 +159,21 @@ pub fn run_trial(
     config: SimConfig,
     limits: TrialLimits,
 ) -> TrialResult {
+    run_trial_sensed(world, model, controllers, config, limits, &Sensing::Ideal)
+}
+
+/// [`run_trial`] with a choice of what the sensing controllers are fed.
+///
+/// # Panics
+/// If there is not one controller per vehicle, or the scan configuration is invalid.
+pub fn run_trial_sensed(
+    world: &World,
+    model: &Quadrotor,
+    controllers: &mut [Box<dyn Controller>],
+    config: SimConfig,
+    limits: TrialLimits,
+    sensing: &Sensing,
+) -> TrialResult {
     assert_eq!(controllers.len(), world.vehicles.len(), "one controller per vehicle");
     let mut sim = Sim::new(world.clone(), model, config);
     let n = world.vehicles.len();
@@ -156,6 +189,10 @@ pub fn run_trial(
     let dt = config.control_dt();
     let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
     let (mut others, mut sensed) = (Vec::new(), Vec::new());
+    let mut scan_rngs: Vec<ComponentRng> = match sensing {
+        Sensing::Ideal => Vec::new(),
+        Sensing::Scan { seed, .. } => (0..n).map(|i| component_rng(*seed, &format!("scan/vehicle/{i}"))).collect(),
+    };
     let mut steps = 0;
     let mut settle_left = limits.settle_steps;
     loop {
@@ -172,7 +209,15 @@ pub fn run_trial(
             if sim.vehicles()[i].status() == VehicleStatus::Flying {
                 if let Some(range) = controllers[i].sensing_range_m() {
                     sim.others_2d(i, &mut others);
-                    ideal_proximity(sim.world(), &sim.vehicles()[i].state().position_m, &others, range, &mut sensed);
+                    let st = sim.vehicles()[i].state();
+                    match sensing {
+                        Sensing::Ideal => ideal_proximity(sim.world(), &st.position_m, &others, range, &mut sensed),
+                        Sensing::Scan { config, cluster, .. } => {
+                            let yaw = st.attitude.euler_angles().2;
+                            let s = scan(sim.world(), &st.position_m, yaw, &others, config, &mut scan_rngs[i]);
+                            scan_obstacles(&s, &st.position_m, yaw, cluster, range, &mut sensed);
+                        }
+                    }
                     controllers[i].sense(&sensed);
                 }
                 commands[i] = controllers[i].update(sim.vehicles()[i].state(), &targets[i], dt);

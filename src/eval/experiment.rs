@@ -1,0 +1,455 @@
+//! One runner for every table: an experiment is a list of cells (scenario × method ×
+//! options), each flown on the same seeded worlds, trial by trial, on all cores.
+//!
+//! Trial k of a cell flies the world of its scenario with seed
+//! `derive_seed(master, "<scenario>/trial/k")` — the same world for every cell that shares
+//! the scenario, so controllers are compared on identical forests. Results come back in job
+//! order whatever the thread count, so an experiment is bitwise reproducible from its seed.
+
+use crate::control::apf::ApfParams;
+use crate::control::{ApfDrlController, Controller, DrlCascade, Se3Controller};
+use crate::math::Vec3;
+use crate::plan::{PathFollower, PlannerParams, VoxelGrid, astar};
+use crate::rng::derive_seed;
+use crate::sensors::{ClusterParams, ScanConfig};
+use crate::sim::{Outcome, Sensing, SimConfig, TrialLimits, TrialResult, run_trial_sensed};
+use crate::vehicle::Quadrotor;
+use crate::world::World;
+use crate::world::scenario::{CrossingParams, GenerationError, crossing, single_agent, trap};
+use std::fmt::Write as _;
+
+/// The worlds of the paper's experiments.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Scenario {
+    /// §5.2: three vehicles cross a forest of N cylinders with gaps ≥ d_min.
+    Crossing {
+        /// Smallest surface gap between cylinders (m).
+        d_min_m: f64,
+        /// Number of cylinders.
+        n: usize,
+    },
+    /// §5.3.2 / Table 4: three vehicles start inside a triangle of three large cylinders.
+    Trap,
+    /// §5.3.4 / Table 6: one vehicle through twelve small cylinders.
+    Single,
+}
+
+impl Scenario {
+    /// Tag of the world seeds.
+    pub fn tag(&self) -> &'static str {
+        match self {
+            Self::Crossing { .. } => "crossing",
+            Self::Trap => "trap",
+            Self::Single => "single",
+        }
+    }
+
+    /// The world of trial seed `seed`.
+    ///
+    /// # Errors
+    /// [`GenerationError`] when the generator cannot place the cylinders.
+    pub fn world(&self, seed: u64) -> Result<World, GenerationError> {
+        match *self {
+            Self::Crossing { d_min_m, n } => crossing(&CrossingParams::paper(d_min_m, n), seed),
+            // The paper gives no gap for the trap; 0.7 m, the densest forest's d_min.
+            Self::Trap => trap(0.7, seed),
+            Self::Single => single_agent(seed),
+        }
+    }
+
+    /// Short label.
+    pub fn label(&self) -> String {
+        match self {
+            Self::Crossing { d_min_m, n } => format!("({d_min_m}, {n})"),
+            Self::Trap => "trap".into(),
+            Self::Single => "single".into(),
+        }
+    }
+}
+
+/// How the vehicles are steered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// APF + DRL (the paper's controllers 1–3 and the beyond-the-paper switches).
+    Apf(ApfParams),
+    /// A* on voxels of the known map + SE(3) tracking (Table 6's baseline).
+    AstarSe3(PlannerParams),
+}
+
+/// What the APF controllers sense.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorChoice {
+    /// The paper's ideal closest points.
+    Ideal,
+    /// The 72 × 5° scan, cm-truncated, with this range noise (m, 1σ), clustered.
+    Scan {
+        /// Range noise (m).
+        noise_std_m: f64,
+    },
+}
+
+/// One column/row of a table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    /// Label in the tables.
+    pub label: String,
+    /// World.
+    pub scenario: Scenario,
+    /// Controller.
+    pub method: Method,
+    /// Sensor model.
+    pub sensor: SensorChoice,
+    /// Control steps before a trial is cut off (the paper: 3000; 5000 for d_c ≤ 0.4).
+    pub max_steps: u64,
+}
+
+/// An experiment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    /// Cells.
+    pub cells: Vec<Cell>,
+    /// Trials per cell.
+    pub trials: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// One vehicle of one trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleRecord {
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Smallest clearance to any cylinder or vehicle (m).
+    pub min_clearance_m: f64,
+    /// Sharp turns (|κ| > 1000) until reaching (or the end).
+    pub sharp_turns: usize,
+    /// Mean |κ| over the same stretch (1/m).
+    pub mean_abs_curvature: f64,
+    /// Distance to the target at the end (m).
+    pub final_error_m: f64,
+    /// Closest the vehicle came to its target (m).
+    pub min_target_distance_m: f64,
+    /// Farthest the vehicle was from its target (m).
+    pub max_target_distance_m: f64,
+    /// Horizontal distance from the origin at the end (m).
+    pub final_origin_distance_m: f64,
+    /// Speed over the last control step (m/s): a timed-out vehicle at ~0 is stalled in an
+    /// APF equilibrium, not still on its way.
+    pub final_speed_mps: f64,
+}
+
+/// One trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialRecord {
+    /// Cell index.
+    pub cell: usize,
+    /// Trial number.
+    pub trial: usize,
+    /// Seed of its world.
+    pub world_seed: u64,
+    /// Per vehicle; empty when the world could not be generated.
+    pub vehicles: Vec<VehicleRecord>,
+}
+
+/// The controllers of a cell for `world`; `None` if A* finds no path for some vehicle.
+pub fn controllers(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    method: &Method,
+    world: &World,
+) -> Option<Vec<Box<dyn Controller>>> {
+    world
+        .vehicles
+        .iter()
+        .map(|v| -> Option<Box<dyn Controller>> {
+            match method {
+                Method::Apf(params) => match ApfDrlController::try_new(cascade.clone(), *params) {
+                    Ok(c) => Some(Box::new(c)),
+                    Err(err) => panic!("APF parameters are validated before a run: {err}"),
+                },
+                Method::AstarSe3(p) => {
+                    let grid = VoxelGrid::from_world(world, model.params().body.collision_radius_m, p);
+                    let path = astar(&grid, &Vec3::from(v.start_m), &Vec3::from(v.target_m))?;
+                    Some(Box::new(PathFollower::new(Se3Controller::new(model.clone()), path, p.speed_mps)))
+                }
+            }
+        })
+        .collect()
+}
+
+/// The sensing of a cell for a trial whose world seed is `world_seed`.
+pub fn sensing(sensor: &SensorChoice, method: &Method, world_seed: u64) -> Sensing {
+    match (sensor, method) {
+        (SensorChoice::Scan { noise_std_m }, Method::Apf(a)) => Sensing::Scan {
+            config: ScanConfig {
+                max_distance_m: a.sensing_range_m,
+                noise_std_m: *noise_std_m,
+                ..ScanConfig::default()
+            },
+            cluster: ClusterParams::default(),
+            seed: derive_seed(world_seed, "scan"),
+        },
+        _ => Sensing::Ideal,
+    }
+}
+
+/// Flies one trial of `cell` (for `fieldpilot plot` and the runner).
+pub fn fly(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    cell: &Cell,
+    world: &World,
+    world_seed: u64,
+) -> Option<TrialResult> {
+    let mut ctrls = controllers(model, cascade, &cell.method, world)?;
+    let limits = TrialLimits { max_steps: cell.max_steps, ..TrialLimits::default() };
+    Some(run_trial_sensed(
+        world,
+        model,
+        &mut ctrls,
+        SimConfig::default(),
+        limits,
+        &sensing(&cell.sensor, &cell.method, world_seed),
+    ))
+}
+
+/// Condenses a trial result to records.
+/// `dt` is the control period the path was sampled at.
+pub fn records_of(world: &World, r: &TrialResult, dt: f64) -> Vec<VehicleRecord> {
+    r.vehicles
+        .iter()
+        .zip(&world.vehicles)
+        .map(|(v, spec)| {
+            let target = Vec3::from(spec.target_m);
+            let dist = v.path_m.iter().map(|p| (p - target).norm());
+            VehicleRecord {
+                outcome: v.outcome,
+                min_clearance_m: v.min_clearance_m,
+                sharp_turns: v.sharp_turns,
+                mean_abs_curvature: v.mean_abs_curvature,
+                final_error_m: v.final_error_m,
+                min_target_distance_m: dist.clone().fold(f64::INFINITY, f64::min),
+                max_target_distance_m: dist.fold(0.0, f64::max),
+                final_origin_distance_m: v.path_m.last().map_or(f64::NAN, |p| p.xy().norm()),
+                final_speed_mps: match v.path_m.as_slice() {
+                    [.., a, b] => (b - a).norm() / dt,
+                    _ => 0.0,
+                },
+            }
+        })
+        .collect()
+}
+
+/// Runs every (cell, trial) on `threads` workers; `progress(done, total)` after each trial.
+pub fn run(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    e: &Experiment,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRecord> {
+    let jobs: Vec<(usize, usize)> = (0..e.cells.len()).flat_map(|c| (0..e.trials).map(move |t| (c, t))).collect();
+    let total = jobs.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let threads = e.threads.max(1);
+    let run_job = |&(cell, trial): &(usize, usize)| -> TrialRecord {
+        let c = &e.cells[cell];
+        let world_seed = derive_seed(e.seed, &format!("{}/trial/{trial}", c.scenario.tag()));
+        let vehicles = match c.scenario.world(world_seed) {
+            Ok(world) => match fly(model, cascade, c, &world, world_seed) {
+                Some(r) => records_of(&world, &r, SimConfig::default().control_dt()),
+                // No A* path: every vehicle counts as a failure that never moved.
+                None => no_path_records(&world),
+            },
+            Err(_) => Vec::new(),
+        };
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        progress(k, total);
+        TrialRecord { cell, trial, world_seed, vehicles }
+    };
+    let mut out: Vec<(usize, TrialRecord)> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..threads)
+            .map(|w| {
+                let (jobs, run_job) = (&jobs, &run_job);
+                sc.spawn(move || {
+                    jobs.iter().enumerate().skip(w).step_by(threads).map(|(i, j)| (i, run_job(j))).collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
+fn no_path_records(world: &World) -> Vec<VehicleRecord> {
+    world
+        .vehicles
+        .iter()
+        .map(|v| {
+            let d = (Vec3::from(v.start_m) - Vec3::from(v.target_m)).norm();
+            VehicleRecord {
+                outcome: Outcome::TimedOut,
+                min_clearance_m: f64::NAN,
+                sharp_turns: 0,
+                mean_abs_curvature: 0.0,
+                final_error_m: d,
+                min_target_distance_m: d,
+                max_target_distance_m: d,
+                final_origin_distance_m: Vec3::from(v.start_m).xy().norm(),
+                final_speed_mps: 0.0,
+            }
+        })
+        .collect()
+}
+
+/// Aggregates of one cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Trials whose world was generated.
+    pub trials: usize,
+    /// Vehicles flown.
+    pub vehicles: usize,
+    /// Vehicles that reached.
+    pub reached: usize,
+    /// Trials in which every vehicle reached.
+    pub all_reached_trials: usize,
+    /// Mean reaching time of successful vehicles (s).
+    pub art_s: f64,
+    /// Mean sharp turns of successful vehicles.
+    pub sharp_turns: f64,
+    /// Mean of mean |κ| over successful vehicles (1/m).
+    pub mean_abs_curvature: f64,
+    /// Vehicles that collided.
+    pub collided: usize,
+    /// Vehicles that timed out.
+    pub timed_out: usize,
+    /// Of those, vehicles that ended stalled (final speed < 0.05 m/s) more than 0.3 m from
+    /// their targets: caught in an APF equilibrium (a local minimum).
+    pub stalled: usize,
+    /// GNRON (Table 7): vehicles that failed the 0.1 m criterion but entered 0.3 m.
+    pub gnron: usize,
+    /// Trials with a vehicle ever more than 10 m from its target (Table 4's overshoot).
+    pub overshoot_trials: usize,
+    /// Trials with a vehicle ending within 4 m of the origin (Table 4's trapped).
+    pub trapped_trials: usize,
+    /// Smallest clearance of any vehicle (m).
+    pub min_clearance_m: f64,
+}
+
+impl Summary {
+    /// Per-vehicle success rate.
+    pub fn scr(&self) -> f64 {
+        self.reached as f64 / self.vehicles.max(1) as f64
+    }
+}
+
+/// Summary of cell `cell`.
+pub fn summarize(records: &[TrialRecord], cell: usize) -> Summary {
+    let recs: Vec<&TrialRecord> = records.iter().filter(|r| r.cell == cell && !r.vehicles.is_empty()).collect();
+    let veh: Vec<&VehicleRecord> = recs.iter().flat_map(|r| r.vehicles.iter()).collect();
+    let ok: Vec<&&VehicleRecord> = veh.iter().filter(|v| v.outcome.is_success()).collect();
+    let mean = |f: &dyn Fn(&VehicleRecord) -> f64| {
+        if ok.is_empty() { f64::NAN } else { ok.iter().map(|v| f(v)).sum::<f64>() / ok.len() as f64 }
+    };
+    Summary {
+        trials: recs.len(),
+        vehicles: veh.len(),
+        reached: ok.len(),
+        all_reached_trials: recs.iter().filter(|r| r.vehicles.iter().all(|v| v.outcome.is_success())).count(),
+        art_s: mean(&|v| if let Outcome::Reached { time_s } = v.outcome { time_s } else { f64::NAN }),
+        sharp_turns: mean(&|v| v.sharp_turns as f64),
+        mean_abs_curvature: mean(&|v| v.mean_abs_curvature),
+        collided: veh.iter().filter(|v| matches!(v.outcome, Outcome::Collided { .. })).count(),
+        timed_out: veh.iter().filter(|v| matches!(v.outcome, Outcome::TimedOut)).count(),
+        stalled: veh
+            .iter()
+            .filter(|v| matches!(v.outcome, Outcome::TimedOut) && v.final_speed_mps < 0.05 && v.final_error_m > 0.3)
+            .count(),
+        gnron: veh.iter().filter(|v| !v.outcome.is_success() && v.min_target_distance_m <= 0.3).count(),
+        overshoot_trials: recs.iter().filter(|r| r.vehicles.iter().any(|v| v.max_target_distance_m > 10.0)).count(),
+        trapped_trials: recs.iter().filter(|r| r.vehicles.iter().any(|v| v.final_origin_distance_m < 4.0)).count(),
+        min_clearance_m: veh.iter().map(|v| v.min_clearance_m).fold(f64::INFINITY, f64::min),
+    }
+}
+
+fn outcome_fields(o: &Outcome) -> (String, f64) {
+    match o {
+        Outcome::Reached { time_s } => ("reached".into(), *time_s),
+        Outcome::Collided { hit, time_s } => (format!("collided:{hit}"), *time_s),
+        Outcome::TimedOut => ("timed_out".into(), f64::NAN),
+        Outcome::Diverged { time_s } => ("diverged".into(), *time_s),
+    }
+}
+
+/// Every vehicle of every trial as CSV.
+pub fn to_csv(e: &Experiment, records: &[TrialRecord]) -> String {
+    let mut s = String::from(
+        "cell,scenario,trial,world_seed,vehicle,outcome,time_s,min_clearance_m,sharp_turns,mean_abs_curvature,final_error_m,min_target_distance_m,max_target_distance_m,final_origin_distance_m,final_speed_mps\n",
+    );
+    for r in records {
+        let c = &e.cells[r.cell];
+        for (i, v) in r.vehicles.iter().enumerate() {
+            let (kind, t) = outcome_fields(&v.outcome);
+            let _ = writeln!(
+                s,
+                "\"{}\",\"{}\",{},{},{i},{kind},{t},{},{},{},{},{},{},{},{}",
+                c.label,
+                c.scenario.label(),
+                r.trial,
+                r.world_seed,
+                v.min_clearance_m,
+                v.sharp_turns,
+                v.mean_abs_curvature,
+                v.final_error_m,
+                v.min_target_distance_m,
+                v.max_target_distance_m,
+                v.final_origin_distance_m,
+                v.final_speed_mps
+            );
+        }
+    }
+    s
+}
+
+fn json_num(x: f64) -> String {
+    if x.is_finite() { format!("{x}") } else { "null".into() }
+}
+
+/// Every trial as JSON lines (one object per trial; non-finite numbers are `null`).
+pub fn to_jsonl(e: &Experiment, records: &[TrialRecord]) -> String {
+    let mut s = String::new();
+    for r in records {
+        let c = &e.cells[r.cell];
+        let vs: Vec<String> = r
+            .vehicles
+            .iter()
+            .map(|v| {
+                let (kind, t) = outcome_fields(&v.outcome);
+                format!(
+                    "{{\"outcome\":\"{kind}\",\"time_s\":{},\"min_clearance_m\":{},\"sharp_turns\":{},\"mean_abs_curvature\":{},\"final_error_m\":{},\"min_target_distance_m\":{},\"max_target_distance_m\":{},\"final_origin_distance_m\":{},\"final_speed_mps\":{}}}",
+                    json_num(t),
+                    json_num(v.min_clearance_m),
+                    v.sharp_turns,
+                    json_num(v.mean_abs_curvature),
+                    json_num(v.final_error_m),
+                    json_num(v.min_target_distance_m),
+                    json_num(v.max_target_distance_m),
+                    json_num(v.final_origin_distance_m),
+                    json_num(v.final_speed_mps)
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "{{\"cell\":\"{}\",\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]}}",
+            c.label,
+            c.scenario.label(),
+            r.trial,
+            r.world_seed,
+            vs.join(",")
+        );
+    }
+    s
+}

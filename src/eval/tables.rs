@@ -1,0 +1,396 @@
+//! The paper's Tables 2–7 and the beyond-the-paper comparison, as experiments
+//! ([`super::experiment`]) plus Markdown beside the paper's numbers.
+//!
+//! Scoring follows §5.2: success = within 0.1 m of the target, no collision, within 3000
+//! steps of 0.02 s. The paper does not say whether SCR counts vehicles or trials: SCR here
+//! is per vehicle, and the share of trials in which every vehicle succeeded is shown too.
+//! ART, sharp turns and |κ| are means over successful vehicles.
+
+use super::experiment::{Cell, Experiment, Method, Scenario, SensorChoice, Summary, TrialRecord, summarize};
+use crate::control::apf::{ApfParams, ApfVariant, TargetVelocityMethod};
+use crate::plan::PlannerParams;
+use std::fmt::Write as _;
+
+/// The paper's four forests (d_min, N).
+pub const PAPER_ENVIRONMENTS: [(f64, usize); 4] = [(0.7, 15), (0.7, 12), (0.9, 12), (0.9, 9)];
+
+/// Table 2 (SCR, ART s) and Table 3 (sharp turns) per environment, controllers 1, 2, 3.
+pub const PAPER_TABLE2: [[(f64, f64, f64); 3]; 4] = [
+    [(0.950, 29.545, 79.427), (0.886, 27.433, 73.855), (0.364, 32.236, 122.403)],
+    [(0.968, 27.194, 54.788), (0.945, 25.223, 51.731), (0.675, 29.012, 90.938)],
+    [(0.986, 26.000, 41.925), (0.953, 24.181, 33.658), (0.950, 27.836, 75.417)],
+    [(0.989, 24.529, 30.434), (0.975, 22.801, 25.136), (0.968, 25.984, 53.372)],
+];
+
+/// Table 4: (overshooting cases, trapped cases) of 1000 trials, controllers 1, 2, 3.
+pub const PAPER_TABLE4: [(usize, usize); 3] = [(23, 24), (145, 199), (481, 641)];
+
+/// Table 5: (d_c, SCR, ART s) for controller 1 in (0.7, 12); d_c ≤ 0.4 ran 5000 steps.
+pub const PAPER_TABLE5: [(f64, f64, f64); 8] = [
+    (0.3, 0.517, 43.437),
+    (0.4, 0.930, 34.983),
+    (0.5, 0.968, 27.194),
+    (0.6, 0.941, 22.340),
+    (0.7, 0.851, 19.606),
+    (0.8, 0.714, 18.705),
+    (0.9, 0.585, 19.146),
+    (1.0, 0.568, 17.710),
+];
+
+/// Table 6: (method, SCR, ART s, mean |κ|, sharp turns).
+pub const PAPER_TABLE6: [(&str, f64, f64, f64, f64); 4] = [
+    ("APF + TD3", 0.983, 15.312, 7.121, 0.651),
+    ("A* + SE(3)", 0.969, 19.458, 4.794, 0.480),
+    ("DQN + PPO", 0.885, 36.694, 6.610, 0.431),
+    ("Controller 3", 0.761, 18.249, 11.426, 1.112),
+];
+
+/// Table 7: GNRON cases per environment (columns as [`PAPER_ENVIRONMENTS`]), controllers 1–3.
+pub const PAPER_TABLE7: [[usize; 4]; 3] = [[19, 12, 10, 8], [20, 10, 11, 3], [6, 4, 4, 1]];
+
+/// The tables `fieldpilot eval` can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Table {
+    /// Tables 2, 3 and 7 (one run of the crossing protocol gives all three).
+    Crossing,
+    /// Table 4: the triangular trap.
+    Trap,
+    /// Table 5: the d_c sweep.
+    ClipSweep,
+    /// Table 6: single agent, APF + TD3 vs A* + SE(3) vs controller 3.
+    Single,
+    /// Beyond the paper: GNRON damping, Hessian, vortex, realistic sensor.
+    Extras,
+}
+
+impl Table {
+    /// From the paper's table number (2, 3, 7 → the crossing run) or "extras".
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "2" | "3" | "7" => Some(Self::Crossing),
+            "4" => Some(Self::Trap),
+            "5" => Some(Self::ClipSweep),
+            "6" => Some(Self::Single),
+            "extras" => Some(Self::Extras),
+            _ => None,
+        }
+    }
+
+    /// File stem of the outputs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Crossing => "table2",
+            Self::Trap => "table4",
+            Self::ClipSweep => "table5",
+            Self::Single => "table6",
+            Self::Extras => "extras",
+        }
+    }
+}
+
+/// The paper's controller number of a variant.
+pub fn variant_number(v: ApfVariant) -> usize {
+    match v {
+        ApfVariant::Full => 1,
+        ApfVariant::NoRadialCancellation => 2,
+        ApfVariant::NoVelocity => 3,
+    }
+}
+
+/// Variant of the paper's controller number.
+pub fn variant_of(k: usize) -> Option<ApfVariant> {
+    match k {
+        1 => Some(ApfVariant::Full),
+        2 => Some(ApfVariant::NoRadialCancellation),
+        3 => Some(ApfVariant::NoVelocity),
+        _ => None,
+    }
+}
+
+const VARIANTS: [ApfVariant; 3] = [ApfVariant::Full, ApfVariant::NoRadialCancellation, ApfVariant::NoVelocity];
+
+fn apf_cell(label: String, scenario: Scenario, a: ApfParams) -> Cell {
+    Cell { label, scenario, method: Method::Apf(a), sensor: SensorChoice::Ideal, max_steps: 3000 }
+}
+
+/// The cells of a table. `base` carries λ, d, d_c, v̄, ṽ and options; `envs` and
+/// `variants` restrict the crossing table (empty = the paper's).
+pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], variants: &[ApfVariant]) -> Vec<Cell> {
+    let envs = if envs.is_empty() { PAPER_ENVIRONMENTS.to_vec() } else { envs.to_vec() };
+    let variants = if variants.is_empty() { VARIANTS.to_vec() } else { variants.to_vec() };
+    let with = |v: ApfVariant| ApfParams { variant: v, ..*base };
+    match table {
+        Table::Crossing => envs
+            .iter()
+            .flat_map(|&(d_min_m, n)| {
+                variants.iter().map(move |&v| {
+                    apf_cell(
+                        format!("({d_min_m}, {n}) c{}", variant_number(v)),
+                        Scenario::Crossing { d_min_m, n },
+                        with(v),
+                    )
+                })
+            })
+            .collect(),
+        Table::Trap => variants
+            .iter()
+            .map(|&v| apf_cell(format!("trap c{}", variant_number(v)), Scenario::Trap, with(v)))
+            .collect(),
+        Table::ClipSweep => PAPER_TABLE5
+            .iter()
+            .map(|&(clip_m, _, _)| Cell {
+                max_steps: if clip_m <= 0.4 { 5000 } else { 3000 },
+                ..apf_cell(
+                    format!("d_c {clip_m}"),
+                    Scenario::Crossing { d_min_m: 0.7, n: 12 },
+                    ApfParams { clip_m, ..with(ApfVariant::Full) },
+                )
+            })
+            .collect(),
+        Table::Single => vec![
+            apf_cell("APF + TD3".into(), Scenario::Single, with(ApfVariant::Full)),
+            Cell {
+                label: "A* + SE(3)".into(),
+                scenario: Scenario::Single,
+                method: Method::AstarSe3(PlannerParams::default()),
+                sensor: SensorChoice::Ideal,
+                max_steps: 3000,
+            },
+            apf_cell("Controller 3".into(), Scenario::Single, with(ApfVariant::NoVelocity)),
+        ],
+        Table::Extras => {
+            let full = with(ApfVariant::Full);
+            let mut out = Vec::new();
+            for scenario in [Scenario::Crossing { d_min_m: 0.7, n: 12 }, Scenario::Trap, Scenario::Single] {
+                let l = scenario.label();
+                out.push(apf_cell(format!("{l} paper (c1)"), scenario, full));
+                out.push(apf_cell(format!("{l} + GNRON damping"), scenario, ApfParams { gnron_radius_m: 1.0, ..full }));
+                out.push(apf_cell(
+                    format!("{l} + Hessian v_tar"),
+                    scenario,
+                    ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full },
+                ));
+                out.push(apf_cell(format!("{l} + vortex"), scenario, ApfParams { vortex_gain: 1.0, ..full }));
+                let hessian = ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full };
+                out.push(apf_cell(
+                    format!("{l} + vortex + Hessian"),
+                    scenario,
+                    ApfParams { vortex_gain: 1.0, ..hessian },
+                ));
+                let scan = |noise_std_m: f64| SensorChoice::Scan { noise_std_m };
+                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan 72×5°"), scenario, full) });
+                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan + Hessian"), scenario, hessian) });
+                out.push(Cell {
+                    sensor: scan(0.02),
+                    ..apf_cell(format!("{l} scan 2 cm noise + Hessian"), scenario, hessian)
+                });
+            }
+            out
+        }
+    }
+}
+
+fn f3(x: f64) -> String {
+    if x.is_finite() { format!("{x:.3}") } else { "–".into() }
+}
+
+fn f2(x: f64) -> String {
+    if x.is_finite() { format!("{x:.2}") } else { "–".into() }
+}
+
+fn env_of(c: &Cell) -> Option<usize> {
+    match c.scenario {
+        Scenario::Crossing { d_min_m, n } => PAPER_ENVIRONMENTS.iter().position(|&(d, k)| d == d_min_m && k == n),
+        _ => None,
+    }
+}
+
+fn variant_of_cell(c: &Cell) -> Option<usize> {
+    match c.method {
+        Method::Apf(a) => Some(variant_number(a.variant)),
+        Method::AstarSe3(_) => None,
+    }
+}
+
+/// Markdown for `table` from the records of experiment `e`.
+pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String {
+    let sums: Vec<Summary> = (0..e.cells.len()).map(|i| summarize(records, i)).collect();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} trials per cell, master seed {}; success = within 0.1 m, no collision, within the step limit (0.02 s steps). Paper values in parentheses.\n",
+        e.trials, e.seed
+    );
+    match table {
+        Table::Crossing => {
+            s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let k = variant_of_cell(c).unwrap_or(0);
+                let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
+                let _ = writeln!(
+                    s,
+                    "| {} | {k} | {} ({}) | {} | {} ({}) | {} | {} ({}) |",
+                    c.scenario.label(),
+                    f3(m.scr()),
+                    p.map_or("–".into(), |p| f3(p.0)),
+                    f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
+                    f2(m.art_s),
+                    p.map_or("–".into(), |p| f3(p.1)),
+                    m.collided,
+                    m.timed_out,
+                    m.stalled
+                );
+            }
+            s.push_str("\n**Table 3** — mean number of sharp turns (|κ| > 1000, Eq. 26) over successful vehicles\n\n| (d_min, N) | controller | sharp turns (paper) | mean abs κ 1/m |\n|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let k = variant_of_cell(c).unwrap_or(0);
+                let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
+                let _ = writeln!(
+                    s,
+                    "| {} | {k} | {} ({}) | {} |",
+                    c.scenario.label(),
+                    f2(m.sharp_turns),
+                    p.map_or("–".into(), |p| f3(p.2)),
+                    f2(m.mean_abs_curvature)
+                );
+            }
+            s.push_str("\n**Table 7** — GNRON cases: vehicles that failed the 0.1 m criterion but came within 0.3 m\n\n| (d_min, N) | controller | GNRON vehicles (paper, of its 1000 trials) |\n|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let k = variant_of_cell(c).unwrap_or(0);
+                let p = env_of(c).and_then(|i| PAPER_TABLE7.get(k.wrapping_sub(1)).map(|row| row[i]));
+                let _ = writeln!(
+                    s,
+                    "| {} | {k} | {} ({}) |",
+                    c.scenario.label(),
+                    m.gnron,
+                    p.map_or("–".into(), |p| p.to_string())
+                );
+            }
+        }
+        Table::Trap => {
+            s.push_str("**Table 4** — triangular trap: overshooting trials (a vehicle > 10 m from its target), trapped trials (a vehicle ends within 4 m of the origin)\n\n| controller | overshooting (paper /1000) | trapped (paper /1000) | SCR per vehicle | ART s | collided | timed out |\n|---|---|---|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let k = variant_of_cell(c).unwrap_or(0);
+                let p = PAPER_TABLE4.get(k.wrapping_sub(1));
+                let _ = writeln!(
+                    s,
+                    "| {k} | {} ({}) | {} ({}) | {} | {} | {} | {} |",
+                    m.overshoot_trials,
+                    p.map_or("–".into(), |p| p.0.to_string()),
+                    m.trapped_trials,
+                    p.map_or("–".into(), |p| p.1.to_string()),
+                    f3(m.scr()),
+                    f2(m.art_s),
+                    m.collided,
+                    m.timed_out
+                );
+            }
+        }
+        Table::ClipSweep => {
+            s.push_str("**Table 5** — clipping bound d_c, controller 1 in (0.7, 12); d_c ≤ 0.4 allowed 5000 steps\n\n| d_c m | SCR (paper) | ART s (paper) | collided | timed out |\n|---|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let clip = if let Method::Apf(a) = c.method { a.clip_m } else { f64::NAN };
+                let p = PAPER_TABLE5.iter().find(|p| p.0 == clip);
+                let _ = writeln!(
+                    s,
+                    "| {clip} | {} ({}) | {} ({}) | {} | {} |",
+                    f3(m.scr()),
+                    p.map_or("–".into(), |p| f3(p.1)),
+                    f2(m.art_s),
+                    p.map_or("–".into(), |p| f3(p.2)),
+                    m.collided,
+                    m.timed_out
+                );
+            }
+        }
+        Table::Single => {
+            s.push_str("**Table 6** — single agent, (0, 4.5) → (0, −4.5), twelve r = 0.4 m cylinders\n\n| method | SCR (paper) | ART s (paper) | mean abs κ 1/m (paper) | sharp turns (paper) | collided | timed out |\n|---|---|---|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let p = PAPER_TABLE6.iter().find(|p| p.0 == c.label);
+                let _ = writeln!(
+                    s,
+                    "| {} | {} ({}) | {} ({}) | {} ({}) | {} ({}) | {} | {} |",
+                    c.label,
+                    f3(m.scr()),
+                    p.map_or("–".into(), |p| f3(p.1)),
+                    f2(m.art_s),
+                    p.map_or("–".into(), |p| f3(p.2)),
+                    f2(m.mean_abs_curvature),
+                    p.map_or("–".into(), |p| f3(p.3)),
+                    f2(m.sharp_turns),
+                    p.map_or("–".into(), |p| f3(p.4)),
+                    m.collided,
+                    m.timed_out
+                );
+            }
+            s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
+        }
+        Table::Extras => {
+            s.push_str("**Beyond the paper** — each switch on top of controller 1, on the same worlds\n\n| cell | SCR per vehicle | all reached | ART s | sharp turns | GNRON | overshoot trials | trapped trials | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|---|---|---|\n");
+            for (c, m) in e.cells.iter().zip(&sums) {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) |",
+                    c.label,
+                    f3(m.scr()),
+                    f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
+                    f2(m.art_s),
+                    f2(m.sharp_turns),
+                    m.gnron,
+                    m.overshoot_trials,
+                    m.trapped_trials,
+                    m.collided,
+                    m.timed_out,
+                    m.stalled
+                );
+            }
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::DrlCascade;
+    use crate::eval::experiment::run;
+    use crate::vehicle::{Quadrotor, VehicleParams};
+
+    #[test]
+    fn every_table_runs_and_is_bitwise_deterministic_per_seed_and_thread_count() {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let cascade = DrlCascade::shipped(model.clone());
+        let base = ApfParams::default();
+        for (table, expect_cells) in
+            [(Table::Crossing, 2), (Table::Trap, 2), (Table::ClipSweep, 8), (Table::Single, 3), (Table::Extras, 24)]
+        {
+            let mut c = cells(table, &base, &[(0.9, 9)], &[ApfVariant::Full, ApfVariant::NoVelocity]);
+            assert_eq!(c.len(), expect_cells, "{table:?}");
+            if table != Table::Crossing {
+                c.truncate(2); // keep the test fast; every kind of cell is still covered below
+            }
+            let e = Experiment { cells: c, trials: 1, seed: 5, threads: 1 };
+            let one = run(&model, &cascade, &e, &|_, _| {});
+            let two = run(&model, &cascade, &Experiment { threads: 2, ..e.clone() }, &|_, _| {});
+            assert_eq!(one, two, "{table:?}: thread count changed the results");
+            assert!(one.iter().all(|r| !r.vehicles.is_empty()));
+            let md = markdown(table, &e, &one);
+            assert!(md.contains("| ") && md.contains("paper") || table == Table::Extras, "{md}");
+        }
+    }
+
+    #[test]
+    fn a_seeded_a_star_and_scan_cell_fly() {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let cascade = DrlCascade::shipped(model.clone());
+        let single = cells(Table::Single, &ApfParams::default(), &[], &[]);
+        let extras = cells(Table::Extras, &ApfParams::default(), &[], &[]);
+        let scan = extras.iter().find(|c| matches!(c.sensor, SensorChoice::Scan { .. })).unwrap().clone();
+        let e = Experiment { cells: vec![single[1].clone(), scan], trials: 1, seed: 2, threads: 2 };
+        let r = run(&model, &cascade, &e, &|_, _| {});
+        assert_eq!(r[0].vehicles.len(), 1);
+        assert!(r[0].vehicles[0].outcome.is_success(), "A* + SE(3) reaches: {:?}", r[0].vehicles[0]);
+        assert!(r[0].vehicles[0].min_clearance_m > 0.0);
+        assert_eq!(r[1].vehicles.len(), 3);
+    }
+}
