@@ -16,6 +16,21 @@
         <description>time_boot_ms is the time of the simulator state the setpoint was computed from; in lockstep the simulator advances once every vehicle under offboard control has answered for that time.</description>
       </entry>
     </enum>
+    <enum name="FIELDPILOT_HIT">
+      <description>What a simulated vehicle collided with.</description>
+      <entry value="1" name="FIELDPILOT_HIT_FLOOR">
+        <description>The floor (too fast or too tilted to count as a landing).</description>
+      </entry>
+      <entry value="2" name="FIELDPILOT_HIT_CEILING">
+        <description>The ceiling.</description>
+      </entry>
+      <entry value="3" name="FIELDPILOT_HIT_CYLINDER">
+        <description>A cylinder of the world; index is its position in the world file.</description>
+      </entry>
+      <entry value="4" name="FIELDPILOT_HIT_VEHICLE">
+        <description>Another vehicle; index is its vehicle index (system id minus one).</description>
+      </entry>
+    </enum>
     <enum name="FIELDPILOT_APF_VARIANT">
       <description>Controller variants of the paper (Xi et al., Drones 2024, 8, 85, section 5.2).</description>
       <entry value="1" name="FIELDPILOT_APF_VARIANT_FULL">
@@ -48,6 +63,24 @@
       <field type="float[3]" name="repulsive_force" units="m">Sum of repulsive forces F_rep (Eq. 23); the paper adds it to position errors, so it is in metres.</field>
       <field type="float[3]" name="target_velocity" units="m/s">Target velocity v_tar (Eq. 22), LOCAL_NED.</field>
       <field type="float" name="nearest_obstacle_distance" units="m">Horizontal distance to the closest obstacle point; NaN if none in range.</field>
+    </message>
+    <message id="52502" name="FIELDPILOT_GROUND_TRUTH">
+      <description>The simulator's true state of one vehicle (no estimation error), LOCAL_NED about the vehicle's home, body FRD. Sent by fieldpilot sim for evaluation and logging; a real autopilot does not send it.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Simulator time.</field>
+      <field type="float[3]" name="position" units="m">Position, LOCAL_NED (x north, y east, z down).</field>
+      <field type="float[3]" name="velocity" units="m/s">Velocity, LOCAL_NED.</field>
+      <field type="float[4]" name="q">Attitude quaternion body FRD to LOCAL_NED, w x y z.</field>
+      <field type="float[3]" name="body_rates" units="rad/s">Body rates, FRD.</field>
+      <field type="float[4]" name="rotor_rpm" units="rpm">Rotor speeds, vehicle-file order.</field>
+      <field type="float" name="min_clearance" units="m">Smallest gap between this vehicle's collision sphere and any obstacle or other vehicle.</field>
+    </message>
+    <message id="52503" name="FIELDPILOT_COLLISION">
+      <description>A simulated vehicle collided; it stops where it hit (and stays an obstacle). Sent once per collision, with a STATUSTEXT.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Simulator time of the hit.</field>
+      <field type="uint8_t" name="hit" enum="FIELDPILOT_HIT">What it hit.</field>
+      <field type="uint16_t" name="index">Cylinder or vehicle index; 0 for floor and ceiling.</field>
+      <field type="float[3]" name="position" units="m">Where, LOCAL_NED.</field>
+      <field type="float" name="speed" units="m/s">Speed at the hit.</field>
     </message>
   </messages>
 </mavlink>

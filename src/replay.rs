@@ -84,13 +84,10 @@ impl Schedule {
             if t < 0.0 {
                 return Err(ScheduleError { line, reason: format!("time {t} is negative") });
             }
-            if let Some((prev, _)) = rows.last() {
-                if t < *prev {
-                    return Err(ScheduleError {
-                        line,
-                        reason: format!("time {t} is before the previous row's {prev}"),
-                    });
-                }
+            if let Some((prev, _)) = rows.last()
+                && t < *prev
+            {
+                return Err(ScheduleError { line, reason: format!("time {t} is before the previous row's {prev}") });
             }
             let m = [nums[1], nums[2], nums[3], nums[4]];
             rows.push((t, if is_rpm { MotorCommand::Rpm(m) } else { MotorCommand::Pwm(m) }));

@@ -92,7 +92,7 @@ fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
     for sub in ["sim", "bridge", "train", "eval", "plot", "fly", "world", "replay-motors", "run", "vehicle"] {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
     }
-    for (sub, issue) in [("sim", 5), ("bridge", 6), ("fly", 6)] {
+    for (sub, issue) in [("bridge", 6), ("fly", 6)] {
         let o = fieldpilot(&[sub, "--some-option", "1"]);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         let e = String::from_utf8_lossy(&o.stderr);
@@ -204,4 +204,22 @@ fn plot_draws_a_trial_from_above() {
     assert!(s.contains("<polyline") && s.contains("reached at"));
     let o = fieldpilot(&["plot", "--controller", "7", "--out", svg.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
+}
+
+#[test]
+fn sim_rejects_bad_options_before_binding_anything() {
+    for (args, needle) in [
+        (vec!["sim", "--speed", "0"], "needs --lockstep"),
+        (vec!["sim", "--home", "100,0,0"], "--home 100,0,0"),
+        (vec!["sim", "--vehicles", "0"], "--vehicles"),
+        (vec!["sim", "--world", "/nonexistent.toml"], "cannot read"),
+    ] {
+        let o = fieldpilot(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }

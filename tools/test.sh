@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # fieldpilot's whole test suite: the README's test command and what CI runs (.ci/run).
-# Needs only the Rust toolchain (cargo, clippy, rustfmt) and python3 (standard library).
+# Needs the Rust toolchain (cargo, clippy, rustfmt) and python3 with venv + pip; it makes
+# its own virtual environment (target/venv) with pymavlink and pytest from PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -13,9 +14,10 @@ cargo clippy --release --all-targets --locked -- -D warnings
 step "docs (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --locked --quiet
 step "core: no sockets, clocks or globals in the pure modules"
-# The core modules must not reach for I/O, time or global RNGs (DESIGN.md §1).
+# The core modules must not reach for I/O, time or global RNGs (DESIGN.md §1); only the
+# CLI and the UDP shell (src/link/sim_server.rs) may.
 if grep -rnE 'std::net|tokio|std::time|SystemTime|Instant::|thread_rng|OnceLock|lazy_static|static mut' \
-    src --include='*.rs' | grep -v '^src/main.rs'; then
+    src --include='*.rs' | grep -v -e '^src/main.rs' -e '^src/link/sim_server.rs'; then
   echo "the pure core uses I/O, clocks or globals (see above)" >&2
   exit 1
 fi
@@ -23,8 +25,15 @@ step "rust tests"
 cargo test --release --locked
 step "dialect"
 python3 tools/check_dialect.py dialects/fieldpilot.xml
-step "python tools"
-python3 -m unittest discover -s tools -p 'test_*.py'
+step "python environment (target/venv: pymavlink, pytest)"
+VENV=target/venv
+if [ ! -x "$VENV/bin/python" ]; then
+  python3 -m venv "$VENV"
+fi
+"$VENV/bin/pip" install --quiet --disable-pip-version-check -r tools/requirements.txt
+step "python tools and mission tests (pymavlink against fieldpilot sim over UDP)"
+cargo build --release --locked --quiet
+(cd tools && "../$VENV/bin/python" -m pytest -q -p no:cacheprovider .)
 step "main job (README)"
 cargo run --release --locked --quiet -- run
 echo

@@ -208,10 +208,10 @@ impl Mlp {
                     b.len()
                 ));
             }
-            if let Some(prev) = out.last().map(|l: &Layer| l.outputs) {
-                if prev != i {
-                    return Err(format!("layer {k} takes {i} inputs but the previous layer gives {prev}"));
-                }
+            if let Some(prev) = out.last().map(|l: &Layer| l.outputs)
+                && prev != i
+            {
+                return Err(format!("layer {k} takes {i} inputs but the previous layer gives {prev}"));
             }
             if !w.iter().chain(b.iter()).all(|v| v.is_finite()) {
                 return Err(format!("layer {k}: weights must be finite"));
@@ -273,7 +273,7 @@ impl Mlp {
             let (src, dst) = if k % 2 == 0 { (&a, &mut b) } else { (&b, &mut a) };
             dense_one(l, src, &mut dst[..l.outputs], k == last, self.output);
         }
-        let res = if last % 2 == 0 { &b } else { &a };
+        let res = if last.is_multiple_of(2) { &b } else { &a };
         y.copy_from_slice(&res[..y.len()]);
     }
 

@@ -76,10 +76,8 @@ pub fn scan_obstacles(
         let j = (start + k) % n;
         let prev = (j + n - 1) % n;
         let continues = k > 0 && (ring.is_some() || j > 0) && joined(prev, j);
-        if !continues {
-            if let Some((a, b, br)) = best.take() {
-                push(scan, p, yaw_rad, at(0.5 * (a + b) as f64), br, range_m, out);
-            }
+        if !continues && let Some((a, b, br)) = best.take() {
+            push(scan, p, yaw_rad, at(0.5 * (a + b) as f64), br, range_m, out);
         }
         if let Some(x) = r[j] {
             best = match best {

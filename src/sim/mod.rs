@@ -36,7 +36,7 @@ impl SimConfig {
         if control_hz == 0 || physics_hz == 0 {
             return Err(ConfigError("control and physics rates must be > 0 Hz".into()));
         }
-        if physics_hz % control_hz != 0 {
+        if !physics_hz.is_multiple_of(control_hz) {
             return Err(ConfigError(format!(
                 "physics rate {physics_hz} Hz must be an integer multiple of the control rate {control_hz} Hz"
             )));
@@ -87,6 +87,9 @@ pub enum VehicleStatus {
         /// Simulated time (s).
         time_s: f64,
     },
+    /// Resting on the floor (only with ground contact on, see [`Sim::set_ground_contact`]):
+    /// held level and still until the rotors lift it.
+    Landed,
 }
 
 /// One simulated vehicle.
@@ -144,7 +147,11 @@ pub struct Sim {
     world: World,
     vehicles: Vec<SimVehicle>,
     physics_steps: u64,
+    touchdown_mps: Option<f64>,
 }
+
+/// Largest tilt at which touching the floor counts as a landing (rad, ≈ 29°).
+const TOUCHDOWN_TILT_RAD: f64 = 0.5;
 
 impl Sim {
     /// Every vehicle of `world` flies `model`, starting at rest at its start pose with
@@ -176,7 +183,26 @@ impl Sim {
                 }
             })
             .collect();
-        Self { config, world, vehicles, physics_steps: 0 }
+        Self { config, world, vehicles, physics_steps: 0, touchdown_mps: None }
+    }
+
+    /// Ground contact, off by default (the paper's experiments count any floor contact as a
+    /// collision). With `Some(v)`, a vehicle that touches the floor at no more than `v` m/s
+    /// and less than 0.5 rad of tilt lands instead of crashing, and landed vehicles rest on
+    /// the floor until their thrust lifts them; `fieldpilot sim` uses this for takeoff and
+    /// landing.
+    pub fn set_ground_contact(&mut self, touchdown_mps: Option<f64>) {
+        self.touchdown_mps = touchdown_mps;
+    }
+
+    /// Puts vehicle `i` at rest on the floor below its current position (level, same
+    /// heading, rotors stopped) and marks it [`VehicleStatus::Landed`].
+    pub fn land(&mut self, i: usize) {
+        let floor = self.world.room.floor_m;
+        let v = &mut self.vehicles[i];
+        v.state = rest_on_floor(&v.state, floor, v.model.params().body.collision_radius_m, [0.0; 4]);
+        v.rpm_target = [0.0; 4];
+        v.status = VehicleStatus::Landed;
     }
 
     /// Rates.
@@ -231,9 +257,23 @@ impl Sim {
         }
         let dt = self.config.physics_dt();
         let mut events = Vec::new();
+        let floor = self.world.room.floor_m;
         for _ in 0..self.config.substeps() {
-            for v in self.vehicles.iter_mut().filter(|v| v.status == VehicleStatus::Flying) {
-                v.state = v.model.step(&v.state, &v.rpm_target, dt);
+            for v in self.vehicles.iter_mut() {
+                match v.status {
+                    VehicleStatus::Flying => v.state = v.model.step(&v.state, &v.rpm_target, dt),
+                    VehicleStatus::Landed => {
+                        let next = v.model.step(&v.state, &v.rpm_target, dt);
+                        let r = v.model.params().body.collision_radius_m;
+                        if next.position_m.z > rest_height(floor, r) && next.is_finite() {
+                            v.state = next;
+                            v.status = VehicleStatus::Flying;
+                        } else {
+                            v.state = rest_on_floor(&v.state, floor, r, next.rotor_rpm);
+                        }
+                    }
+                    _ => {}
+                }
             }
             self.physics_steps += 1;
             let t = self.time_s();
@@ -254,19 +294,41 @@ impl Sim {
                     .filter(|(j, _)| *j != i)
                     .map(|(j, o)| (j, o.state.position_m, o.model.params().body.collision_radius_m));
                 if let Some(hit) = collision_of(&self.world, &p, r, others) {
+                    let st = &self.vehicles[i].state;
+                    let tilt = (st.attitude * Vec3::z()).z.clamp(-1.0, 1.0).acos();
+                    let soft = self
+                        .touchdown_mps
+                        .is_some_and(|vmax| st.velocity_mps.norm() <= vmax && tilt <= TOUCHDOWN_TILT_RAD);
+                    if hit == Hit::Floor && soft {
+                        let v = &mut self.vehicles[i];
+                        v.state = rest_on_floor(&v.state, floor, r, v.state.rotor_rpm);
+                        v.status = VehicleStatus::Landed;
+                        continue;
+                    }
                     self.vehicles[i].status = VehicleStatus::Crashed { hit, time_s: t };
                     events.push(CollisionEvent { vehicle: i, hit, time_s: t });
-                    if let Hit::Vehicle(j) = hit {
-                        if self.vehicles[j].status == VehicleStatus::Flying {
-                            self.vehicles[j].status = VehicleStatus::Crashed { hit: Hit::Vehicle(i), time_s: t };
-                            events.push(CollisionEvent { vehicle: j, hit: Hit::Vehicle(i), time_s: t });
-                        }
+                    if let Hit::Vehicle(j) = hit
+                        && self.vehicles[j].status == VehicleStatus::Flying
+                    {
+                        self.vehicles[j].status = VehicleStatus::Crashed { hit: Hit::Vehicle(i), time_s: t };
+                        events.push(CollisionEvent { vehicle: j, hit: Hit::Vehicle(i), time_s: t });
                     }
                 }
             }
         }
         events
     }
+}
+
+/// Height of the centre of a vehicle resting on the floor: just clear of it.
+fn rest_height(floor: f64, radius: f64) -> f64 {
+    floor + radius + 1e-3
+}
+
+fn rest_on_floor(s: &RigidBodyState, floor: f64, radius: f64, rotor_rpm: [f64; 4]) -> RigidBodyState {
+    let yaw = s.attitude.euler_angles().2;
+    let p = Vec3::new(s.position_m.x, s.position_m.y, rest_height(floor, radius));
+    RigidBodyState { rotor_rpm, ..RigidBodyState::at_rest(p, yaw, 0.0) }
 }
 
 #[cfg(test)]
@@ -350,5 +412,41 @@ mod tests {
         assert_eq!(ev[0].hit, Hit::Cylinder(1));
         // Surface at x = 0.1, sphere radius 0.06: contact at x = 0.04, t = 0.04 s.
         assert!((ev[0].time_s - 0.04).abs() < 0.0021, "{}", ev[0].time_s);
+    }
+
+    #[test]
+    fn ground_contact_lands_softly_rests_and_lifts_off() {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let hover = model.params().hover_rpm();
+        let mut sim = Sim::new(World::new("t", vec![spec("a", [0.0, 0.0, 0.3])], vec![]), &model, SimConfig::default());
+        // Without ground contact a slow touch is a floor collision (the paper's scoring).
+        let mut off = sim.clone();
+        let mut hit = false;
+        for _ in 0..100 {
+            hit |= off.step(&[MotorCommand::uniform_rpm(hover * 0.97)]).iter().any(|e| e.hit == Hit::Floor);
+        }
+        assert!(hit);
+        // With it, the same descent lands and the vehicle rests at the floor.
+        sim.set_ground_contact(Some(1.0));
+        for _ in 0..100 {
+            assert!(sim.step(&[MotorCommand::uniform_rpm(hover * 0.97)]).is_empty());
+        }
+        assert_eq!(sim.vehicles()[0].status(), VehicleStatus::Landed);
+        let z = sim.vehicles()[0].state().position_m.z;
+        assert!((z - 0.061).abs() < 1e-9, "{z}");
+        // Idle rotors: stays put. More than hover: lifts off.
+        sim.step(&[MotorCommand::uniform_rpm(hover * 0.5)]);
+        assert_eq!(sim.vehicles()[0].status(), VehicleStatus::Landed);
+        for _ in 0..50 {
+            sim.step(&[MotorCommand::uniform_rpm(hover * 1.1)]);
+        }
+        assert_eq!(sim.vehicles()[0].status(), VehicleStatus::Flying);
+        assert!(sim.vehicles()[0].state().position_m.z > 0.2);
+        // A fast impact is still a crash.
+        let mut fast =
+            Sim::new(World::new("t", vec![spec("a", [0.0, 0.0, 3.0])], vec![]), &model, SimConfig::default());
+        fast.set_ground_contact(Some(1.0));
+        let crashed = (0..200).any(|_| !fast.step(&[MotorCommand::uniform_rpm(0.0)]).is_empty());
+        assert!(crashed, "a free fall from 3 m is not a landing");
     }
 }

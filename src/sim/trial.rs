@@ -235,7 +235,7 @@ pub fn run_trial_sensed(
             outcome[i] = match v.status() {
                 VehicleStatus::Crashed { hit, time_s } => Some(Outcome::Collided { hit, time_s }),
                 VehicleStatus::Diverged { time_s } => Some(Outcome::Diverged { time_s }),
-                VehicleStatus::Flying => {
+                VehicleStatus::Flying | VehicleStatus::Landed => {
                     let d = (v.state().position_m - targets[i].position_m).norm();
                     (d <= limits.reach_radius_m).then(|| {
                         reach_step[i] = Some(paths[i].len());

@@ -319,7 +319,7 @@ impl Td3 {
         }
         self.updates += 1;
         // Eq. (9): delayed actor update, ascending Q₁(s, μ(s)).
-        if self.updates % self.cfg.policy_delay.max(1) as u64 == 0 {
+        if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
             Self::actor_forward(&self.actor, odd, &self.bs, n, &mut self.actor_bufs);
             let a_pi = self.actor_bufs.out.clone();
             Self::concat(&mut self.x, &self.bs, &a_pi, sd, ad, n);

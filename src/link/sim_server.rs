@@ -1,0 +1,263 @@
+//! The I/O shell of `fieldpilot sim`: one UDP socket per link, pacing (real time with a
+//! speed factor, or lockstep), tlog recording. Everything it does to the vehicles goes
+//! through [`crate::sitl::Sitl`]; this file only moves bytes and keeps time.
+//!
+//! Sockets: vehicle i's onboard link binds `onboard_port + i` and sends to
+//! `onboard_remote + i` until someone writes to it, then answers the last sender (PX4's
+//! behaviour). The GCS link binds `gcs_port + i` and sends to `gcs_remote` (14550 for every
+//! vehicle, as PX4 SITL). A base port of 0 binds ephemeral ports (tests); the bound ports
+//! are printed on the ready line.
+
+use super::frame::{self, Frame, RxStats};
+use crate::sitl::{Outgoing, Sitl};
+use std::io::Write as _;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::net::UdpSocket;
+use tokio::sync::mpsc;
+
+/// Where and how the simulator talks.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Address to bind (loopback unless told otherwise).
+    pub bind_ip: IpAddr,
+    /// Address of the default partners (before anyone writes).
+    pub remote_ip: IpAddr,
+    /// Onboard link local port of vehicle 0 (PX4: 14580); 0 = ephemeral.
+    pub onboard_port: u16,
+    /// Onboard link default remote port of vehicle 0 (PX4: 14540).
+    pub onboard_remote: u16,
+    /// GCS link local port of vehicle 0 (PX4: 18570); 0 = ephemeral.
+    pub gcs_port: u16,
+    /// GCS link default remote port, shared by every vehicle (PX4: 14550).
+    pub gcs_remote: u16,
+    /// Lockstep: wait for offboard setpoints stamped with the current time before a tick.
+    pub lockstep: bool,
+    /// Simulated seconds per wall second; 0 = as fast as possible (lockstep only).
+    pub speed: f64,
+    /// Lockstep: longest wait for setpoints before ticking anyway.
+    pub lockstep_timeout: Duration,
+    /// Stop after this much simulated time (s).
+    pub duration_s: Option<f64>,
+    /// Record every frame sent and received here (tlog: 8-byte big-endian µs + frame).
+    pub tlog: Option<std::path::PathBuf>,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        let lo = IpAddr::from([127, 0, 0, 1]);
+        Self {
+            bind_ip: lo,
+            remote_ip: lo,
+            onboard_port: 14580,
+            onboard_remote: 14540,
+            gcs_port: 18570,
+            gcs_remote: 14550,
+            lockstep: false,
+            speed: 1.0,
+            lockstep_timeout: Duration::from_millis(500),
+            duration_s: None,
+            tlog: None,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Simulated time (s).
+    pub sim_s: f64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// Frames received / rejected by the codec.
+    pub rx: RxStats,
+    /// Frames sent.
+    pub tx_frames: u64,
+    /// Sends that failed (socket buffer full, unreachable).
+    pub tx_errors: u64,
+    /// Lockstep ticks taken after the timeout instead of on a setpoint.
+    pub lockstep_timeouts: u64,
+    /// The simulator's own counters.
+    pub sitl: crate::sitl::SitlStats,
+}
+
+struct Link {
+    socket: Arc<UdpSocket>,
+    peer: SocketAddr,
+    seq: u8,
+}
+
+/// Binds every link; returns them with their local addresses.
+async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
+    let mut links = Vec::with_capacity(2 * n);
+    for i in 0..n {
+        let k = i as u16;
+        let onboard_local = if cfg.onboard_port == 0 { 0 } else { cfg.onboard_port + k };
+        let gcs_local = if cfg.gcs_port == 0 { 0 } else { cfg.gcs_port + k };
+        for (local, remote) in [(onboard_local, cfg.onboard_remote.saturating_add(k)), (gcs_local, cfg.gcs_remote)] {
+            let socket = UdpSocket::bind(SocketAddr::new(cfg.bind_ip, local)).await?;
+            links.push(Link { socket: Arc::new(socket), peer: SocketAddr::new(cfg.remote_ip, remote), seq: 0 });
+        }
+    }
+    Ok(links)
+}
+
+/// Runs the simulator until `duration_s` of simulated time, or until `stop` is set (checked
+/// at least every lockstep timeout). `ready` is called
+/// once with one line per link ("vehicle 1 onboard 127.0.0.1:14580 -> 127.0.0.1:14540").
+///
+/// # Errors
+/// Socket errors at bind time, or tlog write errors.
+pub async fn run(
+    mut sitl: Sitl,
+    cfg: ServerConfig,
+    ready: impl FnOnce(&[String]),
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> std::io::Result<RunSummary> {
+    let n = sitl.vehicle_count();
+    let mut links = bind(n, &cfg).await?;
+    let lines: Vec<String> = links
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let local = l.socket.local_addr().map_or_else(|_| "?".into(), |a| a.to_string());
+            format!("vehicle {} {} {} -> {}", k / 2 + 1, if k % 2 == 0 { "onboard" } else { "gcs" }, local, l.peer)
+        })
+        .collect();
+    ready(&lines);
+    let mut tlog = match &cfg.tlog {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
+        None => None,
+    };
+    let (tx, mut rx) = mpsc::channel::<(usize, Vec<u8>, SocketAddr)>(4096);
+    let mut readers = Vec::new();
+    for (k, l) in links.iter().enumerate() {
+        let (sock, tx) = (l.socket.clone(), tx.clone());
+        readers.push(tokio::spawn(async move {
+            let mut buf = vec![0u8; 65536];
+            while let Ok((len, from)) = sock.recv_from(&mut buf).await {
+                if tx.send((k, buf[..len].to_vec(), from)).await.is_err() {
+                    break;
+                }
+            }
+        }));
+    }
+    drop(tx);
+    let mut summary = RunSummary::default();
+    let start = Instant::now();
+    let mut out: Vec<Outgoing> = Vec::new();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut tick_ready_at = Instant::now();
+    // First telemetry (heartbeats) before the first tick.
+    sitl.step(&mut out);
+    send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+    loop {
+        if cfg.duration_s.is_some_and(|d| sitl.time_s() >= d) || stop.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+        // The earliest wall time of the next tick: the pace, and in lockstep while a vehicle
+        // in OFFBOARD owes its setpoint, the timeout.
+        let paced = (cfg.speed > 0.0).then(|| start + Duration::from_secs_f64(sitl.time_s() / cfg.speed));
+        let waiting = cfg.lockstep && sitl.waiting_for_setpoints();
+        let tick_at = if waiting {
+            let lock = tick_ready_at + cfg.lockstep_timeout;
+            Some(paced.map_or(lock, |p| p.max(lock)))
+        } else {
+            paced
+        };
+        if tick_at.is_none_or(|t| Instant::now() >= t) {
+            if waiting {
+                summary.lockstep_timeouts += 1;
+            }
+            sitl.step(&mut out);
+            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+            tick_ready_at = Instant::now();
+            while let Ok((k, bytes, from)) = rx.try_recv() {
+                receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+            }
+            if tick_at.is_none() {
+                // Flat out: let the receive tasks run between ticks.
+                tokio::task::yield_now().await;
+            }
+            continue;
+        }
+        let got = match tick_at {
+            Some(t) => tokio::select! {
+                m = rx.recv() => m,
+                () = tokio::time::sleep_until(t.into()) => None,
+            },
+            None => rx.recv().await,
+        };
+        if let Some((k, bytes, from)) = got {
+            receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+        }
+    }
+    for r in readers {
+        r.abort();
+    }
+    if let Some(t) = tlog.as_mut() {
+        t.flush()?;
+    }
+    summary.sim_s = sitl.time_s();
+    summary.wall_s = start.elapsed().as_secs_f64();
+    summary.sitl = sitl.stats();
+    Ok(summary)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn receive(
+    sitl: &mut Sitl,
+    links: &mut [Link],
+    k: usize,
+    bytes: &[u8],
+    from: SocketAddr,
+    frames: &mut Vec<Frame>,
+    out: &mut Vec<Outgoing>,
+    summary: &mut RunSummary,
+    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+) -> std::io::Result<()> {
+    // Answer whoever writes to the link.
+    links[k].peer = from;
+    frames.clear();
+    let st = frame::decode(bytes, frames);
+    summary.rx.add(&st);
+    let t = sitl.unix_time_us();
+    for f in frames.iter() {
+        if let Some(w) = tlog.as_mut() {
+            w.write_all(&t.to_be_bytes())?;
+            w.write_all(&frame::encode_v2(f.header, &f.msg))?;
+        }
+        sitl.handle(k, f, out);
+    }
+    send_all(links, out, summary, tlog, t)
+}
+
+fn send_all(
+    links: &mut [Link],
+    out: &mut Vec<Outgoing>,
+    summary: &mut RunSummary,
+    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+    t_us: u64,
+) -> std::io::Result<()> {
+    for o in out.drain(..) {
+        let Some(l) = links.get_mut(o.link) else { continue };
+        let seq = o.sequence.unwrap_or_else(|| {
+            let s = l.seq;
+            l.seq = l.seq.wrapping_add(1);
+            s
+        });
+        let header =
+            mavlink::MavHeader { system_id: u32::from(o.system_id), component_id: o.component_id, sequence: seq };
+        let bytes = frame::encode_v2(header, &o.msg);
+        match l.socket.try_send_to(&bytes, l.peer) {
+            Ok(_) => summary.tx_frames += 1,
+            Err(_) => summary.tx_errors += 1,
+        }
+        if let Some(w) = tlog.as_mut() {
+            w.write_all(&t_us.to_be_bytes())?;
+            w.write_all(&bytes)?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,320 @@
+//! `fieldpilot sim`'s autopilot: N simulated quadrotors that behave on MAVLink like PX4
+//! SITL vehicles (modes, arming, commands with COMMAND_ACK, offboard setpoints with the
+//! proof-of-life timeout, the mission and parameter protocols, PX4's telemetry streams).
+//!
+//! Pure: no sockets, no clock. The shell (`link::sim_server`) feeds it decoded frames with
+//! the link they came from and calls [`Sitl::step`] once per control period; everything
+//! it wants sent comes back as [`Outgoing`] messages. Simulated time is the only time, so
+//! a run is deterministic given the order of the frames it is fed (lockstep guarantees
+//! that order over UDP).
+//!
+//! Links: vehicle i has link `2i` (onboard/API, PX4's 14580+i → 14540+i) and link `2i+1`
+//! (GCS, PX4's 18570+i → 14550).
+
+pub mod mission;
+pub mod params;
+mod telemetry;
+mod vehicle;
+
+use crate::error::ConfigError;
+use crate::link::Msg;
+use crate::link::frame::Frame;
+use crate::math::Vec3;
+use crate::rng::{ComponentRng, component_rng};
+use crate::sensors::ScanConfig;
+use crate::sim::{Sim, SimConfig, VehicleStatus};
+use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::world::World;
+pub use mission::{Geo, MissionItem, PX4_SITL_HOME, Plan};
+use vehicle::Autopilot;
+pub use vehicle::{Mode, SetpointRejection};
+
+/// MAV_COMP_ID_AUTOPILOT1.
+pub const AUTOPILOT_COMPID: u8 = 1;
+
+/// Which controller the simulated autopilot flies its own modes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InnerLoop {
+    /// The paper's DRL cascade (shipped policies).
+    #[default]
+    Drl,
+    /// The SE(3) geometric controller.
+    Se3,
+}
+
+/// Simulator settings.
+#[derive(Debug, Clone)]
+pub struct SitlConfig {
+    /// The world: cylinders and one vehicle per entry (its start x, y is where it stands).
+    pub world: World,
+    /// The vehicle model (every vehicle flies it).
+    pub model: Quadrotor,
+    /// Geodetic position of the world origin (x = y = 0 on the floor).
+    pub origin: Geo,
+    /// Master seed (sensor noise).
+    pub seed: u64,
+    /// Wall-clock UNIX time at boot (µs), for SYSTEM_TIME only; the shell injects it.
+    pub unix_boot_us: u64,
+    /// Controller for the autopilot's own modes (takeoff, hold, mission, land, RTL).
+    pub inner_loop: InnerLoop,
+    /// Start vehicles on the floor (PX4 SITL) rather than at their world start height.
+    pub start_on_ground: bool,
+}
+
+impl SitlConfig {
+    /// The world with the CF2X model, PX4's SITL home, vehicles on the ground.
+    pub fn new(world: World, model: Quadrotor) -> Self {
+        Self {
+            world,
+            model,
+            origin: PX4_SITL_HOME,
+            seed: 0,
+            unix_boot_us: 0,
+            inner_loop: InnerLoop::Drl,
+            start_on_ground: true,
+        }
+    }
+}
+
+/// A message to send.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outgoing {
+    /// Link index (see the module docs).
+    pub link: usize,
+    /// Sender system id.
+    pub system_id: u8,
+    /// Sender component id.
+    pub component_id: u8,
+    /// For forwarded frames, the sender's sequence number; `None` = the link's own counter.
+    pub sequence: Option<u8>,
+    /// The message.
+    pub msg: Msg,
+}
+
+/// Counters of what the simulator refused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SitlStats {
+    /// Frames handled.
+    pub handled: u64,
+    /// Frames for other systems (ignored, not acted on).
+    pub other_system: u64,
+    /// Frames forwarded to the vehicle's other link.
+    pub forwarded: u64,
+    /// Setpoints refused (non-unit quaternion, NaN, out of range, bad mask).
+    pub rejected_setpoints: u64,
+    /// Commands answered UNSUPPORTED / DENIED / TEMPORARILY_REJECTED / FAILED.
+    pub refused_commands: u64,
+    /// Mission items refused with a MISSION_ACK error.
+    pub refused_mission_items: u64,
+    /// PARAM_SET refused.
+    pub refused_params: u64,
+}
+
+/// The simulator: physics of every vehicle plus one autopilot each.
+#[derive(Debug)]
+pub struct Sitl {
+    sim: Sim,
+    pilots: Vec<Autopilot>,
+    scan_rngs: Vec<ComponentRng>,
+    origin: Geo,
+    unix_boot_us: u64,
+    stats: SitlStats,
+    scan: ScanConfig,
+}
+
+impl Sitl {
+    /// Builds the simulator.
+    ///
+    /// # Errors
+    /// [`ConfigError`] for a world without vehicles or more than 254 of them.
+    pub fn try_new(cfg: SitlConfig) -> Result<Self, ConfigError> {
+        let n = cfg.world.vehicles.len();
+        if n == 0 || n > 254 {
+            return Err(ConfigError(format!("the sim needs 1 to 254 vehicles (got {n})")));
+        }
+        let mut sim = Sim::new(cfg.world.clone(), &cfg.model, SimConfig::default());
+        sim.set_ground_contact(Some(1.0));
+        if cfg.start_on_ground {
+            for i in 0..n {
+                sim.land(i);
+            }
+        }
+        let pilots = (0..n)
+            .map(|i| {
+                let home = sim.vehicles()[i].state().position_m;
+                let home = Vec3::new(home.x, home.y, cfg.world.room.floor_m);
+                Autopilot::new(i, &cfg.model, cfg.inner_loop, home, !cfg.start_on_ground)
+            })
+            .collect();
+        let scan_rngs = (0..n).map(|i| component_rng(cfg.seed, &format!("sitl/scan/{i}"))).collect();
+        Ok(Self {
+            sim,
+            pilots,
+            scan_rngs,
+            origin: cfg.origin,
+            unix_boot_us: cfg.unix_boot_us,
+            stats: SitlStats::default(),
+            scan: ScanConfig::default(),
+        })
+    }
+
+    /// Number of vehicles.
+    pub fn vehicle_count(&self) -> usize {
+        self.pilots.len()
+    }
+
+    /// Number of links (two per vehicle).
+    pub fn link_count(&self) -> usize {
+        2 * self.pilots.len()
+    }
+
+    /// Simulated time since boot (ms).
+    pub fn time_boot_ms(&self) -> u32 {
+        (self.sim.time_s() * 1000.0).round() as u32
+    }
+
+    /// UNIX time of the simulated present (µs): boot time plus simulated time, so tlogs of
+    /// the same seeded run are identical.
+    pub fn unix_time_us(&self) -> u64 {
+        self.unix_boot_us + (self.sim.time_s() * 1e6).round() as u64
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.sim.time_s()
+    }
+
+    /// The physics (read-only: positions, statuses, the world).
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> SitlStats {
+        self.stats
+    }
+
+    /// Flight mode of vehicle `i`.
+    pub fn mode(&self, i: usize) -> Mode {
+        self.pilots[i].mode()
+    }
+
+    /// True when vehicle `i` is armed.
+    pub fn armed(&self, i: usize) -> bool {
+        self.pilots[i].armed()
+    }
+
+    /// Lockstep: true while some vehicle in OFFBOARD has not yet sent a setpoint stamped
+    /// with the current time (its `time_boot_ms` ≥ the sim's), i.e. the next tick would use
+    /// a setpoint computed from an older state.
+    pub fn waiting_for_setpoints(&self) -> bool {
+        let now = self.time_boot_ms();
+        self.pilots.iter().any(|p| p.mode() == Mode::Offboard && p.armed() && p.setpoint_stamp_ms() < now)
+    }
+
+    /// Handles one frame received on `link`.
+    pub fn handle(&mut self, link: usize, frame: &Frame, out: &mut Vec<Outgoing>) {
+        let i = link / 2;
+        if i >= self.pilots.len() {
+            return;
+        }
+        self.stats.handled += 1;
+        let own_sys = (i + 1) as u8;
+        let target_sys = crate::link::frame::target_system(&frame.msg);
+        let target_comp = crate::link::frame::target_component(&frame.msg);
+        // PX4 with forwarding on: anything not addressed to the autopilot alone goes to the
+        // vehicle's other link, unchanged.
+        let for_us_only = target_sys == Some(own_sys) && target_comp == Some(AUTOPILOT_COMPID);
+        let from_self = frame.header.system_id == u32::from(own_sys) && frame.header.component_id == AUTOPILOT_COMPID;
+        if !for_us_only && !from_self {
+            self.stats.forwarded += 1;
+            out.push(Outgoing {
+                link: link ^ 1,
+                system_id: frame.header.system_id as u8,
+                component_id: frame.header.component_id,
+                sequence: Some(frame.header.sequence),
+                msg: frame.msg.clone(),
+            });
+        }
+        let addressed = match (target_sys, target_comp) {
+            (None, _) => true,
+            (Some(s), c) => (s == 0 || s == own_sys) && c.is_none_or(|c| c == 0 || c == AUTOPILOT_COMPID),
+        };
+        if !addressed {
+            if target_sys.is_some_and(|s| s != 0 && s != own_sys) {
+                self.stats.other_system += 1;
+            }
+            return;
+        }
+        let ctx = vehicle::Ctx {
+            link,
+            peer_sys: frame.header.system_id as u8,
+            peer_comp: frame.header.component_id,
+            time_s: self.sim.time_s(),
+            origin: self.origin,
+            unix_boot_us: self.unix_boot_us,
+        };
+        let mut events = Vec::new();
+        self.pilots[i].handle(&ctx, &frame.msg, &self.sim, &mut events, &mut self.stats);
+        self.apply(i, events, out);
+    }
+
+    fn apply(&mut self, i: usize, events: Vec<vehicle::Event>, out: &mut Vec<Outgoing>) {
+        for e in events {
+            match e {
+                vehicle::Event::Send { link, msg } => {
+                    out.push(Outgoing {
+                        link,
+                        system_id: (i + 1) as u8,
+                        component_id: AUTOPILOT_COMPID,
+                        sequence: None,
+                        msg,
+                    });
+                }
+                vehicle::Event::Both(msg) => {
+                    for link in [2 * i, 2 * i + 1] {
+                        out.push(Outgoing {
+                            link,
+                            system_id: (i + 1) as u8,
+                            component_id: AUTOPILOT_COMPID,
+                            sequence: None,
+                            msg: msg.clone(),
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// Advances one control period (20 ms): every autopilot computes its motor command from
+    /// the state now, the physics steps, collisions are reported, then telemetry that is due
+    /// goes out.
+    pub fn step(&mut self, out: &mut Vec<Outgoing>) {
+        let n = self.pilots.len();
+        let t = self.sim.time_s();
+        let dt = self.sim.config().control_dt();
+        let mut commands: Vec<MotorCommand> = Vec::with_capacity(n);
+        let mut events: Vec<Vec<vehicle::Event>> = vec![Vec::new(); n];
+        for (i, ev) in events.iter_mut().enumerate() {
+            let v = &self.sim.vehicles()[i];
+            let landed = v.status() == VehicleStatus::Landed;
+            commands.push(self.pilots[i].control(v.state(), landed, t, dt, self.origin, ev));
+        }
+        let hits = self.sim.step(&commands);
+        for h in hits {
+            self.pilots[h.vehicle].crashed(&h, &self.sim, &mut events[h.vehicle]);
+        }
+        let t = self.sim.time_s();
+        for (i, ev) in events.iter_mut().enumerate() {
+            let landed = self.sim.vehicles()[i].status() == VehicleStatus::Landed;
+            self.pilots[i].after_step(landed, t, ev);
+        }
+        let ctx = telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
+        for (i, ev) in events.iter_mut().enumerate() {
+            telemetry::due(&mut self.pilots[i], i, &self.sim, &ctx, &mut self.scan_rngs[i], ev);
+        }
+        for (i, ev) in events.into_iter().enumerate() {
+            self.apply(i, ev, out);
+        }
+    }
+}

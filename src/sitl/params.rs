@@ -1,0 +1,174 @@
+//! The simulated autopilot's parameters: the PX4 names clients use, with PX4's meaning,
+//! plus the simulator's own (`SIM_*`). Values are f32 as PARAM_VALUE carries them; integer
+//! parameters are sent bytewise (the int32 bits in the float field), as PX4 does.
+
+/// One parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Param {
+    /// Name (≤ 16 characters).
+    pub name: &'static str,
+    /// Current value.
+    pub value: f32,
+    /// Smallest accepted value.
+    pub min: f32,
+    /// Largest accepted value.
+    pub max: f32,
+    /// True for MAV_PARAM_TYPE_INT32 (sent bytewise), false for REAL32.
+    pub int: bool,
+    /// True when clients may not change it.
+    pub read_only: bool,
+}
+
+/// Why a PARAM_SET was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// No such parameter.
+    #[error("no parameter {0}")]
+    Unknown(String),
+    /// Read-only.
+    #[error("{0} is read-only")]
+    ReadOnly(&'static str),
+    /// Out of range or not finite.
+    #[error("{name} = {value} is outside [{min}, {max}]")]
+    Range {
+        /// Name.
+        name: &'static str,
+        /// Value asked for.
+        value: f32,
+        /// Bounds.
+        min: f32,
+        /// Bounds.
+        max: f32,
+    },
+}
+
+/// The parameter table, in a fixed order (the PARAM_VALUE index).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    table: Vec<Param>,
+}
+
+const fn real(name: &'static str, value: f32, min: f32, max: f32) -> Param {
+    Param { name, value, min, max, int: false, read_only: false }
+}
+
+const fn int(name: &'static str, value: f32, min: f32, max: f32) -> Param {
+    Param { name, value, min, max, int: true, read_only: false }
+}
+
+impl Params {
+    /// PX4's defaults where PX4 has the parameter (scaled to a 27 g vehicle where noted),
+    /// `sysid` for MAV_SYS_ID and `hover_thrust` (normalised) for MPC_THR_HOVER.
+    pub fn new(sysid: u8, hover_thrust: f32) -> Self {
+        let table = vec![
+            Param { read_only: true, ..int("MAV_SYS_ID", f32::from(sysid), 1.0, 255.0) },
+            Param { read_only: true, ..int("MAV_COMP_ID", 1.0, 1.0, 1.0) },
+            Param { read_only: true, ..int("MAV_TYPE", 2.0, 2.0, 2.0) },
+            real("MIS_TAKEOFF_ALT", 2.5, 0.3, 4.5),
+            real("COM_OF_LOSS_T", 1.0, 0.0, 60.0),
+            int("COM_OBL_RC_ACT", 5.0, 5.0, 5.0),
+            real("COM_DISARM_LAND", 2.0, -1.0, 20.0),
+            real("COM_DISARM_PRFLT", 10.0, -1.0, 30.0),
+            // PX4's NAV_ACC_RAD is 10 m for full-size vehicles; 0.3 m suits a Crazyflie indoors.
+            real("NAV_ACC_RAD", 0.3, 0.05, 200.0),
+            // PX4: 5 m/s; the paper's v̄ = 2 m/s is the test-time bound, 1 m/s a safe cruise here.
+            real("MPC_XY_CRUISE", 1.0, 0.1, 2.0),
+            real("MPC_Z_VEL_MAX_UP", 1.0, 0.2, 2.0),
+            real("MPC_Z_VEL_MAX_DN", 0.7, 0.2, 2.0),
+            real("MPC_LAND_SPEED", 0.5, 0.2, 1.0),
+            real("RTL_RETURN_ALT", 2.5, 0.3, 4.5),
+            Param { read_only: true, ..real("MPC_THR_HOVER", hover_thrust, 0.0, 1.0) },
+            int("MAV_FWDEXTSP", 1.0, 0.0, 1.0),
+            // fieldpilot's own: 0 = DRL cascade (the paper), 1 = SE(3), for the sim's own flying.
+            int("SIM_CONTROLLER", 0.0, 0.0, 1.0),
+            // Range noise of the simulated 72-sector proximity sensor (m, 1 sigma).
+            real("SIM_PRX_NOISE", 0.0, 0.0, 0.5),
+        ];
+        Self { table }
+    }
+
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.table.len()
+    }
+
+    /// True when empty (never).
+    pub fn is_empty(&self) -> bool {
+        self.table.is_empty()
+    }
+
+    /// Parameter `i` in table order.
+    pub fn at(&self, i: usize) -> Option<&Param> {
+        self.table.get(i)
+    }
+
+    /// Index of `name`.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.table.iter().position(|p| p.name == name)
+    }
+
+    /// Value of `name`; panics on a name not in the table (a programming error).
+    pub fn get(&self, name: &str) -> f32 {
+        match self.index_of(name) {
+            Some(i) => self.table[i].value,
+            None => panic!("parameter {name} is not in the table"),
+        }
+    }
+
+    /// Sets `name` after checking range and writability; returns its index.
+    ///
+    /// # Errors
+    /// [`ParamError`].
+    pub fn set(&mut self, name: &str, value: f32) -> Result<usize, ParamError> {
+        let i = self.index_of(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let p = &mut self.table[i];
+        if p.read_only {
+            return Err(ParamError::ReadOnly(p.name));
+        }
+        if !(value.is_finite() && value >= p.min && value <= p.max) {
+            return Err(ParamError::Range { name: p.name, value, min: p.min, max: p.max });
+        }
+        p.value = if p.int { value.round() } else { value };
+        Ok(i)
+    }
+
+    /// The float PARAM_VALUE carries for parameter `i` (int32 bits for integers).
+    pub fn wire_value(&self, i: usize) -> f32 {
+        let p = &self.table[i];
+        if p.int { f32::from_bits((p.value as i32).cast_unsigned()) } else { p.value }
+    }
+
+    /// Decodes a PARAM_SET value for parameter `i` (bytewise for integers, as PX4 and
+    /// MAVSDK send them; a float that is already a small integer is also accepted).
+    pub fn from_wire(&self, i: usize, v: f32) -> f32 {
+        if self.table[i].int {
+            let bits = v.to_bits().cast_signed();
+            // Bytewise ints are tiny denormals as floats; a plain float (C-cast sender) is not.
+            if v.is_finite() && v.abs() >= 1.0e-30 { v } else { bits as f32 }
+        } else {
+            v
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_checks_names_ranges_and_read_only_and_ints_go_bytewise() {
+        let mut p = Params::new(3, 0.45);
+        assert_eq!(p.get("MAV_SYS_ID"), 3.0);
+        assert!(p.set("MIS_TAKEOFF_ALT", 1.5).is_ok());
+        assert_eq!(p.get("MIS_TAKEOFF_ALT"), 1.5);
+        assert!(matches!(p.set("MIS_TAKEOFF_ALT", f32::NAN), Err(ParamError::Range { .. })));
+        assert!(matches!(p.set("MIS_TAKEOFF_ALT", 100.0), Err(ParamError::Range { .. })));
+        assert!(matches!(p.set("MAV_SYS_ID", 4.0), Err(ParamError::ReadOnly(_))));
+        assert!(matches!(p.set("NO_SUCH", 1.0), Err(ParamError::Unknown(_))));
+        let i = p.index_of("MAV_SYS_ID").unwrap();
+        assert_eq!(p.wire_value(i).to_bits(), 3);
+        let c = p.index_of("SIM_CONTROLLER").unwrap();
+        assert_eq!(p.from_wire(c, f32::from_bits(1)), 1.0, "bytewise int");
+        assert_eq!(p.from_wire(c, 1.0), 1.0, "C-cast int");
+    }
+}

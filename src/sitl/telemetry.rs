@@ -1,0 +1,554 @@
+//! Telemetry: PX4's default streams per link (onboard and GCS rates from PX4's
+//! `mavlink_main.cpp`, SITL's raised GCS rates), changed by SET_MESSAGE_INTERVAL, and the
+//! builders of every message the simulator sends. Rates above the 50 Hz control rate are
+//! sent once per control period.
+
+use super::mission::Geo;
+use super::vehicle::{Autopilot, Event, Mode};
+use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned, flu_to_frd};
+use crate::link::Msg;
+use crate::link::dialect::{own, std_msgs as m};
+use crate::math::euler_zyx;
+use crate::rng::ComponentRng;
+use crate::sensors::{ScanConfig, ideal_proximity, scan};
+use crate::sim::{Sim, VehicleStatus};
+
+/// Message ids.
+mod id {
+    pub const HEARTBEAT: u32 = 0;
+    pub const SYS_STATUS: u32 = 1;
+    pub const SYSTEM_TIME: u32 = 2;
+    pub const GPS_RAW_INT: u32 = 24;
+    pub const ATTITUDE: u32 = 30;
+    pub const ATTITUDE_QUATERNION: u32 = 31;
+    pub const LOCAL_POSITION_NED: u32 = 32;
+    pub const GLOBAL_POSITION_INT: u32 = 33;
+    pub const MISSION_CURRENT: u32 = 42;
+    pub const VFR_HUD: u32 = 74;
+    pub const DISTANCE_SENSOR: u32 = 132;
+    pub const BATTERY_STATUS: u32 = 147;
+    pub const AUTOPILOT_VERSION: u32 = 148;
+    pub const HOME_POSITION: u32 = 242;
+    pub const EXTENDED_SYS_STATE: u32 = 245;
+    pub const ODOMETRY: u32 = 331;
+    pub const OBSTACLE_DISTANCE: u32 = 330;
+    pub const OBSTACLE_DISTANCE_3D: u32 = 11037;
+    pub const GROUND_TRUTH: u32 = 52502;
+}
+
+/// (message id, onboard-link default Hz, GCS-link default Hz).
+const DEFAULTS: [(u32, f32, f32); 18] = [
+    (id::HEARTBEAT, 1.0, 1.0),
+    (id::SYS_STATUS, 5.0, 1.0),
+    (id::SYSTEM_TIME, 1.0, 1.0),
+    (id::GPS_RAW_INT, 10.0, 5.0),
+    (id::ATTITUDE, 100.0, 50.0),
+    (id::ATTITUDE_QUATERNION, 50.0, 50.0),
+    (id::LOCAL_POSITION_NED, 30.0, 50.0),
+    (id::GLOBAL_POSITION_INT, 50.0, 50.0),
+    (id::MISSION_CURRENT, 1.0, 1.0),
+    (id::VFR_HUD, 10.0, 4.0),
+    (id::DISTANCE_SENSOR, 0.0, 0.0),
+    (id::BATTERY_STATUS, 0.5, 0.5),
+    (id::HOME_POSITION, 0.5, 0.5),
+    (id::EXTENDED_SYS_STATE, 5.0, 1.0),
+    (id::ODOMETRY, 30.0, 0.0),
+    // "At the control rate by default" on the onboard link (issue #5); PX4 re-streams 10 Hz.
+    (id::OBSTACLE_DISTANCE, 50.0, 1.0),
+    (id::OBSTACLE_DISTANCE_3D, 0.0, 0.0),
+    (id::GROUND_TRUTH, 0.0, 0.0),
+];
+
+/// True for ids SET_MESSAGE_INTERVAL can change.
+pub(super) fn streamable(msg_id: u32) -> bool {
+    DEFAULTS.iter().any(|d| d.0 == msg_id)
+}
+
+#[derive(Debug, Clone)]
+struct Stream {
+    id: u32,
+    default_hz: f32,
+    interval_s: f64,
+    next_s: f64,
+}
+
+/// The streams of one link.
+#[derive(Debug, Clone)]
+pub(super) struct Streams {
+    s: Vec<Stream>,
+}
+
+fn interval(hz: f32) -> f64 {
+    if hz > 0.0 { 1.0 / f64::from(hz) } else { f64::INFINITY }
+}
+
+impl Streams {
+    fn with(pick: impl Fn(&(u32, f32, f32)) -> f32) -> Self {
+        Self {
+            s: DEFAULTS
+                .iter()
+                .map(|d| Stream { id: d.0, default_hz: pick(d), interval_s: interval(pick(d)), next_s: 0.0 })
+                .collect(),
+        }
+    }
+
+    pub(super) fn onboard() -> Self {
+        Self::with(|d| d.1)
+    }
+
+    pub(super) fn gcs() -> Self {
+        Self::with(|d| d.2)
+    }
+
+    /// SET_MESSAGE_INTERVAL semantics: µs > 0 sets, 0 restores the default, −1 stops.
+    pub(super) fn set_interval(&mut self, msg_id: u32, interval_us: f32, now_s: f64) {
+        if let Some(st) = self.s.iter_mut().find(|s| s.id == msg_id) {
+            st.interval_s = if interval_us < 0.0 {
+                f64::INFINITY
+            } else if interval_us == 0.0 {
+                interval(st.default_hz)
+            } else {
+                f64::from(interval_us) * 1e-6
+            };
+            st.next_s = now_s;
+        }
+    }
+
+    /// Ids due at `now_s` (and schedules their next time).
+    fn due(&mut self, now_s: f64, out: &mut Vec<u32>) {
+        out.clear();
+        for st in &mut self.s {
+            if st.interval_s.is_finite() && now_s + 1e-9 >= st.next_s {
+                out.push(st.id);
+                st.next_s =
+                    if now_s - st.next_s > st.interval_s { now_s + st.interval_s } else { st.next_s + st.interval_s };
+            }
+        }
+    }
+}
+
+pub(super) struct Ctx<'a> {
+    pub origin: Geo,
+    pub unix_boot_us: u64,
+    pub time_s: f64,
+    pub scan: &'a ScanConfig,
+}
+
+/// Appends the telemetry due now on both links of vehicle `i`.
+pub(super) fn due(p: &mut Autopilot, i: usize, sim: &Sim, ctx: &Ctx, rng: &mut ComponentRng, ev: &mut Vec<Event>) {
+    let mut ids = Vec::new();
+    let mut obstacle: Option<Vec<Msg>> = None;
+    let noise = f64::from(p.params.get("SIM_PRX_NOISE"));
+    for kind in 0..2 {
+        p.streams[kind].due(ctx.time_s, &mut ids);
+        if p.mission_current_dirty && !ids.contains(&id::MISSION_CURRENT) {
+            ids.push(id::MISSION_CURRENT);
+        }
+        for &mid in &ids {
+            let msgs = if mid == id::OBSTACLE_DISTANCE {
+                // One scan per period, shared by both links.
+                obstacle.get_or_insert_with(|| vec![obstacle_distance(i, sim, ctx, noise, rng)]).clone()
+            } else {
+                build(p, i, mid, sim, ctx.origin, ctx.unix_boot_us, ctx.time_s).unwrap_or_default()
+            };
+            for msg in msgs {
+                ev.push(Event::Send { link: 2 * i + kind, msg });
+            }
+        }
+    }
+    p.mission_current_dirty = false;
+}
+
+fn heading_cdeg(yaw_ned: f64) -> u16 {
+    let d = yaw_ned.to_degrees().rem_euclid(360.0);
+    ((d * 100.0).round() as u32 % 36000) as u16
+}
+
+fn deg_e7(d: f64) -> i32 {
+    (d * 1e7).round() as i32
+}
+
+fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng: &mut ComponentRng) -> Msg {
+    let v = &sim.vehicles()[i];
+    let st = v.state();
+    let mut others = Vec::new();
+    sim.others_2d(i, &mut others);
+    let cfg = ScanConfig { noise_std_m: noise, ..ctx.scan.clone() };
+    let yaw = st.attitude.euler_angles().2;
+    let sc = scan(sim.world(), &st.position_m, yaw, &others, &cfg, rng);
+    Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(m::OBSTACLE_DISTANCE_DATA {
+        time_usec: (ctx.time_s * 1e6).round() as u64,
+        distances: sc.distances_cm,
+        min_distance: sc.min_distance_cm,
+        max_distance: sc.max_distance_cm,
+        sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+        increment: sc.increment_deg.round() as u8,
+        increment_f: sc.increment_deg as f32,
+        angle_offset: sc.angle_offset_deg as f32,
+        frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+    }))
+}
+
+/// Builds message `msg_id` for vehicle `i` now (several for OBSTACLE_DISTANCE_3D and
+/// DISTANCE_SENSOR), or `None` for ids this simulator does not produce.
+pub(super) fn build(
+    p: &Autopilot,
+    i: usize,
+    msg_id: u32,
+    sim: &Sim,
+    origin: Geo,
+    unix_boot_us: u64,
+    t: f64,
+) -> Option<Vec<Msg>> {
+    let v = &sim.vehicles()[i];
+    let st = v.state();
+    let landed = v.status() == VehicleStatus::Landed;
+    let boot_ms = (t * 1000.0).round() as u32;
+    let rel = st.position_m - p.home;
+    let ned = enu_to_ned(&rel);
+    let v_ned = enu_to_ned(&st.velocity_mps);
+    let q = attitude_enu_flu_to_ned_frd(&st.attitude);
+    let (roll, pitch, yaw) = euler_zyx(&q);
+    let rates = flu_to_frd(&st.body_rate_radps);
+    let geo = origin.offset(&st.position_m);
+    let home_geo = origin.offset(&p.home);
+    let qv = [q.w as f32, q.i as f32, q.j as f32, q.k as f32];
+    let std = |x: m::MavMessage| Some(vec![Msg::Std(x)]);
+    match msg_id {
+        id::HEARTBEAT => {
+            let status = if p.is_crashed() {
+                m::MavState::MAV_STATE_EMERGENCY
+            } else if p.armed() {
+                m::MavState::MAV_STATE_ACTIVE
+            } else {
+                m::MavState::MAV_STATE_STANDBY
+            };
+            // Every field explicit: mavlink's Default sets SAFETY_ARMED in base_mode.
+            std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+                custom_mode: p.mode().custom_mode(),
+                mavtype: m::MavType::MAV_TYPE_QUADROTOR,
+                autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
+                base_mode: p.base_mode(),
+                system_status: status,
+                mavlink_version: 3,
+            }))
+        }
+        id::SYS_STATUS => {
+            use m::MavSysStatusSensor as S;
+            let sensors = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+                | S::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                | S::MAV_SYS_STATUS_SENSOR_GPS
+                | S::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                | S::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                | S::MAV_SYS_STATUS_SENSOR_BATTERY
+                | S::MAV_SYS_STATUS_SENSOR_PROXIMITY
+                | S::MAV_SYS_STATUS_PREARM_CHECK;
+            let mut health = sensors;
+            if !p.armable() {
+                health.remove(S::MAV_SYS_STATUS_PREARM_CHECK | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
+            }
+            let (mv, pct) = battery(p, t);
+            std(m::MavMessage::SYS_STATUS(m::SYS_STATUS_DATA {
+                onboard_control_sensors_present: sensors | S::MAV_SYS_STATUS_EXTENSION_USED,
+                onboard_control_sensors_enabled: sensors,
+                onboard_control_sensors_health: health,
+                load: 0,
+                voltage_battery: mv,
+                current_battery: -1,
+                drop_rate_comm: 0,
+                errors_comm: 0,
+                errors_count1: 0,
+                errors_count2: 0,
+                errors_count3: 0,
+                errors_count4: 0,
+                battery_remaining: pct,
+                onboard_control_sensors_present_extended: m::MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_enabled_extended: m::MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_health_extended: m::MavSysStatusSensorExtended::empty(),
+            }))
+        }
+        id::SYSTEM_TIME => std(m::MavMessage::SYSTEM_TIME(m::SYSTEM_TIME_DATA {
+            time_unix_usec: unix_boot_us + (t * 1e6).round() as u64,
+            time_boot_ms: boot_ms,
+        })),
+        id::GPS_RAW_INT => std(m::MavMessage::GPS_RAW_INT(m::GPS_RAW_INT_DATA {
+            time_usec: (t * 1e6).round() as u64,
+            lat: deg_e7(geo.lat_deg),
+            lon: deg_e7(geo.lon_deg),
+            alt: (geo.alt_m * 1000.0).round() as i32,
+            eph: 50,
+            epv: 80,
+            vel: (st.velocity_mps.xy().norm() * 100.0).round() as u16,
+            cog: heading_cdeg(v_ned.y.atan2(v_ned.x)),
+            fix_type: m::GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            satellites_visible: 12,
+            alt_ellipsoid: (geo.alt_m * 1000.0).round() as i32,
+            h_acc: 300,
+            v_acc: 500,
+            vel_acc: 100,
+            hdg_acc: 0,
+            yaw: 0,
+        })),
+        id::ATTITUDE => std(m::MavMessage::ATTITUDE(m::ATTITUDE_DATA {
+            time_boot_ms: boot_ms,
+            roll: roll as f32,
+            pitch: pitch as f32,
+            yaw: yaw as f32,
+            rollspeed: rates.x as f32,
+            pitchspeed: rates.y as f32,
+            yawspeed: rates.z as f32,
+        })),
+        id::ATTITUDE_QUATERNION => std(m::MavMessage::ATTITUDE_QUATERNION(m::ATTITUDE_QUATERNION_DATA {
+            time_boot_ms: boot_ms,
+            q1: qv[0],
+            q2: qv[1],
+            q3: qv[2],
+            q4: qv[3],
+            rollspeed: rates.x as f32,
+            pitchspeed: rates.y as f32,
+            yawspeed: rates.z as f32,
+            repr_offset_q: [0.0; 4],
+        })),
+        id::LOCAL_POSITION_NED => std(m::MavMessage::LOCAL_POSITION_NED(m::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: boot_ms,
+            x: ned.x as f32,
+            y: ned.y as f32,
+            z: ned.z as f32,
+            vx: v_ned.x as f32,
+            vy: v_ned.y as f32,
+            vz: v_ned.z as f32,
+        })),
+        id::ODOMETRY => {
+            // Velocity in the child frame (body FRD), as PX4 sends it.
+            let v_body = q.inverse() * v_ned;
+            let mut cov = [0.0f32; 21];
+            cov[0] = f32::NAN;
+            std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
+                time_usec: (t * 1e6).round() as u64,
+                x: ned.x as f32,
+                y: ned.y as f32,
+                z: ned.z as f32,
+                q: qv,
+                vx: v_body.x as f32,
+                vy: v_body.y as f32,
+                vz: v_body.z as f32,
+                rollspeed: rates.x as f32,
+                pitchspeed: rates.y as f32,
+                yawspeed: rates.z as f32,
+                pose_covariance: cov,
+                velocity_covariance: cov,
+                frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
+                child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
+                reset_counter: 0,
+                estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
+                quality: 100,
+            }))
+        }
+        id::GLOBAL_POSITION_INT => std(m::MavMessage::GLOBAL_POSITION_INT(m::GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: boot_ms,
+            lat: deg_e7(geo.lat_deg),
+            lon: deg_e7(geo.lon_deg),
+            alt: (geo.alt_m * 1000.0).round() as i32,
+            relative_alt: (rel.z * 1000.0).round() as i32,
+            vx: (v_ned.x * 100.0).round() as i16,
+            vy: (v_ned.y * 100.0).round() as i16,
+            vz: (v_ned.z * 100.0).round() as i16,
+            hdg: heading_cdeg(yaw),
+        })),
+        id::MISSION_CURRENT => std(m::MavMessage::MISSION_CURRENT(m::MISSION_CURRENT_DATA {
+            seq: p.mission_current,
+            total: p.mission.len() as u16,
+            mission_state: p.mission_state(),
+            mission_mode: u8::from(p.mode() == Mode::Mission),
+            mission_id: 0,
+            fence_id: 0,
+            rally_points_id: 0,
+        })),
+        id::VFR_HUD => std(m::MavMessage::VFR_HUD(m::VFR_HUD_DATA {
+            airspeed: st.velocity_mps.norm() as f32,
+            groundspeed: st.velocity_mps.xy().norm() as f32,
+            alt: geo.alt_m as f32,
+            climb: st.velocity_mps.z as f32,
+            heading: (f64::from(heading_cdeg(yaw)) / 100.0).round() as i16,
+            throttle: (p.throttle(st) * 100.0).round() as u16,
+        })),
+        id::BATTERY_STATUS => {
+            let (mv, pct) = battery(p, t);
+            let mut voltages = [u16::MAX; 10];
+            voltages[0] = mv;
+            std(m::MavMessage::BATTERY_STATUS(m::BATTERY_STATUS_DATA {
+                current_consumed: -1,
+                energy_consumed: -1,
+                temperature: i16::MAX,
+                voltages,
+                current_battery: -1,
+                id: 0,
+                battery_function: m::MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+                mavtype: m::MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+                battery_remaining: pct,
+                time_remaining: 0,
+                charge_state: m::MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+                voltages_ext: [0; 4],
+                mode: m::MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
+                fault_bitmask: m::MavBatteryFault::empty(),
+            }))
+        }
+        id::AUTOPILOT_VERSION => {
+            use m::MavProtocolCapability as C;
+            let caps = C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | C::MAV_PROTOCOL_CAPABILITY_MAVLINK2;
+            let mut custom = [0u8; 8];
+            custom[..8].copy_from_slice(b"fieldplt");
+            std(m::MavMessage::AUTOPILOT_VERSION(m::AUTOPILOT_VERSION_DATA {
+                capabilities: caps,
+                uid: 0x4650_0000_0000_0000 | (i as u64 + 1),
+                // 0.1.0, release (type byte 255), PX4's encoding.
+                flight_sw_version: (1 << 16) | 255,
+                middleware_sw_version: 0,
+                os_sw_version: 0,
+                board_version: 0,
+                vendor_id: 0,
+                product_id: 0,
+                flight_custom_version: custom,
+                middleware_custom_version: [0; 8],
+                os_custom_version: [0; 8],
+                uid2: [0; 18],
+            }))
+        }
+        id::HOME_POSITION => std(m::MavMessage::HOME_POSITION(m::HOME_POSITION_DATA {
+            latitude: deg_e7(home_geo.lat_deg),
+            longitude: deg_e7(home_geo.lon_deg),
+            altitude: (home_geo.alt_m * 1000.0).round() as i32,
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            q: [1.0, 0.0, 0.0, 0.0],
+            approach_x: 0.0,
+            approach_y: 0.0,
+            approach_z: 0.0,
+            time_usec: (t * 1e6).round() as u64,
+        })),
+        id::EXTENDED_SYS_STATE => std(m::MavMessage::EXTENDED_SYS_STATE(m::EXTENDED_SYS_STATE_DATA {
+            vtol_state: m::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: p.landed_state(landed),
+        })),
+        id::OBSTACLE_DISTANCE_3D => {
+            let mut others = Vec::new();
+            sim.others_2d(i, &mut others);
+            let mut readings = Vec::new();
+            ideal_proximity(sim.world(), &st.position_m, &others, 2.0, &mut readings);
+            let out = readings
+                .iter()
+                .map(|r| {
+                    let d_world = r.closest_point_m - st.position_m;
+                    let d_body = flu_to_frd(&(st.attitude.inverse() * d_world));
+                    let oid = match r.id {
+                        crate::sensors::ObstacleId::Cylinder(k) => k as u16,
+                        crate::sensors::ObstacleId::Vehicle(k) => 1000 + k as u16,
+                        crate::sensors::ObstacleId::Sensed(_) => u16::MAX,
+                    };
+                    Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
+                        time_boot_ms: boot_ms,
+                        x: d_body.x as f32,
+                        y: d_body.y as f32,
+                        z: d_body.z as f32,
+                        min_distance: 0.0,
+                        max_distance: 2.0,
+                        obstacle_id: oid,
+                        sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+                        frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+                    }))
+                })
+                .collect();
+            Some(out)
+        }
+        id::DISTANCE_SENSOR => {
+            // Eight rangefinders, 45° apart, each the closest return within ±22.5° of its
+            // axis; orientation k = rotation yaw k·45° about body z (FRD, clockwise from
+            // above: YAW_90 faces right).
+            let mut others = Vec::new();
+            sim.others_2d(i, &mut others);
+            let yaw_enu = st.attitude.euler_angles().2;
+            let sc = scan(
+                sim.world(),
+                &st.position_m,
+                yaw_enu,
+                &others,
+                &ScanConfig::default(),
+                &mut crate::rng::component_rng(0, "unused"),
+            );
+            use m::MavSensorOrientation as O;
+            let orient = [
+                O::MAV_SENSOR_ROTATION_NONE,
+                O::MAV_SENSOR_ROTATION_YAW_45,
+                O::MAV_SENSOR_ROTATION_YAW_90,
+                O::MAV_SENSOR_ROTATION_YAW_135,
+                O::MAV_SENSOR_ROTATION_YAW_180,
+                O::MAV_SENSOR_ROTATION_YAW_225,
+                O::MAV_SENSOR_ROTATION_YAW_270,
+                O::MAV_SENSOR_ROTATION_YAW_315,
+            ];
+            let out = (0..8)
+                .map(|k| {
+                    let centre = k * 9; // 9 sectors of 5° per 45°
+                    let d = (-4i32..=4)
+                        .filter_map(|o| sc.range_m(((centre as i32 + o).rem_euclid(72)) as usize))
+                        .fold(f64::INFINITY, f64::min);
+                    let cm = if d.is_finite() { (d * 100.0) as u16 } else { 201 };
+                    Msg::Std(m::MavMessage::DISTANCE_SENSOR(m::DISTANCE_SENSOR_DATA {
+                        time_boot_ms: boot_ms,
+                        min_distance: 0,
+                        max_distance: 200,
+                        current_distance: cm,
+                        mavtype: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+                        id: k as u8,
+                        orientation: orient[k],
+                        covariance: 255,
+                        horizontal_fov: 45f32.to_radians(),
+                        vertical_fov: 0.0,
+                        quaternion: [0.0; 4],
+                        signal_quality: 100,
+                    }))
+                })
+                .collect();
+            Some(out)
+        }
+        id::GROUND_TRUTH => {
+            let clearance = {
+                let r = v.model().params().body.collision_radius_m;
+                let cyl =
+                    sim.world().cylinders.iter().map(|c| crate::world::horizontal_clearance(&st.position_m, c) - r);
+                cyl.fold(f64::INFINITY, f64::min)
+            };
+            Some(vec![Msg::Own(own::MavMessage::FIELDPILOT_GROUND_TRUTH(own::FIELDPILOT_GROUND_TRUTH_DATA {
+                time_boot_ms: boot_ms,
+                position: [ned.x as f32, ned.y as f32, ned.z as f32],
+                velocity: [v_ned.x as f32, v_ned.y as f32, v_ned.z as f32],
+                q: qv,
+                body_rates: [rates.x as f32, rates.y as f32, rates.z as f32],
+                rotor_rpm: st.rotor_rpm.map(|w| w as f32),
+                min_clearance: clearance as f32,
+            }))])
+        }
+        _ => None,
+    }
+}
+
+/// A 1S LiPo drained linearly over 7 min of armed flight (the Crazyflie's endurance):
+/// (millivolts, percent). Display only; no battery failsafe.
+fn battery(p: &Autopilot, _t: f64) -> (u16, i8) {
+    let frac = (1.0 - p.armed_time_s / 420.0).clamp(0.0, 1.0);
+    // 4.2 V full to 3.5 V empty.
+    let mv = (3500.0 + 700.0 * frac).round() as u16;
+    (mv, (frac * 100.0).round() as i8)
+}
