@@ -161,4 +161,150 @@ fn main() {
             1.0 / per_trial[0]
         );
     }
+
+    bridge_benches(&model, &world);
+}
+
+/// Per-call timings (ns) → (median, p99).
+fn percentiles(mut ns: Vec<f64>) -> (f64, f64) {
+    ns.sort_by(f64::total_cmp);
+    (ns[ns.len() / 2], ns[ns.len() * 99 / 100])
+}
+
+fn bridge_benches(model: &Quadrotor, world: &fieldpilot::world::World) {
+    use fieldpilot::bridge::{Bridge, BridgeConfig, ObstacleSource};
+    use fieldpilot::link::Msg;
+    use fieldpilot::link::dialect::std_msgs as m;
+    use fieldpilot::link::frame::{decode, encode_v2};
+    // A vehicle in the middle of the (0.7, 15) forest, 15 obstacles reported (ranges kept ≤ 2 m).
+    let p_ned = [0.3f32, -0.2, -2.5];
+    let odometry = |t_us: u64| {
+        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
+            time_usec: t_us,
+            x: p_ned[0],
+            y: p_ned[1],
+            z: p_ned[2],
+            q: [1.0, 0.0, 0.0, 0.0],
+            vx: 0.4,
+            vy: 0.1,
+            vz: 0.0,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: 0.0,
+            pose_covariance: [0.0; 21],
+            velocity_covariance: [0.0; 21],
+            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
+            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
+            reset_counter: 0,
+            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
+            quality: 100,
+        }))
+    };
+    let obstacles = |t_ms: u32| -> Vec<Msg> {
+        (0..15u16)
+            .map(|k| {
+                let a = f32::from(k) * 0.41;
+                let r = 0.4 + 0.1 * f32::from(k);
+                Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
+                    time_boot_ms: t_ms,
+                    x: r * a.cos(),
+                    y: r * a.sin(),
+                    z: 0.0,
+                    min_distance: 0.0,
+                    max_distance: 2.0,
+                    obstacle_id: k,
+                    sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+                    frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+                }))
+            })
+            .collect()
+    };
+    let hb = Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+        custom_mode: 6 << 16,
+        mavtype: m::MavType::MAV_TYPE_QUADROTOR,
+        autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        system_status: m::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    }));
+    let mut b = Bridge::try_new(BridgeConfig::new(1), model.clone()).unwrap();
+    let mut out = Vec::new();
+    b.handle(&hb, 1, 1, 0.0, &mut out);
+    b.set_goal(fieldpilot::math::Vec3::new(0.0, -8.0, 2.5), 0.0, &mut out);
+    let mut ticks = Vec::with_capacity(20_000);
+    for k in 0..20_000u32 {
+        let t_ms = 20 * (k + 1);
+        let t_s = f64::from(t_ms) / 1000.0;
+        let obs = obstacles(t_ms);
+        let odo = odometry(u64::from(t_ms) * 1000);
+        out.clear();
+        let t0 = Instant::now();
+        for o in &obs {
+            b.handle(o, 1, 1, t_s, &mut out);
+        }
+        b.handle(&odo, 1, 1, t_s, &mut out);
+        ticks.push(t0.elapsed().as_nanos() as f64);
+        if k % 50 == 0 {
+            b.handle(&hb, 1, 1, t_s, &mut out);
+        }
+        black_box(&out);
+    }
+    assert!(out.iter().any(|m| matches!(m, Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(_)))), "the bridge answered");
+    let (med, p99) = percentiles(ticks);
+    println!(
+        "{:<48} median {:>8.2} µs   p99 {:.2} µs (20000 ticks, 15 obstacles)",
+        "bridge control tick (15 × 3D + ODOMETRY → setpoint)",
+        med / 1e3,
+        p99 / 1e3
+    );
+
+    // Latency from the arrival of an OBSTACLE_DISTANCE datagram to the encoded setpoint,
+    // in process (decode, cluster, control, encode; the loopback socket adds its own).
+    let mut cfg = BridgeConfig::new(1);
+    cfg.obstacles = ObstacleSource::Scan;
+    let mut b = Bridge::try_new(cfg, model.clone()).unwrap();
+    b.handle(&hb, 1, 1, 0.0, &mut out);
+    b.set_goal(fieldpilot::math::Vec3::new(0.0, -8.0, 2.5), 0.0, &mut out);
+    let hdr = mavlink::MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+    let mut rng = component_rng(0, "bench-scan");
+    let sc = scan(world, &Vec3::new(-0.2, 0.3, 2.5), 0.0, &[], &ScanConfig::default(), &mut rng);
+    let mut lat = Vec::with_capacity(20_000);
+    let mut frames = Vec::new();
+    for k in 0..20_000u32 {
+        let t_ms = 20 * (k + 1);
+        let t_s = f64::from(t_ms) / 1000.0;
+        let od = Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(m::OBSTACLE_DISTANCE_DATA {
+            time_usec: u64::from(t_ms) * 1000,
+            distances: sc.distances_cm,
+            min_distance: sc.min_distance_cm,
+            max_distance: sc.max_distance_cm,
+            sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+            increment: 5,
+            increment_f: 5.0,
+            angle_offset: 0.0,
+            frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+        }));
+        let mut datagram = encode_v2(hdr, &od);
+        datagram.extend(encode_v2(hdr, &odometry(u64::from(t_ms) * 1000)));
+        out.clear();
+        let t0 = Instant::now();
+        frames.clear();
+        decode(&datagram, &mut frames);
+        for f in &frames {
+            b.handle(&f.msg, 1, 1, t_s, &mut out);
+        }
+        let bytes: Vec<Vec<u8>> = out.iter().map(|m| encode_v2(hdr, m)).collect();
+        lat.push(t0.elapsed().as_nanos() as f64);
+        black_box(bytes);
+        if k % 50 == 0 {
+            b.handle(&hb, 1, 1, t_s, &mut out);
+        }
+    }
+    let (med, p99) = percentiles(lat);
+    println!(
+        "{:<48} median {:>8.2} µs   p99 {:.2} µs (20000 ticks)",
+        "OBSTACLE_DISTANCE bytes in → setpoint bytes out",
+        med / 1e3,
+        p99 / 1e3
+    );
 }

@@ -22,6 +22,7 @@
 //! Frames and units: SI inside; world ENU (z up), body FLU (x forward, z up), Euler
 //! angles intrinsic z-y-x (Eq. 1). MAVLink's NED/FRD appear only in [`frames`].
 
+pub mod bridge;
 pub mod control;
 pub mod error;
 pub mod eval;

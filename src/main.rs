@@ -18,7 +18,7 @@ const OPEN_CROSSING: &str = include_str!("../missions/worlds/open_crossing.toml"
 /// fieldpilot: APF + DRL obstacle avoidance for quadrotors over MAVLink.
 ///
 /// Frames: world ENU (x east, y north, z up), body FLU, SI units, unless an option says
-/// otherwise. Subcommands marked "not built yet" exit with status 2.
+/// otherwise.
 #[derive(Parser, Debug)]
 #[command(name = "fieldpilot", version, about, long_about)]
 struct Cli {
@@ -30,16 +30,16 @@ struct Cli {
 enum Command {
     /// Bundled quadrotor simulator that looks like PX4 SITL over MAVLink/UDP (real time or lockstep).
     Sim(SimArgs),
-    /// Companion-computer bridge: proximity in, APF + DRL, setpoints out (not built yet).
-    Bridge(NotBuilt),
+    /// Companion-computer bridge: proximity in, APF + DRL, setpoints out, to a goal.
+    Bridge(BridgeArgs),
     /// Train the three TD3 motion controllers (paper §4.1, Table 1) and write policy files.
     Train(TrainArgs),
     /// The paper's experiments (Tables 2-7, `--table K`) and `eval controllers`.
     Eval(EvalArgs),
     /// Top view SVG of one trial (cylinders, paths, targets, collisions), like the paper's Figs. 7, 10, 11.
     Plot(PlotArgs),
-    /// Simulator and bridges together on loopback, one command (not built yet).
-    Fly(NotBuilt),
+    /// Simulator and one bridge per vehicle on loopback UDP in lockstep: the paper's crossing, one command.
+    Fly(FlyArgs),
     /// Write a world file: a seeded scenario generator from the paper.
     World(WorldArgs),
     /// Fly an open-loop motor schedule and write the trajectory (model checking).
@@ -48,13 +48,6 @@ enum Command {
     Run(RunArgs),
     /// Print a vehicle file's derived numbers (hover rpm, ranges, Eq. 5 mixer).
     Vehicle(VehicleArgs),
-}
-
-/// Arguments of a subcommand that is not built yet (accepted and ignored).
-#[derive(Args, Debug)]
-struct NotBuilt {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    rest: Vec<String>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -341,6 +334,111 @@ struct SimArgs {
     tlog: Option<PathBuf>,
 }
 
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum OutputArg {
+    /// SET_ATTITUDE_TARGET (attitude + normalised thrust): PX4 OFFBOARD, ArduPilot GUIDED.
+    Attitude,
+    /// FIELDPILOT_MOTOR_SETPOINT: per-motor commands, the whole cascade in the bridge.
+    Actuators,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum SensorArg {
+    /// OBSTACLE_DISTANCE_3D closest points (the paper's ideal sensor).
+    Closest,
+    /// The OBSTACLE_DISTANCE 72-sector scan, clustered.
+    Scan,
+}
+
+/// Options shared by `bridge` and `fly`.
+#[derive(Args, Debug)]
+struct BridgeOpts {
+    /// The paper's controller variant 1, 2 or 3.
+    #[arg(long, default_value_t = 1)]
+    variant: usize,
+    /// What to send.
+    #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]
+    output: OutputArg,
+    /// Where obstacles come from.
+    #[arg(long, value_enum, default_value_t = SensorArg::Closest)]
+    sensor: SensorArg,
+    #[command(flatten)]
+    apf: ApfArgs,
+}
+
+/// `fieldpilot bridge`: one vehicle's companion computer.
+#[derive(Args, Debug)]
+struct BridgeArgs {
+    /// The autopilot: udpin://IP:PORT (PX4 SITL's onboard link sends to 14540) or udpout://IP:PORT.
+    #[arg(long, default_value = "udpin://127.0.0.1:14540")]
+    autopilot: String,
+    /// System id of the vehicle.
+    #[arg(long, default_value_t = 1)]
+    sysid: u8,
+    /// The bridge's component id (MAV_COMP_ID_OBSTACLE_AVOIDANCE = 196, ONBOARD_COMPUTER = 191).
+    #[arg(long, default_value_t = 196)]
+    compid: u8,
+    /// Fly to this point of the autopilot's local frame, NORTH,EAST,DOWN (m); without it the
+    /// bridge waits for SET_POSITION_TARGET_LOCAL_NED addressed to its component.
+    #[arg(long, value_name = "N,E,D", allow_hyphen_values = true)]
+    goto: Option<String>,
+    /// Stop after this many seconds (wall clock).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Also take over (download and fly with avoidance) when the autopilot enters AUTO.MISSION;
+    /// MAV_CMD_MISSION_START addressed to the bridge's component always does.
+    #[arg(long)]
+    take_over_missions: bool,
+    #[command(flatten)]
+    opts: BridgeOpts,
+}
+
+/// `fieldpilot fly`: the whole system in one process.
+#[derive(Args, Debug)]
+struct FlyArgs {
+    /// World file (default: the paper's crossing, generated with --dmin/--n/--seed).
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Crossing d_min (m).
+    #[arg(long, default_value_t = 0.7)]
+    dmin: f64,
+    /// Crossing cylinder count.
+    #[arg(long, default_value_t = 12)]
+    n: usize,
+    /// World seed (2: a (0.7, 12) forest all three vehicles cross; see the README).
+    #[arg(long, default_value_t = 2)]
+    seed: u64,
+    /// Give up after this much simulated time (s; the paper: 60).
+    #[arg(long, default_value_t = 60.0)]
+    max_time: f64,
+    /// Output directory for fly.svg and fly.tlog.
+    #[arg(long, default_value = "fly-out")]
+    out: PathBuf,
+    #[command(flatten)]
+    opts: BridgeOpts,
+}
+
+fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<fieldpilot::bridge::BridgeConfig> {
+    use fieldpilot::bridge::{BridgeConfig, ObstacleSource, Output};
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let base = apf_params(&o.apf, &fieldpilot::control::DrlCascade::shipped(model))?;
+    let variant = fieldpilot::eval::tables::variant_of(o.variant)
+        .ok_or_else(|| anyhow::anyhow!("--variant {}: the paper's controllers are 1, 2 and 3", o.variant))?;
+    let mut c = BridgeConfig::new(sysid);
+    c.component_id = compid;
+    c.apf = fieldpilot::control::apf::ApfParams { variant, ..base };
+    c.output = match o.output {
+        OutputArg::Attitude => Output::Attitude,
+        OutputArg::Actuators => Output::Actuators,
+    };
+    c.obstacles = match o.sensor {
+        SensorArg::Closest => ObstacleSource::Closest3d,
+        SensorArg::Scan => ObstacleSource::Scan,
+    };
+    c.validate()?;
+    Ok(c)
+}
+
 /// `fieldpilot plot`: one trial, flown in-process, drawn from above.
 #[derive(Args, Debug)]
 struct PlotArgs {
@@ -466,24 +564,19 @@ fn main() -> ExitCode {
 fn dispatch(cmd: Command) -> Result<ExitCode> {
     match cmd {
         Command::Sim(a) => sim(a),
-        Command::Bridge(_) => not_built("bridge", 6),
+        Command::Bridge(a) => bridge(a),
         Command::Train(a) => train(a),
         Command::Eval(a) => match a.what {
             Some(EvalWhat::Controllers(c)) => eval_controllers(c),
             None => eval_tables(a.tables),
         },
         Command::Plot(a) => plot(a),
-        Command::Fly(_) => not_built("fly", 6),
+        Command::Fly(a) => fly(a),
         Command::World(a) => world(a),
         Command::ReplayMotors(a) => replay_motors(a),
         Command::Run(a) => run(a),
         Command::Vehicle(a) => vehicle(a),
     }
-}
-
-fn not_built(name: &str, issue: u32) -> Result<ExitCode> {
-    eprintln!("fieldpilot {name}: not built yet (tracked in issue #{issue})");
-    Ok(ExitCode::from(2))
 }
 
 fn load_vehicle(v: &VehicleOpt) -> Result<Quadrotor> {
@@ -1136,6 +1229,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         lockstep_timeout: std::time::Duration::from_millis(a.lockstep_timeout_ms),
         duration_s: a.duration,
         tlog: a.tlog.clone(),
+        wait_for_takeover: None,
     };
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -1183,4 +1277,266 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.lockstep_timeouts
     );
     Ok(ExitCode::SUCCESS)
+}
+
+fn bridge(a: BridgeArgs) -> Result<ExitCode> {
+    use fieldpilot::bridge::Bridge;
+    use fieldpilot::link::bridge_server::{parse_endpoint, run_bridge};
+    let mut cfg = bridge_config(&a.opts, a.sysid, a.compid)?;
+    cfg.take_over_missions = a.take_over_missions;
+    let endpoint = parse_endpoint(&a.autopilot).map_err(|e| anyhow::anyhow!(e))?;
+    let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x()))?;
+    if let Some(g) = &a.goto {
+        let v: Vec<f64> = g
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--goto {g}: expected N,E,D in metres"))?;
+        if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
+            bail!("--goto {g}: expected N,E,D in metres");
+        }
+        let enu = fieldpilot::frames::ned_to_enu(&fieldpilot::math::Vec3::new(v[0], v[1], v[2]));
+        b.set_goal(enu, 0.0, &mut Vec::new());
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let summary = rt.block_on(async {
+        let flag = stop.clone();
+        tokio::spawn(async move {
+            if tokio::signal::ctrl_c().await.is_ok() {
+                flag.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        });
+        if let Some(d) = a.duration {
+            let flag = stop.clone();
+            tokio::spawn(async move {
+                tokio::time::sleep(std::time::Duration::from_secs_f64(d.max(0.0))).await;
+                flag.store(true, std::sync::atomic::Ordering::Relaxed);
+            });
+        }
+        run_bridge(b, endpoint, a.sysid, a.compid, stop.clone(), |addr| {
+            println!(
+                "fieldpilot bridge: vehicle {} via {} (local {addr}), component {}",
+                a.sysid, a.autopilot, a.compid
+            );
+            let _ = std::io::stdout().flush();
+        })
+        .await
+    })?;
+    println!(
+        "fieldpilot bridge: {:?}; {} setpoints sent ({} withheld), {} holds; rx {} frames ({} rejected), tx {}",
+        summary.state.unwrap_or(fieldpilot::bridge::State::Idle),
+        summary.bridge.setpoints,
+        summary.bridge.withheld,
+        summary.bridge.holds,
+        summary.rx.frames,
+        summary.rx.rejected(),
+        summary.tx
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn fly(a: FlyArgs) -> Result<ExitCode> {
+    use fieldpilot::bridge::Bridge;
+    use fieldpilot::link::Msg;
+    use fieldpilot::link::bridge_server::{Endpoint, run_bridge};
+    use fieldpilot::link::dialect::{own, std_msgs as m};
+    use fieldpilot::link::frame::{decode, encode_v2};
+    use fieldpilot::link::sim_server::{ServerConfig, run};
+    use fieldpilot::math::Vec3;
+    use fieldpilot::sitl::{Sitl, SitlConfig};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let world = match &a.world {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            World::from_toml_str(&text, &p.display().to_string())?
+        }
+        None => scenario::crossing(&scenario::CrossingParams::paper(a.dmin, a.n), a.seed)?,
+    };
+    if !(a.max_time.is_finite() && a.max_time > 0.0) {
+        bail!("--max-time must be a positive number of seconds");
+    }
+    let n = world.vehicles.len();
+    let configs: Vec<_> = (0..n).map(|i| bridge_config(&a.opts, (i + 1) as u8, 196)).collect::<Result<_>>()?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let mut cfg = SitlConfig::new(world.clone(), model.clone());
+    cfg.start_on_ground = false;
+    cfg.seed = a.seed;
+    let sitl = Sitl::try_new(cfg)?;
+    let floor = world.room.floor_m;
+    let homes: Vec<Vec3> = world.vehicles.iter().map(|v| Vec3::new(v.start_m[0], v.start_m[1], floor)).collect();
+    let targets: Vec<Vec3> = world.vehicles.iter().map(|v| Vec3::from(v.target_m)).collect();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let wall = std::time::Instant::now();
+    let tlog = a.out.join("fly.tlog");
+    let result = rt.block_on(async {
+        let monitor = tokio::net::UdpSocket::bind("127.0.0.1:0").await?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let server = ServerConfig {
+            onboard_port: 0,
+            gcs_port: 0,
+            gcs_remote: monitor.local_addr()?.port(),
+            lockstep: true,
+            speed: 0.0,
+            lockstep_timeout: std::time::Duration::from_millis(500),
+            duration_s: Some(a.max_time + 5.0),
+            tlog: Some(tlog.clone()),
+            wait_for_takeover: Some(std::time::Duration::from_secs(10)),
+            ..ServerConfig::default()
+        };
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let sim_stop = stop.clone();
+        let sim = tokio::spawn(async move {
+            let mut tx = Some(tx);
+            run(
+                sitl,
+                server,
+                |lines| {
+                    if let Some(t) = tx.take() {
+                        let _ = t.send(lines.to_vec());
+                    }
+                },
+                sim_stop,
+            )
+            .await
+        });
+        let lines = rx.await.map_err(|_| anyhow::anyhow!("the simulator did not start"))?;
+        let addr_of = |k: usize| -> Result<std::net::SocketAddr> {
+            let l = lines.get(k).ok_or_else(|| anyhow::anyhow!("no link {k}"))?;
+            l.split_whitespace()
+                .nth(3)
+                .and_then(|x| x.parse().ok())
+                .ok_or_else(|| anyhow::anyhow!("bad ready line {l}"))
+        };
+        let mut bridges = Vec::new();
+        for (i, c) in configs.into_iter().enumerate() {
+            let mut b = Bridge::try_new(c, model.clone())?;
+            let yaw = world.vehicles[i].target_yaw_rad;
+            b.set_goal(targets[i] - homes[i], yaw, &mut Vec::new());
+            let ep = Endpoint::Out(addr_of(2 * i)?);
+            bridges.push(tokio::spawn(run_bridge(b, ep, 255 - i as u8, 196, stop.clone(), |_| {})));
+        }
+        // Watch over the GCS links: ground truth at 50 Hz, collisions.
+        for i in 0..n {
+            let req = Msg::Std(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+                param1: 52502.0,
+                param2: 20000.0,
+                param3: 0.0,
+                param4: 0.0,
+                param5: 0.0,
+                param6: 0.0,
+                param7: 0.0,
+                command: m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                target_system: (i + 1) as u8,
+                target_component: 1,
+                confirmation: 0,
+            }));
+            let h = mavlink::MavHeader { system_id: 254, component_id: 190, sequence: 0 };
+            monitor.send_to(&encode_v2(h, &req), addr_of(2 * i + 1)?).await?;
+        }
+        let mut paths: Vec<Vec<(f64, Vec3)>> = vec![Vec::new(); n];
+        let mut reached: Vec<Option<f64>> = vec![None; n];
+        let mut collided: Vec<Option<(f64, String)>> = vec![None; n];
+        let mut clearance = vec![f64::INFINITY; n];
+        let mut buf = vec![0u8; 65536];
+        let mut frames = Vec::new();
+        let mut sim_t = 0.0;
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        while sim_t < a.max_time && std::time::Instant::now() < deadline {
+            if (0..n).all(|i| reached[i].is_some() || collided[i].is_some()) {
+                break;
+            }
+            let Ok(Ok((len, _))) =
+                tokio::time::timeout(std::time::Duration::from_secs(2), monitor.recv_from(&mut buf)).await
+            else {
+                continue;
+            };
+            frames.clear();
+            decode(&buf[..len], &mut frames);
+            for f in &frames {
+                let i = (f.header.system_id as usize).wrapping_sub(1);
+                if i >= n {
+                    continue;
+                }
+                match &f.msg {
+                    Msg::Own(own::MavMessage::FIELDPILOT_GROUND_TRUTH(g)) => {
+                        let t = f64::from(g.time_boot_ms) / 1000.0;
+                        sim_t = f64::max(sim_t, t);
+                        let ned =
+                            Vec3::new(f64::from(g.position[0]), f64::from(g.position[1]), f64::from(g.position[2]));
+                        let p = homes[i] + fieldpilot::frames::ned_to_enu(&ned);
+                        if paths[i].last().is_none_or(|(t0, _)| t > *t0) {
+                            paths[i].push((t, p));
+                        }
+                        clearance[i] = clearance[i].min(f64::from(g.min_clearance));
+                        if reached[i].is_none() && collided[i].is_none() && (p - targets[i]).norm() <= 0.1 {
+                            reached[i] = Some(t);
+                        }
+                    }
+                    Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(c))
+                        if collided[i].is_none() && reached[i].is_none() =>
+                    {
+                        collided[i] = Some((f64::from(c.time_boot_ms) / 1000.0, format!("{:?} {}", c.hit, c.index)));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        let summary = sim.await.map_err(|e| anyhow::anyhow!("simulator task: {e}"))??;
+        for b in bridges {
+            let _ = b.await;
+        }
+        Ok::<_, anyhow::Error>((paths, reached, collided, clearance, summary))
+    })?;
+    let (paths, reached, collided, clearance, summary) = result;
+    let wall_s = wall.elapsed().as_secs_f64();
+    println!(
+        "fieldpilot fly: world {}, {n} vehicles, controller {} ({:?} output, {:?} obstacles), lockstep over loopback UDP",
+        world.name, a.opts.variant, a.opts.output, a.opts.sensor
+    );
+    println!("{:<8} {:<32} {:>14} {:>12}", "vehicle", "outcome", "min clearance", "sharp turns");
+    let dt = 0.02;
+    let mut tracks = Vec::new();
+    for i in 0..n {
+        let pts: Vec<Vec3> = paths[i].iter().map(|(_, p)| *p).collect();
+        let upto =
+            reached[i].map_or(pts.len(), |t| paths[i].iter().position(|(tt, _)| *tt >= t).map_or(pts.len(), |k| k + 1));
+        let kappa = fieldpilot::metrics::curvatures(&pts[..upto], dt);
+        let turns = fieldpilot::metrics::sharp_turns(&kappa, fieldpilot::metrics::SHARP_TURN_CURVATURE);
+        let outcome = match (&reached[i], &collided[i]) {
+            (Some(t), _) => format!("reached at {t:.2} s"),
+            (None, Some((t, what))) => format!("collided with {what} at {t:.2} s"),
+            _ => "timed out".to_string(),
+        };
+        println!("{:<8} {:<32} {:>12.3} m {:>12}", world.vehicles[i].name, outcome, clearance[i], turns);
+        tracks.push(fieldpilot::plot::Track {
+            name: format!("{}: {outcome}", world.vehicles[i].name),
+            points: pts.iter().map(|p| (p.x, p.y)).collect(),
+            target: (targets[i].x, targets[i].y),
+            collision: collided[i].as_ref().and_then(|_| pts.last().map(|p| (p.x, p.y))),
+        });
+    }
+    let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
+    let svg = a.out.join("fly.svg");
+    std::fs::write(&svg, fieldpilot::plot::top_view(&format!("fieldpilot fly — {}", world.name), &circles, &tracks))?;
+    let all = reached.iter().all(Option::is_some);
+    println!(
+        "{}/{n} reached; {:.1} s simulated in {:.1} s wall; {} lockstep timeouts; wrote {} and {}",
+        reached.iter().filter(|r| r.is_some()).count(),
+        summary.sim_s,
+        wall_s,
+        summary.lockstep_timeouts,
+        svg.display(),
+        tlog.display()
+    );
+    Ok(if collided.iter().any(Option::is_some) {
+        ExitCode::from(1)
+    } else if all {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }

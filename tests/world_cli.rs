@@ -85,18 +85,12 @@ fn world_writes_to_a_file_and_rejects_bad_options() {
 }
 
 #[test]
-fn help_lists_every_subcommand_and_unbuilt_ones_exit_non_zero() {
+fn help_lists_every_subcommand() {
     let o = fieldpilot(&["--help"]);
     assert!(o.status.success());
     let help = String::from_utf8(o.stdout).unwrap();
     for sub in ["sim", "bridge", "train", "eval", "plot", "fly", "world", "replay-motors", "run", "vehicle"] {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
-    }
-    for (sub, issue) in [("bridge", 6), ("fly", 6)] {
-        let o = fieldpilot(&[sub, "--some-option", "1"]);
-        assert_eq!(o.status.code(), Some(2), "{sub}");
-        let e = String::from_utf8_lossy(&o.stderr);
-        assert!(e.contains("not built yet") && e.contains(&format!("#{issue}")), "{sub}: {e}");
     }
 }
 
@@ -213,6 +207,31 @@ fn sim_rejects_bad_options_before_binding_anything() {
         (vec!["sim", "--home", "100,0,0"], "--home 100,0,0"),
         (vec!["sim", "--vehicles", "0"], "--vehicles"),
         (vec!["sim", "--world", "/nonexistent.toml"], "cannot read"),
+    ] {
+        let o = fieldpilot(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn fly_crosses_the_default_forest_over_udp_and_bridge_refuses_bad_options() {
+    let d = scratch_dir("fly");
+    let o = fieldpilot(&["fly", "--out", d.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("3/3 reached") && out.contains("0 lockstep timeouts"), "{out}");
+    assert!(std::fs::read_to_string(d.join("fly.svg")).unwrap().contains("<polyline"));
+    assert!(std::fs::metadata(d.join("fly.tlog")).unwrap().len() > 10_000);
+    for (args, needle) in [
+        (vec!["bridge", "--autopilot", "serial:///dev/ttyUSB0:57600"], "not supported"),
+        (vec!["bridge", "--variant", "4"], "--variant 4"),
+        (vec!["bridge", "--goto", "1,2"], "--goto"),
+        (vec!["fly", "--max-time", "0"], "--max-time"),
     ] {
         let o = fieldpilot(&args);
         assert_eq!(o.status.code(), Some(1), "{args:?}");

@@ -15,9 +15,9 @@ step "docs (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --locked --quiet
 step "core: no sockets, clocks or globals in the pure modules"
 # The core modules must not reach for I/O, time or global RNGs (DESIGN.md §1); only the
-# CLI and the UDP shell (src/link/sim_server.rs) may.
+# CLI and the UDP shells (src/link/sim_server.rs, bridge_server.rs) may.
 if grep -rnE 'std::net|tokio|std::time|SystemTime|Instant::|thread_rng|OnceLock|lazy_static|static mut' \
-    src --include='*.rs' | grep -v -e '^src/main.rs' -e '^src/link/sim_server.rs'; then
+    src --include='*.rs' | grep -v -e '^src/main.rs' -e '^src/link/sim_server.rs' -e '^src/link/bridge_server.rs'; then
   echo "the pure core uses I/O, clocks or globals (see above)" >&2
   exit 1
 fi
@@ -35,6 +35,6 @@ step "python tools and mission tests (pymavlink against fieldpilot sim over UDP)
 cargo build --release --locked --quiet
 (cd tools && "../$VENV/bin/python" -m pytest -q -p no:cacheprovider .)
 step "main job (README)"
-cargo run --release --locked --quiet -- run
+cargo run --release --locked --quiet -- fly --out target/fly-out
 echo
 echo "all tests passed"

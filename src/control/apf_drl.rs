@@ -7,7 +7,8 @@ use super::{Controller, PositionTarget};
 use crate::error::ConfigError;
 use crate::math::Vec3;
 use crate::sensors::ProximityReading;
-use crate::vehicle::{MotorCommand, RigidBodyState};
+use crate::vehicle::{MotorCommand, RigidBodyState, Wrench};
+use nalgebra::Matrix3;
 
 /// APF + DRL for one vehicle.
 #[derive(Debug, Clone)]
@@ -59,9 +60,11 @@ pub fn natural_velocity(cascade: &DrlCascade, e_rad: f64) -> Option<f64> {
     None
 }
 
-impl Controller for ApfDrlController {
-    /// Eq. (25) states through the horizontal network, Eq. (20) forces, then Eq. (14)–(15).
-    fn update(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
+impl ApfDrlController {
+    /// One control step without the motor mapping: the desired attitude (Eq. 14, body FLU →
+    /// world ENU) and the wrench (Eq. 15) — what a companion computer sends as
+    /// SET_ATTITUDE_TARGET. [`Controller::update`] is this plus the motor mapping.
+    pub fn attitude_target(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> (Matrix3<f64>, Wrench) {
         let p = s.position_m;
         let v = s.velocity_mps;
         let e_d = p - target.position_m;
@@ -74,8 +77,20 @@ impl Controller for ApfDrlController {
         let m = self.cascade.attitude().model().params().body.mass_kg;
         let f_h = (e.h * self.cascade.horizontal(&s_rad) + e.t * self.cascade.horizontal(&s_tan)) * (m * C_T);
         let f = Vec3::new(f_h.x, f_h.y, self.cascade.vertical_force(e_d.z, v.z));
-        let (_, w) = self.cascade.wrench_for_force(s, &f, target.yaw_rad);
         self.last = Some(out);
+        self.cascade.wrench_for_force(s, &f, target.yaw_rad)
+    }
+
+    /// The DRL cascade underneath (its attitude half maps wrenches to motors).
+    pub fn cascade(&self) -> &DrlCascade {
+        &self.cascade
+    }
+}
+
+impl Controller for ApfDrlController {
+    /// Eq. (25) states through the horizontal network, Eq. (20) forces, then Eq. (14)–(15).
+    fn update(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
+        let (_, w) = self.attitude_target(s, target, dt);
         self.cascade.attitude().motor_command(&w)
     }
 

@@ -3,6 +3,7 @@
 //! ([`frame`]), and the UDP shell of `fieldpilot sim` ([`sim_server`]) — the only module
 //! of the library with sockets and a wall clock.
 
+pub mod bridge_server;
 pub mod dialect;
 pub mod frame;
 pub mod sim_server;

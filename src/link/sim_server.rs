@@ -42,6 +42,10 @@ pub struct ServerConfig {
     pub duration_s: Option<f64>,
     /// Record every frame sent and received here (tlog: 8-byte big-endian µs + frame).
     pub tlog: Option<std::path::PathBuf>,
+    /// Hold simulated time at 0 until every vehicle is in OFFBOARD (its companion computer
+    /// has taken over), re-publishing the initial state every 50 ms of wall time, for at most
+    /// this long. `fieldpilot fly` uses it so every run starts from the same state.
+    pub wait_for_takeover: Option<Duration>,
 }
 
 impl Default for ServerConfig {
@@ -59,6 +63,7 @@ impl Default for ServerConfig {
             lockstep_timeout: Duration::from_millis(500),
             duration_s: None,
             tlog: None,
+            wait_for_takeover: None,
         }
     }
 }
@@ -149,9 +154,25 @@ pub async fn run(
     let mut out: Vec<Outgoing> = Vec::new();
     let mut frames: Vec<Frame> = Vec::new();
     let mut tick_ready_at = Instant::now();
-    // First telemetry (heartbeats) before the first tick.
-    sitl.step(&mut out);
-    send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+    if let Some(limit) = cfg.wait_for_takeover {
+        let until = Instant::now() + limit;
+        while Instant::now() < until && !sitl.all_offboard() && !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            sitl.publish_state(&mut out);
+            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+            let t = Instant::now() + Duration::from_millis(50);
+            while let Ok(Some((k, bytes, from))) = tokio::time::timeout_at(t.into(), rx.recv()).await {
+                receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+                if sitl.all_offboard() {
+                    break;
+                }
+            }
+        }
+        tick_ready_at = Instant::now();
+    } else {
+        // First telemetry (heartbeats) before the first tick.
+        sitl.step(&mut out);
+        send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+    }
     loop {
         if cfg.duration_s.is_some_and(|d| sitl.time_s() >= d) || stop.load(std::sync::atomic::Ordering::Relaxed) {
             break;

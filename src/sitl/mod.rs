@@ -212,6 +212,36 @@ impl Sitl {
         self.pilots.iter().any(|p| p.mode() == Mode::Offboard && p.armed() && p.setpoint_stamp_ms() < now)
     }
 
+    /// True when every vehicle is armed and in OFFBOARD.
+    pub fn all_offboard(&self) -> bool {
+        self.pilots.iter().all(|p| p.armed() && p.mode() == Mode::Offboard)
+    }
+
+    /// Publishes the present state without advancing time: HEARTBEAT, OBSTACLE_DISTANCE,
+    /// OBSTACLE_DISTANCE_3D and ODOMETRY on every onboard link (what a companion computer
+    /// needs to answer).
+    pub fn publish_state(&mut self, out: &mut Vec<Outgoing>) {
+        let t = self.sim.time_s();
+        for i in 0..self.pilots.len() {
+            let mut ev = Vec::new();
+            let ctx =
+                telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
+            let noise = f64::from(self.pilots[i].params.get("SIM_PRX_NOISE"));
+            let scan = telemetry::obstacle_distance(i, &self.sim, &ctx, noise, &mut self.scan_rngs[i]);
+            ev.push(vehicle::Event::Send { link: 2 * i, msg: scan });
+            for id in [0u32, 11037, 331] {
+                if let Some(msgs) =
+                    telemetry::build(&self.pilots[i], i, id, &self.sim, self.origin, self.unix_boot_us, t)
+                {
+                    for msg in msgs {
+                        ev.push(vehicle::Event::Send { link: 2 * i, msg });
+                    }
+                }
+            }
+            self.apply(i, ev, out);
+        }
+    }
+
     /// Handles one frame received on `link`.
     pub fn handle(&mut self, link: usize, frame: &Frame, out: &mut Vec<Outgoing>) {
         let i = link / 2;

@@ -52,11 +52,13 @@ const DEFAULTS: [(u32, f32, f32); 18] = [
     (id::BATTERY_STATUS, 0.5, 0.5),
     (id::HOME_POSITION, 0.5, 0.5),
     (id::EXTENDED_SYS_STATE, 5.0, 1.0),
-    (id::ODOMETRY, 30.0, 0.0),
     // "At the control rate by default" on the onboard link (issue #5); PX4 re-streams 10 Hz.
     (id::OBSTACLE_DISTANCE, 50.0, 1.0),
     (id::OBSTACLE_DISTANCE_3D, 0.0, 0.0),
     (id::GROUND_TRUTH, 0.0, 0.0),
+    // Last in the period: a companion computer that answers on ODOMETRY has every other
+    // message of the same tick (obstacles included) already (see `bridge`).
+    (id::ODOMETRY, 30.0, 0.0),
 ];
 
 /// True for ids SET_MESSAGE_INTERVAL can change.
@@ -168,7 +170,7 @@ fn deg_e7(d: f64) -> i32 {
     (d * 1e7).round() as i32
 }
 
-fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng: &mut ComponentRng) -> Msg {
+pub(super) fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng: &mut ComponentRng) -> Msg {
     let v = &sim.vehicles()[i];
     let st = v.state();
     let mut others = Vec::new();

@@ -1,0 +1,1171 @@
+//! `fieldpilot bridge`'s core: one companion-computer controller per vehicle. MAVLink in
+//! (state, proximity, heartbeats, goals), the paper's APF + DRL hierarchy, setpoints out.
+//! Pure: no sockets, no clock — the shell passes the time of arrival, and everything to send
+//! comes back as messages.
+//!
+//! Data flow per control tick: ODOMETRY (position, attitude, velocity, rates at one time)
+//! closes a tick; the obstacles are the closest points of the same time from
+//! OBSTACLE_DISTANCE_3D, or the clustered OBSTACLE_DISTANCE scan (`sensors::scan_obstacles`,
+//! the function `fieldpilot eval` evaluates); the ApfDrlController gives a desired attitude
+//! and thrust (`--output attitude`, SET_ATTITUDE_TARGET) or motor commands (`--output
+//! actuators`, FIELDPILOT_MOTOR_SETPOINT), stamped with the state's time_boot_ms so a
+//! lockstep simulator advances exactly once per answer.
+//!
+//! Safety: state or proximity older than `stale_s` → the autopilot is told to Hold and the
+//! bridge stops sending setpoints; no autopilot heartbeat for `heartbeat_timeout_s` → stop
+//! commanding; a non-finite or out-of-range setpoint is never sent (Hold instead); tilt
+//! is limited to `max_tilt_rad`.
+
+use crate::control::apf::{ApfParams, ApfVariant};
+use crate::control::{ApfDrlController, DrlCascade, PositionTarget};
+use crate::error::ConfigError;
+use crate::frames::{attitude_enu_flu_to_ned_frd, attitude_ned_frd_to_enu_flu, enu_to_ned, frd_to_flu, ned_to_enu};
+use crate::link::Msg;
+use crate::link::dialect::{own, std_msgs as m};
+use crate::math::Vec3;
+use crate::sensors::{ClusterParams, ObstacleId, ProximityReading, Scan, scan_obstacles};
+use crate::sitl::mission::{Geo, MissionItem, cmd as mcmd, frame as mframe};
+use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
+use nalgebra::{Quaternion, UnitQuaternion};
+
+/// MAV_COMP_ID_OBSTACLE_AVOIDANCE.
+pub const BRIDGE_COMPID: u8 = 196;
+
+/// What the bridge sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// SET_ATTITUDE_TARGET (type_mask 7): attitude + thrust normalised to the vehicle's
+    /// maximum thrust — PX4 OFFBOARD. (ArduPilot GUIDED reads thrust as a climb rate unless
+    /// GUID_OPTIONS bit 3 is set; see the README.)
+    Attitude,
+    /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1.
+    Actuators,
+}
+
+/// Where obstacles come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObstacleSource {
+    /// OBSTACLE_DISTANCE_3D closest points (what the paper's ideal sensor gives).
+    Closest3d,
+    /// The OBSTACLE_DISTANCE scan, clustered.
+    Scan,
+}
+
+/// Bridge settings.
+#[derive(Debug, Clone)]
+pub struct BridgeConfig {
+    /// System id of the vehicle this bridge flies.
+    pub target_system: u8,
+    /// The bridge's component id (default MAV_COMP_ID_OBSTACLE_AVOIDANCE).
+    pub component_id: u8,
+    /// APF parameters and variant.
+    pub apf: ApfParams,
+    /// Output kind.
+    pub output: Output,
+    /// Obstacle source.
+    pub obstacles: ObstacleSource,
+    /// Data older than this is stale (s). Default 0.5 (PX4's and ArduPilot's proximity timeout).
+    pub stale_s: f64,
+    /// No autopilot heartbeat for this long → stop commanding (s). Default 3 (MAVSDK's).
+    pub heartbeat_timeout_s: f64,
+    /// Largest commanded tilt (rad). Default 0.6.
+    pub max_tilt_rad: f64,
+    /// Distance that counts as reaching the goal (m). Default 0.1 (the paper's).
+    pub reach_radius_m: f64,
+    /// FIELDPILOT_APF_STATUS rate (Hz). Default 4.
+    pub status_hz: f64,
+    /// Take over when the autopilot enters AUTO.MISSION (as well as on MISSION_START
+    /// addressed to the bridge).
+    pub take_over_missions: bool,
+}
+
+impl BridgeConfig {
+    /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
+    pub fn new(sysid: u8) -> Self {
+        Self {
+            target_system: sysid,
+            component_id: BRIDGE_COMPID,
+            apf: ApfParams::default(),
+            output: Output::Attitude,
+            obstacles: ObstacleSource::Closest3d,
+            stale_s: 0.5,
+            heartbeat_timeout_s: 3.0,
+            max_tilt_rad: 0.6,
+            reach_radius_m: 0.1,
+            status_hz: 4.0,
+            take_over_missions: false,
+        }
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.apf.validate()?;
+        for (n, v) in [
+            ("stale_s", self.stale_s),
+            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("max_tilt_rad", self.max_tilt_rad),
+            ("reach_radius_m", self.reach_radius_m),
+            ("status_hz", self.status_hz),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError(format!("bridge.{n} must be finite and > 0 (got {v})")));
+            }
+        }
+        if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
+            return Err(ConfigError("bridge.max_tilt_rad must be below pi/2".into()));
+        }
+        if self.target_system == 0 {
+            return Err(ConfigError("bridge target system must be 1..255".into()));
+        }
+        Ok(())
+    }
+}
+
+/// What the bridge is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// No goal.
+    Idle,
+    /// Waiting for the autopilot (heartbeat, state, proximity, OFFBOARD).
+    Waiting,
+    /// Flying to the goal with avoidance.
+    Flying,
+    /// At the goal (within the reach radius), still holding it with avoidance.
+    Reached,
+    /// Data went stale: the autopilot was told to Hold.
+    Holding,
+    /// The autopilot's heartbeat is gone: not commanding.
+    Lost,
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BridgeStats {
+    /// Setpoints sent.
+    pub setpoints: u64,
+    /// Setpoints withheld because they were not finite.
+    pub withheld: u64,
+    /// Times the bridge commanded a hold on stale data.
+    pub holds: u64,
+}
+
+#[derive(Debug, Clone)]
+struct Estimate {
+    state: RigidBodyState,
+    boot_ms: u32,
+    rx_s: f64,
+}
+
+/// One vehicle's bridge.
+#[derive(Debug)]
+pub struct Bridge {
+    cfg: BridgeConfig,
+    ctrl: ApfDrlController,
+    model: Quadrotor,
+    estimate: Option<Estimate>,
+    obstacles: Vec<ProximityReading>,
+    obstacles_rx_s: Option<f64>,
+    batch_ms: Option<u32>,
+    batch: Vec<ProximityReading>,
+    goal: Option<(Vec3, f64)>,
+    heartbeat_rx_s: Option<f64>,
+    mode: (u8, u8),
+    armed: bool,
+    state: State,
+    stats: BridgeStats,
+    last_heartbeat_tx_s: f64,
+    last_status_tx_s: f64,
+    last_mode_request_s: f64,
+    streams_requested: bool,
+    last_time_s: f64,
+    download: Option<Download>,
+    mission: Option<MissionRun>,
+    home: Option<(Geo, Vec3)>,
+    landed: Option<m::MavLandedState>,
+    last_step_request_s: f64,
+    /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
+    att: Option<(UnitQuaternion<f64>, Vec3)>,
+    odometry_rx_s: Option<f64>,
+}
+
+/// A mission download from the autopilot in progress.
+#[derive(Debug, Clone)]
+struct Download {
+    count: Option<u16>,
+    items: Vec<MissionItem>,
+    started_s: f64,
+}
+
+/// Flying a downloaded mission with avoidance.
+#[derive(Debug, Clone)]
+struct MissionRun {
+    items: Vec<MissionItem>,
+    current: usize,
+    phase: MissionPhase,
+    hold_until_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MissionPhase {
+    /// Arming and the autopilot's own takeoff (AUTO.TAKEOFF), from the ground.
+    TakeOff,
+    /// Flying items with avoidance.
+    Items,
+    /// Handed back to the autopilot (land / RTL / hold): done.
+    Done,
+}
+
+fn statustext(severity: m::MavSeverity, text: &str) -> Msg {
+    let mut bytes = [0u8; 50];
+    for (b, c) in bytes.iter_mut().zip(text.bytes()) {
+        *b = c;
+    }
+    Msg::Std(m::MavMessage::STATUSTEXT(m::STATUSTEXT_DATA { severity, text: bytes.into(), id: 0, chunk_seq: 0 }))
+}
+
+impl Bridge {
+    /// A bridge with validated settings.
+    ///
+    /// # Errors
+    /// [`ConfigError`] for bad settings.
+    pub fn try_new(cfg: BridgeConfig, model: Quadrotor) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.apf)?;
+        Ok(Self {
+            cfg,
+            ctrl,
+            model,
+            estimate: None,
+            obstacles: Vec::new(),
+            obstacles_rx_s: None,
+            batch_ms: None,
+            batch: Vec::new(),
+            goal: None,
+            heartbeat_rx_s: None,
+            mode: (0, 0),
+            armed: false,
+            state: State::Idle,
+            stats: BridgeStats::default(),
+            last_heartbeat_tx_s: f64::NEG_INFINITY,
+            last_status_tx_s: f64::NEG_INFINITY,
+            last_mode_request_s: f64::NEG_INFINITY,
+            streams_requested: false,
+            last_time_s: 0.0,
+            download: None,
+            mission: None,
+            home: None,
+            landed: None,
+            last_step_request_s: f64::NEG_INFINITY,
+            att: None,
+            odometry_rx_s: None,
+        })
+    }
+
+    /// What it is doing.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> BridgeStats {
+        self.stats
+    }
+
+    /// The last state estimate (local ENU about the autopilot's home).
+    pub fn estimate(&self) -> Option<&RigidBodyState> {
+        self.estimate.as_ref().map(|e| &e.state)
+    }
+
+    /// Sets the goal: a position in the autopilot's local frame as ENU (m) and a heading.
+    pub fn set_goal(&mut self, position_enu_m: Vec3, yaw_rad: f64, out: &mut Vec<Msg>) {
+        self.goal = Some((position_enu_m, yaw_rad));
+        self.ctrl_reset();
+        self.set_state(State::Waiting, out);
+    }
+
+    fn ctrl_reset(&mut self) {
+        use crate::control::Controller;
+        let obstacles = std::mem::take(&mut self.obstacles);
+        self.ctrl.reset();
+        self.obstacles = obstacles;
+    }
+
+    fn set_state(&mut self, s: State, out: &mut Vec<Msg>) {
+        if self.state != s {
+            self.state = s;
+            let text = match s {
+                State::Idle => "fieldpilot: idle".to_string(),
+                State::Waiting => "fieldpilot: goal set, waiting for offboard".to_string(),
+                State::Flying => "fieldpilot: flying with avoidance".to_string(),
+                State::Reached => "fieldpilot: goal reached".to_string(),
+                State::Holding => "fieldpilot: stale data, holding".to_string(),
+                State::Lost => "fieldpilot: autopilot heartbeat lost, not commanding".to_string(),
+            };
+            let sev = match s {
+                State::Holding | State::Lost => m::MavSeverity::MAV_SEVERITY_WARNING,
+                _ => m::MavSeverity::MAV_SEVERITY_INFO,
+            };
+            out.push(statustext(sev, &text));
+        }
+    }
+
+    fn command(&self, command: m::MavCmd, p: [f32; 7]) -> Msg {
+        Msg::Std(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: self.cfg.target_system,
+            target_component: 1,
+            confirmation: 0,
+        }))
+    }
+
+    fn set_interval(&self, id: u32, hz: f32) -> Msg {
+        self.command(m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [id as f32, 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0])
+    }
+
+    fn hold(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        if self.mode != (4, 3) && now_s - self.last_mode_request_s > 0.5 {
+            self.last_mode_request_s = now_s;
+            self.stats.holds += 1;
+            out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0]));
+        }
+    }
+
+    /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
+    /// after appending what to send (setpoints are answered at once, on the state's time).
+    pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
+        self.last_time_s = now_s;
+        let from_autopilot = sys == self.cfg.target_system && comp == 1;
+        match msg {
+            Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => {
+                self.heartbeat_rx_s = Some(now_s);
+                self.mode = (((h.custom_mode >> 16) & 0xFF) as u8, ((h.custom_mode >> 24) & 0xFF) as u8);
+                self.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                if self.cfg.take_over_missions
+                    && self.mode == (4, 4)
+                    && self.download.is_none()
+                    && self.mission.as_ref().is_none_or(|r| r.phase == MissionPhase::Done)
+                {
+                    self.start_download(now_s, out);
+                }
+                if !self.streams_requested {
+                    // ODOMETRY closes a tick; the obstacles must come every tick too.
+                    self.streams_requested = true;
+                    out.push(self.set_interval(331, 50.0));
+                    match self.cfg.obstacles {
+                        ObstacleSource::Closest3d => out.push(self.set_interval(11037, 50.0)),
+                        ObstacleSource::Scan => out.push(self.set_interval(330, 50.0)),
+                    }
+                }
+            }
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_autopilot => {
+                if self.cfg.obstacles == ObstacleSource::Scan
+                    && let Some(e) = &self.estimate
+                {
+                    let scan = scan_of(d);
+                    let yaw = e.state.attitude.euler_angles().2;
+                    let frame_yaw =
+                        if d.frame == m::MavFrame::MAV_FRAME_BODY_FRD { yaw } else { std::f64::consts::FRAC_PI_2 };
+                    scan_obstacles(
+                        &scan,
+                        &e.state.position_m,
+                        frame_yaw,
+                        &ClusterParams::default(),
+                        self.cfg.apf.sensing_range_m,
+                        &mut self.obstacles,
+                    );
+                }
+                // Either way the sensor is alive.
+                self.obstacles_rx_s = Some(now_s);
+            }
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d)) if from_autopilot => {
+                if self.cfg.obstacles == ObstacleSource::Closest3d {
+                    self.obstacles_rx_s = Some(now_s);
+                }
+                if self.cfg.obstacles == ObstacleSource::Closest3d {
+                    if self.batch_ms != Some(d.time_boot_ms) {
+                        self.batch_ms = Some(d.time_boot_ms);
+                        self.batch.clear();
+                    }
+                    if let (Some(e), true) = (&self.estimate, d.frame == m::MavFrame::MAV_FRAME_BODY_FRD) {
+                        let body = frd_to_flu(&Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z)));
+                        let w = e.state.attitude * body;
+                        let p = e.state.position_m;
+                        let closest = Vec3::new(p.x + w.x, p.y + w.y, p.z);
+                        let dist = w.xy().norm();
+                        if dist.is_finite() && dist <= f64::from(d.max_distance) {
+                            self.batch.push(ProximityReading {
+                                id: ObstacleId::Sensed(usize::from(d.obstacle_id)),
+                                closest_point_m: closest,
+                                horizontal_distance_m: dist,
+                                surface_radius_m: f64::INFINITY,
+                            });
+                        }
+                    }
+                }
+            }
+            Msg::Std(m::MavMessage::ATTITUDE_QUATERNION(a)) if from_autopilot => {
+                let q = Quaternion::new(f64::from(a.q1), f64::from(a.q2), f64::from(a.q3), f64::from(a.q4));
+                let rates = Vec3::new(f64::from(a.rollspeed), f64::from(a.pitchspeed), f64::from(a.yawspeed));
+                if q.coords.iter().all(|x| x.is_finite())
+                    && (q.norm() - 1.0).abs() < 1e-3
+                    && rates.iter().all(|x| x.is_finite())
+                {
+                    self.att =
+                        Some((attitude_ned_frd_to_enu_flu(&UnitQuaternion::from_quaternion(q)), frd_to_flu(&rates)));
+                }
+            }
+            Msg::Std(m::MavMessage::LOCAL_POSITION_NED(l)) if from_autopilot => {
+                // Without ODOMETRY (ArduPilot streams LOCAL_POSITION_NED + ATTITUDE_QUATERNION),
+                // the estimate is their combination and LOCAL_POSITION_NED closes the tick.
+                if self.odometry_rx_s.is_some_and(|t| now_s - t <= self.cfg.stale_s) {
+                    return;
+                }
+                let Some((attitude, rates)) = self.att else { return };
+                let v = [l.x, l.y, l.z, l.vx, l.vy, l.vz];
+                if !v.iter().all(|x| x.is_finite()) {
+                    return;
+                }
+                let st = RigidBodyState {
+                    position_m: ned_to_enu(&Vec3::new(f64::from(l.x), f64::from(l.y), f64::from(l.z))),
+                    velocity_mps: ned_to_enu(&Vec3::new(f64::from(l.vx), f64::from(l.vy), f64::from(l.vz))),
+                    attitude,
+                    body_rate_radps: rates,
+                    rotor_rpm: [0.0; 4],
+                };
+                self.estimate = Some(Estimate { state: st, boot_ms: l.time_boot_ms, rx_s: now_s });
+                if self.cfg.obstacles == ObstacleSource::Closest3d {
+                    self.obstacles.clear();
+                    if self.batch_ms == Some(l.time_boot_ms) {
+                        self.obstacles.extend_from_slice(&self.batch);
+                    }
+                }
+                self.control(now_s, out);
+            }
+            Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
+                let Some(st) = state_of(o) else { return };
+                self.odometry_rx_s = Some(now_s);
+                let boot_ms = (o.time_usec / 1000) as u32;
+                self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
+                if self.cfg.obstacles == ObstacleSource::Closest3d {
+                    // The batch of this tick (or none: nothing within range this tick).
+                    self.obstacles.clear();
+                    if self.batch_ms == Some(boot_ms) {
+                        self.obstacles.extend_from_slice(&self.batch);
+                    }
+                }
+                self.control(now_s, out);
+            }
+            Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => self.landed = Some(x.landed_state),
+            Msg::Std(m::MavMessage::HOME_POSITION(h)) if from_autopilot => {
+                let geo = Geo {
+                    lat_deg: f64::from(h.latitude) * 1e-7,
+                    lon_deg: f64::from(h.longitude) * 1e-7,
+                    alt_m: f64::from(h.altitude) * 1e-3,
+                };
+                let local = ned_to_enu(&Vec3::new(f64::from(h.x), f64::from(h.y), f64::from(h.z)));
+                if geo.lat_deg.is_finite() && geo.lon_deg.is_finite() && local.iter().all(|x| x.is_finite()) {
+                    self.home = Some((geo, local));
+                }
+            }
+            Msg::Std(m::MavMessage::MISSION_COUNT(c))
+                if from_autopilot && c.target_component == self.cfg.component_id =>
+            {
+                if let Some(d) = self.download.as_mut() {
+                    d.count = Some(c.count);
+                    d.items.clear();
+                    if c.count == 0 {
+                        self.download = None;
+                        out.push(statustext(
+                            m::MavSeverity::MAV_SEVERITY_WARNING,
+                            "fieldpilot: the autopilot has no mission",
+                        ));
+                    } else {
+                        out.push(self.request_item(0));
+                    }
+                }
+            }
+            Msg::Std(m::MavMessage::MISSION_ITEM_INT(it))
+                if from_autopilot && it.target_component == self.cfg.component_id =>
+            {
+                self.mission_item(it, now_s, out);
+            }
+            Msg::Std(m::MavMessage::COMMAND_LONG(c))
+                if c.target_component == self.cfg.component_id
+                    && (c.target_system == self.cfg.target_system || c.target_system == 0) =>
+            {
+                let result = match c.command {
+                    m::MavCmd::MAV_CMD_MISSION_START => {
+                        self.start_download(now_s, out);
+                        m::MavResult::MAV_RESULT_ACCEPTED
+                    }
+                    _ => m::MavResult::MAV_RESULT_UNSUPPORTED,
+                };
+                out.push(Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
+                    command: c.command,
+                    result,
+                    progress: 0,
+                    result_param2: 0,
+                    target_system: sys,
+                    target_component: comp,
+                })));
+            }
+            Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(t))
+                if t.target_component == self.cfg.component_id
+                    && t.coordinate_frame == m::MavFrame::MAV_FRAME_LOCAL_NED =>
+            {
+                let p = ned_to_enu(&Vec3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)));
+                let yaw = if t.yaw.is_finite() {
+                    crate::frames::yaw_ned_to_enu(f64::from(t.yaw))
+                } else {
+                    self.goal.map_or(0.0, |g| g.1)
+                };
+                if p.iter().all(|x| x.is_finite()) {
+                    self.set_goal(p, yaw, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn request_item(&self, seq: u16) -> Msg {
+        Msg::Std(m::MavMessage::MISSION_REQUEST_INT(m::MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: self.cfg.target_system,
+            target_component: 1,
+            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }))
+    }
+
+    fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        self.download = Some(Download { count: None, items: Vec::new(), started_s: now_s });
+        self.mission = None;
+        out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
+        out.push(self.command(m::MavCmd::MAV_CMD_REQUEST_MESSAGE, [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        out.push(Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(m::MISSION_REQUEST_LIST_DATA {
+            target_system: self.cfg.target_system,
+            target_component: 1,
+            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+        })));
+    }
+
+    fn mission_item(&mut self, it: &m::MISSION_ITEM_INT_DATA, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(d) = self.download.as_mut() else { return };
+        let Some(count) = d.count else { return };
+        if usize::from(it.seq) != d.items.len() {
+            return;
+        }
+        d.items.push(MissionItem {
+            command: it.command as u16,
+            frame: it.frame as u8,
+            params: [it.param1, it.param2, it.param3, it.param4],
+            x: it.x,
+            y: it.y,
+            z: it.z,
+            autocontinue: it.autocontinue != 0,
+        });
+        if d.items.len() < usize::from(count) {
+            let next = d.items.len() as u16;
+            out.push(self.request_item(next));
+            return;
+        }
+        let items = std::mem::take(&mut d.items);
+        self.download = None;
+        out.push(Msg::Std(m::MavMessage::MISSION_ACK(m::MISSION_ACK_DATA {
+            target_system: self.cfg.target_system,
+            target_component: 1,
+            mavtype: m::MavMissionResult::MAV_MISSION_ACCEPTED,
+            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        })));
+        out.push(statustext(
+            m::MavSeverity::MAV_SEVERITY_INFO,
+            &format!("fieldpilot: flying {} mission items with avoidance", items.len()),
+        ));
+        let airborne = self.landed.is_some_and(|l| l == m::MavLandedState::MAV_LANDED_STATE_IN_AIR) && self.armed;
+        self.mission = Some(MissionRun {
+            items,
+            current: 0,
+            phase: if airborne { MissionPhase::Items } else { MissionPhase::TakeOff },
+            hold_until_s: None,
+        });
+        self.last_step_request_s = f64::NEG_INFINITY;
+        let _ = now_s;
+    }
+
+    /// Local ENU position of a mission item, from the autopilot's home.
+    fn item_local(&self, it: &MissionItem, here: &Vec3) -> Option<Vec3> {
+        let (geo, home) = self.home?;
+        let mut p = if it.command == mcmd::NAV_LAND && it.x == 0 && it.y == 0 {
+            *here
+        } else {
+            let g = Geo { lat_deg: f64::from(it.x) * 1e-7, lon_deg: f64::from(it.y) * 1e-7, alt_m: geo.alt_m };
+            home + geo.local_of(&g)
+        };
+        p.z = if it.frame == mframe::GLOBAL { home.z + f64::from(it.z) - geo.alt_m } else { home.z + f64::from(it.z) };
+        Some(p)
+    }
+
+    /// Advances the mission: the goal of the current item, item completion, hand-back.
+    fn mission_step(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(run) = self.mission.clone() else { return };
+        let Some(e) = self.estimate.clone() else { return };
+        let here = e.state.position_m;
+        match run.phase {
+            MissionPhase::Done => {}
+            MissionPhase::TakeOff => {
+                let in_air = self.landed.is_some_and(|l| l == m::MavLandedState::MAV_LANDED_STATE_IN_AIR);
+                if in_air && self.mode == (4, 3) {
+                    if let Some(r) = self.mission.as_mut() {
+                        r.phase = MissionPhase::Items;
+                    }
+                } else if now_s - self.last_step_request_s > 0.3 {
+                    // Arm and take off in one go (the autopilot handles them in order), so
+                    // a fast simulator cannot auto-disarm in between.
+                    self.last_step_request_s = now_s;
+                    if !self.armed {
+                        out.push(
+                            self.command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                        );
+                    }
+                    if self.mode != (4, 2) && !in_air {
+                        out.push(self.command(m::MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]));
+                    }
+                }
+            }
+            MissionPhase::Items => {
+                let Some(it) = run.items.get(run.current).copied() else {
+                    self.finish_mission(Some(m::MavCmd::MAV_CMD_DO_SET_MODE), out);
+                    return;
+                };
+                match it.command {
+                    mcmd::NAV_WAYPOINT | mcmd::NAV_TAKEOFF | mcmd::NAV_LAND => {
+                        let Some(mut goal) = self.item_local(&it, &here) else {
+                            if now_s - self.last_step_request_s > 1.0 {
+                                self.last_step_request_s = now_s;
+                                out.push(self.command(
+                                    m::MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                                    [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                                ));
+                            }
+                            return;
+                        };
+                        if it.command == mcmd::NAV_TAKEOFF {
+                            goal.x = here.x;
+                            goal.y = here.y;
+                        }
+                        if it.command == mcmd::NAV_LAND {
+                            goal.z = here.z;
+                        }
+                        let yaw = self.goal.map_or(e.state.attitude.euler_angles().2, |g| g.1);
+                        if self.goal.is_none_or(|(g, _)| (g - goal).norm() > 1e-6) {
+                            self.goal = Some((goal, yaw));
+                            if self.state == State::Idle {
+                                self.set_state(State::Waiting, out);
+                            }
+                        }
+                        let radius = if it.command == mcmd::NAV_WAYPOINT && it.params[1] > 0.0 {
+                            f64::from(it.params[1])
+                        } else {
+                            self.cfg.reach_radius_m.max(0.1)
+                        };
+                        let close = if it.command == mcmd::NAV_LAND {
+                            (here - goal).xy().norm() <= radius
+                        } else {
+                            (here - goal).norm() <= radius
+                        };
+                        if close && self.mode == (6, 0) {
+                            let hold = if it.command == mcmd::NAV_WAYPOINT && it.params[0].is_finite() {
+                                f64::from(it.params[0]).max(0.0)
+                            } else {
+                                0.0
+                            };
+                            let until = run.hold_until_s.unwrap_or(now_s + hold);
+                            if let Some(r) = self.mission.as_mut() {
+                                r.hold_until_s = Some(until);
+                            }
+                            if now_s >= until {
+                                if it.command == mcmd::NAV_LAND {
+                                    self.item_reached(run.current, out);
+                                    self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_LAND), out);
+                                } else {
+                                    self.item_reached(run.current, out);
+                                }
+                            }
+                        }
+                    }
+                    mcmd::NAV_RETURN_TO_LAUNCH => {
+                        self.item_reached(run.current, out);
+                        self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH), out);
+                    }
+                    _ => self.item_reached(run.current, out),
+                }
+            }
+        }
+    }
+
+    /// MISSION_ITEM_REACHED for the ground station, and MISSION_SET_CURRENT so the
+    /// autopilot's mission progress (and QGC's) follows (superseded by
+    /// MAV_CMD_DO_SET_MISSION_CURRENT, but PX4 and ArduPilot still take it and the issue asks
+    /// for it).
+    #[allow(deprecated)]
+    fn item_reached(&mut self, seq: usize, out: &mut Vec<Msg>) {
+        out.push(Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(m::MISSION_ITEM_REACHED_DATA { seq: seq as u16 })));
+        out.push(Msg::Std(m::MavMessage::MISSION_SET_CURRENT(m::MISSION_SET_CURRENT_DATA {
+            seq: (seq + 1) as u16,
+            target_system: self.cfg.target_system,
+            target_component: 1,
+        })));
+        if let Some(r) = self.mission.as_mut() {
+            r.current = seq + 1;
+            r.hold_until_s = None;
+        }
+    }
+
+    /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold).
+    fn finish_mission(&mut self, how: Option<m::MavCmd>, out: &mut Vec<Msg>) {
+        match how {
+            Some(m::MavCmd::MAV_CMD_NAV_LAND) => out.push(self.command(m::MavCmd::MAV_CMD_NAV_LAND, [f32::NAN; 7])),
+            Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
+                out.push(self.command(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [f32::NAN; 7]))
+            }
+            _ => out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0])),
+        }
+        out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: mission complete, handing back"));
+        if let Some(r) = self.mission.as_mut() {
+            r.phase = MissionPhase::Done;
+        }
+        self.goal = None;
+        self.state = State::Idle;
+    }
+
+    /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
+    pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        self.last_time_s = now_s;
+        if now_s - self.last_heartbeat_tx_s >= 1.0 {
+            self.last_heartbeat_tx_s = now_s;
+            out.push(Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: m::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: m::MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: m::MavModeFlag::empty(),
+                system_status: if matches!(self.state, State::Flying | State::Reached) {
+                    m::MavState::MAV_STATE_ACTIVE
+                } else {
+                    m::MavState::MAV_STATE_STANDBY
+                },
+                mavlink_version: 3,
+            })));
+        }
+        if self.heartbeat_rx_s.is_some_and(|t| now_s - t > self.cfg.heartbeat_timeout_s) {
+            self.set_state(State::Lost, out);
+        }
+        // A download that stalled (a lost request or item): start it again.
+        if self.download.as_ref().is_some_and(|d| now_s - d.started_s > 3.0) {
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_WARNING,
+                "fieldpilot: mission download timed out, retrying",
+            ));
+            self.start_download(now_s, out);
+        }
+        if matches!(self.state, State::Flying | State::Reached | State::Waiting)
+            && self.stale(now_s)
+            && self.goal.is_some()
+            && self.heartbeat_rx_s.is_some()
+            && (self.state != State::Waiting || self.mode == (6, 0))
+        {
+            self.set_state(State::Holding, out);
+        }
+        if self.state == State::Holding {
+            self.hold(now_s, out);
+        }
+        if now_s - self.last_status_tx_s >= 1.0 / self.cfg.status_hz {
+            self.last_status_tx_s = now_s;
+            if let Some(s) = self.status_message() {
+                out.push(s);
+            }
+        }
+    }
+
+    fn stale(&self, now_s: f64) -> bool {
+        let old = |t: Option<f64>| t.is_none_or(|t| now_s - t > self.cfg.stale_s);
+        old(self.estimate.as_ref().map(|e| e.rx_s)) || old(self.obstacles_rx_s)
+    }
+
+    fn control(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        if self.mission.is_some() {
+            self.mission_step(now_s, out);
+            if self.mission.as_ref().is_some_and(|r| r.phase == MissionPhase::TakeOff) {
+                return;
+            }
+        }
+        let Some((goal, yaw)) = self.goal else { return };
+        if self.state == State::Lost {
+            // The heartbeat came back (handled by `handle`): resume waiting.
+            if self.heartbeat_rx_s.is_some_and(|t| now_s - t <= self.cfg.heartbeat_timeout_s) {
+                self.set_state(State::Waiting, out);
+            } else {
+                return;
+            }
+        }
+        if self.stale(now_s) {
+            return;
+        }
+        if self.state == State::Holding {
+            // Fresh again: take over anew.
+            self.ctrl_reset();
+            self.set_state(State::Waiting, out);
+        }
+        let Some(e) = self.estimate.clone() else { return };
+        {
+            use crate::control::Controller;
+            self.ctrl.sense(&self.obstacles);
+        }
+        let target = PositionTarget::hold(goal, yaw);
+        let dt = 0.02;
+        let sp = match self.cfg.output {
+            Output::Attitude => {
+                let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
+                let q = UnitQuaternion::from_matrix(&r_d);
+                let q = limit_tilt(&q, self.cfg.max_tilt_rad);
+                let max_thrust = self.model.params().rotor.thrust_to_weight * self.model.params().weight_n();
+                let thrust = (w.thrust_n / max_thrust).clamp(0.0, 1.0);
+                let q_ned = attitude_enu_flu_to_ned_frd(&q);
+                let qv = [q_ned.w as f32, q_ned.i as f32, q_ned.j as f32, q_ned.k as f32];
+                if !(qv.iter().all(|x| x.is_finite()) && thrust.is_finite()) {
+                    None
+                } else {
+                    use m::AttitudeTargetTypemask as T;
+                    Some(Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(m::SET_ATTITUDE_TARGET_DATA {
+                        time_boot_ms: e.boot_ms,
+                        q: qv,
+                        body_roll_rate: 0.0,
+                        body_pitch_rate: 0.0,
+                        body_yaw_rate: 0.0,
+                        thrust: thrust as f32,
+                        target_system: self.cfg.target_system,
+                        target_component: 1,
+                        type_mask: T::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                            | T::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                            | T::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+                        thrust_body: [0.0; 3],
+                    })))
+                }
+            }
+            Output::Actuators => {
+                let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
+                let _ = r_d;
+                let cmd = self.ctrl.cascade().attitude().motor_command(&w);
+                let mp = &self.model.params().motor;
+                let pwm = match cmd {
+                    MotorCommand::Pwm(u) => u,
+                    MotorCommand::Rpm(r) => r.map(|x| self.model.params().rpm_to_pwm(x)),
+                };
+                let u = pwm.map(|x| ((x - mp.pwm_min) / (mp.pwm_max - mp.pwm_min)).clamp(0.0, 1.0));
+                if !u.iter().all(|x| x.is_finite()) {
+                    None
+                } else {
+                    let mut motors = [f32::NAN; 8];
+                    for (k, x) in u.iter().enumerate() {
+                        motors[k] = *x as f32;
+                    }
+                    Some(Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(own::FIELDPILOT_MOTOR_SETPOINT_DATA {
+                        time_boot_ms: e.boot_ms,
+                        target_system: self.cfg.target_system,
+                        target_component: 1,
+                        count: 4,
+                        flags: own::FieldpilotMotorSetpointFlags::FIELDPILOT_MOTOR_SETPOINT_FLAGS_LOCKSTEP,
+                        motors,
+                    })))
+                }
+            }
+        };
+        let Some(sp) = sp else {
+            self.stats.withheld += 1;
+            self.set_state(State::Holding, out);
+            self.hold(now_s, out);
+            return;
+        };
+        out.push(sp);
+        self.stats.setpoints += 1;
+        if self.mode != (6, 0) {
+            // Take over: PX4 enters OFFBOARD only with a fresh setpoint, which just went out.
+            if now_s - self.last_mode_request_s > 0.5 {
+                self.last_mode_request_s = now_s;
+                out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+            }
+            return;
+        }
+        let d = (e.state.position_m - goal).norm();
+        if d <= self.cfg.reach_radius_m {
+            self.set_state(State::Reached, out);
+        } else if self.state != State::Reached {
+            self.set_state(State::Flying, out);
+        }
+    }
+
+    fn status_message(&self) -> Option<Msg> {
+        let e = self.estimate.as_ref()?;
+        let o = self.ctrl.last_output()?;
+        let (goal, _) = self.goal?;
+        let pushed = goal + Vec3::new(o.repulsive_force.x, o.repulsive_force.y, 0.0);
+        let ned = |v: Vec3| {
+            let n = enu_to_ned(&v);
+            [n.x as f32, n.y as f32, n.z as f32]
+        };
+        let nearest = self.obstacles.iter().map(|r| r.horizontal_distance_m).fold(f64::INFINITY, f64::min);
+        let variant = match self.cfg.apf.variant {
+            ApfVariant::Full => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FULL,
+            ApfVariant::NoRadialCancellation => {
+                own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_RADIAL_CANCELLATION
+            }
+            ApfVariant::NoVelocity => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_VELOCITY,
+        };
+        Some(Msg::Own(own::MavMessage::FIELDPILOT_APF_STATUS(own::FIELDPILOT_APF_STATUS_DATA {
+            time_boot_ms: e.boot_ms,
+            pushed_target: ned(pushed),
+            repulsive_force: ned(o.repulsive_force),
+            target_velocity: ned(o.target_velocity),
+            nearest_obstacle_distance: if nearest.is_finite() { nearest as f32 } else { f32::NAN },
+            obstacle_count: self.obstacles.len().min(255) as u8,
+            variant,
+        })))
+    }
+}
+
+/// The tilt of `q` limited to `max` (heading kept).
+fn limit_tilt(q: &UnitQuaternion<f64>, max: f64) -> UnitQuaternion<f64> {
+    let z = q * Vec3::z();
+    let tilt = z.z.clamp(-1.0, 1.0).acos();
+    if tilt <= max {
+        return *q;
+    }
+    let axis = Vec3::z().cross(&z);
+    let yaw = q.euler_angles().2;
+    let Some(axis) = nalgebra::Unit::try_new(axis, 1e-12) else { return *q };
+    let tilt_q = UnitQuaternion::from_axis_angle(&axis, max);
+    tilt_q * UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+}
+
+/// The state in an ODOMETRY (LOCAL_NED / BODY_FRD child frame), as ENU/FLU, or None if any
+/// value is not finite.
+fn state_of(o: &m::ODOMETRY_DATA) -> Option<RigidBodyState> {
+    let f = [o.x, o.y, o.z, o.vx, o.vy, o.vz, o.rollspeed, o.pitchspeed, o.yawspeed, o.q[0], o.q[1], o.q[2], o.q[3]];
+    if !f.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let q = Quaternion::new(f64::from(o.q[0]), f64::from(o.q[1]), f64::from(o.q[2]), f64::from(o.q[3]));
+    if (q.norm() - 1.0).abs() > 1e-3 {
+        return None;
+    }
+    let q_ned = UnitQuaternion::from_quaternion(q);
+    let v_body = Vec3::new(f64::from(o.vx), f64::from(o.vy), f64::from(o.vz));
+    let v_ned = if o.child_frame_id == m::MavFrame::MAV_FRAME_BODY_FRD { q_ned * v_body } else { v_body };
+    Some(RigidBodyState {
+        position_m: ned_to_enu(&Vec3::new(f64::from(o.x), f64::from(o.y), f64::from(o.z))),
+        velocity_mps: ned_to_enu(&v_ned),
+        attitude: attitude_ned_frd_to_enu_flu(&q_ned),
+        body_rate_radps: frd_to_flu(&Vec3::new(f64::from(o.rollspeed), f64::from(o.pitchspeed), f64::from(o.yawspeed))),
+        rotor_rpm: [0.0; 4],
+    })
+}
+
+/// OBSTACLE_DISTANCE as a [`Scan`]: `increment_f` when non-zero, else `increment`.
+fn scan_of(d: &m::OBSTACLE_DISTANCE_DATA) -> Scan {
+    let inc = if d.increment_f != 0.0 { f64::from(d.increment_f) } else { f64::from(d.increment) };
+    Scan {
+        distances_cm: d.distances,
+        increment_deg: if inc.is_finite() && inc.abs() > 0.0 { inc } else { 5.0 },
+        angle_offset_deg: if d.angle_offset.is_finite() { f64::from(d.angle_offset) } else { 0.0 },
+        min_distance_cm: d.min_distance,
+        max_distance_cm: d.max_distance,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::VehicleParams;
+
+    fn hb(main: u8, armed: bool) -> Msg {
+        let mut base = m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if armed {
+            base |= m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+            custom_mode: u32::from(main) << 16,
+            mavtype: m::MavType::MAV_TYPE_QUADROTOR,
+            autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: base,
+            system_status: m::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }))
+    }
+
+    fn odometry(t_ms: u32, z: f32) -> Msg {
+        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
+            time_usec: u64::from(t_ms) * 1000,
+            x: 0.0,
+            y: 0.0,
+            z,
+            q: [1.0, 0.0, 0.0, 0.0],
+            vx: 0.0,
+            vy: 0.0,
+            vz: 0.0,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: 0.0,
+            pose_covariance: [0.0; 21],
+            velocity_covariance: [0.0; 21],
+            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
+            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
+            reset_counter: 0,
+            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
+            quality: 100,
+        }))
+    }
+
+    fn scan_msg() -> Msg {
+        Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(m::OBSTACLE_DISTANCE_DATA {
+            time_usec: 0,
+            distances: [201; 72],
+            min_distance: 0,
+            max_distance: 200,
+            sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+            increment: 5,
+            increment_f: 5.0,
+            angle_offset: 0.0,
+            frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+        }))
+    }
+
+    fn bridge(output: Output) -> Bridge {
+        let mut c = BridgeConfig::new(1);
+        c.output = output;
+        Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap()
+    }
+
+    fn setpoint_stamp(out: &[Msg]) -> Option<u32> {
+        out.iter().find_map(|m| match m {
+            Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(s)) => Some(s.time_boot_ms),
+            Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(s)) => Some(s.time_boot_ms),
+            _ => None,
+        })
+    }
+
+    fn mode_request(out: &[Msg]) -> Option<(f32, f32)> {
+        out.iter().find_map(|m| match m {
+            Msg::Std(m::MavMessage::COMMAND_LONG(c)) if c.command == m::MavCmd::MAV_CMD_DO_SET_MODE => {
+                Some((c.param2, c.param3))
+            }
+            _ => None,
+        })
+    }
+
+    #[test]
+    fn answers_each_state_with_a_setpoint_stamped_with_its_time_and_takes_over() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.handle(&hb(4, true), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        out.clear();
+        b.handle(&odometry(1234, -2.5), 1, 1, 0.01, &mut out);
+        assert_eq!(setpoint_stamp(&out), Some(1234));
+        assert_eq!(mode_request(&out), Some((6.0, 0.0)), "asks for OFFBOARD right after the setpoint");
+        // Non-finite state: nothing is sent.
+        out.clear();
+        b.handle(&odometry(1254, f32::NAN), 1, 1, 0.02, &mut out);
+        assert_eq!(setpoint_stamp(&out), None);
+        // In OFFBOARD, per-motor output stays in [0, 1].
+        let mut a = bridge(Output::Actuators);
+        a.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        a.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        a.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        out.clear();
+        a.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
+        let Some(Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(s))) =
+            out.iter().find(|m| matches!(m, Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(_))))
+        else {
+            panic!("{out:?}")
+        };
+        assert!(s.motors[..4].iter().all(|u| (0.0..=1.0).contains(u)) && s.count == 4);
+        assert_eq!(a.state(), State::Flying);
+    }
+
+    #[test]
+    fn local_position_and_attitude_quaternion_work_without_odometry() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(1.0, 0.0, 2.5), 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        let att = Msg::Std(m::MavMessage::ATTITUDE_QUATERNION(m::ATTITUDE_QUATERNION_DATA {
+            time_boot_ms: 40,
+            q1: 1.0,
+            q2: 0.0,
+            q3: 0.0,
+            q4: 0.0,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: 0.0,
+            repr_offset_q: [0.0; 4],
+        }));
+        let lpn = Msg::Std(m::MavMessage::LOCAL_POSITION_NED(m::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: 40,
+            x: 0.0,
+            y: 0.0,
+            z: -2.5,
+            vx: 0.0,
+            vy: 0.0,
+            vz: 0.0,
+        }));
+        b.handle(&att, 1, 1, 0.01, &mut out);
+        out.clear();
+        b.handle(&lpn, 1, 1, 0.01, &mut out);
+        assert_eq!(setpoint_stamp(&out), Some(40));
+    }
+
+    #[test]
+    fn stale_data_commands_a_hold_and_a_lost_heartbeat_stops_commanding() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        b.handle(&odometry(20, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(b.state(), State::Flying);
+        out.clear();
+        b.handle(&hb(6, true), 1, 1, 0.6, &mut out);
+        b.tick(0.6, &mut out);
+        assert_eq!(b.state(), State::Holding);
+        assert_eq!(mode_request(&out), Some((4.0, 3.0)), "Hold (AUTO.LOITER)");
+        assert!(out.iter().any(
+            |m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains("stale"))
+        ));
+        // Fresh data again: it takes over again.
+        b.handle(&hb(4, true), 1, 1, 0.7, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.7, &mut out);
+        out.clear();
+        b.handle(&odometry(40, -2.5), 1, 1, 0.7, &mut out);
+        assert_eq!(setpoint_stamp(&out), Some(40));
+        // No heartbeat for 3 s: lost, and no more setpoints.
+        b.tick(4.0, &mut out);
+        assert_eq!(b.state(), State::Lost);
+        out.clear();
+        b.handle(&scan_msg(), 1, 1, 4.0, &mut out);
+        b.handle(&odometry(60, -2.5), 1, 1, 4.0, &mut out);
+        assert_eq!(setpoint_stamp(&out), None);
+        assert!(BridgeConfig { stale_s: f64::NAN, ..BridgeConfig::new(1) }.validate().is_err());
+        assert!(BridgeConfig { max_tilt_rad: 2.0, ..BridgeConfig::new(1) }.validate().is_err());
+    }
+}

@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""Fly a QGC .plan headless: `fieldpilot sim` and `fieldpilot bridge` as separate processes
+over loopback UDP, the mission uploaded to the sim and started with MAV_CMD_MISSION_START
+addressed to the bridge, which flies it with avoidance. Exits 0 only if every mission item
+was reached, nothing collided, and (for missions that end with a landing) the vehicle
+landed and disarmed.
+
+    python3 tools/run_mission.py missions/forest_crossing.plan --world missions/worlds/forest_crossing.toml
+
+Options: --speed (sim speed factor, lockstep; default 10), --timeout (wall s, default 120),
+--bridge-arg (repeatable, passed to the bridge, e.g. --bridge-arg=--hessian), --tlog FILE,
+--stale-after S (test hook: after S wall seconds of mission, stop the sim's proximity
+streams and expect the bridge to command Hold; exits 0 if it does).
+"""
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import fpmav  # noqa: E402  (selects MAVLink 2 before pymavlink is imported)
+from pymavlink import mavutil  # noqa: E402
+
+MC = mavutil.mavlink
+BRIDGE = 196
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("plan")
+    ap.add_argument("--world", required=True)
+    ap.add_argument("--speed", default="10")
+    ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--bridge-arg", action="append", default=[])
+    ap.add_argument("--tlog")
+    ap.add_argument("--stale-after", type=float)
+    a = ap.parse_args(argv)
+    items = fpmav.load_plan(a.plan)
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
+    gcs_port = gcs.port.getsockname()[1]
+    sim_cmd = [fpmav.fieldpilot_binary(), "sim", "--world", a.world, "--vehicles", "1", "--lockstep", "--speed", a.speed,
+               "--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()),
+               "--gcs-remote", str(gcs_port)] + (["--tlog", a.tlog] if a.tlog else [])
+    sim = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    bridge = None
+    try:
+        onboard = None
+        for line in sim.stdout:
+            if " onboard " in line:
+                onboard = line.split()[5]
+            if line.strip() == "fieldpilot sim: ready":
+                break
+        if onboard is None:
+            print("run_mission: the sim did not start", file=sys.stderr)
+            return 2
+        bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://{onboard}", "--sysid", "1"]
+                                  + a.bridge_arg, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        if gcs.wait_heartbeat(timeout=10) is None:
+            print("run_mission: no heartbeat from the sim", file=sys.stderr)
+            return 2
+        if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
+            print("run_mission: the sim refused the mission", file=sys.stderr)
+            return 1
+        # The bridge's heartbeat (forwarded by the sim) shows it is up.
+        if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
+            print("run_mission: no heartbeat from the bridge", file=sys.stderr)
+            return 2
+        if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
+            print("run_mission: the bridge refused MISSION_START", file=sys.stderr)
+            return 1
+        reached, lands = set(), items[-1]["command"] == MC.MAV_CMD_NAV_LAND
+        t0 = time.time()
+        deadline = t0 + a.timeout
+        stale_sent = False
+        while time.time() < deadline:
+            if a.stale_after is not None and not stale_sent and time.time() - t0 > a.stale_after:
+                for mid in (MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE_3D):
+                    # Stop the proximity streams on the onboard link: the bridge's input dies.
+                    gcs.mav.command_long_send(1, 1, MC.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1, 0, 0, 0, 0, 0)
+                stale_sent = True
+            msg = fpmav.wait(gcs, ["MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT", "FIELDPILOT_COLLISION"], timeout=5)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                print(f"[{msg.get_srcSystem()}:{msg.get_srcComponent()}] {msg.text}")
+                if "Collision" in msg.text:
+                    return 1
+                if stale_sent and "stale data, holding" in msg.text:
+                    hb = fpmav.wait(gcs, "HEARTBEAT", timeout=10,
+                                    cond=lambda h: h.get_srcComponent() == 1 and h.custom_mode == (4 << 16) | (3 << 24))
+                    print("run_mission: hold commanded on stale input" if hb else "run_mission: no hold")
+                    return 0 if hb else 1
+            elif kind == "MISSION_ITEM_REACHED" and msg.get_srcComponent() == BRIDGE:
+                reached.add(msg.seq)
+                print(f"run_mission: item {msg.seq} reached ({time.time() - t0:.1f} s wall)")
+                if reached >= set(range(len(items))) and not lands:
+                    return 0
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items))):
+                if not msg.base_mode & MC.MAV_MODE_FLAG_SAFETY_ARMED:
+                    print(f"run_mission: landed and disarmed, mission complete ({time.time() - t0:.1f} s wall)")
+                    return 0
+        print(f"run_mission: timed out; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
+        return 1
+    finally:
+        for p in (bridge, sim):
+            if p is not None and p.poll() is None:
+                p.send_signal(2)
+                try:
+                    p.communicate(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        gcs.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

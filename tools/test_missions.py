@@ -1,0 +1,70 @@
+"""Mission-level tests of the whole product: `fieldpilot sim` and `fieldpilot bridge` as separate
+processes over loopback UDP, each mission in missions/ flown with avoidance by
+tools/run_mission.py. Every wait is bounded."""
+import glob
+import json
+import os
+import subprocess
+import tempfile
+
+import pytest
+
+import fpmav
+import run_mission
+
+MISSIONS = sorted(glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")))
+
+
+def world_of(plan):
+    return os.path.join(fpmav.ROOT, "missions", "worlds", os.path.basename(plan).replace(".plan", ".toml"))
+
+
+def test_there_are_missions():
+    assert {os.path.basename(m) for m in MISSIONS} >= {"forest_crossing.plan", "corridor.plan", "trap_escape.plan"}
+
+
+@pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
+def test_every_mission_succeeds_without_collision(plan):
+    assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "90"]) == 0
+
+
+def test_the_same_trial_in_process_has_the_same_outcome():
+    # `fieldpilot run` flies the mission's world in-process with the trial runner `fieldpilot
+    # eval` uses (controller 1, ideal proximity): the vehicle the mission flies reaches too.
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    out = subprocess.run([fpmav.fieldpilot_binary(), "run", "--world", world_of(plan), "--controller", "apf1",
+                          "--one-at-a-time", "--settle", "0"], capture_output=True, text=True, timeout=120).stdout
+    uav0 = [l for l in out.splitlines() if " uav0 " in l]
+    assert uav0 and "reached" in uav0[0], out
+
+
+def test_stale_proximity_mid_mission_leads_to_a_hold():
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    assert run_mission.main([plan, "--world", world_of(plan), "--stale-after", "1.5", "--timeout", "60"]) == 0
+
+
+def test_a_malformed_mission_is_refused_and_nothing_flies():
+    with tempfile.TemporaryDirectory() as d:
+        bad = os.path.join(d, "bad.plan")
+        with open(os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")) as f:
+            p = json.load(f)
+        p["mission"]["items"][1]["frame"] = 1  # LOCAL_NED waypoint: MAV_MISSION_UNSUPPORTED_FRAME
+        with open(bad, "w") as f:
+            json.dump(p, f)
+        assert run_mission.main([bad, "--world", world_of(os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")),
+                                 "--timeout", "20"]) == 1
+
+
+def test_watch_prints_the_vehicle_state():
+    port = fpmav.free_udp_port()
+    sim = subprocess.Popen([fpmav.fieldpilot_binary(), "sim", "--vehicles", "1", "--speed", "2", "--onboard-port", "0",
+                            "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()), "--gcs-remote", str(port)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([os.sys.executable, os.path.join(fpmav.ROOT, "tools", "watch.py"), "--url",
+                              f"udpin:127.0.0.1:{port}", "--count", "2"], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert "Hold" in out.stdout and "disarmed" in out.stdout and "on ground" in out.stdout, out.stdout
+    finally:
+        sim.send_signal(2)
+        sim.communicate(timeout=10)
