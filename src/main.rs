@@ -385,6 +385,10 @@ struct BridgeArgs {
     /// Stop after this many seconds (wall clock).
     #[arg(long)]
     duration: Option<f64>,
+    /// Settings from a TOML file ([apf] and [bridge] tables; see the README); command-line
+    /// APF options apply first, the file after.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Also take over (download and fly with avoidance) when the autopilot enters AUTO.MISSION;
     /// MAV_CMD_MISSION_START addressed to the bridge's component always does.
     #[arg(long)]
@@ -1284,6 +1288,11 @@ fn bridge(a: BridgeArgs) -> Result<ExitCode> {
     use fieldpilot::link::bridge_server::{parse_endpoint, run_bridge};
     let mut cfg = bridge_config(&a.opts, a.sysid, a.compid)?;
     cfg.take_over_missions = a.take_over_missions;
+    if let Some(p) = &a.config {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        cfg = fieldpilot::bridge::params::from_toml(&cfg, &text)
+            .map_err(|e| anyhow::anyhow!("bad config file {}: {e}", p.display()))?;
+    }
     let endpoint = parse_endpoint(&a.autopilot).map_err(|e| anyhow::anyhow!(e))?;
     let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x()))?;
     if let Some(g) = &a.goto {

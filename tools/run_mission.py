@@ -26,6 +26,45 @@ MC = mavutil.mavlink
 BRIDGE = 196
 
 
+def launch(world, speed="10", bridge_args=(), tlog=None):
+    """`fieldpilot sim` (one vehicle, lockstep) and `fieldpilot bridge` as subprocesses, and a
+    pymavlink connection on the sim's GCS link; returns (gcs, sim, bridge) once the bridge's
+    heartbeat has come through the sim."""
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
+    gcs_port = gcs.port.getsockname()[1]
+    sim_cmd = [fpmav.fieldpilot_binary(), "sim", "--world", world, "--vehicles", "1", "--lockstep", "--speed", speed,
+               "--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()),
+               "--gcs-remote", str(gcs_port)] + (["--tlog", tlog] if tlog else [])
+    sim = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    onboard = None
+    for line in sim.stdout:
+        if " onboard " in line:
+            onboard = line.split()[5]
+        if line.strip() == "fieldpilot sim: ready":
+            break
+    if onboard is None:
+        raise RuntimeError("the sim did not start")
+    bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://{onboard}", "--sysid", "1"]
+                              + list(bridge_args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if gcs.wait_heartbeat(timeout=10) is None:
+        raise RuntimeError("no heartbeat from the sim")
+    if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
+        out = bridge.communicate(timeout=5)[0] if bridge.poll() is not None else ""
+        raise RuntimeError("no heartbeat from the bridge " + out)
+    return gcs, sim, bridge
+
+
+def stop(*procs):
+    """SIGINT (summaries printed, tlogs flushed), then kill after 10 s."""
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.send_signal(2)
+            try:
+                p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("plan")
@@ -37,35 +76,12 @@ def main(argv=None):
     ap.add_argument("--stale-after", type=float)
     a = ap.parse_args(argv)
     items = fpmav.load_plan(a.plan)
-    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
-    gcs_port = gcs.port.getsockname()[1]
-    sim_cmd = [fpmav.fieldpilot_binary(), "sim", "--world", a.world, "--vehicles", "1", "--lockstep", "--speed", a.speed,
-               "--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()),
-               "--gcs-remote", str(gcs_port)] + (["--tlog", a.tlog] if a.tlog else [])
-    sim = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    bridge = None
+    gcs = sim = bridge = None
     try:
-        onboard = None
-        for line in sim.stdout:
-            if " onboard " in line:
-                onboard = line.split()[5]
-            if line.strip() == "fieldpilot sim: ready":
-                break
-        if onboard is None:
-            print("run_mission: the sim did not start", file=sys.stderr)
-            return 2
-        bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://{onboard}", "--sysid", "1"]
-                                  + a.bridge_arg, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        if gcs.wait_heartbeat(timeout=10) is None:
-            print("run_mission: no heartbeat from the sim", file=sys.stderr)
-            return 2
+        gcs, sim, bridge = launch(a.world, a.speed, a.bridge_arg, a.tlog)
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
-        # The bridge's heartbeat (forwarded by the sim) shows it is up.
-        if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
-            print("run_mission: no heartbeat from the bridge", file=sys.stderr)
-            return 2
         if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
             print("run_mission: the bridge refused MISSION_START", file=sys.stderr)
             return 1
@@ -103,15 +119,13 @@ def main(argv=None):
                     return 0
         print(f"run_mission: timed out; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
         return 1
+    except RuntimeError as e:
+        print(f"run_mission: {e}", file=sys.stderr)
+        return 2
     finally:
-        for p in (bridge, sim):
-            if p is not None and p.poll() is None:
-                p.send_signal(2)
-                try:
-                    p.communicate(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-        gcs.close()
+        stop(bridge, sim)
+        if gcs is not None:
+            gcs.close()
 
 
 if __name__ == "__main__":

@@ -7,10 +7,10 @@ import os
 import subprocess
 import tempfile
 
+import fpmav  # first: MAVLink 2 + ardupilotmega before pymavlink is imported
 import pytest
-
-import fpmav
 import run_mission
+from pymavlink import mavutil
 
 MISSIONS = sorted(glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")))
 
@@ -68,3 +68,46 @@ def test_watch_prints_the_vehicle_state():
     finally:
         sim.send_signal(2)
         sim.communicate(timeout=10)
+
+
+def test_bridge_parameters_over_mavlink_and_from_a_toml_file():
+    world = os.path.join(fpmav.ROOT, "missions", "worlds", "corridor.toml")
+    with tempfile.TemporaryDirectory() as d:
+        cfg = os.path.join(d, "bridge.toml")
+        with open(cfg, "w") as f:
+            f.write("[apf]\nclip_m = 0.7\n[bridge]\nstale_s = 0.4\n")
+        gcs, sim, bridge = run_mission.launch(world, "5", ["--config", cfg])
+        try:
+            bridge_id = (1, run_mission.BRIDGE)
+
+            def read(name):
+                gcs.mav.param_request_read_send(*bridge_id, name.encode(), -1)
+                p = fpmav.wait(gcs, "PARAM_VALUE", timeout=3,
+                               cond=lambda p: p.param_id == name and p.get_srcComponent() == run_mission.BRIDGE)
+                return None if p is None else p.param_value
+
+            assert abs(read("FP_CLIP") - 0.7) < 1e-6, "from the TOML file"
+            assert abs(read("FP_STALE_S") - 0.4) < 1e-6
+            gcs.mav.param_set_send(*bridge_id, b"FP_CLIP", 0.6, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+            p = fpmav.wait(gcs, "PARAM_VALUE", timeout=3, cond=lambda p: p.param_id == "FP_CLIP")
+            assert abs(p.param_value - 0.6) < 1e-6
+            gcs.mav.param_set_send(*bridge_id, b"FP_LAMBDA", -1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+            why = fpmav.wait(gcs, "STATUSTEXT", timeout=3, cond=lambda s: s.text.startswith("FP_LAMBDA:"))
+            assert why is not None and "apf.lambda must be finite" in why.text, why
+            assert abs(read("FP_LAMBDA") - 0.18) < 1e-6, "unchanged"
+            gcs.mav.param_request_list_send(*bridge_id)
+            names = set()
+            while True:
+                p = fpmav.wait(gcs, "PARAM_VALUE", timeout=2, cond=lambda p: p.get_srcComponent() == run_mission.BRIDGE)
+                if p is None:
+                    break
+                names.add(p.param_id)
+                if len(names) == p.param_count:
+                    break
+            assert {"FP_LAMBDA", "FP_VARIANT", "FP_OUTPUT", "FP_STALE_S"} <= names
+        finally:
+            run_mission.stop(bridge, sim)
+            gcs.close()
+    bad = subprocess.run([fpmav.fieldpilot_binary(), "bridge", "--config", "/nonexistent.toml"], capture_output=True,
+                         text=True, timeout=10)
+    assert bad.returncode == 1 and "cannot read" in bad.stderr

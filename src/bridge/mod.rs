@@ -16,6 +16,8 @@
 //! commanding; a non-finite or out-of-range setpoint is never sent (Hold instead); tilt
 //! is limited to `max_tilt_rad`.
 
+pub mod params;
+
 use crate::control::apf::{ApfParams, ApfVariant};
 use crate::control::{ApfDrlController, DrlCascade, PositionTarget};
 use crate::error::ConfigError;
@@ -519,6 +521,54 @@ impl Bridge {
                     target_component: comp,
                 })));
             }
+            Msg::Std(m::MavMessage::PARAM_REQUEST_LIST(r)) if r.target_component == self.cfg.component_id => {
+                for i in 0..params::NAMES.len() {
+                    out.push(self.param_value(i));
+                }
+            }
+            Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) if r.target_component == self.cfg.component_id => {
+                let i = if r.param_index >= 0 {
+                    Some(r.param_index as usize).filter(|i| *i < params::NAMES.len())
+                } else {
+                    r.param_id.to_str().ok().and_then(|n| params::NAMES.iter().position(|x| *x == n))
+                };
+                if let Some(i) = i {
+                    out.push(self.param_value(i));
+                }
+            }
+            Msg::Std(m::MavMessage::PARAM_SET(p)) if p.target_component == self.cfg.component_id => {
+                let name = p.param_id.to_str().unwrap_or("").to_string();
+                let Some(i) = params::NAMES.iter().position(|x| *x == name) else {
+                    out.push(statustext(
+                        m::MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("fieldpilot: no parameter {name}"),
+                    ));
+                    return;
+                };
+                let v = if params::is_int(&name) {
+                    let bits = f64::from(p.param_value.to_bits().cast_signed());
+                    if p.param_value.is_finite() && p.param_value.abs() >= 1e-30 {
+                        f64::from(p.param_value)
+                    } else {
+                        bits
+                    }
+                } else {
+                    f64::from(p.param_value)
+                };
+                match params::set(&self.cfg, &name, v).and_then(|c| {
+                    ApfDrlController::try_new(DrlCascade::shipped(self.model.clone()), c.apf)
+                        .map(|k| (c, k))
+                        .map_err(|e| e.to_string())
+                }) {
+                    Ok((c, k)) => {
+                        self.cfg = c;
+                        self.ctrl = k;
+                    }
+                    // STATUSTEXT holds 50 characters: the name and the reason, nothing else.
+                    Err(e) => out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("{name}: {e}"))),
+                }
+                out.push(self.param_value(i));
+            }
             Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(t))
                 if t.target_component == self.cfg.component_id
                     && t.coordinate_frame == m::MavFrame::MAV_FRAME_LOCAL_NED =>
@@ -535,6 +585,32 @@ impl Bridge {
             }
             _ => {}
         }
+    }
+
+    fn param_value(&self, i: usize) -> Msg {
+        let name = params::NAMES[i];
+        let v = params::get(&self.cfg, name).unwrap_or(f64::NAN);
+        let mut id = [0u8; 16];
+        for (b, c) in id.iter_mut().zip(name.bytes()) {
+            *b = c;
+        }
+        let (value, ty) = if params::is_int(name) {
+            (f32::from_bits((v as i32).cast_unsigned()), m::MavParamType::MAV_PARAM_TYPE_INT32)
+        } else {
+            (v as f32, m::MavParamType::MAV_PARAM_TYPE_REAL32)
+        };
+        Msg::Std(m::MavMessage::PARAM_VALUE(m::PARAM_VALUE_DATA {
+            param_value: value,
+            param_count: params::NAMES.len() as u16,
+            param_index: i as u16,
+            param_id: id.into(),
+            param_type: ty,
+        }))
+    }
+
+    /// The current settings.
+    pub fn config(&self) -> &BridgeConfig {
+        &self.cfg
     }
 
     fn request_item(&self, seq: u16) -> Msg {
