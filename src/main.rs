@@ -252,9 +252,14 @@ struct TablesArgs {
     /// Tables 2 and 4 only: these controllers (1, 2, 3; repeatable); default all three.
     #[arg(long = "controller")]
     controllers: Vec<usize>,
-    /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here.
+    /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here;
+    /// the JSON lines grow trial by trial while the run goes.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Continue an interrupted run: keep the trials already in <out>/<table>_trials.jsonl and
+    /// run only the missing ones (same options and seed required).
+    #[arg(long, requires = "out")]
+    resume: bool,
     #[command(flatten)]
     apf: ApfArgs,
 }
@@ -993,7 +998,7 @@ fn apf_params(ap: &ApfArgs, cascade: &fieldpilot::control::DrlCascade) -> Result
 }
 
 fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
-    use fieldpilot::eval::experiment::{Experiment, run, summarize, to_csv, to_jsonl};
+    use fieldpilot::eval::experiment::{Experiment, summarize, to_csv, to_jsonl};
     use fieldpilot::eval::tables::{Table, cells, markdown, variant_of};
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
@@ -1030,19 +1035,67 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
         let name = table.name();
         // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
         let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-        let records = run(&model, &cascade, &e, &|done, total| {
-            let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
-            if done % every == 0 || done == total {
-                let el = start.elapsed().as_secs_f64();
-                let eta = el / done as f64 * (total - done) as f64;
-                let bar: String = (0..30).map(|i| if i * total < 30 * done { '#' } else { '.' }).collect();
-                let line =
-                    format!("fieldpilot eval {name}: [{bar}] {done}/{total} trials, {el:.1} s, ~{eta:.0} s left");
-                if tty { eprint!("\r{line}") } else { eprintln!("{line}") }
+        // Incremental record: every finished trial is appended (and flushed) at once, so an
+        // interrupted run loses nothing; `--resume` picks it up.
+        let (done, sink) = match &a.out {
+            Some(dir) => {
+                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+                let path = dir.join(format!("{name}_trials.jsonl"));
+                let done = if a.resume && path.exists() {
+                    let text =
+                        std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+                    let (done, bad) = fieldpilot::eval::experiment::read_jsonl(&e, &text);
+                    eprintln!(
+                        "fieldpilot eval {name}: resuming, {} trials done, {bad} unreadable line(s) skipped",
+                        done.len()
+                    );
+                    done
+                } else {
+                    Vec::new()
+                };
+                // Rewrite what is kept (drops a torn last line), then append.
+                let mut f = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
+                for r in &done {
+                    writeln!(f, "{}", fieldpilot::eval::experiment::to_jsonl_line(&e, r))?;
+                }
+                f.flush()?;
+                (done, Some(std::sync::Mutex::new(f)))
             }
-        });
+            None => (Vec::new(), None),
+        };
+        let write_err = std::sync::Mutex::new(None::<std::io::Error>);
+        let on_record = |r: &fieldpilot::eval::experiment::TrialRecord| {
+            if let Some(m) = &sink {
+                let mut f = m.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                let line = fieldpilot::eval::experiment::to_jsonl_line(&e, r);
+                if let Err(err) = writeln!(f, "{line}").and_then(|()| f.flush()) {
+                    *write_err.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(err);
+                }
+            }
+        };
+        let records =
+            fieldpilot::eval::experiment::run_resumable(&model, &cascade, &e, done, &on_record, &|done, total| {
+                let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
+                if done % every == 0 || done == total {
+                    let el = start.elapsed().as_secs_f64();
+                    let eta = el / done as f64 * (total - done) as f64;
+                    let bar: String = (0..30).map(|i| if i * total < 30 * done { '#' } else { '.' }).collect();
+                    let line =
+                        format!("fieldpilot eval {name}: [{bar}] {done}/{total} trials, {el:.1} s, ~{eta:.0} s left");
+                    if tty { eprint!("\r{line}") } else { eprintln!("{line}") }
+                }
+            });
         if tty {
             eprintln!();
+        }
+        if let Some(err) = write_err.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner) {
+            bail!("writing the trial records failed: {err}");
+        }
+        let failed = records.iter().filter(|r| r.error.is_some()).count();
+        if failed > 0 {
+            eprintln!(
+                "fieldpilot eval {name}: {failed} trial(s) panicked; they are in the JSON lines with their message"
+            );
         }
         let md = markdown(table, &e, &records);
         let elapsed = start.elapsed().as_secs_f64();
@@ -1065,7 +1118,10 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 format!("<!-- made by `{cmd}`; {total} trials in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
             std::fs::write(dir.join(format!("{name}.md")), doc)?;
             std::fs::write(dir.join(format!("{name}_trials.csv")), to_csv(&e, &records))?;
-            std::fs::write(dir.join(format!("{name}_trials.jsonl")), to_jsonl(&e, &records))?;
+            // The complete, ordered file (written beside, then renamed over the incremental one).
+            let tmp = dir.join(format!("{name}_trials.jsonl.tmp"));
+            std::fs::write(&tmp, to_jsonl(&e, &records))?;
+            std::fs::rename(&tmp, dir.join(format!("{name}_trials.jsonl")))?;
             let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
             let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
             let svg = fieldpilot::plot::bar_chart(

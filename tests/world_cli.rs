@@ -242,3 +242,39 @@ fn fly_crosses_the_default_forest_over_udp_and_bridge_refuses_bad_options() {
         );
     }
 }
+
+#[test]
+fn an_interrupted_eval_resumes_without_redoing_or_losing_trials() {
+    let d = scratch_dir("resume");
+    let out = d.join("out");
+    let args = [
+        "eval",
+        "--table",
+        "2",
+        "--trials",
+        "3",
+        "--env",
+        "0.9,9",
+        "--controller",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = fieldpilot(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let full = std::fs::read_to_string(out.join("table2_trials.jsonl")).unwrap();
+    assert_eq!(full.lines().count(), 3);
+    // As if killed after the first trial, in the middle of writing the second line.
+    let first = full.lines().next().unwrap();
+    std::fs::write(out.join("table2_trials.jsonl"), format!("{first}\n{{\"cell\":\"(0.9")).unwrap();
+    let mut resumed: Vec<&str> = args.to_vec();
+    resumed.push("--resume");
+    let o = fieldpilot(&resumed);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("resuming, 1 trials done, 1 unreadable"), "{err}");
+    assert!(err.contains("2/2 trials"), "only the missing two ran: {err}");
+    assert_eq!(std::fs::read_to_string(out.join("table2_trials.jsonl")).unwrap(), full);
+    let o = fieldpilot(&["eval", "--resume"]);
+    assert_eq!(o.status.code(), Some(2), "--resume needs --out");
+}

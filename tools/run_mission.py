@@ -26,15 +26,16 @@ MC = mavutil.mavlink
 BRIDGE = 196
 
 
-def launch(world, speed="10", bridge_args=(), tlog=None):
+def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), proxy_args=()):
     """`fieldpilot sim` (one vehicle, lockstep) and `fieldpilot bridge` as subprocesses, and a
-    pymavlink connection on the sim's GCS link; returns (gcs, sim, bridge) once the bridge's
-    heartbeat has come through the sim."""
+    pymavlink connection on the sim's GCS link; returns (gcs, sim, bridge, proxy) once the
+    bridge's heartbeat has come through the sim. With `loss` > 0 the bridge talks to the sim
+    through tools/faultproxy.py dropping that share of datagrams each way (seeded)."""
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
     gcs_port = gcs.port.getsockname()[1]
     sim_cmd = [fpmav.fieldpilot_binary(), "sim", "--world", world, "--vehicles", "1", "--lockstep", "--speed", speed,
                "--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()),
-               "--gcs-remote", str(gcs_port)] + (["--tlog", tlog] if tlog else [])
+               "--gcs-remote", str(gcs_port)] + (["--tlog", tlog] if tlog else []) + list(sim_args)
     sim = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     onboard = None
     for line in sim.stdout:
@@ -44,6 +45,12 @@ def launch(world, speed="10", bridge_args=(), tlog=None):
             break
     if onboard is None:
         raise RuntimeError("the sim did not start")
+    proxy = None
+    if loss > 0 or proxy_args:
+        proxy = subprocess.Popen([sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "faultproxy.py"),
+                                  "--to", onboard, "--loss", str(loss), "--seed", "1"] + list(proxy_args),
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        onboard = proxy.stdout.readline().split()[-1]
     bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://{onboard}", "--sysid", "1"]
                               + list(bridge_args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if gcs.wait_heartbeat(timeout=10) is None:
@@ -51,7 +58,7 @@ def launch(world, speed="10", bridge_args=(), tlog=None):
     if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
         out = bridge.communicate(timeout=5)[0] if bridge.poll() is not None else ""
         raise RuntimeError("no heartbeat from the bridge " + out)
-    return gcs, sim, bridge
+    return gcs, sim, bridge, proxy
 
 
 def stop(*procs):
@@ -74,11 +81,18 @@ def main(argv=None):
     ap.add_argument("--bridge-arg", action="append", default=[])
     ap.add_argument("--tlog")
     ap.add_argument("--stale-after", type=float)
+    ap.add_argument("--loss", type=float, default=0.0, help="datagram loss between bridge and sim (fault proxy)")
+    ap.add_argument("--proxy-arg", action="append", default=[], help="more fault proxy options, e.g. --proxy-arg=--dup=0.05")
+    ap.add_argument("--restart-bridge-after", type=int, help="test hook: kill the bridge once this item is reached, "
+                    "expect the sim to fall back to Hold, start a new bridge and MISSION_START again")
     a = ap.parse_args(argv)
     items = fpmav.load_plan(a.plan)
-    gcs = sim = bridge = None
+    gcs = sim = bridge = proxy = None
     try:
-        gcs, sim, bridge = launch(a.world, a.speed, a.bridge_arg, a.tlog)
+        # Under loss a lost setpoint would stall a lockstep tick for the default 500 ms.
+        sim_args = ["--lockstep-timeout-ms", "60"] if a.loss > 0 or a.proxy_arg else []
+        gcs, sim, bridge, proxy = launch(a.world, a.speed, a.bridge_arg, a.tlog, a.loss, sim_args, a.proxy_arg)
+        bridge_target = bridge.args[3].split("://", 1)[1]
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
@@ -111,6 +125,27 @@ def main(argv=None):
             elif kind == "MISSION_ITEM_REACHED" and msg.get_srcComponent() == BRIDGE:
                 reached.add(msg.seq)
                 print(f"run_mission: item {msg.seq} reached ({time.time() - t0:.1f} s wall)")
+                if a.restart_bridge_after is not None and msg.seq == a.restart_bridge_after and bridge is not None:
+                    # The last attitude setpoint stays in force for COM_OF_LOSS_T after its
+                    # sender dies (PX4 too): keep that short among obstacles.
+                    gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.2, MC.MAV_PARAM_TYPE_REAL32)
+                    fpmav.wait(gcs, "PARAM_VALUE", timeout=3, cond=lambda p: p.param_id == "COM_OF_LOSS_T")
+                    bridge.kill()
+                    bridge.communicate()
+                    hold = fpmav.wait(gcs, "HEARTBEAT", timeout=20,
+                                      cond=lambda h: h.get_srcComponent() == 1 and h.custom_mode == (4 << 16) | (3 << 24))
+                    if hold is None:
+                        print("run_mission: no Hold after the bridge died", file=sys.stderr)
+                        return 1
+                    print("run_mission: bridge killed, the autopilot holds; starting a new bridge")
+                    bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://{bridge_target}",
+                                               "--sysid", "1"] + a.bridge_arg, stdout=subprocess.PIPE,
+                                              stderr=subprocess.STDOUT, text=True)
+                    if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
+                        return 1
+                    if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
+                        return 1
+                    a.restart_bridge_after = None
                 if reached >= set(range(len(items))) and not lands:
                     return 0
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items))):
@@ -123,7 +158,7 @@ def main(argv=None):
         print(f"run_mission: {e}", file=sys.stderr)
         return 2
     finally:
-        stop(bridge, sim)
+        stop(bridge, proxy, sim)
         if gcs is not None:
             gcs.close()
 

@@ -38,6 +38,19 @@ def test_the_same_trial_in_process_has_the_same_outcome():
     assert uav0 and "reached" in uav0[0], out
 
 
+def test_a_mission_survives_duplicated_and_delayed_datagrams():
+    # Through tools/faultproxy.py: 5 % of datagrams duplicated, every one delayed 3 ms, both ways.
+    # (Loss and reordering are not survived reliably yet at 10x lockstep: see the README.)
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    args = [plan, "--world", world_of(plan), "--timeout", "120", "--proxy-arg=--dup=0.05", "--proxy-arg=--delay-ms=3"]
+    assert run_mission.main(args) == 0
+
+
+def test_killing_the_bridge_mid_mission_holds_and_a_new_bridge_resumes():
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    assert run_mission.main([plan, "--world", world_of(plan), "--restart-bridge-after", "0", "--timeout", "90"]) == 0
+
+
 def test_stale_proximity_mid_mission_leads_to_a_hold():
     plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
     assert run_mission.main([plan, "--world", world_of(plan), "--stale-after", "1.5", "--timeout", "60"]) == 0
@@ -76,7 +89,7 @@ def test_bridge_parameters_over_mavlink_and_from_a_toml_file():
         cfg = os.path.join(d, "bridge.toml")
         with open(cfg, "w") as f:
             f.write("[apf]\nclip_m = 0.7\n[bridge]\nstale_s = 0.4\n")
-        gcs, sim, bridge = run_mission.launch(world, "5", ["--config", cfg])
+        gcs, sim, bridge, _ = run_mission.launch(world, "5", ["--config", cfg])
         try:
             bridge_id = (1, run_mission.BRIDGE)
 

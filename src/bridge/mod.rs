@@ -171,7 +171,8 @@ pub struct Bridge {
     obstacles: Vec<ProximityReading>,
     obstacles_rx_s: Option<f64>,
     batch_ms: Option<u32>,
-    batch: Vec<ProximityReading>,
+    /// OBSTACLE_DISTANCE_3D of one time: (obstacle id, vector in body FLU, max distance).
+    batch: Vec<(u16, Vec3, f64)>,
     goal: Option<(Vec3, f64)>,
     heartbeat_rx_s: Option<f64>,
     mode: (u8, u8),
@@ -191,6 +192,8 @@ pub struct Bridge {
     /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
     att: Option<(UnitQuaternion<f64>, Vec3)>,
     odometry_rx_s: Option<f64>,
+    /// The autopilot's current mission item (MISSION_CURRENT): a restarted bridge resumes there.
+    autopilot_current: Option<u16>,
 }
 
 /// A mission download from the autopilot in progress.
@@ -263,6 +266,7 @@ impl Bridge {
             last_step_request_s: f64::NEG_INFINITY,
             att: None,
             odometry_rx_s: None,
+            autopilot_current: None,
         })
     }
 
@@ -394,24 +398,22 @@ impl Bridge {
                     self.obstacles_rx_s = Some(now_s);
                 }
                 if self.cfg.obstacles == ObstacleSource::Closest3d {
+                    // One batch per time_boot_ms (ArduPilot's rule); an older message
+                    // (reordered on the way) is ignored, a duplicate replaces its copy.
+                    if self.batch_ms.is_some_and(|b| d.time_boot_ms < b) {
+                        return;
+                    }
                     if self.batch_ms != Some(d.time_boot_ms) {
                         self.batch_ms = Some(d.time_boot_ms);
                         self.batch.clear();
                     }
-                    if let (Some(e), true) = (&self.estimate, d.frame == m::MavFrame::MAV_FRAME_BODY_FRD) {
-                        let body = frd_to_flu(&Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z)));
-                        let w = e.state.attitude * body;
-                        let p = e.state.position_m;
-                        let closest = Vec3::new(p.x + w.x, p.y + w.y, p.z);
-                        let dist = w.xy().norm();
-                        if dist.is_finite() && dist <= f64::from(d.max_distance) {
-                            self.batch.push(ProximityReading {
-                                id: ObstacleId::Sensed(usize::from(d.obstacle_id)),
-                                closest_point_m: closest,
-                                horizontal_distance_m: dist,
-                                surface_radius_m: f64::INFINITY,
-                            });
-                        }
+                    let body = frd_to_flu(&Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z)));
+                    if d.frame == m::MavFrame::MAV_FRAME_BODY_FRD
+                        && body.iter().all(|x| x.is_finite())
+                        && f64::from(d.max_distance).is_finite()
+                    {
+                        self.batch.retain(|(id, _, _)| *id != d.obstacle_id);
+                        self.batch.push((d.obstacle_id, body, f64::from(d.max_distance)));
                     }
                 }
             }
@@ -446,28 +448,27 @@ impl Bridge {
                 };
                 self.estimate = Some(Estimate { state: st, boot_ms: l.time_boot_ms, rx_s: now_s });
                 if self.cfg.obstacles == ObstacleSource::Closest3d {
-                    self.obstacles.clear();
-                    if self.batch_ms == Some(l.time_boot_ms) {
-                        self.obstacles.extend_from_slice(&self.batch);
-                    }
+                    self.obstacles_from_batch(l.time_boot_ms);
                 }
                 self.control(now_s, out);
             }
             Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
                 let Some(st) = state_of(o) else { return };
-                self.odometry_rx_s = Some(now_s);
                 let boot_ms = (o.time_usec / 1000) as u32;
+                if self.estimate.as_ref().is_some_and(|e| boot_ms <= e.boot_ms) {
+                    // A duplicate or a late, reordered state: already answered or superseded.
+                    return;
+                }
+                self.odometry_rx_s = Some(now_s);
                 self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
                 if self.cfg.obstacles == ObstacleSource::Closest3d {
                     // The batch of this tick (or none: nothing within range this tick).
-                    self.obstacles.clear();
-                    if self.batch_ms == Some(boot_ms) {
-                        self.obstacles.extend_from_slice(&self.batch);
-                    }
+                    self.obstacles_from_batch(boot_ms);
                 }
                 self.control(now_s, out);
             }
             Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => self.landed = Some(x.landed_state),
+            Msg::Std(m::MavMessage::MISSION_CURRENT(c)) if from_autopilot => self.autopilot_current = Some(c.seq),
             Msg::Std(m::MavMessage::HOME_POSITION(h)) if from_autopilot => {
                 let geo = Geo {
                     lat_deg: f64::from(h.latitude) * 1e-7,
@@ -587,6 +588,29 @@ impl Bridge {
         }
     }
 
+    /// The 3D obstacles of time `boot_ms` in the world frame, placed with the state of the
+    /// same time.
+    fn obstacles_from_batch(&mut self, boot_ms: u32) {
+        self.obstacles.clear();
+        let Some(e) = &self.estimate else { return };
+        if self.batch_ms != Some(boot_ms) {
+            return;
+        }
+        let p = e.state.position_m;
+        for (id, body, max) in &self.batch {
+            let w = e.state.attitude * body;
+            let dist = w.xy().norm();
+            if dist.is_finite() && dist <= *max {
+                self.obstacles.push(ProximityReading {
+                    id: ObstacleId::Sensed(usize::from(*id)),
+                    closest_point_m: Vec3::new(p.x + w.x, p.y + w.y, p.z),
+                    horizontal_distance_m: dist,
+                    surface_radius_m: f64::INFINITY,
+                });
+            }
+        }
+    }
+
     fn param_value(&self, i: usize) -> Msg {
         let name = params::NAMES[i];
         let v = params::get(&self.cfg, name).unwrap_or(f64::NAN);
@@ -667,13 +691,9 @@ impl Bridge {
             m::MavSeverity::MAV_SEVERITY_INFO,
             &format!("fieldpilot: flying {} mission items with avoidance", items.len()),
         ));
-        let airborne = self.landed.is_some_and(|l| l == m::MavLandedState::MAV_LANDED_STATE_IN_AIR) && self.armed;
-        self.mission = Some(MissionRun {
-            items,
-            current: 0,
-            phase: if airborne { MissionPhase::Items } else { MissionPhase::TakeOff },
-            hold_until_s: None,
-        });
+        // TakeOff first: it passes straight to the items (resuming at the autopilot's current
+        // one) once the vehicle is known to be airborne, or takes off from the ground.
+        self.mission = Some(MissionRun { items, current: 0, phase: MissionPhase::TakeOff, hold_until_s: None });
         self.last_step_request_s = f64::NEG_INFINITY;
         let _ = now_s;
     }
@@ -700,11 +720,21 @@ impl Bridge {
             MissionPhase::Done => {}
             MissionPhase::TakeOff => {
                 let in_air = self.landed.is_some_and(|l| l == m::MavLandedState::MAV_LANDED_STATE_IN_AIR);
-                if in_air && self.mode == (4, 3) {
+                if in_air && self.armed && self.mode != (4, 2) && self.autopilot_current.is_some() {
+                    // Airborne (a restarted bridge, or the autopilot's takeoff is done): fly the
+                    // items from the autopilot's current one.
+                    let resume = self.autopilot_current.map_or(0, usize::from).min(run.items.len().saturating_sub(1));
+                    if resume > 0 {
+                        out.push(statustext(
+                            m::MavSeverity::MAV_SEVERITY_INFO,
+                            &format!("fieldpilot: resuming the mission at item {resume}"),
+                        ));
+                    }
                     if let Some(r) = self.mission.as_mut() {
                         r.phase = MissionPhase::Items;
+                        r.current = resume;
                     }
-                } else if now_s - self.last_step_request_s > 0.3 {
+                } else if self.landed.is_some() && now_s - self.last_step_request_s > 0.3 {
                     // Arm and take off in one go (the autopilot handles them in order), so
                     // a fast simulator cannot auto-disarm in between.
                     self.last_step_request_s = now_s;
@@ -822,6 +852,15 @@ impl Bridge {
         }
         self.goal = None;
         self.state = State::Idle;
+    }
+
+    /// The bridge is shutting down: if it is commanding the vehicle, tell the autopilot to
+    /// Hold now (instead of letting the last setpoint run for COM_OF_LOSS_T).
+    pub fn release(&mut self, out: &mut Vec<Msg>) {
+        if matches!(self.state, State::Flying | State::Reached | State::Waiting) && self.mode == (6, 0) {
+            out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0]));
+            out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
+        }
     }
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.

@@ -149,8 +149,10 @@ pub struct TrialRecord {
     pub trial: usize,
     /// Seed of its world.
     pub world_seed: u64,
-    /// Per vehicle; empty when the world could not be generated.
+    /// Per vehicle; empty when the world could not be generated or the trial failed.
     pub vehicles: Vec<VehicleRecord>,
+    /// Set when the trial panicked (the message): reported, never dropped silently.
+    pub error: Option<String>,
 }
 
 /// The controllers of a cell for `world`; `None` if A* finds no path for some vehicle.
@@ -249,38 +251,131 @@ pub fn run(
     e: &Experiment,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<TrialRecord> {
-    let jobs: Vec<(usize, usize)> = (0..e.cells.len()).flat_map(|c| (0..e.trials).map(move |t| (c, t))).collect();
+    run_resumable(model, cascade, e, Vec::new(), &|_| {}, progress)
+}
+
+/// [`run`] that skips the trials already in `done` (a resumed run), hands every new record
+/// to `on_record` as soon as it exists (for incremental files), and records a trial that
+/// panics as a failed trial instead of losing it. The result holds `done` and the new
+/// records, in job order.
+pub fn run_resumable(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    e: &Experiment,
+    done_records: Vec<TrialRecord>,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRecord> {
+    let have: std::collections::BTreeSet<(usize, usize)> = done_records.iter().map(|r| (r.cell, r.trial)).collect();
+    let jobs: Vec<(usize, usize)> =
+        (0..e.cells.len()).flat_map(|c| (0..e.trials).map(move |t| (c, t))).filter(|j| !have.contains(j)).collect();
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let threads = e.threads.max(1);
     let run_job = |&(cell, trial): &(usize, usize)| -> TrialRecord {
         let c = &e.cells[cell];
         let world_seed = derive_seed(e.seed, &format!("{}/trial/{trial}", c.scenario.tag()));
-        let vehicles = match c.scenario.world(world_seed) {
+        let flown = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match c.scenario.world(world_seed) {
             Ok(world) => match fly(model, cascade, c, &world, world_seed) {
                 Some(r) => records_of(&world, &r, SimConfig::default().control_dt()),
                 // No A* path: every vehicle counts as a failure that never moved.
                 None => no_path_records(&world),
             },
             Err(_) => Vec::new(),
+        }));
+        let (vehicles, error) = match flown {
+            Ok(v) => (v, None),
+            Err(p) => {
+                let msg = p
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_string()))
+                    .unwrap_or_else(|| "panic".into());
+                (Vec::new(), Some(msg))
+            }
         };
+        let rec = TrialRecord { cell, trial, world_seed, vehicles, error };
+        on_record(&rec);
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         progress(k, total);
-        TrialRecord { cell, trial, world_seed, vehicles }
+        rec
     };
-    let mut out: Vec<(usize, TrialRecord)> = std::thread::scope(|sc| {
+    let new: Vec<TrialRecord> = std::thread::scope(|sc| {
         let handles: Vec<_> = (0..threads)
             .map(|w| {
                 let (jobs, run_job) = (&jobs, &run_job);
-                sc.spawn(move || {
-                    jobs.iter().enumerate().skip(w).step_by(threads).map(|(i, j)| (i, run_job(j))).collect::<Vec<_>>()
-                })
+                sc.spawn(move || jobs.iter().skip(w).step_by(threads).map(run_job).collect::<Vec<_>>())
             })
             .collect();
         handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
     });
-    out.sort_by_key(|(i, _)| *i);
-    out.into_iter().map(|(_, r)| r).collect()
+    let mut out: Vec<TrialRecord> = done_records.into_iter().chain(new).collect();
+    out.sort_by_key(|r| (r.cell, r.trial));
+    out
+}
+
+fn parse_hit(s: &str) -> Option<crate::world::Hit> {
+    use crate::world::Hit;
+    let mut w = s.split_whitespace();
+    match (w.next()?, w.next()) {
+        ("floor", None) => Some(Hit::Floor),
+        ("ceiling", None) => Some(Hit::Ceiling),
+        ("cylinder", Some(k)) => k.parse().ok().map(Hit::Cylinder),
+        ("vehicle", Some(k)) => k.parse().ok().map(Hit::Vehicle),
+        _ => None,
+    }
+}
+
+/// Reads the records of a JSON-lines file written by [`to_jsonl_line`] for experiment `e`
+/// (cells matched by label). Lines that do not parse or name unknown cells are skipped and
+/// counted (an interrupted write leaves at most one partial last line).
+pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
+    let mut out = Vec::new();
+    let mut bad = 0;
+    let mut seen = std::collections::BTreeSet::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let parsed = (|| -> Option<TrialRecord> {
+            let v: serde_json::Value = serde_json::from_str(line).ok()?;
+            let label = v.get("cell")?.as_str()?;
+            let cell = e.cells.iter().position(|c| c.label == label)?;
+            let trial = usize::try_from(v.get("trial")?.as_u64()?).ok()?;
+            let world_seed = v.get("world_seed")?.as_u64()?;
+            let error = v.get("error").and_then(|x| x.as_str()).map(str::to_string);
+            let num = |x: &serde_json::Value, k: &str| x.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
+            let mut vehicles = Vec::new();
+            for x in v.get("vehicles")?.as_array()? {
+                let kind = x.get("outcome")?.as_str()?;
+                let t = num(x, "time_s");
+                let outcome = match kind {
+                    "reached" => Outcome::Reached { time_s: t },
+                    "timed_out" => Outcome::TimedOut,
+                    "diverged" => Outcome::Diverged { time_s: t },
+                    k => Outcome::Collided { hit: parse_hit(k.strip_prefix("collided:")?)?, time_s: t },
+                };
+                vehicles.push(VehicleRecord {
+                    outcome,
+                    min_clearance_m: num(x, "min_clearance_m"),
+                    sharp_turns: usize::try_from(x.get("sharp_turns")?.as_u64()?).ok()?,
+                    mean_abs_curvature: num(x, "mean_abs_curvature"),
+                    final_error_m: num(x, "final_error_m"),
+                    min_target_distance_m: num(x, "min_target_distance_m"),
+                    max_target_distance_m: num(x, "max_target_distance_m"),
+                    final_origin_distance_m: num(x, "final_origin_distance_m"),
+                    final_speed_mps: num(x, "final_speed_mps"),
+                });
+            }
+            Some(TrialRecord { cell, trial, world_seed, vehicles, error })
+        })();
+        match parsed {
+            Some(r) if trial_in_range(e, &r) && seen.insert((r.cell, r.trial)) => out.push(r),
+            _ => bad += 1,
+        }
+    }
+    (out, bad)
+}
+
+fn trial_in_range(e: &Experiment, r: &TrialRecord) -> bool {
+    r.trial < e.trials
 }
 
 fn no_path_records(world: &World) -> Vec<VehicleRecord> {
@@ -336,6 +431,8 @@ pub struct Summary {
     pub trapped_trials: usize,
     /// Smallest clearance of any vehicle (m).
     pub min_clearance_m: f64,
+    /// Trials that panicked (counted here, their vehicles in no other column).
+    pub failed_trials: usize,
 }
 
 impl Summary {
@@ -371,6 +468,7 @@ pub fn summarize(records: &[TrialRecord], cell: usize) -> Summary {
         overshoot_trials: recs.iter().filter(|r| r.vehicles.iter().any(|v| v.max_target_distance_m > 10.0)).count(),
         trapped_trials: recs.iter().filter(|r| r.vehicles.iter().any(|v| v.final_origin_distance_m < 4.0)).count(),
         min_clearance_m: veh.iter().map(|v| v.min_clearance_m).fold(f64::INFINITY, f64::min),
+        failed_trials: records.iter().filter(|r| r.cell == cell && r.error.is_some()).count(),
     }
 }
 
@@ -417,39 +515,77 @@ fn json_num(x: f64) -> String {
     if x.is_finite() { format!("{x}") } else { "null".into() }
 }
 
-/// Every trial as JSON lines (one object per trial; non-finite numbers are `null`).
+/// One trial as a JSON line (non-finite numbers are `null`; a failed trial carries `error`).
+pub fn to_jsonl_line(e: &Experiment, r: &TrialRecord) -> String {
+    let c = &e.cells[r.cell];
+    let vs: Vec<String> = r
+        .vehicles
+        .iter()
+        .map(|v| {
+            let (kind, t) = outcome_fields(&v.outcome);
+            format!(
+                "{{\"outcome\":\"{kind}\",\"time_s\":{},\"min_clearance_m\":{},\"sharp_turns\":{},\"mean_abs_curvature\":{},\"final_error_m\":{},\"min_target_distance_m\":{},\"max_target_distance_m\":{},\"final_origin_distance_m\":{},\"final_speed_mps\":{}}}",
+                json_num(t),
+                json_num(v.min_clearance_m),
+                v.sharp_turns,
+                json_num(v.mean_abs_curvature),
+                json_num(v.final_error_m),
+                json_num(v.min_target_distance_m),
+                json_num(v.max_target_distance_m),
+                json_num(v.final_origin_distance_m),
+                json_num(v.final_speed_mps)
+            )
+        })
+        .collect();
+    let err =
+        r.error.as_ref().map_or(String::new(), |m| format!(",\"error\":{}", serde_json::Value::String(m.clone())));
+    format!(
+        "{{\"cell\":{},\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]{err}}}",
+        serde_json::Value::String(c.label.clone()),
+        c.scenario.label(),
+        r.trial,
+        r.world_seed,
+        vs.join(",")
+    )
+}
+
+/// Every trial as JSON lines.
 pub fn to_jsonl(e: &Experiment, records: &[TrialRecord]) -> String {
-    let mut s = String::new();
-    for r in records {
-        let c = &e.cells[r.cell];
-        let vs: Vec<String> = r
-            .vehicles
-            .iter()
-            .map(|v| {
-                let (kind, t) = outcome_fields(&v.outcome);
-                format!(
-                    "{{\"outcome\":\"{kind}\",\"time_s\":{},\"min_clearance_m\":{},\"sharp_turns\":{},\"mean_abs_curvature\":{},\"final_error_m\":{},\"min_target_distance_m\":{},\"max_target_distance_m\":{},\"final_origin_distance_m\":{},\"final_speed_mps\":{}}}",
-                    json_num(t),
-                    json_num(v.min_clearance_m),
-                    v.sharp_turns,
-                    json_num(v.mean_abs_curvature),
-                    json_num(v.final_error_m),
-                    json_num(v.min_target_distance_m),
-                    json_num(v.max_target_distance_m),
-                    json_num(v.final_origin_distance_m),
-                    json_num(v.final_speed_mps)
-                )
-            })
-            .collect();
-        let _ = writeln!(
-            s,
-            "{{\"cell\":\"{}\",\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]}}",
-            c.label,
-            c.scenario.label(),
-            r.trial,
-            r.world_seed,
-            vs.join(",")
-        );
+    records.iter().map(|r| to_jsonl_line(e, r) + "\n").collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::tables::{Table, cells};
+
+    #[test]
+    fn records_round_trip_through_json_lines_and_a_resumed_run_redoes_nothing() {
+        let model = Quadrotor::new(crate::vehicle::VehicleParams::cf2x());
+        let cascade = DrlCascade::shipped(model.clone());
+        let c = cells(Table::Crossing, &crate::control::apf::ApfParams::default(), &[(0.9, 9)], &[]);
+        let e = Experiment { cells: c, trials: 2, seed: 3, threads: 2 };
+        let all = run(&model, &cascade, &e, &|_, _| {});
+        let text = to_jsonl(&e, &all);
+        let (back, bad) = read_jsonl(&e, &text);
+        assert_eq!(bad, 0);
+        for (a, b) in all.iter().zip(&back) {
+            assert_eq!((a.cell, a.trial, a.world_seed), (b.cell, b.trial, b.world_seed));
+            assert_eq!(a.vehicles.len(), b.vehicles.len());
+            for (x, y) in a.vehicles.iter().zip(&b.vehicles) {
+                assert_eq!(format!("{:?}", x.outcome), format!("{:?}", y.outcome));
+                assert_eq!(x.sharp_turns, y.sharp_turns);
+            }
+        }
+        // Interrupted after 4 of 6 trials, with a torn last line: resuming runs only the rest.
+        let mut partial: String = text.lines().take(4).map(|l| format!("{l}\n")).collect();
+        partial.push_str("{\"cell\":\"(0.9, 9) c");
+        let (done, bad) = read_jsonl(&e, &partial);
+        assert_eq!((done.len(), bad), (4, 1));
+        let new = std::sync::Mutex::new(Vec::new());
+        let resumed =
+            run_resumable(&model, &cascade, &e, done, &|r| new.lock().unwrap().push((r.cell, r.trial)), &|_, _| {});
+        assert_eq!(new.lock().unwrap().len(), 2, "only the missing trials ran");
+        assert_eq!(to_jsonl(&e, &resumed), text, "the same records as an uninterrupted run");
     }
-    s
 }

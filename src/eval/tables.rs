@@ -221,6 +221,13 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         "{} trials per cell, master seed {}; success = within 0.1 m, no collision, within the step limit (0.02 s steps). Paper values in parentheses.\n",
         e.trials, e.seed
     );
+    let failed: usize = sums.iter().map(|m| m.failed_trials).sum();
+    if failed > 0 {
+        let _ = writeln!(
+            s,
+            "**{failed} trial(s) panicked** and are counted in no column; their messages are in the JSON lines.\n"
+        );
+    }
     match table {
         Table::Crossing => {
             s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");

@@ -116,6 +116,11 @@ pub async fn run_bridge(
         }
         send(&sock, peer, &mut out, &mut seq, &mut summary.tx);
     }
+    // A clean stop while commanding: leave the vehicle in Hold rather than let the last
+    // setpoint run until the autopilot's own timeout.
+    out.clear();
+    bridge.release(&mut out);
+    send(&sock, peer, &mut out, &mut seq, &mut summary.tx);
     summary.bridge = bridge.stats();
     summary.state = Some(bridge.state());
     Ok(summary)

@@ -102,6 +102,8 @@ pub struct SitlStats {
     pub forwarded: u64,
     /// Setpoints refused (non-unit quaternion, NaN, out of range, bad mask).
     pub rejected_setpoints: u64,
+    /// Setpoints ignored because they were older than the one in force (reordered).
+    pub stale_setpoints: u64,
     /// Commands answered UNSUPPORTED / DENIED / TEMPORARILY_REJECTED / FAILED.
     pub refused_commands: u64,
     /// Mission items refused with a MISSION_ACK error.
@@ -209,7 +211,21 @@ impl Sitl {
     /// a setpoint computed from an older state.
     pub fn waiting_for_setpoints(&self) -> bool {
         let now = self.time_boot_ms();
-        self.pilots.iter().any(|p| p.mode() == Mode::Offboard && p.armed() && p.setpoint_stamp_ms() < now)
+        self.pilots
+            .iter()
+            .any(|p| p.mode() == Mode::Offboard && p.armed() && !p.lockstep_paused && p.setpoint_stamp_ms() < now)
+    }
+
+    /// Lockstep timed out: stop waiting for the vehicles that did not answer until they
+    /// answer in time again (so a dead companion cannot slow the sim to one tick per timeout,
+    /// and its vehicle reaches the offboard-loss failsafe in simulated time).
+    pub fn lockstep_timed_out(&mut self) {
+        let now = self.time_boot_ms();
+        for p in &mut self.pilots {
+            if p.mode() == Mode::Offboard && p.armed() && p.setpoint_stamp_ms() < now {
+                p.lockstep_paused = true;
+            }
+        }
     }
 
     /// True when every vehicle is armed and in OFFBOARD.

@@ -221,6 +221,9 @@ pub(super) struct Autopilot {
     last_time_s: f64,
     /// Time spent armed (s), for the battery model.
     pub(super) armed_time_s: f64,
+    /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
+    /// waited for again as soon as it answers in time.
+    pub(super) lockstep_paused: bool,
 }
 
 const UNIT_TOLERANCE: f64 = 1e-3;
@@ -307,6 +310,7 @@ impl Autopilot {
             mission_current_dirty: true,
             last_time_s: 0.0,
             armed_time_s: 0.0,
+            lockstep_paused: false,
         }
     }
 
@@ -587,9 +591,18 @@ impl Autopilot {
         st: &mut SitlStats,
     ) {
         match r {
+            Ok(_) if stamp < self.setpoint_stamp_ms && self.setpoint.is_some() => {
+                // Older than the setpoint in force (reordered or duplicated on the way):
+                // ignored, counted, so a late copy never overrides a newer command.
+                st.stale_setpoints += 1;
+            }
             Ok(sp) => {
                 if !matches!(sp, Setpoint::Rates { .. }) {
                     self.rate_attitude = None;
+                }
+                // An answer in time puts the vehicle back under lockstep after a timeout.
+                if f64::from(stamp) >= (t * 1000.0).round() {
+                    self.lockstep_paused = false;
                 }
                 self.setpoint = Some(sp);
                 self.setpoint_rx_s = t;
