@@ -14,8 +14,10 @@ streams and expect the bridge to command Hold; exits 0 if it does).
 """
 import argparse
 import os
+import random
 import subprocess
 import sys
+import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -41,6 +43,8 @@ def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), 
     for line in sim.stdout:
         if " onboard " in line:
             onboard = line.split()[5]
+        if " gcs " in line:
+            gcs.sim_gcs_addr = line.split()[5]
         if line.strip() == "fieldpilot sim: ready":
             break
     if onboard is None:
@@ -59,6 +63,27 @@ def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), 
         out = bridge.communicate(timeout=5)[0] if bridge.poll() is not None else ""
         raise RuntimeError("no heartbeat from the bridge " + out)
     return gcs, sim, bridge, proxy
+
+
+def flood(sock, addr, rate, done):
+    """Junk at `rate` datagrams/s from the GCS's own socket (so the sim keeps answering it):
+    random bytes, truncated frames and valid heartbeats, seeded."""
+    rng = random.Random(7)
+    hb = bytes(fpmav.mavutil.mavlink.MAVLink(None, srcSystem=250, srcComponent=190).heartbeat_encode(6, 8, 0, 0, 0).pack(
+        fpmav.mavutil.mavlink.MAVLink(None, srcSystem=250, srcComponent=190)))
+    period, sent, t0 = 1.0 / rate, 0, time.time()
+    while not done.is_set():
+        k = sent % 3
+        data = hb if k == 0 else (hb[: rng.randrange(1, len(hb))] if k == 1 else bytes(rng.randrange(256) for _ in range(rng.randrange(1, 280))))
+        try:
+            sock.sendto(data, addr)
+        except OSError:
+            pass
+        sent += 1
+        lag = t0 + sent * period - time.time()
+        if lag > 0:
+            time.sleep(lag)
+    print(f"run_mission: flooded the GCS port with {sent} datagrams in {time.time() - t0:.1f} s")
 
 
 def stop(*procs):
@@ -83,6 +108,8 @@ def main(argv=None):
     ap.add_argument("--stale-after", type=float)
     ap.add_argument("--loss", type=float, default=0.0, help="datagram loss between bridge and sim (fault proxy)")
     ap.add_argument("--proxy-arg", action="append", default=[], help="more fault proxy options, e.g. --proxy-arg=--dup=0.05")
+    ap.add_argument("--flood-gcs", type=float, default=0.0,
+                    help="test hook: send this many junk datagrams per second to the sim's GCS port during the mission")
     ap.add_argument("--restart-bridge-after", type=int, help="test hook: kill the bridge once this item is reached, "
                     "expect the sim to fall back to Hold, start a new bridge and MISSION_START again")
     a = ap.parse_args(argv)
@@ -99,6 +126,10 @@ def main(argv=None):
         if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
             print("run_mission: the bridge refused MISSION_START", file=sys.stderr)
             return 1
+        flood_stop = threading.Event()
+        if a.flood_gcs > 0:
+            host, port = gcs.sim_gcs_addr.rsplit(":", 1)
+            threading.Thread(target=flood, args=(gcs.port, (host, int(port)), a.flood_gcs, flood_stop), daemon=True).start()
         reached, lands = set(), items[-1]["command"] == MC.MAV_CMD_NAV_LAND
         t0 = time.time()
         deadline = t0 + a.timeout
@@ -158,6 +189,9 @@ def main(argv=None):
         print(f"run_mission: {e}", file=sys.stderr)
         return 2
     finally:
+        if "flood_stop" in locals():
+            flood_stop.set()
+            time.sleep(0.05)
         stop(bridge, proxy, sim)
         if gcs is not None:
             gcs.close()

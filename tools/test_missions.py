@@ -46,6 +46,13 @@ def test_a_mission_survives_duplicated_and_delayed_datagrams():
     assert run_mission.main(args) == 0
 
 
+def test_a_mission_succeeds_while_the_gcs_port_is_flooded():
+    # 2000 junk datagrams per second (random bytes, truncated frames, heartbeats) at the sim's
+    # GCS port while the bridge flies the mission on the onboard link.
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    assert run_mission.main([plan, "--world", world_of(plan), "--flood-gcs", "2000", "--timeout", "90"]) == 0
+
+
 def test_killing_the_bridge_mid_mission_holds_and_a_new_bridge_resumes():
     plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
     assert run_mission.main([plan, "--world", world_of(plan), "--restart-bridge-after", "0", "--timeout", "90"]) == 0
