@@ -394,6 +394,10 @@ struct BridgeArgs {
     /// APF options apply first, the file after.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Treat other vehicles seen in telemetry (GLOBAL_POSITION_INT of other system ids) as
+    /// obstacles of this radius (m) when the proximity sensor does not see them; 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    peers: f64,
     /// Also take over (download and fly with avoidance) when the autopilot enters AUTO.MISSION;
     /// MAV_CMD_MISSION_START addressed to the bridge's component always does.
     #[arg(long)]
@@ -1344,6 +1348,8 @@ fn bridge(a: BridgeArgs) -> Result<ExitCode> {
     use fieldpilot::link::bridge_server::{parse_endpoint, run_bridge};
     let mut cfg = bridge_config(&a.opts, a.sysid, a.compid)?;
     cfg.take_over_missions = a.take_over_missions;
+    cfg.peer_radius_m = a.peers;
+    cfg.validate()?;
     if let Some(p) = &a.config {
         let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
         cfg = fieldpilot::bridge::params::from_toml(&cfg, &text)
@@ -1365,29 +1371,31 @@ fn bridge(a: BridgeArgs) -> Result<ExitCode> {
     }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let summary = rt.block_on(async {
-        let flag = stop.clone();
-        tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                flag.store(true, std::sync::atomic::Ordering::Relaxed);
-            }
-        });
-        if let Some(d) = a.duration {
+    let summary = rt
+        .block_on(async {
             let flag = stop.clone();
             tokio::spawn(async move {
-                tokio::time::sleep(std::time::Duration::from_secs_f64(d.max(0.0))).await;
-                flag.store(true, std::sync::atomic::Ordering::Relaxed);
+                if tokio::signal::ctrl_c().await.is_ok() {
+                    flag.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
             });
-        }
-        run_bridge(b, endpoint, a.sysid, a.compid, stop.clone(), |addr| {
-            println!(
-                "fieldpilot bridge: vehicle {} via {} (local {addr}), component {}",
-                a.sysid, a.autopilot, a.compid
-            );
-            let _ = std::io::stdout().flush();
+            if let Some(d) = a.duration {
+                let flag = stop.clone();
+                tokio::spawn(async move {
+                    tokio::time::sleep(std::time::Duration::from_secs_f64(d.max(0.0))).await;
+                    flag.store(true, std::sync::atomic::Ordering::Relaxed);
+                });
+            }
+            run_bridge(b, endpoint, a.sysid, a.compid, stop.clone(), |addr| {
+                println!(
+                    "fieldpilot bridge: vehicle {} via {} (local {addr}), component {}",
+                    a.sysid, a.autopilot, a.compid
+                );
+                let _ = std::io::stdout().flush();
+            })
+            .await
         })
-        .await
-    })?;
+        .with_context(|| format!("cannot open the autopilot link {}", a.autopilot))?;
     println!(
         "fieldpilot bridge: {:?}; {} setpoints sent ({} withheld), {} holds; rx {} frames ({} rejected), tx {}",
         summary.state.unwrap_or(fieldpilot::bridge::State::Idle),

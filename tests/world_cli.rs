@@ -228,7 +228,8 @@ fn fly_crosses_the_default_forest_over_udp_and_bridge_refuses_bad_options() {
     assert!(std::fs::read_to_string(d.join("fly.svg")).unwrap().contains("<polyline"));
     assert!(std::fs::metadata(d.join("fly.tlog")).unwrap().len() > 10_000);
     for (args, needle) in [
-        (vec!["bridge", "--autopilot", "serial:///dev/ttyUSB0:57600"], "not supported"),
+        (vec!["bridge", "--autopilot", "serial:///dev/ttyUSB0"], "expected serial:DEVICE:BAUD"),
+        (vec!["bridge", "--autopilot", "serial:/dev/fieldpilot-no-such-port:57600"], "cannot open the autopilot link"),
         (vec!["bridge", "--variant", "4"], "--variant 4"),
         (vec!["bridge", "--goto", "1,2"], "--goto"),
         (vec!["fly", "--max-time", "0"], "--max-time"),

@@ -79,6 +79,10 @@ pub struct BridgeConfig {
     /// Take over when the autopilot enters AUTO.MISSION (as well as on MISSION_START
     /// addressed to the bridge).
     pub take_over_missions: bool,
+    /// Also treat other vehicles seen in telemetry (GLOBAL_POSITION_INT of other system ids,
+    /// e.g. forwarded by the autopilot) as obstacles of this radius (m) when the proximity
+    /// sensor does not already see them; 0 = off.
+    pub peer_radius_m: f64,
 }
 
 impl BridgeConfig {
@@ -96,6 +100,7 @@ impl BridgeConfig {
             reach_radius_m: 0.1,
             status_hz: 4.0,
             take_over_missions: false,
+            peer_radius_m: 0.0,
         }
     }
 
@@ -121,6 +126,12 @@ impl BridgeConfig {
         }
         if self.target_system == 0 {
             return Err(ConfigError("bridge target system must be 1..255".into()));
+        }
+        if !(self.peer_radius_m.is_finite() && self.peer_radius_m >= 0.0) {
+            return Err(ConfigError(format!(
+                "bridge.peer_radius_m must be finite and >= 0 (got {})",
+                self.peer_radius_m
+            )));
         }
         Ok(())
     }
@@ -194,6 +205,8 @@ pub struct Bridge {
     odometry_rx_s: Option<f64>,
     /// The autopilot's current mission item (MISSION_CURRENT): a restarted bridge resumes there.
     autopilot_current: Option<u16>,
+    /// Other vehicles from their GLOBAL_POSITION_INT: system id → (lat, lon, alt AMSL, rx time).
+    peers: Vec<(u8, Geo, f64)>,
 }
 
 /// A mission download from the autopilot in progress.
@@ -267,6 +280,7 @@ impl Bridge {
             att: None,
             odometry_rx_s: None,
             autopilot_current: None,
+            peers: Vec::new(),
         })
     }
 
@@ -469,6 +483,21 @@ impl Bridge {
             }
             Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => self.landed = Some(x.landed_state),
             Msg::Std(m::MavMessage::MISSION_CURRENT(c)) if from_autopilot => self.autopilot_current = Some(c.seq),
+            Msg::Std(m::MavMessage::GLOBAL_POSITION_INT(g))
+                if self.cfg.peer_radius_m > 0.0 && sys != self.cfg.target_system && comp == 1 =>
+            {
+                let geo = Geo {
+                    lat_deg: f64::from(g.lat) * 1e-7,
+                    lon_deg: f64::from(g.lon) * 1e-7,
+                    alt_m: f64::from(g.alt) * 1e-3,
+                };
+                self.peers.retain(|(s, _, _)| *s != sys);
+                self.peers.push((sys, geo, now_s));
+                if self.home.is_none() && now_s - self.last_step_request_s > 1.0 {
+                    self.last_step_request_s = now_s;
+                    out.push(self.command(m::MavCmd::MAV_CMD_REQUEST_MESSAGE, [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+                }
+            }
             Msg::Std(m::MavMessage::HOME_POSITION(h)) if from_autopilot => {
                 let geo = Geo {
                     lat_deg: f64::from(h.latitude) * 1e-7,
@@ -608,6 +637,37 @@ impl Bridge {
                     surface_radius_m: f64::INFINITY,
                 });
             }
+        }
+    }
+
+    /// Other vehicles from telemetry (fresh within `stale_s`), as circles of `peer_radius_m`,
+    /// unless a sensed obstacle is already where they are.
+    fn add_peers(&mut self, st: &RigidBodyState, now_s: f64) {
+        let Some((geo, home)) = self.home else { return };
+        if self.cfg.peer_radius_m <= 0.0 {
+            return;
+        }
+        let r = self.cfg.peer_radius_m;
+        for (sys, g, t) in &self.peers {
+            if now_s - t > self.cfg.stale_s {
+                continue;
+            }
+            let c = home + geo.local_of(g);
+            let d = Vec3::new(st.position_m.x - c.x, st.position_m.y - c.y, 0.0);
+            let dist = (d.norm() - r).max(0.0);
+            if dist > self.cfg.apf.sensing_range_m || d.norm() < 1e-9 {
+                continue;
+            }
+            let closest = Vec3::new(c.x, c.y, st.position_m.z) + d / d.norm() * r;
+            if self.obstacles.iter().any(|o| (o.closest_point_m - closest).xy().norm() < r + 0.2) {
+                continue; // the sensor sees it already
+            }
+            self.obstacles.push(ProximityReading {
+                id: ObstacleId::Vehicle(usize::from(*sys)),
+                closest_point_m: closest,
+                horizontal_distance_m: dist,
+                surface_radius_m: r,
+            });
         }
     }
 
@@ -941,6 +1001,7 @@ impl Bridge {
             self.set_state(State::Waiting, out);
         }
         let Some(e) = self.estimate.clone() else { return };
+        self.add_peers(&e.state, now_s);
         {
             use crate::control::Controller;
             self.ctrl.sense(&self.obstacles);
@@ -1282,5 +1343,57 @@ mod tests {
         assert_eq!(setpoint_stamp(&out), None);
         assert!(BridgeConfig { stale_s: f64::NAN, ..BridgeConfig::new(1) }.validate().is_err());
         assert!(BridgeConfig { max_tilt_rad: 2.0, ..BridgeConfig::new(1) }.validate().is_err());
+    }
+
+    #[test]
+    fn another_vehicle_from_its_telemetry_repels_when_the_sensor_does_not_see_it() {
+        let mut c = BridgeConfig::new(1);
+        c.peer_radius_m = 0.06;
+        let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
+        let mut out = Vec::new();
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        let home = Geo { lat_deg: 47.0, lon_deg: 8.0, alt_m: 400.0 };
+        b.handle(
+            &Msg::Std(m::MavMessage::HOME_POSITION(m::HOME_POSITION_DATA {
+                latitude: 470_000_000,
+                longitude: 80_000_000,
+                altitude: 400_000,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                q: [1.0, 0.0, 0.0, 0.0],
+                approach_x: 0.0,
+                approach_y: 0.0,
+                approach_z: 0.0,
+                time_usec: 0,
+            })),
+            1,
+            1,
+            0.0,
+            &mut out,
+        );
+        let peer = home.offset(&Vec3::new(0.0, 1.0, 2.5));
+        b.handle(
+            &Msg::Std(m::MavMessage::GLOBAL_POSITION_INT(m::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: 0,
+                lat: (peer.lat_deg * 1e7).round() as i32,
+                lon: (peer.lon_deg * 1e7).round() as i32,
+                alt: (peer.alt_m * 1e3).round() as i32,
+                relative_alt: 2500,
+                vx: 0,
+                vy: 0,
+                vz: 0,
+                hdg: 0,
+            })),
+            2,
+            1,
+            0.0,
+            &mut out,
+        );
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        b.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
+        let f = b.ctrl.last_output().unwrap().repulsive_force;
+        assert!(f.y < -0.01, "pushed away from the vehicle 1 m north: {f}");
     }
 }
