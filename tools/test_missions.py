@@ -131,3 +131,38 @@ def test_bridge_parameters_over_mavlink_and_from_a_toml_file():
     bad = subprocess.run([fpmav.fieldpilot_binary(), "bridge", "--config", "/nonexistent.toml"], capture_output=True,
                          text=True, timeout=10)
     assert bad.returncode == 1 and "cannot read" in bad.stderr
+
+
+def test_a_simulator_restart_under_a_running_bridge_clears_its_goal():
+    # Fixed ports so the restarted sim is where the bridge sends; the bridge notices the clock
+    # going back, says so, and stops commanding (the new vehicle is landed and disarmed).
+    world = os.path.join(fpmav.ROOT, "missions", "worlds", "corridor.toml")
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
+    onboard, gcs_port = fpmav.free_udp_port(), fpmav.free_udp_port()
+
+    def start_sim():
+        p = subprocess.Popen([fpmav.fieldpilot_binary(), "sim", "--world", world, "--vehicles", "1", "--start-in-air",
+                              "--speed", "2", "--onboard-port", str(onboard), "--gcs-port", str(gcs_port),
+                              "--onboard-remote", str(fpmav.free_udp_port()),
+                              "--gcs-remote", str(gcs.port.getsockname()[1])],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for line in p.stdout:
+            if line.strip() == "fieldpilot sim: ready":
+                return p
+        raise RuntimeError("sim did not start")
+
+    sim = start_sim()
+    bridge = subprocess.Popen([fpmav.fieldpilot_binary(), "bridge", "--autopilot", f"udpout://127.0.0.1:{onboard}",
+                               "--goto", "0,-2,-2.5"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert fpmav.wait(gcs, "STATUSTEXT", timeout=20, cond=lambda s: "flying with avoidance" in s.text) is not None
+        # Let the first sim's clock run well ahead of where the new one will be when the
+        # bridge first hears from it (within the bridge's 1 Hz heartbeat).
+        assert fpmav.wait(gcs, "SYSTEM_TIME", timeout=20, cond=lambda t: t.time_boot_ms > 8000) is not None
+        run_mission.stop(sim)
+        sim = start_sim()
+        note = fpmav.wait(gcs, "STATUSTEXT", timeout=20, cond=lambda s: "autopilot rebooted" in s.text)
+        assert note is not None and note.get_srcComponent() == run_mission.BRIDGE
+    finally:
+        run_mission.stop(bridge, sim)
+        gcs.close()

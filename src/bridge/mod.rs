@@ -469,9 +469,15 @@ impl Bridge {
             Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
                 let Some(st) = state_of(o) else { return };
                 let boot_ms = (o.time_usec / 1000) as u32;
-                if self.estimate.as_ref().is_some_and(|e| boot_ms <= e.boot_ms) {
-                    // A duplicate or a late, reordered state: already answered or superseded.
-                    return;
+                if let Some(e) = &self.estimate {
+                    if boot_ms + 1000 < e.boot_ms {
+                        // Time went back by more than a second: the autopilot rebooted (or the
+                        // simulator restarted). Whatever was being flown is void.
+                        self.autopilot_rebooted(out);
+                    } else if boot_ms <= e.boot_ms {
+                        // A duplicate or a late, reordered state: already answered or superseded.
+                        return;
+                    }
                 }
                 self.odometry_rx_s = Some(now_s);
                 self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
@@ -911,6 +917,22 @@ impl Bridge {
             r.phase = MissionPhase::Done;
         }
         self.goal = None;
+        self.state = State::Idle;
+    }
+
+    /// The autopilot's clock restarted: forget the state, the goal and the mission, and say so
+    /// (a restarted autopilot starts landed and disarmed; a new goal or MISSION_START is needed).
+    fn autopilot_rebooted(&mut self, out: &mut Vec<Msg>) {
+        self.estimate = None;
+        self.goal = None;
+        self.mission = None;
+        self.download = None;
+        self.batch_ms = None;
+        self.batch.clear();
+        self.home = None;
+        self.streams_requested = false;
+        self.ctrl_reset();
+        out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
     }
 
@@ -1395,5 +1417,31 @@ mod tests {
         b.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
         let f = b.ctrl.last_output().unwrap().repulsive_force;
         assert!(f.y < -0.01, "pushed away from the vehicle 1 m north: {f}");
+    }
+
+    #[test]
+    fn an_autopilot_reboot_clears_the_goal_instead_of_holding_forever() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        b.handle(&odometry(60_000, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(b.state(), State::Flying);
+        out.clear();
+        b.handle(&odometry(40, 0.0), 1, 1, 0.1, &mut out);
+        assert_eq!(b.state(), State::Idle);
+        assert_eq!(setpoint_stamp(&out), None, "nothing commanded after the reboot");
+        assert!(out.iter().any(|m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains("rebooted"))));
+        // A duplicate (same time) is ignored, not taken for a reboot.
+        let mut c = bridge(Output::Attitude);
+        c.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        c.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        c.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        c.handle(&odometry(60_000, -2.5), 1, 1, 0.0, &mut out);
+        out.clear();
+        c.handle(&odometry(60_000, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(setpoint_stamp(&out), None);
+        assert_eq!(c.state(), State::Flying);
     }
 }
