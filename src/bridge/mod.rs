@@ -23,7 +23,7 @@ use crate::control::{ApfDrlController, DrlCascade, PositionTarget};
 use crate::error::ConfigError;
 use crate::frames::{attitude_enu_flu_to_ned_frd, attitude_ned_frd_to_enu_flu, enu_to_ned, frd_to_flu, ned_to_enu};
 use crate::link::Msg;
-use crate::link::dialect::{own, std_msgs as m};
+use crate::link::dialect::{own, statustext, std_msgs as m};
 use crate::math::Vec3;
 use crate::sensors::{ClusterParams, ObstacleId, ProximityReading, Scan, scan_obstacles};
 use crate::sitl::mission::{Geo, MissionItem, cmd as mcmd, frame as mframe};
@@ -194,7 +194,6 @@ pub struct Bridge {
     last_status_tx_s: f64,
     last_mode_request_s: f64,
     streams_requested: bool,
-    last_time_s: f64,
     download: Option<Download>,
     mission: Option<MissionRun>,
     home: Option<(Geo, Vec3)>,
@@ -236,14 +235,6 @@ enum MissionPhase {
     Done,
 }
 
-fn statustext(severity: m::MavSeverity, text: &str) -> Msg {
-    let mut bytes = [0u8; 50];
-    for (b, c) in bytes.iter_mut().zip(text.bytes()) {
-        *b = c;
-    }
-    Msg::Std(m::MavMessage::STATUSTEXT(m::STATUSTEXT_DATA { severity, text: bytes.into(), id: 0, chunk_seq: 0 }))
-}
-
 impl Bridge {
     /// A bridge with validated settings.
     ///
@@ -271,7 +262,6 @@ impl Bridge {
             last_status_tx_s: f64::NEG_INFINITY,
             last_mode_request_s: f64::NEG_INFINITY,
             streams_requested: false,
-            last_time_s: 0.0,
             download: None,
             mission: None,
             home: None,
@@ -348,6 +338,11 @@ impl Bridge {
         }))
     }
 
+    /// DO_SET_MODE to Hold (AUTO.LOITER).
+    fn hold_command(&self) -> Msg {
+        self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0])
+    }
+
     fn set_interval(&self, id: u32, hz: f32) -> Msg {
         self.command(m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [id as f32, 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0])
     }
@@ -356,14 +351,13 @@ impl Bridge {
         if self.mode != (4, 3) && now_s - self.last_mode_request_s > 0.5 {
             self.last_mode_request_s = now_s;
             self.stats.holds += 1;
-            out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0]));
+            out.push(self.hold_command());
         }
     }
 
     /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
     /// after appending what to send (setpoints are answered at once, on the state's time).
     pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
-        self.last_time_s = now_s;
         let from_autopilot = sys == self.cfg.target_system && comp == 1;
         match msg {
             Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => {
@@ -535,7 +529,7 @@ impl Bridge {
             Msg::Std(m::MavMessage::MISSION_ITEM_INT(it))
                 if from_autopilot && it.target_component == self.cfg.component_id =>
             {
-                self.mission_item(it, now_s, out);
+                self.mission_item(it, out);
             }
             Msg::Std(m::MavMessage::COMMAND_LONG(c))
                 if c.target_component == self.cfg.component_id
@@ -724,7 +718,7 @@ impl Bridge {
         })));
     }
 
-    fn mission_item(&mut self, it: &m::MISSION_ITEM_INT_DATA, now_s: f64, out: &mut Vec<Msg>) {
+    fn mission_item(&mut self, it: &m::MISSION_ITEM_INT_DATA, out: &mut Vec<Msg>) {
         let Some(d) = self.download.as_mut() else { return };
         let Some(count) = d.count else { return };
         if usize::from(it.seq) != d.items.len() {
@@ -761,7 +755,6 @@ impl Bridge {
         // one) once the vehicle is known to be airborne, or takes off from the ground.
         self.mission = Some(MissionRun { items, current: 0, phase: MissionPhase::TakeOff, hold_until_s: None });
         self.last_step_request_s = f64::NEG_INFINITY;
-        let _ = now_s;
     }
 
     /// Local ENU position of a mission item, from the autopilot's home.
@@ -910,7 +903,7 @@ impl Bridge {
             Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
                 out.push(self.command(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [f32::NAN; 7]))
             }
-            _ => out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0])),
+            _ => out.push(self.hold_command()),
         }
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: mission complete, handing back"));
         if let Some(r) = self.mission.as_mut() {
@@ -940,14 +933,13 @@ impl Bridge {
     /// Hold now (instead of letting the last setpoint run for COM_OF_LOSS_T).
     pub fn release(&mut self, out: &mut Vec<Msg>) {
         if matches!(self.state, State::Flying | State::Reached | State::Waiting) && self.mode == (6, 0) {
-            out.push(self.command(m::MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0]));
+            out.push(self.hold_command());
             out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
         }
     }
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        self.last_time_s = now_s;
         if now_s - self.last_heartbeat_tx_s >= 1.0 {
             self.last_heartbeat_tx_s = now_s;
             out.push(Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
@@ -1060,8 +1052,7 @@ impl Bridge {
                 }
             }
             Output::Actuators => {
-                let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
-                let _ = r_d;
+                let (_, w) = self.ctrl.attitude_target(&e.state, &target, dt);
                 let cmd = self.ctrl.cascade().attitude().motor_command(&w);
                 let mp = &self.model.params().motor;
                 let pwm = match cmd {

@@ -110,3 +110,17 @@ impl Message for Msg {
         if is_own_id(id) { own::MavMessage::extra_crc(id) } else { std_msgs::MavMessage::extra_crc(id) }
     }
 }
+
+/// A STATUSTEXT (MAVLink holds 50 characters; longer text is cut there).
+pub fn statustext(severity: std_msgs::MavSeverity, text: &str) -> Msg {
+    let mut bytes = [0u8; 50];
+    for (b, c) in bytes.iter_mut().zip(text.bytes()) {
+        *b = c;
+    }
+    Msg::Std(std_msgs::MavMessage::STATUSTEXT(std_msgs::STATUSTEXT_DATA {
+        severity,
+        text: bytes.into(),
+        id: 0,
+        chunk_seq: 0,
+    }))
+}

@@ -13,7 +13,7 @@ use super::{InnerLoop, SitlStats};
 use crate::control::{Controller, DrlCascade, PositionTarget, Se3Controller};
 use crate::frames::{attitude_ned_frd_to_enu_flu, frd_to_flu, ned_to_enu, yaw_ned_to_enu};
 use crate::link::Msg;
-use crate::link::dialect::{own, std_msgs as m};
+use crate::link::dialect::{own, statustext, std_msgs as m};
 use crate::math::Vec3;
 use crate::sim::{CollisionEvent, Sim};
 use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
@@ -218,7 +218,6 @@ pub(super) struct Autopilot {
     upload: Option<Upload>,
     pub(super) streams: [super::telemetry::Streams; 2],
     pub(super) mission_current_dirty: bool,
-    last_time_s: f64,
     /// Time spent armed (s), for the battery model.
     pub(super) armed_time_s: f64,
     /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
@@ -237,14 +236,6 @@ fn ack(command: m::MavCmd, result: m::MavResult, peer: (u8, u8)) -> Msg {
         target_system: peer.0,
         target_component: peer.1,
     }))
-}
-
-pub(super) fn statustext(severity: m::MavSeverity, text: &str) -> Msg {
-    let mut bytes = [0u8; 50];
-    for (b, c) in bytes.iter_mut().zip(text.bytes()) {
-        *b = c;
-    }
-    Msg::Std(m::MavMessage::STATUSTEXT(m::STATUSTEXT_DATA { severity, text: bytes.into(), id: 0, chunk_seq: 0 }))
 }
 
 fn mission_ack(result: m::MavMissionResult, peer: (u8, u8)) -> Msg {
@@ -308,7 +299,6 @@ impl Autopilot {
             upload: None,
             streams: [super::telemetry::Streams::onboard(), super::telemetry::Streams::gcs()],
             mission_current_dirty: true,
-            last_time_s: 0.0,
             armed_time_s: 0.0,
             lockstep_paused: false,
         }
@@ -386,7 +376,6 @@ impl Autopilot {
     pub(super) fn handle(&mut self, ctx: &Ctx, msg: &Msg, sim: &Sim, ev: &mut Vec<Event>, st: &mut SitlStats) {
         let peer = (ctx.peer_sys, ctx.peer_comp);
         let t = ctx.time_s;
-        self.last_time_s = t;
         match msg {
             Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
                 let p = [c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7];
@@ -1147,7 +1136,6 @@ impl Autopilot {
         origin: Geo,
         ev: &mut Vec<Event>,
     ) -> MotorCommand {
-        self.last_time_s = t;
         let stop = MotorCommand::uniform_rpm(0.0);
         if !self.armed || self.crashed {
             return stop;
