@@ -8,8 +8,8 @@
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::link::Msg;
 use fieldpilot::link::dialect::{own, std_msgs as m};
-use fieldpilot::link::frame::{Frame, decode, encode_v2};
-use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
+use fieldpilot::link::frame::{Frame, RxStats, decode, encode_v2};
+use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig, SitlStats};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::world::{Cylinder, VehicleSpec, World};
 use mavlink::{MavHeader, MavlinkVersion};
@@ -209,19 +209,21 @@ fn hostile_msg() -> impl Strategy<Value = Msg> {
                 quality: 100,
             }))
         });
-    let o3d = (proptest::array::uniform3(hostile_f32()), hostile_f32(), any::<u32>()).prop_map(|(p, mx, t)| {
-        Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
-            time_boot_ms: t % 100,
-            x: p[0],
-            y: p[1],
-            z: p[2],
-            min_distance: 0.0,
-            max_distance: mx,
-            obstacle_id: 1,
-            sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
-            frame: m::MavFrame::MAV_FRAME_BODY_FRD,
-        }))
-    });
+    let o3d = (proptest::array::uniform3(hostile_f32()), hostile_f32(), any::<u32>(), any::<u16>()).prop_map(
+        |(p, mx, t, id)| {
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
+                time_boot_ms: if t % 3 == 0 { t } else { t % 100 },
+                x: p[0],
+                y: p[1],
+                z: p[2],
+                min_distance: 0.0,
+                max_distance: mx,
+                obstacle_id: if id % 2 == 0 { 1 } else { id },
+                sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+                frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+            }))
+        },
+    );
     prop_oneof![cmd, att, pos, motors, count, item, param, read, od, odo, o3d]
 }
 
@@ -242,57 +244,214 @@ fn no_nan_setpoint(out: &[Msg]) -> bool {
     })
 }
 
+/// How a frame is damaged on the way.
+#[derive(Debug, Clone)]
+enum Damage {
+    None,
+    /// Cut after this many bytes (mod the frame length).
+    Truncate(usize),
+    /// This byte (mod the length) XORed with a non-zero mask.
+    Flip(usize, u8),
+    /// The length byte replaced.
+    Length(u8),
+    /// The signed flag set with 13 random bytes of "signature".
+    FakeSignature([u8; 13]),
+}
+
+fn damage() -> impl Strategy<Value = Damage> {
+    prop_oneof![
+        3 => Just(Damage::None),
+        1 => any::<usize>().prop_map(Damage::Truncate),
+        1 => (any::<usize>(), 1u8..=255).prop_map(|(i, x)| Damage::Flip(i, x)),
+        1 => any::<u8>().prop_map(Damage::Length),
+        1 => proptest::array::uniform13(any::<u8>()).prop_map(Damage::FakeSignature),
+    ]
+}
+
+/// The message as a MAVLink 1 (ids < 256 only) or 2 frame, damaged.
+fn wire(hdr: MavHeader, msg: &Msg, v1: bool, d: &Damage) -> Vec<u8> {
+    use mavlink::Message as _;
+    let mut b = if v1 && msg.message_id() < 256 {
+        let mut raw = mavlink_core::MAVLinkV1MessageRaw::new();
+        raw.serialize_message(hdr, msg);
+        raw.raw_bytes().to_vec()
+    } else {
+        encode_v2(hdr, msg)
+    };
+    let n = b.len();
+    match d {
+        Damage::None => {}
+        Damage::Truncate(k) => b.truncate(k % n),
+        Damage::Flip(i, x) => b[i % n] ^= x,
+        Damage::Length(l) => b[1] = *l,
+        Damage::FakeSignature(sig) => {
+            if b[0] == 0xFD {
+                b[2] |= 1;
+                b.extend_from_slice(sig);
+            }
+        }
+    }
+    b
+}
+
+/// What a case did, summed over a long run.
+#[derive(Debug, Default)]
+struct Counts {
+    cases: u64,
+    bytes: u64,
+    rx: RxStats,
+    sim_frames: u64,
+    sim: SitlStats,
+    bridge_msgs: u64,
+    bridge_setpoints: u64,
+    bridge_withheld: u64,
+    bridge_obstacles_dropped: u64,
+    largest_output: usize,
+}
+
+fn add_sitl(a: &mut SitlStats, b: &SitlStats) {
+    a.handled += b.handled;
+    a.other_system += b.other_system;
+    a.forwarded += b.forwarded;
+    a.rejected_setpoints += b.rejected_setpoints;
+    a.stale_setpoints += b.stale_setpoints;
+    a.refused_commands += b.refused_commands;
+    a.refused_mission_items += b.refused_mission_items;
+    a.refused_params += b.refused_params;
+}
+
+/// Random bytes, then the messages as damaged v1/v2 frames, through the codec into the sim,
+/// then the messages themselves; the sim steps in between. Err on a broken invariant.
+fn sim_case(msgs: &[(Msg, bool, Damage)], garbage: &[u8], c: &mut Counts) -> Result<(), String> {
+    let mut cfg = SitlConfig::new(world(), Quadrotor::new(VehicleParams::cf2x()));
+    cfg.start_on_ground = false;
+    let mut s = Sitl::try_new(cfg).map_err(|e| e.0)?;
+    let mut out: Vec<Outgoing> = Vec::new();
+    let hdr = MavHeader { system_id: 245, component_id: 190, sequence: 0 };
+    let mut bytes = garbage.to_vec();
+    for (msg, v1, d) in msgs {
+        bytes.extend(wire(hdr, msg, *v1, d));
+    }
+    let mut frames = Vec::new();
+    let st = decode(&bytes, &mut frames);
+    if st.frames as usize != frames.len() {
+        return Err(format!("{} frames counted, {} decoded", st.frames, frames.len()));
+    }
+    if st.skipped_bytes as usize > bytes.len() {
+        return Err("more bytes skipped than given".into());
+    }
+    c.bytes += bytes.len() as u64;
+    c.rx.add(&st);
+    for (k, f) in frames.iter().enumerate() {
+        s.handle(k % 4, f, &mut out);
+        if k % 3 == 0 {
+            s.step(&mut out);
+        }
+    }
+    for (msg, _, _) in msgs {
+        s.handle(0, &Frame { header: hdr, version: MavlinkVersion::V2, msg: msg.clone(), signed: false }, &mut out);
+    }
+    for _ in 0..20 {
+        s.step(&mut out);
+    }
+    c.sim_frames += (frames.len() + msgs.len()) as u64;
+    add_sitl(&mut c.sim, &s.stats());
+    c.largest_output = c.largest_output.max(out.len());
+    if let Some(v) = s.sim().vehicles().iter().find(|v| !v.state().is_finite()) {
+        return Err(format!("non-finite state {:?}", v.state()));
+    }
+    if out.len() >= 1_000_000 {
+        return Err(format!("unbounded output: {}", out.len()));
+    }
+    Ok(())
+}
+
+/// The messages into a bridge flying to a goal, for both outputs; Err on a non-finite or
+/// out-of-range setpoint.
+fn bridge_case(msgs: &[Msg], c: &mut Counts) -> Result<(), String> {
+    for output in [fieldpilot::bridge::Output::Attitude, fieldpilot::bridge::Output::Actuators] {
+        let mut cfg = BridgeConfig::new(1);
+        cfg.output = output;
+        let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x())).map_err(|e| e.0)?;
+        let mut out = Vec::new();
+        b.set_goal(fieldpilot::math::Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        for (k, msg) in msgs.iter().enumerate() {
+            let t = k as f64 * 0.02;
+            b.handle(msg, 1, 1, t, &mut out);
+            b.tick(t, &mut out);
+            if !no_nan_setpoint(&out) {
+                return Err(format!("{out:?}"));
+            }
+            out.clear();
+        }
+        let st = b.stats();
+        c.bridge_msgs += msgs.len() as u64;
+        c.bridge_setpoints += st.setpoints;
+        c.bridge_withheld += st.withheld;
+        c.bridge_obstacles_dropped += st.obstacles_dropped;
+    }
+    Ok(())
+}
+
+fn framed() -> impl Strategy<Value = Vec<(Msg, bool, Damage)>> {
+    proptest::collection::vec((hostile_msg(), any::<bool>(), damage()), 1..40)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
     #[test]
-    fn the_sim_survives_hostile_messages(msgs in proptest::collection::vec(hostile_msg(), 1..40), garbage in proptest::collection::vec(any::<u8>(), 0..300)) {
-        let mut cfg = SitlConfig::new(world(), Quadrotor::new(VehicleParams::cf2x()));
-        cfg.start_on_ground = false;
-        let mut s = Sitl::try_new(cfg).unwrap();
-        let mut out: Vec<Outgoing> = Vec::new();
-        let hdr = MavHeader { system_id: 245, component_id: 190, sequence: 0 };
-        // Random bytes and the frames of the messages, through the codec.
-        let mut bytes = garbage.clone();
-        for msg in &msgs {
-            bytes.extend(encode_v2(hdr, msg));
-        }
-        let mut frames = Vec::new();
-        let st = decode(&bytes, &mut frames);
-        prop_assert!(st.frames as usize >= msgs.len().saturating_sub(0).min(frames.len()));
-        for (k, f) in frames.iter().enumerate() {
-            s.handle(k % 4, f, &mut out);
-            if k % 3 == 0 {
-                s.step(&mut out);
-            }
-        }
-        for msg in &msgs {
-            s.handle(0, &Frame { header: hdr, version: MavlinkVersion::V2, msg: msg.clone(), signed: false }, &mut out);
-        }
-        for _ in 0..20 {
-            s.step(&mut out);
-        }
-        for v in s.sim().vehicles() {
-            prop_assert!(v.state().is_finite());
-        }
-        prop_assert!(out.len() < 1_000_000, "bounded output");
+    fn the_sim_survives_hostile_and_damaged_frames(msgs in framed(), garbage in proptest::collection::vec(any::<u8>(), 0..300)) {
+        let mut c = Counts::default();
+        sim_case(&msgs, &garbage, &mut c).map_err(TestCaseError::fail)?;
     }
 
     #[test]
     fn the_bridge_never_sends_a_non_finite_setpoint(msgs in proptest::collection::vec(hostile_msg(), 1..60)) {
-        for output in [fieldpilot::bridge::Output::Attitude, fieldpilot::bridge::Output::Actuators] {
-            let mut cfg = BridgeConfig::new(1);
-            cfg.output = output;
-            let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x())).unwrap();
-            let mut out = Vec::new();
-            b.set_goal(fieldpilot::math::Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
-            for (k, msg) in msgs.iter().enumerate() {
-                let t = k as f64 * 0.02;
-                b.handle(msg, 1, 1, t, &mut out);
-                b.tick(t, &mut out);
-                prop_assert!(no_nan_setpoint(&out), "{out:?}");
-                out.clear();
-            }
+        let mut c = Counts::default();
+        bridge_case(&msgs, &mut c).map_err(TestCaseError::fail)?;
+    }
+}
+
+/// The long run with counts (opt-in): `FP_FUZZ_SECONDS=1800 cargo test --release --test
+/// hostile_input -- --ignored --nocapture` (seed from `FP_FUZZ_SEED`, default 1). Generates
+/// cases from the same strategies until the time is up, prints every counter each minute and
+/// at the end, and fails with the case's index on the first broken invariant or panic.
+#[test]
+#[ignore]
+fn long_fuzz_run_with_counts() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::{RngAlgorithm, TestRng, TestRunner};
+    let secs: f64 = std::env::var("FP_FUZZ_SECONDS").ok().and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let seed: u64 = std::env::var("FP_FUZZ_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    let mut runner =
+        TestRunner::new_with_rng(ProptestConfig::default(), TestRng::from_seed(RngAlgorithm::ChaCha, &key));
+    let sim_in = (framed(), proptest::collection::vec(any::<u8>(), 0..300));
+    let bridge_in = proptest::collection::vec(hostile_msg(), 1..60);
+    let mut c = Counts::default();
+    let t0 = std::time::Instant::now();
+    let mut next_report = 60.0;
+    while t0.elapsed().as_secs_f64() < secs {
+        let (msgs, garbage) = sim_in.new_tree(&mut runner).unwrap().current();
+        let bmsgs = bridge_in.new_tree(&mut runner).unwrap().current();
+        let k = c.cases;
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            sim_case(&msgs, &garbage, &mut c)?;
+            bridge_case(&bmsgs, &mut c)
+        }));
+        match r {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => panic!("case {k} (seed {seed}): {e}"),
+            Err(_) => panic!("case {k} (seed {seed}) panicked"),
+        }
+        c.cases += 1;
+        if t0.elapsed().as_secs_f64() >= next_report {
+            next_report += 60.0;
+            println!("fuzz {:.0} s: {c:?}", t0.elapsed().as_secs_f64());
         }
     }
+    println!("fuzz done in {:.0} s, seed {seed}: {c:?}", t0.elapsed().as_secs_f64());
+    assert!(c.cases > 0 && c.rx.frames > 0 && c.rx.rejected() > 0);
 }

@@ -26,7 +26,8 @@ pub struct RxStats {
     pub unknown_ids: u64,
     /// Known frames whose payload would not decode (e.g. an out-of-range enum).
     pub parse_errors: u64,
-    /// Frames cut short by the end of the datagram.
+    /// Start bytes whose frame would run past the end of the datagram (a frame cut short;
+    /// the scan goes on after its start byte, so a whole frame behind it is still found).
     pub truncated: u64,
     /// Bytes skipped while looking for a start byte.
     pub skipped_bytes: u64,
@@ -101,7 +102,8 @@ pub fn decode(buf: &[u8], out: &mut Vec<Frame>) -> RxStats {
         let total = header_len + len + 2 + if signed { SIGNATURE_LEN } else { 0 };
         if rest.len() < header_len + len + 2 {
             st.truncated += 1;
-            break;
+            i += 1;
+            continue;
         }
         if !known(id) {
             // Cannot check the CRC without CRC_EXTRA: skip this start byte and resync.
@@ -210,6 +212,13 @@ mod tests {
         out.clear();
         let st = decode(&good[..good.len() - 3], &mut out);
         assert_eq!((st.frames, st.truncated), (0, 1));
+        // A frame cut short in front of a whole one does not hide it.
+        out.clear();
+        let mut buf = good[..good.len() - 5].to_vec();
+        buf.extend(&good);
+        let st = decode(&buf, &mut out);
+        assert_eq!(st.frames, 1);
+        assert!(st.truncated + st.crc_errors >= 1, "{st:?}");
         // Unknown id 40000 with a plausible layout.
         let mut unk = good.clone();
         unk[7] = 0x40;
