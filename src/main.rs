@@ -303,6 +303,10 @@ struct SimArgs {
     /// Lockstep timeout (ms).
     #[arg(long, default_value_t = 500)]
     lockstep_timeout_ms: u64,
+    /// Lockstep: while a setpoint is owed, re-send the tick's state every this many ms of
+    /// wall time (a lost datagram then costs this, not the timeout; 0 = never).
+    #[arg(long, default_value_t = 20)]
+    lockstep_resend_ms: u64,
     /// Stop after this many simulated seconds.
     #[arg(long)]
     duration: Option<f64>,
@@ -1291,6 +1295,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         lockstep: a.lockstep,
         speed: a.speed,
         lockstep_timeout: std::time::Duration::from_millis(a.lockstep_timeout_ms),
+        lockstep_resend: (a.lockstep_resend_ms > 0).then(|| std::time::Duration::from_millis(a.lockstep_resend_ms)),
         duration_s: a.duration,
         tlog: a.tlog.clone(),
         wait_for_takeover: None,
@@ -1324,7 +1329,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         .await
     })?;
     println!(
-        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} lockstep timeouts",
+        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} lockstep timeouts, {} lockstep re-sends",
         summary.sim_s,
         summary.wall_s,
         summary.sim_s / summary.wall_s.max(1e-9),
@@ -1338,7 +1343,8 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.tx_errors,
         summary.sitl.rejected_setpoints,
         summary.sitl.refused_commands,
-        summary.lockstep_timeouts
+        summary.lockstep_timeouts,
+        summary.sitl.lockstep_resends
     );
     Ok(ExitCode::SUCCESS)
 }

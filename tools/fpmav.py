@@ -7,6 +7,7 @@ import json
 import math
 import os
 import socket
+import struct
 import subprocess
 import time
 
@@ -123,6 +124,15 @@ def wait(m, types, timeout=10.0, cond=None):
         msg = m.recv_match(type=types, blocking=True, timeout=min(left, 1.0))
         if msg is not None and (cond is None or cond(msg)):
             return msg
+
+
+def param_wire(value, ptype):
+    """PARAM_SET's float for `value`: integer types bytewise (PX4's encoding), reals as is."""
+    if ptype in (mavutil.mavlink.MAV_PARAM_TYPE_INT32, mavutil.mavlink.MAV_PARAM_TYPE_UINT32,
+                 mavutil.mavlink.MAV_PARAM_TYPE_INT8, mavutil.mavlink.MAV_PARAM_TYPE_UINT8,
+                 mavutil.mavlink.MAV_PARAM_TYPE_INT16, mavutil.mavlink.MAV_PARAM_TYPE_UINT16):
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
 
 
 def command(m, cmd, *params, target=(1, 1), timeout=3.0):

@@ -87,14 +87,22 @@ def flood(sock, addr, rate, done):
 
 
 def stop(*procs):
-    """SIGINT (summaries printed, tlogs flushed), then kill after 10 s."""
+    """SIGINT (summaries printed, tlogs flushed), then kill after 10 s; prints the last lines
+    each process wrote (the sim's, the bridge's and the proxy's counters)."""
     for p in procs:
-        if p is not None and p.poll() is None:
+        if p is None:
+            continue
+        out = ""
+        if p.poll() is None:
             p.send_signal(2)
             try:
-                p.communicate(timeout=10)
+                out = p.communicate(timeout=10)[0] or ""
             except subprocess.TimeoutExpired:
                 p.kill()
+        else:
+            out = p.communicate()[0] or ""
+        for line in out.strip().splitlines()[-3:]:
+            print(f"  | {line}")
 
 
 def main(argv=None):
@@ -112,14 +120,28 @@ def main(argv=None):
                     help="test hook: send this many junk datagrams per second to the sim's GCS port during the mission")
     ap.add_argument("--restart-bridge-after", type=int, help="test hook: kill the bridge once this item is reached, "
                     "expect the sim to fall back to Hold, start a new bridge and MISSION_START again")
+    ap.add_argument("--gcs-loss-after", type=int, help="test hook: heartbeat as a GCS (20/s) until this item is "
+                    "reached, then go silent; with --dll-act 1 expect Hold, the bridge to yield and stay off, then come "
+                    "back and MISSION_START again")
+    ap.add_argument("--dll-act", type=int, default=0, help="NAV_DLL_ACT for --gcs-loss-after (0 none, 1 Hold)")
     a = ap.parse_args(argv)
     items = fpmav.load_plan(a.plan)
     gcs = sim = bridge = proxy = None
     try:
-        # Under loss a lost setpoint would stall a lockstep tick for the default 500 ms.
-        sim_args = ["--lockstep-timeout-ms", "60"] if a.loss > 0 or a.proxy_arg else []
+        # A lost state or setpoint costs one lockstep re-send (20 ms wall), not the timeout.
+        sim_args = []
         gcs, sim, bridge, proxy = launch(a.world, a.speed, a.bridge_arg, a.tlog, a.loss, sim_args, a.proxy_arg)
         bridge_target = bridge.args[3].split("://", 1)[1]
+        gcs_heartbeats = a.gcs_loss_after is not None
+        last_hb = 0.0
+        if gcs_heartbeats:
+            gcs.mav.heartbeat_send(MC.MAV_TYPE_GCS, MC.MAV_AUTOPILOT_INVALID, 0, 0, MC.MAV_STATE_ACTIVE)
+            for name, value in (("COM_DL_LOSS_T", 20.0), ("NAV_DLL_ACT", float(a.dll_act))):
+                ptype = MC.MAV_PARAM_TYPE_INT32 if name == "NAV_DLL_ACT" else MC.MAV_PARAM_TYPE_REAL32
+                gcs.mav.param_set_send(1, 1, name.encode(), fpmav.param_wire(value, ptype), ptype)
+                if fpmav.wait(gcs, "PARAM_VALUE", timeout=3, cond=lambda p, n=name: p.param_id == n) is None:
+                    print(f"run_mission: {name} not set", file=sys.stderr)
+                    return 1
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
@@ -135,12 +157,16 @@ def main(argv=None):
         deadline = t0 + a.timeout
         stale_sent = False
         while time.time() < deadline:
+            if gcs_heartbeats and time.time() - last_hb > 0.05:
+                last_hb = time.time()
+                gcs.mav.heartbeat_send(MC.MAV_TYPE_GCS, MC.MAV_AUTOPILOT_INVALID, 0, 0, MC.MAV_STATE_ACTIVE)
             if a.stale_after is not None and not stale_sent and time.time() - t0 > a.stale_after:
                 for mid in (MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE_3D):
                     # Stop the proximity streams on the onboard link: the bridge's input dies.
                     gcs.mav.command_long_send(1, 1, MC.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1, 0, 0, 0, 0, 0)
                 stale_sent = True
-            msg = fpmav.wait(gcs, ["MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT", "FIELDPILOT_COLLISION"], timeout=5)
+            msg = fpmav.wait(gcs, ["MISSION_ITEM_REACHED", "MISSION_CURRENT", "STATUSTEXT", "HEARTBEAT", "FIELDPILOT_COLLISION"],
+                             timeout=5)
             if msg is None:
                 continue
             kind = msg.get_type()
@@ -153,9 +179,51 @@ def main(argv=None):
                                     cond=lambda h: h.get_srcComponent() == 1 and h.custom_mode == (4 << 16) | (3 << 24))
                     print("run_mission: hold commanded on stale input" if hb else "run_mission: no hold")
                     return 0 if hb else 1
+            elif kind == "MISSION_CURRENT" and msg.get_srcComponent() == 1 and reached:
+                # MISSION_ITEM_REACHED is sent once and can be lost; the autopilot's streamed
+                # MISSION_CURRENT (which the bridge keeps up to date) shows the same progress.
+                for k in range(min(msg.seq, len(items))):
+                    if k not in reached:
+                        reached.add(k)
+                        print(f"run_mission: item {k} reached (from MISSION_CURRENT {msg.seq}, {time.time() - t0:.1f} s wall)")
             elif kind == "MISSION_ITEM_REACHED" and msg.get_srcComponent() == BRIDGE:
                 reached.add(msg.seq)
                 print(f"run_mission: item {msg.seq} reached ({time.time() - t0:.1f} s wall)")
+                if a.gcs_loss_after is not None and msg.seq == a.gcs_loss_after and gcs_heartbeats:
+                    gcs_heartbeats = False
+                    a.gcs_loss_after = None
+                    print("run_mission: the GCS goes silent")
+                    want = "holding" if a.dll_act == 1 else "no action"
+                    fs = fpmav.wait(gcs, "STATUSTEXT", timeout=20, cond=lambda t: "data link lost" in t.text)
+                    if fs is None or want not in fs.text:
+                        print(f"run_mission: no data link loss failsafe ({fs and fs.text})", file=sys.stderr)
+                        return 1
+                    print(f"[1:1] {fs.text}")
+                    if a.dll_act == 1:
+                        yielded = fpmav.wait(gcs, "STATUSTEXT", timeout=10, cond=lambda t: "preempted" in t.text)
+                        if yielded is None:
+                            print("run_mission: the bridge did not yield to the failsafe", file=sys.stderr)
+                            return 1
+                        print(f"[1:196] {yielded.text}")
+                        # 2 s of wall time (20 s simulated): the vehicle stays in Hold, nobody
+                        # takes it back into OFFBOARD.
+                        until = time.time() + 2.0
+                        while time.time() < until:
+                            hb = fpmav.wait(gcs, "HEARTBEAT", timeout=2, cond=lambda h: h.get_srcComponent() == 1)
+                            if hb is None or hb.custom_mode != (4 << 16) | (3 << 24):
+                                print("run_mission: the vehicle left Hold while the GCS was away", file=sys.stderr)
+                                return 1
+                        print("run_mission: holding while the GCS is away; the GCS comes back")
+                        gcs_heartbeats = True
+                        gcs.mav.heartbeat_send(MC.MAV_TYPE_GCS, MC.MAV_AUTOPILOT_INVALID, 0, 0, MC.MAV_STATE_ACTIVE)
+                        back = fpmav.wait(gcs, "STATUSTEXT", timeout=10, cond=lambda t: "regained" in t.text)
+                        if back is None:
+                            print("run_mission: no 'Data link regained'", file=sys.stderr)
+                            return 1
+                        print(f"[1:1] {back.text}")
+                        if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
+                            return 1
+                        print("run_mission: MISSION_START again")
                 if a.restart_bridge_after is not None and msg.seq == a.restart_bridge_after and bridge is not None:
                     # The last attitude setpoint stays in force for COM_OF_LOSS_T after its
                     # sender dies (PX4 too): keep that short among obstacles.
@@ -179,7 +247,9 @@ def main(argv=None):
                     a.restart_bridge_after = None
                 if reached >= set(range(len(items))) and not lands:
                     return 0
-            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items))):
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items) - 1)):
+                # Landed and disarmed after every earlier item: the land item is done (its own
+                # MISSION_ITEM_REACHED may have been lost).
                 if not msg.base_mode & MC.MAV_MODE_FLAG_SAFETY_ARMED:
                     print(f"run_mission: landed and disarmed, mission complete ({time.time() - t0:.1f} s wall)")
                     return 0

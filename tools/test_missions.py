@@ -38,11 +38,21 @@ def test_the_same_trial_in_process_has_the_same_outcome():
     assert uav0 and "reached" in uav0[0], out
 
 
-def test_a_mission_survives_duplicated_and_delayed_datagrams():
-    # Through tools/faultproxy.py: 5 % of datagrams duplicated, every one delayed 3 ms, both ways.
-    # (Loss and reordering are not survived reliably yet at 10x lockstep: see the README.)
-    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
-    args = [plan, "--world", world_of(plan), "--timeout", "120", "--proxy-arg=--dup=0.05", "--proxy-arg=--delay-ms=3"]
+@pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
+def test_every_mission_succeeds_under_five_percent_loss(plan):
+    # Through tools/faultproxy.py between bridge and sim: 5 % of datagrams lost each way. A lost
+    # state or setpoint costs a lockstep re-send; lost obstacle readings are bridged by the
+    # obstacle hold; lost mission requests are repeated; lost MISSION_ITEM_REACHED is made
+    # up by the autopilot's MISSION_CURRENT.
+    assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05",
+                             "--proxy-arg=--seed=3"]) == 0
+
+
+def test_a_mission_survives_loss_duplication_reordering_and_delay_at_once():
+    # 5 % lost, 5 % duplicated, 5 % reordered, every datagram delayed 2 ms, both ways.
+    plan = os.path.join(fpmav.ROOT, "missions", "corridor.plan")
+    args = [plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05", "--proxy-arg=--dup=0.05",
+            "--proxy-arg=--reorder=0.05", "--proxy-arg=--delay-ms=2"]
     assert run_mission.main(args) == 0
 
 
@@ -51,6 +61,22 @@ def test_a_mission_succeeds_while_the_gcs_port_is_flooded():
     # GCS port while the bridge flies the mission on the onboard link.
     plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
     assert run_mission.main([plan, "--world", world_of(plan), "--flood-gcs", "2000", "--timeout", "90"]) == 0
+
+
+def test_the_gcs_going_silent_triggers_no_action_by_default_and_the_mission_goes_on():
+    # PX4's default NAV_DLL_ACT = 0: "Failsafe: data link lost, no action", the bridge flies on.
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    assert run_mission.main([plan, "--world", world_of(plan), "--gcs-loss-after", "0", "--dll-act", "0",
+                             "--timeout", "90"]) == 0
+
+
+def test_the_gcs_going_silent_with_nav_dll_act_hold_makes_the_bridge_yield_until_mission_start():
+    # NAV_DLL_ACT = 1: the autopilot holds, the bridge says it is preempted and stays off for
+    # 20 s of simulated time; the GCS comes back ("Data link regained"), MISSION_START, the
+    # mission resumes at the autopilot's current item and completes.
+    plan = os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")
+    assert run_mission.main([plan, "--world", world_of(plan), "--gcs-loss-after", "0", "--dll-act", "1",
+                             "--timeout", "90"]) == 0
 
 
 def test_killing_the_bridge_mid_mission_holds_and_a_new_bridge_resumes():

@@ -83,6 +83,11 @@ pub struct BridgeConfig {
     /// e.g. forwarded by the autopilot) as obstacles of this radius (m) when the proximity
     /// sensor does not already see them; 0 = off.
     pub peer_radius_m: f64,
+    /// How long a closest-point obstacle reading stays in use when no newer reading of that
+    /// obstacle arrives (s of the autopilot's time). Default 0.1 (5 ticks at 50 Hz): a lost
+    /// or late OBSTACLE_DISTANCE_3D does not make the obstacle vanish. 0 = only readings
+    /// of the state's own time.
+    pub obstacle_hold_s: f64,
 }
 
 impl BridgeConfig {
@@ -101,6 +106,7 @@ impl BridgeConfig {
             status_hz: 4.0,
             take_over_missions: false,
             peer_radius_m: 0.0,
+            obstacle_hold_s: 0.1,
         }
     }
 
@@ -127,6 +133,12 @@ impl BridgeConfig {
         if self.target_system == 0 {
             return Err(ConfigError("bridge target system must be 1..255".into()));
         }
+        if !(self.obstacle_hold_s.is_finite() && (0.0..=self.stale_s).contains(&self.obstacle_hold_s)) {
+            return Err(ConfigError(format!(
+                "bridge.obstacle_hold_s must be within 0..stale_s (got {})",
+                self.obstacle_hold_s
+            )));
+        }
         if !(self.peer_radius_m.is_finite() && self.peer_radius_m >= 0.0) {
             return Err(ConfigError(format!(
                 "bridge.peer_radius_m must be finite and >= 0 (got {})",
@@ -152,6 +164,10 @@ pub enum State {
     Holding,
     /// The autopilot's heartbeat is gone: not commanding.
     Lost,
+    /// The autopilot left OFFBOARD after the bridge had taken over (a pilot, the ground
+    /// station or a failsafe chose another mode): not commanding, and not taking over again,
+    /// until a new goal or MISSION_START.
+    Preempted,
 }
 
 /// Counters.
@@ -163,7 +179,19 @@ pub struct BridgeStats {
     pub withheld: u64,
     /// Times the bridge commanded a hold on stale data.
     pub holds: u64,
+    /// Setpoints sent again for a state that came again (lockstep re-send, duplicate).
+    pub repeated: u64,
+    /// Obstacle readings dropped because more than [`MAX_OBSTACLES`] were waiting or placed.
+    pub obstacles_dropped: u64,
 }
+
+/// The control period the state stream is expected at (PX4's 50 Hz ODOMETRY in the sim).
+const NOMINAL_DT_S: f64 = 0.02;
+/// Longest time step the APF's time difference is taken over (a gap longer than this is a
+/// restart, not a step).
+const MAX_DT_S: f64 = 0.1;
+/// Bound on obstacle readings waiting for their state and on obstacles placed.
+pub const MAX_OBSTACLES: usize = 256;
 
 #[derive(Debug, Clone)]
 struct Estimate {
@@ -181,9 +209,20 @@ pub struct Bridge {
     estimate: Option<Estimate>,
     obstacles: Vec<ProximityReading>,
     obstacles_rx_s: Option<f64>,
-    batch_ms: Option<u32>,
-    /// OBSTACLE_DISTANCE_3D of one time: (obstacle id, vector in body FLU, max distance).
-    batch: Vec<(u16, Vec3, f64)>,
+    /// OBSTACLE_DISTANCE_3D not placed yet (their state has not arrived): time_boot_ms,
+    /// obstacle id, vector in body FLU, max distance.
+    pending: Vec<(u32, u16, Vec3, f64)>,
+    /// Obstacles placed in the local frame, the newest reading per id: id, time_boot_ms,
+    /// closest point, max distance. A reading lives `obstacle_hold_s` of state time, so one
+    /// lost or late message does not make an obstacle vanish for a tick.
+    placed: Vec<(u16, u32, Vec3, f64)>,
+    /// The last states (time_boot_ms, position, attitude) to place late readings with.
+    recent: std::collections::VecDeque<(u32, Vec3, UnitQuaternion<f64>)>,
+    /// The last setpoint and the state time it answers: repeated when that state comes
+    /// again (a lockstep re-send after a lost setpoint).
+    last_setpoint: Option<(u32, Msg)>,
+    /// Time since the previous state (s), for the APF's time difference.
+    state_dt_s: f64,
     goal: Option<(Vec3, f64)>,
     heartbeat_rx_s: Option<f64>,
     mode: (u8, u8),
@@ -194,11 +233,18 @@ pub struct Bridge {
     last_status_tx_s: f64,
     last_mode_request_s: f64,
     streams_requested: bool,
+    /// Message ids whose 50 Hz interval the autopilot has not acknowledged yet, requested one
+    /// at a time (a COMMAND_ACK does not say which request it answers) and again with every
+    /// heartbeat until acknowledged: a lost request must not leave a stream at its default.
+    streams_todo: Vec<u32>,
     download: Option<Download>,
     mission: Option<MissionRun>,
     home: Option<(Geo, Vec3)>,
     landed: Option<m::MavLandedState>,
     last_step_request_s: f64,
+    last_set_current_s: f64,
+    /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
+    took_over: bool,
     /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
     att: Option<(UnitQuaternion<f64>, Vec3)>,
     odometry_rx_s: Option<f64>,
@@ -213,8 +259,16 @@ pub struct Bridge {
 struct Download {
     count: Option<u16>,
     items: Vec<MissionItem>,
-    started_s: f64,
+    /// When the last answer (count or item) arrived, or the download started.
+    progress_s: f64,
+    /// Requests repeated since that answer.
+    retries: u32,
 }
+
+/// The mission protocol's per-request timeout (mavlink.io: "timeout"; 0.5 s here, well above
+/// a loopback round trip) and the retries before the download starts over.
+const DOWNLOAD_TIMEOUT_S: f64 = 0.5;
+const DOWNLOAD_RETRIES: u32 = 5;
 
 /// Flying a downloaded mission with avoidance.
 #[derive(Debug, Clone)]
@@ -250,8 +304,11 @@ impl Bridge {
             estimate: None,
             obstacles: Vec::new(),
             obstacles_rx_s: None,
-            batch_ms: None,
-            batch: Vec::new(),
+            pending: Vec::new(),
+            placed: Vec::new(),
+            recent: std::collections::VecDeque::new(),
+            last_setpoint: None,
+            state_dt_s: NOMINAL_DT_S,
             goal: None,
             heartbeat_rx_s: None,
             mode: (0, 0),
@@ -262,11 +319,14 @@ impl Bridge {
             last_status_tx_s: f64::NEG_INFINITY,
             last_mode_request_s: f64::NEG_INFINITY,
             streams_requested: false,
+            streams_todo: Vec::new(),
             download: None,
             mission: None,
             home: None,
             landed: None,
             last_step_request_s: f64::NEG_INFINITY,
+            last_set_current_s: f64::NEG_INFINITY,
+            took_over: false,
             att: None,
             odometry_rx_s: None,
             autopilot_current: None,
@@ -292,6 +352,7 @@ impl Bridge {
     /// Sets the goal: a position in the autopilot's local frame as ENU (m) and a heading.
     pub fn set_goal(&mut self, position_enu_m: Vec3, yaw_rad: f64, out: &mut Vec<Msg>) {
         self.goal = Some((position_enu_m, yaw_rad));
+        self.took_over = false;
         self.ctrl_reset();
         self.set_state(State::Waiting, out);
     }
@@ -305,6 +366,10 @@ impl Bridge {
 
     fn set_state(&mut self, s: State, out: &mut Vec<Msg>) {
         if self.state != s {
+            if s == State::Waiting {
+                // A new take-over: OFFBOARD has to be seen again before leaving it preempts.
+                self.took_over = false;
+            }
             self.state = s;
             let text = match s {
                 State::Idle => "fieldpilot: idle".to_string(),
@@ -313,9 +378,12 @@ impl Bridge {
                 State::Reached => "fieldpilot: goal reached".to_string(),
                 State::Holding => "fieldpilot: stale data, holding".to_string(),
                 State::Lost => "fieldpilot: autopilot heartbeat lost, not commanding".to_string(),
+                State::Preempted => {
+                    format!("fieldpilot: preempted (mode {}.{}), not commanding", self.mode.0, self.mode.1)
+                }
             };
             let sev = match s {
-                State::Holding | State::Lost => m::MavSeverity::MAV_SEVERITY_WARNING,
+                State::Holding | State::Lost | State::Preempted => m::MavSeverity::MAV_SEVERITY_WARNING,
                 _ => m::MavSeverity::MAV_SEVERITY_INFO,
             };
             out.push(statustext(sev, &text));
@@ -364,6 +432,19 @@ impl Bridge {
                 self.heartbeat_rx_s = Some(now_s);
                 self.mode = (((h.custom_mode >> 16) & 0xFF) as u8, ((h.custom_mode >> 24) & 0xFF) as u8);
                 self.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                if self.mode == (6, 0) && matches!(self.state, State::Waiting | State::Flying | State::Reached) {
+                    self.took_over = true;
+                } else if self.took_over
+                    && self.mode != (6, 0)
+                    && matches!(self.state, State::Waiting | State::Flying | State::Reached)
+                {
+                    // Someone else chose the mode: never fight a pilot, a ground station or
+                    // a failsafe for the vehicle.
+                    self.took_over = false;
+                    self.goal = None;
+                    self.mission = None;
+                    self.set_state(State::Preempted, out);
+                }
                 if self.cfg.take_over_missions
                     && self.mode == (4, 4)
                     && self.download.is_none()
@@ -374,11 +455,14 @@ impl Bridge {
                 if !self.streams_requested {
                     // ODOMETRY closes a tick; the obstacles must come every tick too.
                     self.streams_requested = true;
-                    out.push(self.set_interval(331, 50.0));
-                    match self.cfg.obstacles {
-                        ObstacleSource::Closest3d => out.push(self.set_interval(11037, 50.0)),
-                        ObstacleSource::Scan => out.push(self.set_interval(330, 50.0)),
-                    }
+                    let obstacles = match self.cfg.obstacles {
+                        ObstacleSource::Closest3d => 11037,
+                        ObstacleSource::Scan => 330,
+                    };
+                    self.streams_todo = vec![331, obstacles];
+                }
+                if let Some(&id) = self.streams_todo.first() {
+                    out.push(self.set_interval(id, 50.0));
                 }
             }
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_autopilot => {
@@ -401,28 +485,23 @@ impl Bridge {
                 // Either way the sensor is alive.
                 self.obstacles_rx_s = Some(now_s);
             }
-            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d)) if from_autopilot => {
-                if self.cfg.obstacles == ObstacleSource::Closest3d {
-                    self.obstacles_rx_s = Some(now_s);
-                }
-                if self.cfg.obstacles == ObstacleSource::Closest3d {
-                    // One batch per time_boot_ms (ArduPilot's rule); an older message
-                    // (reordered on the way) is ignored, a duplicate replaces its copy.
-                    if self.batch_ms.is_some_and(|b| d.time_boot_ms < b) {
-                        return;
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d))
+                if from_autopilot && self.cfg.obstacles == ObstacleSource::Closest3d =>
+            {
+                self.obstacles_rx_s = Some(now_s);
+                let body = frd_to_flu(&Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z)));
+                if d.frame == m::MavFrame::MAV_FRAME_BODY_FRD
+                    && body.iter().all(|x| x.is_finite())
+                    && f64::from(d.max_distance).is_finite()
+                {
+                    // Placed with the state of the same time_boot_ms (ArduPilot's batch
+                    // rule) when that arrives; a duplicate replaces its copy.
+                    self.pending.retain(|(t, id, _, _)| !(*t == d.time_boot_ms && *id == d.obstacle_id));
+                    if self.pending.len() >= MAX_OBSTACLES {
+                        self.pending.remove(0);
+                        self.stats.obstacles_dropped += 1;
                     }
-                    if self.batch_ms != Some(d.time_boot_ms) {
-                        self.batch_ms = Some(d.time_boot_ms);
-                        self.batch.clear();
-                    }
-                    let body = frd_to_flu(&Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z)));
-                    if d.frame == m::MavFrame::MAV_FRAME_BODY_FRD
-                        && body.iter().all(|x| x.is_finite())
-                        && f64::from(d.max_distance).is_finite()
-                    {
-                        self.batch.retain(|(id, _, _)| *id != d.obstacle_id);
-                        self.batch.push((d.obstacle_id, body, f64::from(d.max_distance)));
-                    }
+                    self.pending.push((d.time_boot_ms, d.obstacle_id, body, f64::from(d.max_distance)));
                 }
             }
             Msg::Std(m::MavMessage::ATTITUDE_QUATERNION(a)) if from_autopilot => {
@@ -454,32 +533,12 @@ impl Bridge {
                     body_rate_radps: rates,
                     rotor_rpm: [0.0; 4],
                 };
-                self.estimate = Some(Estimate { state: st, boot_ms: l.time_boot_ms, rx_s: now_s });
-                if self.cfg.obstacles == ObstacleSource::Closest3d {
-                    self.obstacles_from_batch(l.time_boot_ms);
-                }
-                self.control(now_s, out);
+                self.on_state(st, l.time_boot_ms, now_s, out);
             }
             Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
                 let Some(st) = state_of(o) else { return };
-                let boot_ms = (o.time_usec / 1000) as u32;
-                if let Some(e) = &self.estimate {
-                    if boot_ms + 1000 < e.boot_ms {
-                        // Time went back by more than a second: the autopilot rebooted (or the
-                        // simulator restarted). Whatever was being flown is void.
-                        self.autopilot_rebooted(out);
-                    } else if boot_ms <= e.boot_ms {
-                        // A duplicate or a late, reordered state: already answered or superseded.
-                        return;
-                    }
-                }
                 self.odometry_rx_s = Some(now_s);
-                self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
-                if self.cfg.obstacles == ObstacleSource::Closest3d {
-                    // The batch of this tick (or none: nothing within range this tick).
-                    self.obstacles_from_batch(boot_ms);
-                }
-                self.control(now_s, out);
+                self.on_state(st, (o.time_usec / 1000) as u32, now_s, out);
             }
             Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => self.landed = Some(x.landed_state),
             Msg::Std(m::MavMessage::MISSION_CURRENT(c)) if from_autopilot => self.autopilot_current = Some(c.seq),
@@ -515,6 +574,7 @@ impl Bridge {
                 if let Some(d) = self.download.as_mut() {
                     d.count = Some(c.count);
                     d.items.clear();
+                    (d.progress_s, d.retries) = (now_s, 0);
                     if c.count == 0 {
                         self.download = None;
                         out.push(statustext(
@@ -529,7 +589,23 @@ impl Bridge {
             Msg::Std(m::MavMessage::MISSION_ITEM_INT(it))
                 if from_autopilot && it.target_component == self.cfg.component_id =>
             {
-                self.mission_item(it, out);
+                self.mission_item(it, now_s, out);
+            }
+            Msg::Std(m::MavMessage::COMMAND_ACK(a))
+                if from_autopilot
+                    && a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                    && !self.streams_todo.is_empty() =>
+            {
+                let id = self.streams_todo.remove(0);
+                if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
+                    out.push(statustext(
+                        m::MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("fieldpilot: autopilot refused the 50 Hz interval of message {id} ({:?})", a.result),
+                    ));
+                }
+                if let Some(&next) = self.streams_todo.first() {
+                    out.push(self.set_interval(next, 50.0));
+                }
             }
             Msg::Std(m::MavMessage::COMMAND_LONG(c))
                 if c.target_component == self.cfg.component_id
@@ -617,22 +693,83 @@ impl Bridge {
         }
     }
 
-    /// The 3D obstacles of time `boot_ms` in the world frame, placed with the state of the
-    /// same time.
-    fn obstacles_from_batch(&mut self, boot_ms: u32) {
-        self.obstacles.clear();
-        let Some(e) = &self.estimate else { return };
-        if self.batch_ms != Some(boot_ms) {
-            return;
+    /// A state of time `boot_ms` closes a tick: answered with a setpoint unless it is old.
+    fn on_state(&mut self, st: RigidBodyState, boot_ms: u32, now_s: f64, out: &mut Vec<Msg>) {
+        let mut dt = NOMINAL_DT_S;
+        if let Some(e) = &self.estimate {
+            if boot_ms.saturating_add(1000) < e.boot_ms {
+                // Time went back by more than a second: the autopilot rebooted (or the
+                // simulator restarted). Whatever was being flown is void.
+                self.autopilot_rebooted(out);
+            } else if boot_ms == e.boot_ms {
+                // The same state again: a lockstep re-send because our answer was lost, or a
+                // duplicate on the way. Answer it again, identically.
+                if let Some((t, sp)) = &self.last_setpoint
+                    && *t == boot_ms
+                {
+                    out.push(sp.clone());
+                    self.stats.repeated += 1;
+                }
+                return;
+            } else if boot_ms < e.boot_ms {
+                // A late, reordered state: superseded.
+                return;
+            } else {
+                dt = (f64::from(boot_ms - e.boot_ms) / 1000.0).min(MAX_DT_S);
+            }
         }
-        let p = e.state.position_m;
-        for (id, body, max) in &self.batch {
-            let w = e.state.attitude * body;
-            let dist = w.xy().norm();
+        self.state_dt_s = dt;
+        let (p, q) = (st.position_m, st.attitude);
+        self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
+        if self.cfg.obstacles == ObstacleSource::Closest3d {
+            self.place_obstacles(boot_ms, p, q);
+        }
+        self.control(now_s, out);
+    }
+
+    /// The closest-point obstacles at time `boot_ms`: every reading not newer than this state
+    /// is placed in the local frame (with the state of its own time when that is known), the
+    /// newest reading per obstacle is kept for `obstacle_hold_s`, and those within their
+    /// sensor's range of the vehicle now are what the APF sees.
+    fn place_obstacles(&mut self, boot_ms: u32, p: Vec3, q: UnitQuaternion<f64>) {
+        if self.recent.len() >= 16 {
+            self.recent.pop_front();
+        }
+        self.recent.push_back((boot_ms, p, q));
+        let hold_ms = (self.cfg.obstacle_hold_s * 1000.0).round() as u32;
+        let (recent, placed, stats) = (&self.recent, &mut self.placed, &mut self.stats);
+        self.pending.retain(|&(t, id, body, max)| {
+            if t > boot_ms {
+                // A reading ahead of its (late) state: kept for that state, within reason.
+                return t - boot_ms <= 1000;
+            }
+            if boot_ms - t > hold_ms {
+                return false;
+            }
+            let (pt, qt) = recent.iter().rev().find(|r| r.0 == t).map_or((p, q), |r| (r.1, r.2));
+            let w = qt * body;
+            let point = Vec3::new(pt.x + w.x, pt.y + w.y, pt.z);
+            match placed.iter_mut().find(|x| x.0 == id) {
+                Some(x) if x.1 > t => {}
+                Some(x) => *x = (id, t, point, max),
+                None => {
+                    if placed.len() >= MAX_OBSTACLES {
+                        placed.remove(0);
+                        stats.obstacles_dropped += 1;
+                    }
+                    placed.push((id, t, point, max));
+                }
+            }
+            false
+        });
+        self.placed.retain(|x| boot_ms.saturating_sub(x.1) <= hold_ms);
+        self.obstacles.clear();
+        for (id, _, point, max) in &self.placed {
+            let dist = (point.xy() - p.xy()).norm();
             if dist.is_finite() && dist <= *max {
                 self.obstacles.push(ProximityReading {
                     id: ObstacleId::Sensed(usize::from(*id)),
-                    closest_point_m: Vec3::new(p.x + w.x, p.y + w.y, p.z),
+                    closest_point_m: Vec3::new(point.x, point.y, p.z),
                     horizontal_distance_m: dist,
                     surface_radius_m: f64::INFINITY,
                 });
@@ -707,23 +844,32 @@ impl Bridge {
     }
 
     fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        self.download = Some(Download { count: None, items: Vec::new(), started_s: now_s });
+        self.download = Some(Download { count: None, items: Vec::new(), progress_s: now_s, retries: 0 });
         self.mission = None;
+        if self.state == State::Preempted {
+            // MISSION_START after a preemption: the mission may take over again.
+            self.state = State::Idle;
+        }
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
         out.push(self.command(m::MavCmd::MAV_CMD_REQUEST_MESSAGE, [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
-        out.push(Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(m::MISSION_REQUEST_LIST_DATA {
+        out.push(self.request_list());
+    }
+
+    fn request_list(&self) -> Msg {
+        Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(m::MISSION_REQUEST_LIST_DATA {
             target_system: self.cfg.target_system,
             target_component: 1,
             mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        })));
+        }))
     }
 
-    fn mission_item(&mut self, it: &m::MISSION_ITEM_INT_DATA, out: &mut Vec<Msg>) {
+    fn mission_item(&mut self, it: &m::MISSION_ITEM_INT_DATA, now_s: f64, out: &mut Vec<Msg>) {
         let Some(d) = self.download.as_mut() else { return };
         let Some(count) = d.count else { return };
         if usize::from(it.seq) != d.items.len() {
             return;
         }
+        (d.progress_s, d.retries) = (now_s, 0);
         d.items.push(MissionItem {
             command: it.command as u16,
             frame: it.frame as u8,
@@ -808,6 +954,16 @@ impl Bridge {
                 }
             }
             MissionPhase::Items => {
+                if run.current < run.items.len()
+                    && self.autopilot_current.is_some_and(|c| usize::from(c) != run.current)
+                    && now_s - self.last_set_current_s > 0.5
+                {
+                    // The autopilot's MISSION_CURRENT lags ours: MISSION_SET_CURRENT has no
+                    // answer, so it is repeated until the autopilot shows it (a lost one
+                    // would leave the ground station's progress behind).
+                    self.last_set_current_s = now_s;
+                    out.push(self.set_current(run.current));
+                }
                 let Some(it) = run.items.get(run.current).copied() else {
                     self.finish_mission(Some(m::MavCmd::MAV_CMD_DO_SET_MODE), out);
                     return;
@@ -885,15 +1041,20 @@ impl Bridge {
     #[allow(deprecated)]
     fn item_reached(&mut self, seq: usize, out: &mut Vec<Msg>) {
         out.push(Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(m::MISSION_ITEM_REACHED_DATA { seq: seq as u16 })));
-        out.push(Msg::Std(m::MavMessage::MISSION_SET_CURRENT(m::MISSION_SET_CURRENT_DATA {
-            seq: (seq + 1) as u16,
-            target_system: self.cfg.target_system,
-            target_component: 1,
-        })));
+        out.push(self.set_current(seq + 1));
         if let Some(r) = self.mission.as_mut() {
             r.current = seq + 1;
             r.hold_until_s = None;
         }
+    }
+
+    #[allow(deprecated)]
+    fn set_current(&self, seq: usize) -> Msg {
+        Msg::Std(m::MavMessage::MISSION_SET_CURRENT(m::MISSION_SET_CURRENT_DATA {
+            seq: seq as u16,
+            target_system: self.cfg.target_system,
+            target_component: 1,
+        }))
     }
 
     /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold).
@@ -920,10 +1081,13 @@ impl Bridge {
         self.goal = None;
         self.mission = None;
         self.download = None;
-        self.batch_ms = None;
-        self.batch.clear();
+        self.pending.clear();
+        self.placed.clear();
+        self.recent.clear();
+        self.last_setpoint = None;
         self.home = None;
         self.streams_requested = false;
+        self.streams_todo.clear();
         self.ctrl_reset();
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
@@ -958,13 +1122,25 @@ impl Bridge {
         if self.heartbeat_rx_s.is_some_and(|t| now_s - t > self.cfg.heartbeat_timeout_s) {
             self.set_state(State::Lost, out);
         }
-        // A download that stalled (a lost request or item): start it again.
-        if self.download.as_ref().is_some_and(|d| now_s - d.started_s > 3.0) {
-            out.push(statustext(
-                m::MavSeverity::MAV_SEVERITY_WARNING,
-                "fieldpilot: mission download timed out, retrying",
-            ));
-            self.start_download(now_s, out);
+        // A download that stalled (a lost request or answer): ask again for what is missing,
+        // and after DOWNLOAD_RETRIES unanswered requests start it over.
+        if let Some(d) = self.download.as_mut()
+            && now_s - d.progress_s > DOWNLOAD_TIMEOUT_S * f64::from(d.retries + 1)
+        {
+            d.retries += 1;
+            if d.retries > DOWNLOAD_RETRIES {
+                out.push(statustext(
+                    m::MavSeverity::MAV_SEVERITY_WARNING,
+                    "fieldpilot: mission download timed out, starting over",
+                ));
+                self.start_download(now_s, out);
+            } else {
+                let next = d.count.map(|_| d.items.len() as u16);
+                out.push(match next {
+                    Some(seq) => self.request_item(seq),
+                    None => self.request_list(),
+                });
+            }
         }
         if matches!(self.state, State::Flying | State::Reached | State::Waiting)
             && self.stale(now_s)
@@ -1021,7 +1197,7 @@ impl Bridge {
             self.ctrl.sense(&self.obstacles);
         }
         let target = PositionTarget::hold(goal, yaw);
-        let dt = 0.02;
+        let dt = self.state_dt_s;
         let sp = match self.cfg.output {
             Output::Attitude => {
                 let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
@@ -1084,6 +1260,7 @@ impl Bridge {
             self.hold(now_s, out);
             return;
         };
+        self.last_setpoint = Some((e.boot_ms, sp.clone()));
         out.push(sp);
         self.stats.setpoints += 1;
         if self.mode != (6, 0) {
@@ -1359,6 +1536,78 @@ mod tests {
     }
 
     #[test]
+    fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle_back() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        b.handle(&odometry(20, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(b.state(), State::Flying);
+        // A failsafe, the pilot or the GCS switches to Hold (4.3): the bridge yields.
+        out.clear();
+        b.handle(&hb(4, true), 1, 1, 0.1, &mut out);
+        assert_eq!(b.state(), State::Preempted);
+        assert!(out.iter().any(
+            |m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains("preempted"))
+        ));
+        for k in 0..100u32 {
+            out.clear();
+            let t = 0.1 + f64::from(k) * 0.02;
+            b.handle(&scan_msg(), 1, 1, t, &mut out);
+            b.handle(&odometry(40 + 20 * k, -2.5), 1, 1, t, &mut out);
+            b.tick(t, &mut out);
+            assert_eq!(setpoint_stamp(&out), None, "no setpoints while preempted");
+            assert_eq!(mode_request(&out), None, "no mode requests while preempted");
+        }
+        // A new goal is a new take-over.
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        out.clear();
+        b.handle(&odometry(3000, -2.5), 1, 1, 2.2, &mut out);
+        assert_eq!(setpoint_stamp(&out), Some(3000));
+        assert_eq!(mode_request(&out), Some((6.0, 0.0)));
+    }
+
+    #[test]
+    fn a_repeated_state_is_answered_with_the_same_setpoint_and_a_lost_reading_is_held() {
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        let o3d = |t: u32| {
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
+                time_boot_ms: t,
+                x: 0.8,
+                y: 0.0,
+                z: 0.0,
+                min_distance: 0.0,
+                max_distance: 2.0,
+                obstacle_id: 7,
+                sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+                frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+            }))
+        };
+        b.handle(&o3d(20), 1, 1, 0.0, &mut out);
+        out.clear();
+        b.handle(&odometry(20, -2.5), 1, 1, 0.0, &mut out);
+        let first: Vec<Msg> =
+            out.iter().filter(|m| setpoint_stamp(std::slice::from_ref(m)).is_some()).cloned().collect();
+        assert_eq!(first.len(), 1);
+        assert_eq!(b.obstacles.len(), 1);
+        // The same state again (lockstep re-send): the same setpoint, nothing recomputed.
+        out.clear();
+        b.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
+        assert_eq!(out, first);
+        assert_eq!(b.stats().repeated, 1);
+        // The next tick's reading is lost: the obstacle is still seen (held 0.1 s)...
+        b.handle(&odometry(40, -2.5), 1, 1, 0.02, &mut out);
+        assert_eq!(b.obstacles.len(), 1);
+        // ...but not for longer than the hold.
+        b.handle(&odometry(140, -2.5), 1, 1, 0.14, &mut out);
+        assert_eq!(b.obstacles.len(), 0);
+    }
+
+    #[test]
     fn another_vehicle_from_its_telemetry_repels_when_the_sensor_does_not_see_it() {
         let mut c = BridgeConfig::new(1);
         c.peer_radius_m = 0.06;
@@ -1424,7 +1673,8 @@ mod tests {
         assert_eq!(b.state(), State::Idle);
         assert_eq!(setpoint_stamp(&out), None, "nothing commanded after the reboot");
         assert!(out.iter().any(|m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains("rebooted"))));
-        // A duplicate (same time) is ignored, not taken for a reboot.
+        // A duplicate (same time) is not taken for a reboot: it is answered again, and a
+        // late state (older, within a second) is ignored.
         let mut c = bridge(Output::Attitude);
         c.handle(&hb(6, true), 1, 1, 0.0, &mut out);
         c.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
@@ -1432,6 +1682,9 @@ mod tests {
         c.handle(&odometry(60_000, -2.5), 1, 1, 0.0, &mut out);
         out.clear();
         c.handle(&odometry(60_000, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(setpoint_stamp(&out), Some(60_000));
+        out.clear();
+        c.handle(&odometry(59_980, -2.5), 1, 1, 0.0, &mut out);
         assert_eq!(setpoint_stamp(&out), None);
         assert_eq!(c.state(), State::Flying);
     }

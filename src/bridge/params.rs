@@ -7,7 +7,7 @@ use crate::control::apf::{ApfVariant, TargetVelocityMethod};
 use serde::Deserialize;
 
 /// Parameter names (≤ 16 characters), in PARAM_VALUE index order.
-pub const NAMES: [&str; 15] = [
+pub const NAMES: [&str; 16] = [
     "FP_LAMBDA",
     "FP_SENSE_RANGE",
     "FP_CLIP",
@@ -23,6 +23,7 @@ pub const NAMES: [&str; 15] = [
     "FP_MAX_TILT",
     "FP_REACH_RAD",
     "FP_STATUS_HZ",
+    "FP_OBS_HOLD",
 ];
 
 /// True for integer parameters (sent bytewise, as PX4 does).
@@ -53,6 +54,7 @@ pub fn get(c: &BridgeConfig, name: &str) -> Option<f64> {
         "FP_MAX_TILT" => c.max_tilt_rad,
         "FP_REACH_RAD" => c.reach_radius_m,
         "FP_STATUS_HZ" => c.status_hz,
+        "FP_OBS_HOLD" => c.obstacle_hold_s,
         _ => return None,
     })
 }
@@ -99,6 +101,7 @@ pub fn set(c: &BridgeConfig, name: &str, value: f64) -> Result<BridgeConfig, Str
         "FP_MAX_TILT" => n.max_tilt_rad = value,
         "FP_REACH_RAD" => n.reach_radius_m = value,
         "FP_STATUS_HZ" => n.status_hz = value,
+        "FP_OBS_HOLD" => n.obstacle_hold_s = value,
         _ => return Err(format!("no parameter {name}")),
     }
     n.validate().map_err(|e| e.0)?;
@@ -161,6 +164,8 @@ pub struct BridgeSection {
     pub status_hz: Option<f64>,
     /// Take over AUTO.MISSION.
     pub take_over_missions: Option<bool>,
+    /// Obstacle reading hold (s).
+    pub obstacle_hold_s: Option<f64>,
 }
 
 /// `base` with the file's settings applied, checked.
@@ -209,6 +214,7 @@ pub fn from_toml(base: &BridgeConfig, text: &str) -> Result<BridgeConfig, String
     set_f(b.max_tilt_rad, &mut c.max_tilt_rad);
     set_f(b.reach_radius_m, &mut c.reach_radius_m);
     set_f(b.status_hz, &mut c.status_hz);
+    set_f(b.obstacle_hold_s, &mut c.obstacle_hold_s);
     if let Some(t) = b.take_over_missions {
         c.take_over_missions = t;
     }

@@ -38,6 +38,10 @@ pub struct ServerConfig {
     pub speed: f64,
     /// Lockstep: longest wait for setpoints before ticking anyway.
     pub lockstep_timeout: Duration,
+    /// Lockstep: while a setpoint is owed, re-send the tick's state this often (a datagram
+    /// lost either way then costs this much wall time, not the timeout).
+    /// `None`: never.
+    pub lockstep_resend: Option<Duration>,
     /// Stop after this much simulated time (s).
     pub duration_s: Option<f64>,
     /// Record every frame sent and received here (tlog: 8-byte big-endian µs + frame).
@@ -61,6 +65,7 @@ impl Default for ServerConfig {
             lockstep: false,
             speed: 1.0,
             lockstep_timeout: Duration::from_millis(500),
+            lockstep_resend: Some(Duration::from_millis(20)),
             duration_s: None,
             tlog: None,
             wait_for_takeover: None,
@@ -154,6 +159,7 @@ pub async fn run(
     let mut out: Vec<Outgoing> = Vec::new();
     let mut frames: Vec<Frame> = Vec::new();
     let mut tick_ready_at = Instant::now();
+    let mut resend_at = cfg.lockstep_resend.map(|d| tick_ready_at + d);
     if let Some(limit) = cfg.wait_for_takeover {
         let until = Instant::now() + limit;
         while Instant::now() < until && !sitl.all_offboard() && !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -181,6 +187,13 @@ pub async fn run(
         // in OFFBOARD owes its setpoint, the timeout.
         let paced = (cfg.speed > 0.0).then(|| start + Duration::from_secs_f64(sitl.time_s() / cfg.speed));
         let waiting = cfg.lockstep && sitl.waiting_for_setpoints();
+        if let (true, Some(every), Some(at)) = (waiting, cfg.lockstep_resend, resend_at)
+            && Instant::now() >= at
+        {
+            sitl.resend_lockstep_state(&mut out);
+            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+            resend_at = Some(Instant::now() + every);
+        }
         let tick_at = if waiting {
             let lock = tick_ready_at + cfg.lockstep_timeout;
             Some(paced.map_or(lock, |p| p.max(lock)))
@@ -195,6 +208,7 @@ pub async fn run(
             sitl.step(&mut out);
             send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
             tick_ready_at = Instant::now();
+            resend_at = cfg.lockstep_resend.map(|d| tick_ready_at + d);
             while let Ok((k, bytes, from)) = rx.try_recv() {
                 receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
             }
@@ -204,7 +218,11 @@ pub async fn run(
             }
             continue;
         }
-        let got = match tick_at {
+        let wake_at = match (waiting, tick_at, resend_at) {
+            (true, Some(t), Some(r)) => Some(t.min(r)),
+            _ => tick_at,
+        };
+        let got = match wake_at {
             Some(t) => tokio::select! {
                 m = rx.recv() => m,
                 () = tokio::time::sleep_until(t.into()) => None,

@@ -25,8 +25,14 @@ use crate::sensors::ScanConfig;
 use crate::sim::{Sim, SimConfig, VehicleStatus};
 use crate::vehicle::{MotorCommand, Quadrotor};
 use crate::world::World;
+use mavlink::Message as _;
 pub use mission::{Geo, MissionItem, PX4_SITL_HOME, Plan};
 use vehicle::Autopilot;
+
+/// ODOMETRY: the message that closes a tick for a companion computer.
+const ODOMETRY_ID: u32 = 331;
+/// What a lockstep re-send repeats: OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D, ODOMETRY.
+const LOCKSTEP_IDS: [u32; 3] = [330, 11037, ODOMETRY_ID];
 pub use vehicle::{Mode, SetpointRejection};
 
 /// MAV_COMP_ID_AUTOPILOT1.
@@ -110,6 +116,8 @@ pub struct SitlStats {
     pub refused_mission_items: u64,
     /// PARAM_SET refused.
     pub refused_params: u64,
+    /// Lockstep re-sends of a tick's state to a vehicle that had not answered it.
+    pub lockstep_resends: u64,
 }
 
 /// The simulator: physics of every vehicle plus one autopilot each.
@@ -122,6 +130,12 @@ pub struct Sitl {
     unix_boot_us: u64,
     stats: SitlStats,
     scan: ScanConfig,
+    /// Per vehicle: the proximity and ODOMETRY messages of the last tick that had an
+    /// ODOMETRY, exactly as sent, for lockstep re-sends (a copy, so a re-send never draws
+    /// sensor noise and never changes the run).
+    lockstep_msgs: Vec<Vec<Msg>>,
+    /// Per vehicle: time_boot_ms of those messages.
+    lockstep_ms: Vec<u32>,
 }
 
 impl Sitl {
@@ -157,6 +171,8 @@ impl Sitl {
             unix_boot_us: cfg.unix_boot_us,
             stats: SitlStats::default(),
             scan: ScanConfig::default(),
+            lockstep_msgs: vec![Vec::new(); n],
+            lockstep_ms: vec![0; n],
         })
     }
 
@@ -206,14 +222,19 @@ impl Sitl {
         self.pilots[i].armed()
     }
 
-    /// Lockstep: true while some vehicle in OFFBOARD has not yet sent a setpoint stamped
-    /// with the current time (its `time_boot_ms` ≥ the sim's), i.e. the next tick would use
-    /// a setpoint computed from an older state.
+    /// Vehicle `i` is in OFFBOARD, armed, was sent its state this tick and has not answered
+    /// it with a setpoint stamped with the current time (its `time_boot_ms` ≥ the sim's).
+    fn owes_setpoint(&self, i: usize, now_ms: u32) -> bool {
+        let p = &self.pilots[i];
+        p.mode() == Mode::Offboard && p.armed() && self.lockstep_ms[i] == now_ms && p.setpoint_stamp_ms() < now_ms
+    }
+
+    /// Lockstep: true while some vehicle owes its setpoint for this tick (and lockstep has
+    /// not given up on it), i.e. the next tick would use a setpoint computed from an older
+    /// state. A tick whose state was not streamed (ODOMETRY slower than 50 Hz) owes nothing.
     pub fn waiting_for_setpoints(&self) -> bool {
         let now = self.time_boot_ms();
-        self.pilots
-            .iter()
-            .any(|p| p.mode() == Mode::Offboard && p.armed() && !p.lockstep_paused && p.setpoint_stamp_ms() < now)
+        (0..self.pilots.len()).any(|i| !self.pilots[i].lockstep_paused && self.owes_setpoint(i, now))
     }
 
     /// Lockstep timed out: stop waiting for the vehicles that did not answer until they
@@ -221,11 +242,31 @@ impl Sitl {
     /// and its vehicle reaches the offboard-loss failsafe in simulated time).
     pub fn lockstep_timed_out(&mut self) {
         let now = self.time_boot_ms();
-        for p in &mut self.pilots {
-            if p.mode() == Mode::Offboard && p.armed() && p.setpoint_stamp_ms() < now {
-                p.lockstep_paused = true;
+        for i in 0..self.pilots.len() {
+            if self.owes_setpoint(i, now) {
+                self.pilots[i].lockstep_paused = true;
             }
         }
+    }
+
+    /// Lockstep's answer to a lost datagram: sends the last tick's proximity and ODOMETRY
+    /// messages again (the same copies) to every vehicle that still owes its setpoint for
+    /// this tick. A companion computer that already answered repeats its setpoint; one that
+    /// missed the state answers now. Returns how many vehicles were re-sent to.
+    pub fn resend_lockstep_state(&mut self, out: &mut Vec<Outgoing>) -> usize {
+        let now = self.time_boot_ms();
+        let mut n = 0;
+        for i in 0..self.pilots.len() {
+            if self.pilots[i].lockstep_paused || !self.owes_setpoint(i, now) {
+                continue;
+            }
+            n += 1;
+            self.stats.lockstep_resends += 1;
+            let ev =
+                self.lockstep_msgs[i].iter().map(|m| vehicle::Event::Send { link: 2 * i, msg: m.clone() }).collect();
+            self.apply(i, ev, out);
+        }
+        n
     }
 
     /// True when every vehicle is armed and in OFFBOARD.
@@ -358,6 +399,21 @@ impl Sitl {
         let ctx = telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
         for (i, ev) in events.iter_mut().enumerate() {
             telemetry::due(&mut self.pilots[i], i, &self.sim, &ctx, &mut self.scan_rngs[i], ev);
+            let lockstep: Vec<Msg> = ev
+                .iter()
+                .filter_map(|e| match e {
+                    vehicle::Event::Send { link, msg }
+                        if *link == 2 * i && LOCKSTEP_IDS.contains(&msg.message_id()) =>
+                    {
+                        Some(msg.clone())
+                    }
+                    _ => None,
+                })
+                .collect();
+            if lockstep.iter().any(|m| m.message_id() == ODOMETRY_ID) {
+                self.lockstep_msgs[i] = lockstep;
+                self.lockstep_ms[i] = (t * 1000.0).round() as u32;
+            }
         }
         for (i, ev) in events.into_iter().enumerate() {
             self.apply(i, ev, out);

@@ -66,6 +66,10 @@ impl Params {
             Param { read_only: true, ..int("MAV_TYPE", 2.0, 2.0, 2.0) },
             real("MIS_TAKEOFF_ALT", 2.5, 0.3, 4.5),
             real("COM_OF_LOSS_T", 1.0, 0.0, 60.0),
+            // Data link (GCS heartbeat) loss: PX4's defaults and range; NAV_DLL_ACT 0..3 here
+            // (disabled, Hold, Return, Land).
+            real("COM_DL_LOSS_T", 10.0, 5.0, 300.0),
+            int("NAV_DLL_ACT", 0.0, 0.0, 3.0),
             int("COM_OBL_RC_ACT", 5.0, 5.0, 5.0),
             real("COM_DISARM_LAND", 2.0, -1.0, 20.0),
             real("COM_DISARM_PRFLT", 10.0, -1.0, 30.0),

@@ -223,6 +223,10 @@ pub(super) struct Autopilot {
     /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
     /// waited for again as soon as it answers in time.
     pub(super) lockstep_paused: bool,
+    /// Last HEARTBEAT from a ground station (MAV_TYPE_GCS), simulated time.
+    gcs_heartbeat_s: Option<f64>,
+    /// The data link loss failsafe has fired and the GCS has not come back.
+    gcs_lost: bool,
 }
 
 const UNIT_TOLERANCE: f64 = 1e-3;
@@ -301,6 +305,8 @@ impl Autopilot {
             mission_current_dirty: true,
             armed_time_s: 0.0,
             lockstep_paused: false,
+            gcs_heartbeat_s: None,
+            gcs_lost: false,
         }
     }
 
@@ -377,6 +383,13 @@ impl Autopilot {
         let peer = (ctx.peer_sys, ctx.peer_comp);
         let t = ctx.time_s;
         match msg {
+            Msg::Std(m::MavMessage::HEARTBEAT(h)) if h.mavtype == m::MavType::MAV_TYPE_GCS => {
+                self.gcs_heartbeat_s = Some(t);
+                if self.gcs_lost {
+                    self.gcs_lost = false;
+                    ev.push(Event::Both(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "Data link regained")));
+                }
+            }
             Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
                 let p = [c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7];
                 let r = self.command(c.command, &p, None, ctx, sim, ev);
@@ -589,8 +602,10 @@ impl Autopilot {
                 if !matches!(sp, Setpoint::Rates { .. }) {
                     self.rate_attitude = None;
                 }
-                // An answer in time puts the vehicle back under lockstep after a timeout.
-                if f64::from(stamp) >= (t * 1000.0).round() {
+                // An answer to this tick's state or the one before (the sim did not wait
+                // for it) puts the vehicle back under lockstep after a timeout: its companion
+                // is answering again.
+                if f64::from(stamp) + 20.5 >= (t * 1000.0).round() {
                     self.lockstep_paused = false;
                 }
                 self.setpoint = Some(sp);
@@ -720,6 +735,31 @@ impl Autopilot {
     // ---------------------------------------------------------------- commands and modes
 
     /// Tries to switch mode; PX4's entry conditions.
+    /// PX4's data link loss failsafe: a ground station that has sent heartbeats and then none
+    /// for COM_DL_LOSS_T (simulated time) triggers NAV_DLL_ACT — 0 nothing (PX4's default:
+    /// the flight, offboard or mission, goes on), 1 Hold, 2 Return, 3 Land — once, until a
+    /// GCS heartbeat comes back. Called while armed and flying.
+    fn data_link_check(&mut self, t: f64, ev: &mut Vec<Event>) {
+        let Some(last) = self.gcs_heartbeat_s else { return };
+        if self.gcs_lost || t - last <= f64::from(self.params.get("COM_DL_LOSS_T")) {
+            return;
+        }
+        self.gcs_lost = true;
+        let (mode, what) = match self.params.get("NAV_DLL_ACT") as u8 {
+            1 => (Some(Mode::Loiter), "holding"),
+            2 => (Some(Mode::Rtl), "returning"),
+            3 => (Some(Mode::Land), "landing"),
+            _ => (None, "no action"),
+        };
+        ev.push(Event::Both(statustext(
+            m::MavSeverity::MAV_SEVERITY_WARNING,
+            &format!("Failsafe: data link lost, {what}"),
+        )));
+        if let Some(mode) = mode {
+            self.set_mode(mode, " (data link lost)", ev);
+        }
+    }
+
     fn request_mode(&mut self, mode: Mode, t: f64, sim: &Sim, ev: &mut Vec<Event>) -> m::MavResult {
         use m::MavResult as R;
         let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
@@ -1141,6 +1181,7 @@ impl Autopilot {
             return stop;
         }
         self.armed_time_s += dt;
+        self.data_link_check(t, ev);
         // Offboard proof of life (COM_OF_LOSS_T): fall back to Hold, as PX4 does without RC.
         if self.mode == Mode::Offboard && !self.offboard_fresh(t) {
             self.set_mode(Mode::Loiter, " (offboard setpoints lost)", ev);
