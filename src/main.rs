@@ -341,6 +341,11 @@ struct SimArgs {
     /// Record every link to this tlog (readable by pymavlink's mavlogdump).
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// MAVLink 2 signing on the GCS links with the key in this file (64 hex digits, or a
+    /// passphrase whose SHA-256 is the key, as MAVProxy's `signing setup`): everything sent
+    /// there is signed, and unsigned or badly signed frames from the ground are dropped.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -1285,6 +1290,17 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
     let n = cfg.world.vehicles.len();
     let name = cfg.world.name.clone();
     let sitl = Sitl::try_new(cfg)?;
+    let gcs_signing_key = match &a.signing_key {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("cannot read the signing key {}", p.display()))?;
+            Some(
+                fieldpilot::link::frame::Signing::key_from_file_text(&text)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+            )
+        }
+        None => None,
+    };
     let server = ServerConfig {
         bind_ip: a.bind,
         remote_ip: a.remote_ip,
@@ -1299,6 +1315,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         duration_s: a.duration,
         tlog: a.tlog.clone(),
         wait_for_takeover: None,
+        gcs_signing_key,
     };
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -1329,7 +1346,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         .await
     })?;
     println!(
-        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} lockstep timeouts, {} lockstep re-sends",
+        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} lockstep timeouts, {} lockstep re-sends",
         summary.sim_s,
         summary.wall_s,
         summary.sim_s / summary.wall_s.max(1e-9),
@@ -1339,6 +1356,8 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.rx.unknown_ids,
         summary.rx.parse_errors,
         summary.rx.truncated,
+        summary.rx.unsigned,
+        summary.rx.bad_signatures,
         summary.tx_frames,
         summary.tx_errors,
         summary.sitl.rejected_setpoints,

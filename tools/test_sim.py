@@ -176,3 +176,55 @@ def test_tlog_is_readable_by_pymavlink():
             counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
         assert counts.get("HEARTBEAT", 0) >= 2 and counts.get("ATTITUDE", 0) > 50
         assert counts.get("COMMAND_LONG", 0) >= 1 and counts.get("AUTOPILOT_VERSION", 0) >= 1
+
+
+def test_gcs_link_signing_accepts_the_key_and_drops_everything_else():
+    # `--signing-key FILE` (a passphrase here; its SHA-256 is the key, as with MAVProxy's
+    # `signing setup`): the sim signs what it sends on the GCS link and drops frames from the
+    # ground that are unsigned or signed with another key.
+    import hashlib
+    import re
+    import subprocess
+    with tempfile.TemporaryDirectory() as d:
+        key_file = os.path.join(d, "key")
+        with open(key_file, "w") as f:
+            f.write("fieldpilot test passphrase\n")
+        key = hashlib.sha256(b"fieldpilot test passphrase").digest()
+        gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=245, source_component=190)
+        gcs.setup_signing(key, sign_outgoing=True)
+        cmd = [fpmav.fieldpilot_binary(), "sim", "--speed", "5", "--onboard-port", "0", "--gcs-port", "0",
+               "--onboard-remote", str(fpmav.free_udp_port()), "--gcs-remote", str(gcs.port.getsockname()[1]),
+               "--signing-key", key_file]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            gcs_addr = None
+            for line in proc.stdout:
+                m = re.search(r" gcs (\S+) ->", line)
+                if m:
+                    gcs_addr = m.group(1)
+                if line.strip() == "fieldpilot sim: ready":
+                    break
+            assert gcs_addr
+            hb = fpmav.wait(gcs, "HEARTBEAT", timeout=5, cond=lambda h: h.get_srcComponent() == 1)
+            assert hb is not None and gcs.mav.signing.goodsig_count > 0, "the sim's frames carry good signatures"
+            # Unsigned, and signed with another key, from other sockets: dropped, never acted on.
+            intruders = []
+            for k in (None, hashlib.sha256(b"wrong").digest()):
+                c = mavutil.mavlink_connection(f"udpout:{gcs_addr}", source_system=250, source_component=190)
+                if k is not None:
+                    c.setup_signing(k, sign_outgoing=True)
+                c.mav.command_long_send(1, 1, MC.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+                intruders.append(c)
+            assert fpmav.wait(gcs, "COMMAND_ACK", timeout=1.5) is None, "nothing answered the intruders"
+            hb = fpmav.wait(gcs, "HEARTBEAT", timeout=3, cond=lambda h: h.get_srcComponent() == 1)
+            assert hb is not None and not hb.base_mode & MC.MAV_MODE_FLAG_SAFETY_ARMED
+            # The keyholder is obeyed.
+            assert fpmav.command(gcs, MC.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+            for c in intruders:
+                c.close()
+        finally:
+            proc.send_signal(2)
+            out = proc.communicate(timeout=10)[0]
+            gcs.close()
+        m = re.search(r"(\d+) unsigned, (\d+) bad signature", out)
+        assert m and int(m.group(1)) >= 1 and int(m.group(2)) >= 1, out

@@ -31,12 +31,17 @@ pub struct RxStats {
     pub truncated: u64,
     /// Bytes skipped while looking for a start byte.
     pub skipped_bytes: u64,
+    /// Signed frames whose signature did not verify (wrong key, replayed or stale
+    /// timestamp) on a link that requires signing.
+    pub bad_signatures: u64,
+    /// Unsigned frames (MAVLink 1 included) refused on a link that requires signing.
+    pub unsigned: u64,
 }
 
 impl RxStats {
     /// Everything rejected.
     pub fn rejected(&self) -> u64 {
-        self.crc_errors + self.unknown_ids + self.parse_errors + self.truncated
+        self.crc_errors + self.unknown_ids + self.parse_errors + self.truncated + self.bad_signatures + self.unsigned
     }
 
     /// Adds `o` to these counters.
@@ -47,6 +52,8 @@ impl RxStats {
         self.parse_errors += o.parse_errors;
         self.truncated += o.truncated;
         self.skipped_bytes += o.skipped_bytes;
+        self.bad_signatures += o.bad_signatures;
+        self.unsigned += o.unsigned;
     }
 }
 
@@ -67,9 +74,82 @@ fn known(id: u32) -> bool {
     Msg::default_message_from_id(id).is_some()
 }
 
+/// Messages a signing link still takes unsigned: RADIO_STATUS, which telemetry radios
+/// inject themselves (PX4 and ArduPilot accept it unsigned too).
+pub const UNSIGNED_ALLOWED: [u32; 1] = [109];
+
+/// MAVLink 2 message signing for one link (mavlink.io "Message Signing"), through
+/// rust-mavlink's `mav2-message-signing`: a 32-byte secret key, outgoing frames signed with
+/// this link id and a timestamp that only grows, incoming frames accepted only with a valid
+/// signature whose timestamp is newer than the last one of its (link, system, component)
+/// stream. Timestamps are wall-clock (10 µs since 2015-01-01), as the protocol defines.
+pub struct Signing {
+    data: mavlink_core::SigningData,
+}
+
+impl std::fmt::Debug for Signing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Signing { key: <secret> }")
+    }
+}
+
+impl Signing {
+    /// Signing with `key` on link `link_id`; unsigned frames are refused (except
+    /// [`UNSIGNED_ALLOWED`]).
+    pub fn new(key: [u8; 32], link_id: u8) -> Self {
+        Self {
+            data: mavlink_core::SigningData::from_config(mavlink_core::SigningConfig::new(key, link_id, true, false)),
+        }
+    }
+
+    /// The key of a key file: 64 hexadecimal digits are the key itself; anything else is a
+    /// passphrase, and the key is its SHA-256 (the convention of MAVProxy's `signing setup`
+    /// and of pymavlink scripts). Surrounding whitespace is ignored.
+    ///
+    /// # Errors
+    /// An empty file.
+    pub fn key_from_file_text(text: &str) -> Result<[u8; 32], String> {
+        let t = text.trim();
+        if t.is_empty() {
+            return Err("the signing key file is empty".into());
+        }
+        let mut key = [0u8; 32];
+        if t.len() == 64 && t.bytes().all(|b| b.is_ascii_hexdigit()) {
+            for (k, byte) in key.iter_mut().enumerate() {
+                *byte = u8::from_str_radix(&t[2 * k..2 * k + 2], 16).map_err(|e| e.to_string())?;
+            }
+        } else {
+            use sha2::Digest;
+            key.copy_from_slice(&sha2::Sha256::digest(t.as_bytes()));
+        }
+        Ok(key)
+    }
+
+    fn verify(&self, frame: &[u8]) -> bool {
+        let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
+        let Some(dst) = raw.as_mut_slice().get_mut(..frame.len()) else { return false };
+        dst.copy_from_slice(frame);
+        self.data.verify_signature(&raw)
+    }
+
+    /// `msg` as one signed MAVLink 2 frame.
+    pub fn encode(&self, header: MavHeader, msg: &Msg) -> Vec<u8> {
+        let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
+        raw.serialize_message_for_signing(header, msg);
+        self.data.sign_message(&mut raw);
+        raw.raw_bytes().to_vec()
+    }
+}
+
 /// Decodes every frame in `buf` (one UDP datagram, or a chunk of a serial stream),
 /// appending them to `out`, and returns the counters. Garbage between frames is skipped.
 pub fn decode(buf: &[u8], out: &mut Vec<Frame>) -> RxStats {
+    decode_link(buf, out, None)
+}
+
+/// [`decode`] on a link that requires signing when `signing` is given: frames without a
+/// valid signature are dropped and counted.
+pub fn decode_link(buf: &[u8], out: &mut Vec<Frame>, signing: Option<&Signing>) -> RxStats {
     let mut st = RxStats::default();
     let mut i = 0;
     while i < buf.len() {
@@ -117,6 +197,19 @@ pub fn decode(buf: &[u8], out: &mut Vec<Frame>) -> RxStats {
             st.crc_errors += 1;
             i += 1;
             continue;
+        }
+        if let Some(sg) = signing {
+            let ok =
+                if signed { rest.len() >= total && sg.verify(&rest[..total]) } else { UNSIGNED_ALLOWED.contains(&id) };
+            if !ok {
+                if signed {
+                    st.bad_signatures += 1;
+                } else {
+                    st.unsigned += 1;
+                }
+                i += total.min(rest.len());
+                continue;
+            }
         }
         let payload = &rest[header_len..header_len + len];
         match Msg::parse(version, id, payload) {
@@ -226,6 +319,40 @@ mod tests {
         out.clear();
         let st = decode(&unk, &mut out);
         assert_eq!((st.frames, st.unknown_ids), (0, 1));
+    }
+
+    #[test]
+    fn signed_frames_verify_with_the_key_and_nothing_else_gets_through() {
+        let key = Signing::key_from_file_text("correct horse battery staple\n").unwrap();
+        let (tx, rx) = (Signing::new(key, 3), Signing::new(key, 0));
+        let mut out = Vec::new();
+        // Signed with the key: accepted.
+        let a = tx.encode(hdr(1), &heartbeat());
+        assert_eq!(a[2] & 1, 1, "IFLAG_SIGNED");
+        assert_eq!(decode_link(&a, &mut out, Some(&rx)).frames, 1);
+        assert!(out[0].signed);
+        // The same frame again (a replay): refused.
+        let st = decode_link(&a, &mut out, Some(&rx));
+        assert_eq!((st.frames, st.bad_signatures), (0, 1));
+        // Another key, or a flipped signature byte: refused.
+        let other = Signing::new(Signing::key_from_file_text(&"ab".repeat(32)).unwrap(), 3);
+        let st = decode_link(&other.encode(hdr(2), &heartbeat()), &mut out, Some(&rx));
+        assert_eq!((st.frames, st.bad_signatures), (0, 1));
+        let mut b = tx.encode(hdr(3), &heartbeat());
+        let n = b.len();
+        b[n - 1] ^= 1;
+        assert_eq!(decode_link(&b, &mut out, Some(&rx)).bad_signatures, 1);
+        // Unsigned: refused, except RADIO_STATUS; without signing everything passes.
+        let st = decode_link(&encode_v2(hdr(4), &heartbeat()), &mut out, Some(&rx));
+        assert_eq!((st.frames, st.unsigned), (0, 1));
+        let radio = Msg::Std(std_msgs::MavMessage::RADIO_STATUS(std_msgs::RADIO_STATUS_DATA::default()));
+        assert_eq!(decode_link(&encode_v2(hdr(5), &radio), &mut out, Some(&rx)).frames, 1);
+        assert_eq!(decode(&tx.encode(hdr(6), &heartbeat()), &mut out).frames, 1);
+        // Key files: 64 hex digits are the key; anything else is hashed; empty is an error.
+        assert_eq!(Signing::key_from_file_text(&"0f".repeat(32)).unwrap(), [0x0f; 32]);
+        assert_ne!(Signing::key_from_file_text("0f").unwrap(), [0x0f; 32]);
+        assert!(Signing::key_from_file_text(" \n").is_err());
+        assert!(!format!("{rx:?}").contains("15"), "the key is not printed");
     }
 
     proptest! {

@@ -50,6 +50,10 @@ pub struct ServerConfig {
     /// has taken over), re-publishing the initial state every 50 ms of wall time, for at most
     /// this long. `fieldpilot fly` uses it so every run starts from the same state.
     pub wait_for_takeover: Option<Duration>,
+    /// MAVLink 2 signing key for the GCS links: their frames are signed, and frames without
+    /// a valid signature from the ground are dropped (counted in `rx.bad_signatures` /
+    /// `rx.unsigned`). The onboard links stay unsigned (the companion computer's own wire).
+    pub gcs_signing_key: Option<[u8; 32]>,
 }
 
 impl Default for ServerConfig {
@@ -69,6 +73,7 @@ impl Default for ServerConfig {
             duration_s: None,
             tlog: None,
             wait_for_takeover: None,
+            gcs_signing_key: None,
         }
     }
 }
@@ -96,6 +101,7 @@ struct Link {
     socket: Arc<UdpSocket>,
     peer: SocketAddr,
     seq: u8,
+    signing: Option<frame::Signing>,
 }
 
 /// Binds every link; returns them with their local addresses.
@@ -105,9 +111,17 @@ async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
         let k = i as u16;
         let onboard_local = if cfg.onboard_port == 0 { 0 } else { cfg.onboard_port + k };
         let gcs_local = if cfg.gcs_port == 0 { 0 } else { cfg.gcs_port + k };
-        for (local, remote) in [(onboard_local, cfg.onboard_remote.saturating_add(k)), (gcs_local, cfg.gcs_remote)] {
+        for (gcs, local, remote) in
+            [(false, onboard_local, cfg.onboard_remote.saturating_add(k)), (true, gcs_local, cfg.gcs_remote)]
+        {
             let socket = UdpSocket::bind(SocketAddr::new(cfg.bind_ip, local)).await?;
-            links.push(Link { socket: Arc::new(socket), peer: SocketAddr::new(cfg.remote_ip, remote), seq: 0 });
+            let signing = cfg.gcs_signing_key.filter(|_| gcs).map(|key| frame::Signing::new(key, i as u8));
+            links.push(Link {
+                socket: Arc::new(socket),
+                peer: SocketAddr::new(cfg.remote_ip, remote),
+                seq: 0,
+                signing,
+            });
         }
     }
     Ok(links)
@@ -257,11 +271,13 @@ fn receive(
     summary: &mut RunSummary,
     tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
 ) -> std::io::Result<()> {
-    // Answer whoever writes to the link.
-    links[k].peer = from;
     frames.clear();
-    let st = frame::decode(bytes, frames);
+    let st = frame::decode_link(bytes, frames, links[k].signing.as_ref());
     summary.rx.add(&st);
+    // Answer whoever writes to the link (on a signed link, only someone with the key).
+    if links[k].signing.is_none() || st.frames > 0 {
+        links[k].peer = from;
+    }
     let t = sitl.unix_time_us();
     for f in frames.iter() {
         if let Some(w) = tlog.as_mut() {
@@ -289,7 +305,10 @@ fn send_all(
         });
         let header =
             mavlink::MavHeader { system_id: u32::from(o.system_id), component_id: o.component_id, sequence: seq };
-        let bytes = frame::encode_v2(header, &o.msg);
+        let bytes = match &l.signing {
+            Some(sg) => sg.encode(header, &o.msg),
+            None => frame::encode_v2(header, &o.msg),
+        };
         match l.socket.try_send_to(&bytes, l.peer) {
             Ok(_) => summary.tx_frames += 1,
             Err(_) => summary.tx_errors += 1,
