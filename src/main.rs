@@ -436,8 +436,20 @@ struct FlyArgs {
     /// Output directory for fly.svg and fly.tlog.
     #[arg(long, default_value = "fly-out")]
     out: PathBuf,
+    /// Soak: every vehicle flies back and forth between its start and its target (a new goal
+    /// sent to its bridge over MAVLink at each end) until --max-time, with no tlog and no
+    /// track kept, and the process's memory (VmRSS) is printed every 10 simulated minutes.
+    #[arg(long)]
+    patrol: bool,
     #[command(flatten)]
     opts: BridgeOpts,
+}
+
+/// This process's resident memory (KiB), from /proc/self/status (Linux; None elsewhere).
+fn rss_kib() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<fieldpilot::bridge::BridgeConfig> {
@@ -1480,7 +1492,7 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
             speed: 0.0,
             lockstep_timeout: std::time::Duration::from_millis(500),
             duration_s: Some(a.max_time + 5.0),
-            tlog: Some(tlog.clone()),
+            tlog: (!a.patrol).then(|| tlog.clone()),
             wait_for_takeover: Some(std::time::Duration::from_secs(10)),
             ..ServerConfig::default()
         };
@@ -1541,9 +1553,15 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
         let mut buf = vec![0u8; 65536];
         let mut frames = Vec::new();
         let mut sim_t = 0.0;
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        // Patrol: the current goal of each vehicle (true = its target), legs flown, memory.
+        let mut to_target = vec![true; n];
+        let mut legs = vec![0u32; n];
+        let mut rss: Vec<(f64, u64)> = Vec::new();
+        let mut gotos: Vec<(usize, Vec3)> = Vec::new();
+        let wall_limit = if a.patrol { a.max_time } else { 120.0 };
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(wall_limit);
         while sim_t < a.max_time && std::time::Instant::now() < deadline {
-            if (0..n).all(|i| reached[i].is_some() || collided[i].is_some()) {
+            if !a.patrol && (0..n).all(|i| reached[i].is_some() || collided[i].is_some()) {
                 break;
             }
             let Ok(Ok((len, _))) =
@@ -1565,11 +1583,17 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
                         let ned =
                             Vec3::new(f64::from(g.position[0]), f64::from(g.position[1]), f64::from(g.position[2]));
                         let p = homes[i] + fieldpilot::frames::ned_to_enu(&ned);
-                        if paths[i].last().is_none_or(|(t0, _)| t > *t0) {
+                        if !a.patrol && paths[i].last().is_none_or(|(t0, _)| t > *t0) {
                             paths[i].push((t, p));
                         }
                         clearance[i] = clearance[i].min(f64::from(g.min_clearance));
-                        if reached[i].is_none() && collided[i].is_none() && (p - targets[i]).norm() <= 0.1 {
+                        let goal = if to_target[i] { targets[i] } else { Vec3::from(world.vehicles[i].start_m) };
+                        if a.patrol && collided[i].is_none() && (p - goal).norm() <= 0.1 {
+                            legs[i] += 1;
+                            to_target[i] = !to_target[i];
+                            let next = if to_target[i] { targets[i] } else { Vec3::from(world.vehicles[i].start_m) };
+                            gotos.push((i, next));
+                        } else if reached[i].is_none() && collided[i].is_none() && (p - targets[i]).norm() <= 0.1 {
                             reached[i] = Some(t);
                         }
                     }
@@ -1581,16 +1605,79 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
                     _ => {}
                 }
             }
+            for (i, goal) in gotos.drain(..) {
+                // A new goal for vehicle i's bridge, through the sim's GCS link (forwarded to
+                // the onboard link as PX4 forwards what is not for the autopilot).
+                let ned = fieldpilot::frames::enu_to_ned(&(goal - homes[i]));
+                let goto =
+                    Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(m::SET_POSITION_TARGET_LOCAL_NED_DATA {
+                        time_boot_ms: 0,
+                        x: ned.x as f32,
+                        y: ned.y as f32,
+                        z: ned.z as f32,
+                        vx: 0.0,
+                        vy: 0.0,
+                        vz: 0.0,
+                        afx: 0.0,
+                        afy: 0.0,
+                        afz: 0.0,
+                        yaw: f32::NAN,
+                        yaw_rate: 0.0,
+                        target_system: (i + 1) as u8,
+                        target_component: 196,
+                        coordinate_frame: m::MavFrame::MAV_FRAME_LOCAL_NED,
+                        type_mask: m::PositionTargetTypemask::from_bits_truncate(0x09F8),
+                    }));
+                let h = mavlink::MavHeader { system_id: 254, component_id: 190, sequence: 0 };
+                monitor.send_to(&encode_v2(h, &goto), addr_of(2 * i + 1)?).await?;
+            }
+            if a.patrol
+                && sim_t >= 600.0 * (rss.len() + 1) as f64
+                && let Some(kib) = rss_kib()
+            {
+                rss.push((sim_t, kib));
+                println!(
+                    "fieldpilot fly: patrol {:.0} s simulated, {:.0} s wall, legs {legs:?}, RSS {:.1} MiB",
+                    sim_t,
+                    wall.elapsed().as_secs_f64(),
+                    kib as f64 / 1024.0
+                );
+            }
         }
         stop.store(true, Ordering::Relaxed);
         let summary = sim.await.map_err(|e| anyhow::anyhow!("simulator task: {e}"))??;
         for b in bridges {
             let _ = b.await;
         }
-        Ok::<_, anyhow::Error>((paths, reached, collided, clearance, summary))
+        Ok::<_, anyhow::Error>((paths, reached, collided, clearance, summary, legs, rss))
     })?;
-    let (paths, reached, collided, clearance, summary) = result;
+    let (paths, reached, collided, clearance, summary, legs, rss) = result;
     let wall_s = wall.elapsed().as_secs_f64();
+    if a.patrol {
+        let first = rss.first().map_or(0, |r| r.1);
+        let last = rss.last().map_or(0, |r| r.1);
+        let max = rss.iter().map(|r| r.1).max().unwrap_or(0);
+        println!(
+            "fieldpilot fly: patrol of {:.0} s simulated ({:.2} h) in {:.0} s wall ({:.0}x): legs {legs:?}, {} collided; \
+             RSS {:.1} MiB at {:.0} s, {:.1} MiB at {:.0} s, max {:.1} MiB; {} lockstep timeouts, {} re-sends; \
+             rx {} frames, {} rejected",
+            summary.sim_s,
+            summary.sim_s / 3600.0,
+            wall_s,
+            summary.sim_s / wall_s.max(1e-9),
+            collided.iter().filter(|c| c.is_some()).count(),
+            first as f64 / 1024.0,
+            rss.first().map_or(0.0, |r| r.0),
+            last as f64 / 1024.0,
+            rss.last().map_or(0.0, |r| r.0),
+            max as f64 / 1024.0,
+            summary.lockstep_timeouts,
+            summary.sitl.lockstep_resends,
+            summary.rx.frames,
+            summary.rx.rejected()
+        );
+        return Ok(if collided.iter().any(Option::is_some) { ExitCode::from(1) } else { ExitCode::SUCCESS });
+    }
     println!(
         "fieldpilot fly: world {}, {n} vehicles, controller {} ({:?} output, {:?} obstacles), lockstep over loopback UDP",
         world.name, a.opts.variant, a.opts.output, a.opts.sensor

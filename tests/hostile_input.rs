@@ -366,8 +366,55 @@ fn sim_case(msgs: &[(Msg, bool, Damage)], garbage: &[u8], c: &mut Counts) -> Res
     Ok(())
 }
 
-/// The messages into a bridge flying to a goal, for both outputs; Err on a non-finite or
-/// out-of-range setpoint.
+/// A well-behaved autopilot's tick k: heartbeat (OFFBOARD, armed), one obstacle reading and
+/// the state, so the bridge under test is really flying and producing setpoints.
+fn good_tick(k: usize) -> [Msg; 3] {
+    let t_ms = 20 * (k as u32 + 1);
+    [
+        Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+            custom_mode: 6 << 16,
+            mavtype: m::MavType::MAV_TYPE_QUADROTOR,
+            autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: m::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })),
+        Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
+            time_boot_ms: t_ms,
+            x: 0.9,
+            y: 0.3,
+            z: 0.0,
+            min_distance: 0.0,
+            max_distance: 2.0,
+            obstacle_id: 3,
+            sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
+            frame: m::MavFrame::MAV_FRAME_BODY_FRD,
+        })),
+        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
+            time_usec: u64::from(t_ms) * 1000,
+            x: 0.0,
+            y: 0.01 * k as f32,
+            z: -2.5,
+            q: [1.0, 0.0, 0.0, 0.0],
+            vx: 0.0,
+            vy: 0.2,
+            vz: 0.0,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: 0.0,
+            pose_covariance: [0.0; 21],
+            velocity_covariance: [0.0; 21],
+            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
+            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
+            reset_counter: 0,
+            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
+            quality: 100,
+        })),
+    ]
+}
+
+/// The messages into a bridge flying to a goal, between the ticks of a well-behaved
+/// autopilot, for both outputs; Err on a non-finite or out-of-range setpoint.
 fn bridge_case(msgs: &[Msg], c: &mut Counts) -> Result<(), String> {
     for output in [fieldpilot::bridge::Output::Attitude, fieldpilot::bridge::Output::Actuators] {
         let mut cfg = BridgeConfig::new(1);
@@ -377,6 +424,9 @@ fn bridge_case(msgs: &[Msg], c: &mut Counts) -> Result<(), String> {
         b.set_goal(fieldpilot::math::Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
         for (k, msg) in msgs.iter().enumerate() {
             let t = k as f64 * 0.02;
+            for g in good_tick(k) {
+                b.handle(&g, 1, 1, t, &mut out);
+            }
             b.handle(msg, 1, 1, t, &mut out);
             b.tick(t, &mut out);
             if !no_nan_setpoint(&out) {
@@ -411,6 +461,16 @@ proptest! {
         let mut c = Counts::default();
         bridge_case(&msgs, &mut c).map_err(TestCaseError::fail)?;
     }
+}
+
+#[test]
+fn the_bridge_harness_really_flies() {
+    // Guard against a vacuous property: with harmless messages in between, the bridge of
+    // `bridge_case` sends a setpoint for every tick, with both outputs.
+    let harmless: Vec<Msg> = (0..30).map(|k| good_tick(k)[0].clone()).collect();
+    let mut c = Counts::default();
+    bridge_case(&harmless, &mut c).unwrap();
+    assert!(c.bridge_setpoints >= 50, "{c:?}");
 }
 
 /// The long run with counts (opt-in): `FP_FUZZ_SECONDS=1800 cargo test --release --test
@@ -453,5 +513,5 @@ fn long_fuzz_run_with_counts() {
         }
     }
     println!("fuzz done in {:.0} s, seed {seed}: {c:?}", t0.elapsed().as_secs_f64());
-    assert!(c.cases > 0 && c.rx.frames > 0 && c.rx.rejected() > 0);
+    assert!(c.cases > 0 && c.rx.frames > 0 && c.rx.rejected() > 0 && c.bridge_setpoints > 0);
 }

@@ -676,7 +676,8 @@ impl Bridge {
                 out.push(self.param_value(i));
             }
             Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(t))
-                if t.target_component == self.cfg.component_id
+                if t.target_system == self.cfg.target_system
+                    && t.target_component == self.cfg.component_id
                     && t.coordinate_frame == m::MavFrame::MAV_FRAME_LOCAL_NED =>
             {
                 let p = ned_to_enu(&Vec3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)));
@@ -1201,13 +1202,20 @@ impl Bridge {
         let sp = match self.cfg.output {
             Output::Attitude => {
                 let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
-                let q = UnitQuaternion::from_matrix(&r_d);
-                let q = limit_tilt(&q, self.cfg.max_tilt_rad);
+                // nalgebra's `from_matrix` iterates until it converges, which a non-finite
+                // matrix never does (found by the long fuzz run): bounded, and refused below.
+                let finite = r_d.iter().all(|x| x.is_finite());
+                let r = if finite {
+                    nalgebra::Rotation3::from_matrix_eps(&r_d, f64::EPSILON, 100, nalgebra::Rotation3::identity())
+                } else {
+                    nalgebra::Rotation3::identity()
+                };
+                let q = limit_tilt(&UnitQuaternion::from_rotation_matrix(&r), self.cfg.max_tilt_rad);
                 let max_thrust = self.model.params().rotor.thrust_to_weight * self.model.params().weight_n();
                 let thrust = (w.thrust_n / max_thrust).clamp(0.0, 1.0);
                 let q_ned = attitude_enu_flu_to_ned_frd(&q);
                 let qv = [q_ned.w as f32, q_ned.i as f32, q_ned.j as f32, q_ned.k as f32];
-                if !(qv.iter().all(|x| x.is_finite()) && thrust.is_finite()) {
+                if !(finite && qv.iter().all(|x| x.is_finite()) && thrust.is_finite()) {
                     None
                 } else {
                     use m::AttitudeTargetTypemask as T;
@@ -1566,6 +1574,26 @@ mod tests {
         b.handle(&odometry(3000, -2.5), 1, 1, 2.2, &mut out);
         assert_eq!(setpoint_stamp(&out), Some(3000));
         assert_eq!(mode_request(&out), Some((6.0, 0.0)));
+    }
+
+    #[test]
+    fn a_huge_but_finite_state_is_refused_instead_of_hanging_the_attitude_solver() {
+        // Found by the long fuzz run: nalgebra's from_matrix never returned on the
+        // non-finite attitude this state produced.
+        let mut b = bridge(Output::Attitude);
+        let mut out = Vec::new();
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        let mut huge = odometry(20, -2.5);
+        if let Msg::Std(m::MavMessage::ODOMETRY(o)) = &mut huge {
+            (o.x, o.vy, o.yawspeed) = (3.0e38, -3.0e38, 3.0e38);
+        }
+        out.clear();
+        b.handle(&huge, 1, 1, 0.0, &mut out);
+        assert_eq!(setpoint_stamp(&out), None);
+        assert_eq!(b.stats().withheld, 1);
+        assert_eq!(b.state(), State::Holding);
     }
 
     #[test]
