@@ -163,6 +163,7 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
     let mut t0 = None;
     let mut out = Vec::new();
     let mut answered = 0;
+    let mut last_answered = 0;
     while answered < ticks {
         let ev = c
             .wait(Duration::from_secs(5), |msg| match msg {
@@ -171,7 +172,11 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
                 _ => None,
             })
             .expect("telemetry in lockstep");
-        if let (_, Some(p)) = ev {
+        // A lockstep re-send (the sim waited 20 ms of wall time for an answer) repeats a
+        // state already seen: recorded and counted once, answered again.
+        if let (_, Some(p)) = ev
+            && out.last().is_none_or(|(t, _)| p.time_boot_ms - t0.unwrap_or(0) > *t)
+        {
             z = p.z;
             vz = p.vz;
             let t0 = *t0.get_or_insert(p.time_boot_ms);
@@ -179,7 +184,10 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
         }
         if let (Some(t), _) = ev {
             c.send(&setpoint(t, z, vz));
-            answered += 1;
+            if t > last_answered {
+                last_answered = t;
+                answered += 1;
+            }
         }
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -29,10 +29,12 @@ use mavlink::Message as _;
 pub use mission::{Geo, MissionItem, PX4_SITL_HOME, Plan};
 use vehicle::Autopilot;
 
-/// ODOMETRY: the message that closes a tick for a companion computer.
-const ODOMETRY_ID: u32 = 331;
-/// What a lockstep re-send repeats: OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D, ODOMETRY.
-const LOCKSTEP_IDS: [u32; 3] = [330, 11037, ODOMETRY_ID];
+/// The state messages a companion computer answers (ATTITUDE, ATTITUDE_QUATERNION,
+/// LOCAL_POSITION_NED, ODOMETRY): a tick that sent one of them owes a setpoint.
+const STATE_IDS: [u32; 4] = [30, 31, 32, 331];
+/// What a lockstep re-send repeats: the state messages and the proximity ones
+/// (OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D).
+const LOCKSTEP_IDS: [u32; 6] = [30, 31, 32, 331, 330, 11037];
 pub use vehicle::{Mode, SetpointRejection};
 
 /// MAV_COMP_ID_AUTOPILOT1.
@@ -130,8 +132,8 @@ pub struct Sitl {
     unix_boot_us: u64,
     stats: SitlStats,
     scan: ScanConfig,
-    /// Per vehicle: the proximity and ODOMETRY messages of the last tick that had an
-    /// ODOMETRY, exactly as sent, for lockstep re-sends (a copy, so a re-send never draws
+    /// Per vehicle: the state and proximity messages of the last tick that sent a state
+    /// message, exactly as sent, for lockstep re-sends (a copy, so a re-send never draws
     /// sensor noise and never changes the run).
     lockstep_msgs: Vec<Vec<Msg>>,
     /// Per vehicle: time_boot_ms of those messages.
@@ -231,7 +233,7 @@ impl Sitl {
 
     /// Lockstep: true while some vehicle owes its setpoint for this tick (and lockstep has
     /// not given up on it), i.e. the next tick would use a setpoint computed from an older
-    /// state. A tick whose state was not streamed (ODOMETRY slower than 50 Hz) owes nothing.
+    /// state. A tick that streamed no state message at all owes nothing.
     pub fn waiting_for_setpoints(&self) -> bool {
         let now = self.time_boot_ms();
         (0..self.pilots.len()).any(|i| !self.pilots[i].lockstep_paused && self.owes_setpoint(i, now))
@@ -249,7 +251,7 @@ impl Sitl {
         }
     }
 
-    /// Lockstep's answer to a lost datagram: sends the last tick's proximity and ODOMETRY
+    /// Lockstep's answer to a lost datagram: sends the last tick's state and proximity
     /// messages again (the same copies) to every vehicle that still owes its setpoint for
     /// this tick. A companion computer that already answered repeats its setpoint; one that
     /// missed the state answers now. Returns how many vehicles were re-sent to.
@@ -410,7 +412,7 @@ impl Sitl {
                     _ => None,
                 })
                 .collect();
-            if lockstep.iter().any(|m| m.message_id() == ODOMETRY_ID) {
+            if lockstep.iter().any(|m| STATE_IDS.contains(&m.message_id())) {
                 self.lockstep_msgs[i] = lockstep;
                 self.lockstep_ms[i] = (t * 1000.0).round() as u32;
             }
