@@ -245,6 +245,12 @@ pub struct Bridge {
     last_set_current_s: f64,
     /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
     took_over: bool,
+    /// The mission's hand-back command (land / RTL / hold), when it was last sent and how
+    /// often: repeated every 0.5 s while the autopilot still shows OFFBOARD, as a lost
+    /// command would leave the vehicle without setpoints until COM_OF_LOSS_T.
+    handback: Option<(Option<m::MavCmd>, f64, u32)>,
+    /// Time of the last `tick`.
+    last_tick_s: f64,
     /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
     att: Option<(UnitQuaternion<f64>, Vec3)>,
     odometry_rx_s: Option<f64>,
@@ -327,6 +333,8 @@ impl Bridge {
             last_step_request_s: f64::NEG_INFINITY,
             last_set_current_s: f64::NEG_INFINITY,
             took_over: false,
+            handback: None,
+            last_tick_s: 0.0,
             att: None,
             odometry_rx_s: None,
             autopilot_current: None,
@@ -353,6 +361,7 @@ impl Bridge {
     pub fn set_goal(&mut self, position_enu_m: Vec3, yaw_rad: f64, out: &mut Vec<Msg>) {
         self.goal = Some((position_enu_m, yaw_rad));
         self.took_over = false;
+        self.handback = None;
         self.ctrl_reset();
         self.set_state(State::Waiting, out);
     }
@@ -847,6 +856,7 @@ impl Bridge {
     fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
         self.download = Some(Download { count: None, items: Vec::new(), progress_s: now_s, retries: 0 });
         self.mission = None;
+        self.handback = None;
         if self.state == State::Preempted {
             // MISSION_START after a preemption: the mission may take over again.
             self.state = State::Idle;
@@ -1049,6 +1059,16 @@ impl Bridge {
         }
     }
 
+    fn handback_command(&self, how: Option<m::MavCmd>) -> Msg {
+        match how {
+            Some(m::MavCmd::MAV_CMD_NAV_LAND) => self.command(m::MavCmd::MAV_CMD_NAV_LAND, [f32::NAN; 7]),
+            Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
+                self.command(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [f32::NAN; 7])
+            }
+            _ => self.hold_command(),
+        }
+    }
+
     #[allow(deprecated)]
     fn set_current(&self, seq: usize) -> Msg {
         Msg::Std(m::MavMessage::MISSION_SET_CURRENT(m::MISSION_SET_CURRENT_DATA {
@@ -1060,13 +1080,8 @@ impl Bridge {
 
     /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold).
     fn finish_mission(&mut self, how: Option<m::MavCmd>, out: &mut Vec<Msg>) {
-        match how {
-            Some(m::MavCmd::MAV_CMD_NAV_LAND) => out.push(self.command(m::MavCmd::MAV_CMD_NAV_LAND, [f32::NAN; 7])),
-            Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
-                out.push(self.command(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [f32::NAN; 7]))
-            }
-            _ => out.push(self.hold_command()),
-        }
+        out.push(self.handback_command(how));
+        self.handback = Some((how, self.last_tick_s, 0));
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: mission complete, handing back"));
         if let Some(r) = self.mission.as_mut() {
             r.phase = MissionPhase::Done;
@@ -1089,6 +1104,7 @@ impl Bridge {
         self.home = None;
         self.streams_requested = false;
         self.streams_todo.clear();
+        self.handback = None;
         self.ctrl_reset();
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
@@ -1105,6 +1121,15 @@ impl Bridge {
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        self.last_tick_s = now_s;
+        if let Some((how, sent_s, tries)) = self.handback {
+            if self.mode != (6, 0) || tries >= 10 {
+                self.handback = None;
+            } else if now_s - sent_s > 0.5 {
+                out.push(self.handback_command(how));
+                self.handback = Some((how, now_s, tries + 1));
+            }
+        }
         if now_s - self.last_heartbeat_tx_s >= 1.0 {
             self.last_heartbeat_tx_s = now_s;
             out.push(Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
