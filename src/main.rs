@@ -1358,7 +1358,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         .await
     })?;
     println!(
-        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} lockstep timeouts, {} lockstep re-sends",
+        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} unknown commands answered, {} lockstep timeouts, {} lockstep re-sends",
         summary.sim_s,
         summary.wall_s,
         summary.sim_s / summary.wall_s.max(1e-9),
@@ -1374,6 +1374,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.tx_errors,
         summary.sitl.rejected_setpoints,
         summary.sitl.refused_commands,
+        summary.unknown_commands,
         summary.lockstep_timeouts,
         summary.sitl.lockstep_resends
     );

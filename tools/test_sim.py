@@ -158,6 +158,13 @@ def test_commands_are_acked_unsupported_or_refused_and_other_systems_ignored():
         assert fpmav.command(m, MC.MAV_CMD_SET_MESSAGE_INTERVAL, MC.MAVLINK_MSG_ID_DISTANCE_SENSOR, 100000) == 0
         ds = fpmav.wait(m, "DISTANCE_SENSOR", timeout=3)
         assert ds is not None and ds.max_distance == 200
+        # A command id in no MAVLink XML: still answered, UNSUPPORTED (rust-mavlink cannot
+        # decode it; the sim answers from the raw frame).
+        m.mav.command_long_send(1, 1, 42999, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = fpmav.wait(m, "COMMAND_ACK", timeout=3, cond=lambda a: a.command == 42999)
+        assert ack is not None and ack.result == MC.MAV_RESULT_UNSUPPORTED
+        assert ack.target_system == 245 and ack.target_component == 190
+        assert fpmav.command(m, 42999, target=(7, 1), timeout=1.0) is None, "not for us: no answer"
 
 
 def test_tlog_is_readable_by_pymavlink():

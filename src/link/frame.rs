@@ -74,6 +74,54 @@ fn known(id: u32) -> bool {
     Msg::default_message_from_id(id).is_some()
 }
 
+const COMMAND_INT_ID: u32 = 75;
+const COMMAND_LONG_ID: u32 = 76;
+const COMMAND_ACK_ID: u32 = 77;
+
+/// A COMMAND_ACK for a command id the dialect cannot name (see [`UnknownCommand`]), built
+/// byte by byte: COMMAND_ACK's wire payload is command (u16), result (u8), then the
+/// extensions progress (u8), result_param2 (i32), target_system, target_component. Signed
+/// when `signing` is given.
+pub fn encode_unknown_command_ack(
+    header: MavHeader,
+    uc: &UnknownCommand,
+    result: u8,
+    signing: Option<&Signing>,
+) -> Vec<u8> {
+    let mut payload = [0u8; 10];
+    payload[..2].copy_from_slice(&uc.command.to_le_bytes());
+    payload[2] = result;
+    payload[8] = uc.header.system_id as u8;
+    payload[9] = uc.header.component_id;
+    let len = payload.iter().rposition(|b| *b != 0).map_or(1, |k| k + 1);
+    let id = COMMAND_ACK_ID.to_le_bytes();
+    let mut b = vec![
+        STX_V2,
+        len as u8,
+        u8::from(signing.is_some()),
+        0,
+        header.sequence,
+        header.system_id as u8,
+        header.component_id,
+        id[0],
+        id[1],
+        id[2],
+    ];
+    b.extend_from_slice(&payload[..len]);
+    let crc = mavlink_core::calculate_crc(&b[1..], Msg::extra_crc(COMMAND_ACK_ID));
+    b.extend_from_slice(&crc.to_le_bytes());
+    match signing {
+        Some(sg) => {
+            b.extend_from_slice(&[0u8; SIGNATURE_LEN]);
+            let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
+            raw.as_mut_slice()[..b.len()].copy_from_slice(&b);
+            sg.data.sign_message(&mut raw);
+            raw.raw_bytes().to_vec()
+        }
+        None => b,
+    }
+}
+
 /// Messages a signing link still takes unsigned: RADIO_STATUS, which telemetry radios
 /// inject themselves (PX4 and ArduPilot accept it unsigned too).
 pub const UNSIGNED_ALLOWED: [u32; 1] = [109];
@@ -141,15 +189,37 @@ impl Signing {
     }
 }
 
+/// A COMMAND_LONG or COMMAND_INT with a valid frame whose payload would not decode — in
+/// practice a command id missing from the MAVLink XML the dialect was generated from, which
+/// rust-mavlink's `MavCmd` cannot hold. Kept so the autopilot can still answer it
+/// (MAV_RESULT_UNSUPPORTED, as PX4 does for commands it does not know).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownCommand {
+    /// Sender.
+    pub header: MavHeader,
+    /// The raw command id.
+    pub command: u16,
+    /// Addressed system.
+    pub target_system: u8,
+    /// Addressed component.
+    pub target_component: u8,
+}
+
 /// Decodes every frame in `buf` (one UDP datagram, or a chunk of a serial stream),
 /// appending them to `out`, and returns the counters. Garbage between frames is skipped.
 pub fn decode(buf: &[u8], out: &mut Vec<Frame>) -> RxStats {
-    decode_link(buf, out, None)
+    decode_link(buf, out, &mut Vec::new(), None)
 }
 
-/// [`decode`] on a link that requires signing when `signing` is given: frames without a
-/// valid signature are dropped and counted.
-pub fn decode_link(buf: &[u8], out: &mut Vec<Frame>, signing: Option<&Signing>) -> RxStats {
+/// [`decode`], also collecting commands whose id the dialect does not know, on a link that
+/// requires signing when `signing` is given: frames without a valid signature are dropped
+/// and counted.
+pub fn decode_link(
+    buf: &[u8],
+    out: &mut Vec<Frame>,
+    unknown: &mut Vec<UnknownCommand>,
+    signing: Option<&Signing>,
+) -> RxStats {
     let mut st = RxStats::default();
     let mut i = 0;
     while i < buf.len() {
@@ -222,7 +292,22 @@ pub fn decode_link(buf: &[u8], out: &mut Vec<Frame>, signing: Option<&Signing>) 
                     signed,
                 });
             }
-            Err(_) => st.parse_errors += 1,
+            Err(_) => {
+                st.parse_errors += 1;
+                if id == COMMAND_INT_ID || id == COMMAND_LONG_ID {
+                    // Both put the command at byte 28 and the target at 30/31 (v2 payloads
+                    // may arrive with trailing zeros cut: padded).
+                    let mut p = [0u8; 32];
+                    let n = payload.len().min(32);
+                    p[..n].copy_from_slice(&payload[..n]);
+                    unknown.push(UnknownCommand {
+                        header: MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq },
+                        command: u16::from_le_bytes([p[28], p[29]]),
+                        target_system: p[30],
+                        target_component: p[31],
+                    });
+                }
+            }
         }
         i += total.min(rest.len());
     }
@@ -322,6 +407,45 @@ mod tests {
     }
 
     #[test]
+    fn a_command_the_dialect_does_not_know_is_kept_and_can_be_answered() {
+        // COMMAND_LONG with command 42999 (not in the XML), built from a known command's bytes.
+        let known = Msg::Std(std_msgs::MavMessage::COMMAND_LONG(std_msgs::COMMAND_LONG_DATA {
+            command: std_msgs::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            target_component: 1,
+            ..std_msgs::COMMAND_LONG_DATA::default()
+        }));
+        let mut f = encode_v2(MavHeader { system_id: 245, component_id: 190, sequence: 9 }, &known);
+        let len = usize::from(f[1]);
+        let mut payload = f[10..10 + len].to_vec();
+        payload.resize(33, 0);
+        payload[28..30].copy_from_slice(&42999u16.to_le_bytes());
+        f.truncate(10);
+        f[1] = 33;
+        f.extend_from_slice(&payload);
+        let crc = mavlink_core::calculate_crc(&f[1..], Msg::extra_crc(76));
+        f.extend_from_slice(&crc.to_le_bytes());
+        let (mut out, mut unknown) = (Vec::new(), Vec::new());
+        let st = decode_link(&f, &mut out, &mut unknown, None);
+        assert_eq!((st.frames, st.parse_errors), (0, 1));
+        assert_eq!(unknown.len(), 1);
+        assert_eq!((unknown[0].command, unknown[0].target_system, unknown[0].target_component), (42999, 1, 1));
+        // The answer decodes as a COMMAND_ACK frame with a valid CRC; rust-mavlink cannot hold
+        // the id either, so it counts as a bad payload here, while pymavlink reads it (tested
+        // in tools/test_sim.py).
+        let ack = encode_unknown_command_ack(hdr(1), &unknown[0], 3, None);
+        assert_eq!(ack[7], 77);
+        assert_eq!(u16::from_le_bytes([ack[10], ack[11]]), 42999);
+        assert_eq!(ack[12], 3);
+        let st = decode(&ack, &mut out);
+        assert_eq!((st.crc_errors, st.parse_errors), (0, 1));
+        let key = [7u8; 32];
+        let signed = encode_unknown_command_ack(hdr(2), &unknown[0], 3, Some(&Signing::new(key, 0)));
+        let st = decode_link(&signed, &mut out, &mut Vec::new(), Some(&Signing::new(key, 1)));
+        assert_eq!((st.bad_signatures, st.parse_errors), (0, 1), "signature verified");
+    }
+
+    #[test]
     fn signed_frames_verify_with_the_key_and_nothing_else_gets_through() {
         let key = Signing::key_from_file_text("correct horse battery staple\n").unwrap();
         let (tx, rx) = (Signing::new(key, 3), Signing::new(key, 0));
@@ -329,24 +453,24 @@ mod tests {
         // Signed with the key: accepted.
         let a = tx.encode(hdr(1), &heartbeat());
         assert_eq!(a[2] & 1, 1, "IFLAG_SIGNED");
-        assert_eq!(decode_link(&a, &mut out, Some(&rx)).frames, 1);
+        assert_eq!(decode_link(&a, &mut out, &mut Vec::new(), Some(&rx)).frames, 1);
         assert!(out[0].signed);
         // The same frame again (a replay): refused.
-        let st = decode_link(&a, &mut out, Some(&rx));
+        let st = decode_link(&a, &mut out, &mut Vec::new(), Some(&rx));
         assert_eq!((st.frames, st.bad_signatures), (0, 1));
         // Another key, or a flipped signature byte: refused.
         let other = Signing::new(Signing::key_from_file_text(&"ab".repeat(32)).unwrap(), 3);
-        let st = decode_link(&other.encode(hdr(2), &heartbeat()), &mut out, Some(&rx));
+        let st = decode_link(&other.encode(hdr(2), &heartbeat()), &mut out, &mut Vec::new(), Some(&rx));
         assert_eq!((st.frames, st.bad_signatures), (0, 1));
         let mut b = tx.encode(hdr(3), &heartbeat());
         let n = b.len();
         b[n - 1] ^= 1;
-        assert_eq!(decode_link(&b, &mut out, Some(&rx)).bad_signatures, 1);
+        assert_eq!(decode_link(&b, &mut out, &mut Vec::new(), Some(&rx)).bad_signatures, 1);
         // Unsigned: refused, except RADIO_STATUS; without signing everything passes.
-        let st = decode_link(&encode_v2(hdr(4), &heartbeat()), &mut out, Some(&rx));
+        let st = decode_link(&encode_v2(hdr(4), &heartbeat()), &mut out, &mut Vec::new(), Some(&rx));
         assert_eq!((st.frames, st.unsigned), (0, 1));
         let radio = Msg::Std(std_msgs::MavMessage::RADIO_STATUS(std_msgs::RADIO_STATUS_DATA::default()));
-        assert_eq!(decode_link(&encode_v2(hdr(5), &radio), &mut out, Some(&rx)).frames, 1);
+        assert_eq!(decode_link(&encode_v2(hdr(5), &radio), &mut out, &mut Vec::new(), Some(&rx)).frames, 1);
         assert_eq!(decode(&tx.encode(hdr(6), &heartbeat()), &mut out).frames, 1);
         // Key files: 64 hex digits are the key; anything else is hashed; empty is an error.
         assert_eq!(Signing::key_from_file_text(&"0f".repeat(32)).unwrap(), [0x0f; 32]);

@@ -8,6 +8,7 @@
 //! vehicle, as PX4 SITL). A base port of 0 binds ephemeral ports (tests); the bound ports
 //! are printed on the ready line.
 
+use super::dialect::std_msgs as m;
 use super::frame::{self, Frame, RxStats};
 use crate::sitl::{Outgoing, Sitl};
 use std::io::Write as _;
@@ -93,6 +94,8 @@ pub struct RunSummary {
     pub tx_errors: u64,
     /// Lockstep ticks taken after the timeout instead of on a setpoint.
     pub lockstep_timeouts: u64,
+    /// Commands with an id the dialect does not know, answered MAV_RESULT_UNSUPPORTED.
+    pub unknown_commands: u64,
     /// The simulator's own counters.
     pub sitl: crate::sitl::SitlStats,
 }
@@ -272,13 +275,35 @@ fn receive(
     tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
 ) -> std::io::Result<()> {
     frames.clear();
-    let st = frame::decode_link(bytes, frames, links[k].signing.as_ref());
+    let mut unknown = Vec::new();
+    let st = frame::decode_link(bytes, frames, &mut unknown, links[k].signing.as_ref());
     summary.rx.add(&st);
     // Answer whoever writes to the link (on a signed link, only someone with the key).
     if links[k].signing.is_none() || st.frames > 0 {
         links[k].peer = from;
     }
     let t = sitl.unix_time_us();
+    // A command id the dialect cannot name, for this vehicle's autopilot: UNSUPPORTED, as
+    // PX4 answers commands it does not know (a client would otherwise wait and retry).
+    let own_sys = (k / 2 + 1) as u8;
+    for uc in unknown.iter().filter(|u| {
+        (u.target_system == own_sys || u.target_system == 0) && (u.target_component == 1 || u.target_component == 0)
+    }) {
+        let l = &mut links[k];
+        let header = mavlink::MavHeader { system_id: u32::from(own_sys), component_id: 1, sequence: l.seq };
+        l.seq = l.seq.wrapping_add(1);
+        let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
+        let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
+        match l.socket.try_send_to(&bytes, l.peer) {
+            Ok(_) => summary.tx_frames += 1,
+            Err(_) => summary.tx_errors += 1,
+        }
+        summary.unknown_commands += 1;
+        if let Some(w) = tlog.as_mut() {
+            w.write_all(&t.to_be_bytes())?;
+            w.write_all(&bytes)?;
+        }
+    }
     for f in frames.iter() {
         if let Some(w) = tlog.as_mut() {
             w.write_all(&t.to_be_bytes())?;
