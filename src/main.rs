@@ -1638,10 +1638,9 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
             {
                 rss.push((sim_t, kib));
                 println!(
-                    "fieldpilot fly: patrol {:.0} s simulated, {:.0} s wall, legs {legs:?}, RSS {:.1} MiB",
+                    "fieldpilot fly: patrol {:.0} s simulated, {:.0} s wall, legs {legs:?}, RSS {kib} KiB",
                     sim_t,
                     wall.elapsed().as_secs_f64(),
-                    kib as f64 / 1024.0
                 );
             }
         }
@@ -1660,18 +1659,19 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
         let max = rss.iter().map(|r| r.1).max().unwrap_or(0);
         println!(
             "fieldpilot fly: patrol of {:.0} s simulated ({:.2} h) in {:.0} s wall ({:.0}x): legs {legs:?}, {} collided; \
-             RSS {:.1} MiB at {:.0} s, {:.1} MiB at {:.0} s, max {:.1} MiB; {} lockstep timeouts, {} re-sends; \
+             RSS {} KiB at {:.0} s, {} KiB at {:.0} s, min {} KiB, max {} KiB; {} lockstep timeouts, {} re-sends; \
              rx {} frames, {} rejected",
             summary.sim_s,
             summary.sim_s / 3600.0,
             wall_s,
             summary.sim_s / wall_s.max(1e-9),
             collided.iter().filter(|c| c.is_some()).count(),
-            first as f64 / 1024.0,
+            first,
             rss.first().map_or(0.0, |r| r.0),
-            last as f64 / 1024.0,
+            last,
             rss.last().map_or(0.0, |r| r.0),
-            max as f64 / 1024.0,
+            rss.iter().map(|r| r.1).min().unwrap_or(0),
+            max,
             summary.lockstep_timeouts,
             summary.sitl.lockstep_resends,
             summary.rx.frames,
