@@ -1598,6 +1598,24 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
                             reached[i] = Some(t);
                         }
                     }
+                    Msg::Std(m::MavMessage::STATUSTEXT(t))
+                        if a.patrol
+                            && matches!(
+                                t.severity,
+                                m::MavSeverity::MAV_SEVERITY_WARNING
+                                    | m::MavSeverity::MAV_SEVERITY_ERROR
+                                    | m::MavSeverity::MAV_SEVERITY_CRITICAL
+                            ) =>
+                    {
+                        // A soak reports what went wrong, when.
+                        println!(
+                            "fieldpilot fly: {:.2} s [{}:{}] {}",
+                            sim_t,
+                            f.header.system_id,
+                            f.header.component_id,
+                            t.text.to_str().unwrap_or("?")
+                        );
+                    }
                     Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(c))
                         if collided[i].is_none() && reached[i].is_none() =>
                     {

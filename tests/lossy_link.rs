@@ -120,7 +120,7 @@ fn fly_with(name: &str, loss: f64, seed: u64, resend: bool, bridge_cfg: BridgeCo
         }
         if sitl.waiting_for_setpoints() {
             o.timeouts += 1;
-            sitl.lockstep_timed_out();
+            sitl.lockstep_timed_out(&mut out);
         }
         let mut tick = Vec::new();
         bridge.tick(t, &mut tick);

@@ -220,7 +220,7 @@ pub async fn run(
         if tick_at.is_none_or(|t| Instant::now() >= t) {
             if waiting {
                 summary.lockstep_timeouts += 1;
-                sitl.lockstep_timed_out();
+                sitl.lockstep_timed_out(&mut out);
             }
             sitl.step(&mut out);
             send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;

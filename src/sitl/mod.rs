@@ -242,11 +242,21 @@ impl Sitl {
     /// Lockstep timed out: stop waiting for the vehicles that did not answer until they
     /// answer in time again (so a dead companion cannot slow the sim to one tick per timeout,
     /// and its vehicle reaches the offboard-loss failsafe in simulated time).
-    pub fn lockstep_timed_out(&mut self) {
+    /// Each vehicle given up on says so on both links (STATUSTEXT warning).
+    pub fn lockstep_timed_out(&mut self, out: &mut Vec<Outgoing>) {
         let now = self.time_boot_ms();
         for i in 0..self.pilots.len() {
-            if self.owes_setpoint(i, now) {
+            if self.owes_setpoint(i, now) && !self.pilots[i].lockstep_paused {
                 self.pilots[i].lockstep_paused = true;
+                let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
+                self.apply(
+                    i,
+                    vec![vehicle::Event::Both(crate::link::dialect::statustext(
+                        crate::link::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING,
+                        &text,
+                    ))],
+                    out,
+                );
             }
         }
     }

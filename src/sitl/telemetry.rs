@@ -71,7 +71,10 @@ struct Stream {
     id: u32,
     default_hz: f32,
     interval_s: f64,
-    next_s: f64,
+    /// Next due time in integer µs of simulated time: a sum of f64 intervals drifts, and
+    /// after ~4300 s a 50 Hz stream skipped a control period (a 12-hour soak showed every
+    /// vehicle's lockstep waiting for a setpoint to an ODOMETRY that was never sent).
+    next_us: i64,
 }
 
 /// The streams of one link.
@@ -89,7 +92,7 @@ impl Streams {
         Self {
             s: DEFAULTS
                 .iter()
-                .map(|d| Stream { id: d.0, default_hz: pick(d), interval_s: interval(pick(d)), next_s: 0.0 })
+                .map(|d| Stream { id: d.0, default_hz: pick(d), interval_s: interval(pick(d)), next_us: 0 })
                 .collect(),
         }
     }
@@ -112,7 +115,7 @@ impl Streams {
             } else {
                 f64::from(interval_us) * 1e-6
             };
-            st.next_s = now_s;
+            st.next_us = micros(now_s);
         }
     }
 
@@ -120,13 +123,19 @@ impl Streams {
     fn due(&mut self, now_s: f64, out: &mut Vec<u32>) {
         out.clear();
         for st in &mut self.s {
-            if st.interval_s.is_finite() && now_s + 1e-9 >= st.next_s {
+            let now_us = micros(now_s);
+            if st.interval_s.is_finite() && now_us >= st.next_us {
                 out.push(st.id);
-                st.next_s =
-                    if now_s - st.next_s > st.interval_s { now_s + st.interval_s } else { st.next_s + st.interval_s };
+                let iv = micros(st.interval_s).max(1);
+                st.next_us = if now_us - st.next_us > iv { now_us + iv } else { st.next_us + iv };
             }
         }
     }
+}
+
+/// Seconds to whole microseconds (saturating; the times here are at most days).
+fn micros(t_s: f64) -> i64 {
+    (t_s * 1e6).round() as i64
 }
 
 pub(super) struct Ctx<'a> {
@@ -553,4 +562,35 @@ fn battery(p: &Autopilot, _t: f64) -> (u16, i8) {
     // 4.2 V full to 3.5 V empty.
     let mv = (3500.0 + 700.0 * frac).round() as u16;
     (mv, (frac * 100.0).round() as i8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_50_hz_stream_is_due_every_control_period_for_a_day() {
+        // Times as the sim computes them (physics steps × 2 ms); before the integer schedule
+        // a 50 Hz stream skipped a period after about 4300 s.
+        let mut st = Streams::onboard();
+        st.set_interval(id::ODOMETRY, 20_000.0, 0.0);
+        let mut ids = Vec::new();
+        let mut missed = 0u64;
+        for k in 0..(86_400 * 50u64) {
+            let now = (k * 10) as f64 * 0.002;
+            st.due(now, &mut ids);
+            missed += u64::from(!ids.contains(&id::ODOMETRY));
+        }
+        assert_eq!(missed, 0);
+        // 30 Hz on 50 Hz ticks: 30 per simulated second on average.
+        let mut st = Streams::onboard();
+        st.set_interval(id::ODOMETRY, 1e6 / 30.0, 0.0);
+        let n = (0..50 * 600u64)
+            .filter(|k| {
+                st.due((k * 10) as f64 * 0.002, &mut ids);
+                ids.contains(&id::ODOMETRY)
+            })
+            .count();
+        assert!((n as i64 - 30 * 600).abs() <= 1, "{n}");
+    }
 }
