@@ -1594,7 +1594,11 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
                             to_target[i] = !to_target[i];
                             let next = if to_target[i] { targets[i] } else { Vec3::from(world.vehicles[i].start_m) };
                             gotos.push((i, next));
-                        } else if reached[i].is_none() && collided[i].is_none() && (p - targets[i]).norm() <= 0.1 {
+                        } else if !a.patrol
+                            && reached[i].is_none()
+                            && collided[i].is_none()
+                            && (p - targets[i]).norm() <= 0.1
+                        {
                             reached[i] = Some(t);
                         }
                     }
