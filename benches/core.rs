@@ -178,28 +178,8 @@ fn bridge_benches(model: &Quadrotor, world: &fieldpilot::world::World) {
     use fieldpilot::link::frame::{decode, encode_v2};
     // A vehicle in the middle of the (0.7, 15) forest, 15 obstacles reported (ranges kept ≤ 2 m).
     let p_ned = [0.3f32, -0.2, -2.5];
-    let odometry = |t_us: u64| {
-        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-            time_usec: t_us,
-            x: p_ned[0],
-            y: p_ned[1],
-            z: p_ned[2],
-            q: [1.0, 0.0, 0.0, 0.0],
-            vx: 0.4,
-            vy: 0.1,
-            vz: 0.0,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
-            yawspeed: 0.0,
-            pose_covariance: [0.0; 21],
-            velocity_covariance: [0.0; 21],
-            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-            reset_counter: 0,
-            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-            quality: 100,
-        }))
-    };
+    let odometry =
+        |t_us: u64| fieldpilot::link::dialect::odometry(t_us, p_ned, [1.0, 0.0, 0.0, 0.0], [0.4, 0.1, 0.0], [0.0; 3]);
     let obstacles = |t_ms: u32| -> Vec<Msg> {
         (0..15u16)
             .map(|k| {
@@ -219,14 +199,11 @@ fn bridge_benches(model: &Quadrotor, world: &fieldpilot::world::World) {
             })
             .collect()
     };
-    let hb = Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-        custom_mode: 6 << 16,
-        mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-        autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-        base_mode: m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-        system_status: m::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    }));
+    let hb = fieldpilot::link::dialect::px4_heartbeat(
+        6 << 16,
+        m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        m::MavState::MAV_STATE_ACTIVE,
+    );
     let mut b = Bridge::try_new(BridgeConfig::new(1), model.clone()).unwrap();
     let mut out = Vec::new();
     b.handle(&hb, 1, 1, 0.0, &mut out);

@@ -1374,7 +1374,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.tx_errors,
         summary.sitl.rejected_setpoints,
         summary.sitl.refused_commands,
-        summary.unknown_commands,
+        summary.sitl.unknown_commands,
         summary.lockstep_timeouts,
         summary.sitl.lockstep_resends
     );
@@ -1559,6 +1559,9 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
         let mut legs = vec![0u32; n];
         let mut rss: Vec<(f64, u64)> = Vec::new();
         let mut gotos: Vec<(usize, Vec3)> = Vec::new();
+        let patrol_end = |i: usize, to_target: bool| {
+            if to_target { targets[i] } else { Vec3::from(world.vehicles[i].start_m) }
+        };
         let wall_limit = if a.patrol { a.max_time } else { 120.0 };
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(wall_limit);
         while sim_t < a.max_time && std::time::Instant::now() < deadline {
@@ -1588,12 +1591,10 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
                             paths[i].push((t, p));
                         }
                         clearance[i] = clearance[i].min(f64::from(g.min_clearance));
-                        let goal = if to_target[i] { targets[i] } else { Vec3::from(world.vehicles[i].start_m) };
-                        if a.patrol && collided[i].is_none() && (p - goal).norm() <= 0.1 {
+                        if a.patrol && collided[i].is_none() && (p - patrol_end(i, to_target[i])).norm() <= 0.1 {
                             legs[i] += 1;
                             to_target[i] = !to_target[i];
-                            let next = if to_target[i] { targets[i] } else { Vec3::from(world.vehicles[i].start_m) };
-                            gotos.push((i, next));
+                            gotos.push((i, patrol_end(i, to_target[i])));
                         } else if !a.patrol
                             && reached[i].is_none()
                             && collided[i].is_none()

@@ -31,14 +31,11 @@ fn the_bridge_flies_over_tcp() {
     let (mut s, _) = listener.accept().unwrap();
     s.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
     let ap = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
-    let hb = Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-        custom_mode: 6 << 16,
-        mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-        autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-        base_mode: m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-        system_status: m::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    }));
+    let hb = fieldpilot::link::dialect::px4_heartbeat(
+        6 << 16,
+        m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        m::MavState::MAV_STATE_ACTIVE,
+    );
     let scan = Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(m::OBSTACLE_DISTANCE_DATA {
         time_usec: 0,
         distances: [201; 72],
@@ -51,26 +48,7 @@ fn the_bridge_flies_over_tcp() {
         frame: m::MavFrame::MAV_FRAME_BODY_FRD,
     }));
     let odo = |t_ms: u64| {
-        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-            time_usec: t_ms * 1000,
-            x: 0.0,
-            y: 0.0,
-            z: -2.5,
-            q: [1.0, 0.0, 0.0, 0.0],
-            vx: 0.0,
-            vy: 0.0,
-            vz: 0.0,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
-            yawspeed: 0.0,
-            pose_covariance: [0.0; 21],
-            velocity_covariance: [0.0; 21],
-            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-            reset_counter: 0,
-            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-            quality: 100,
-        }))
+        fieldpilot::link::dialect::odometry(t_ms * 1000, [0.0, 0.0, -2.5], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3])
     };
     let mut got = None;
     let mut buf = Vec::new();

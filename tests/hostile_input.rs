@@ -7,7 +7,7 @@
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::link::Msg;
-use fieldpilot::link::dialect::{own, std_msgs as m};
+use fieldpilot::link::dialect::{odometry, own, px4_heartbeat, std_msgs as m};
 use fieldpilot::link::frame::{Frame, RxStats, decode, encode_v2};
 use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig, SitlStats};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -187,28 +187,7 @@ fn hostile_msg() -> impl Strategy<Value = Msg> {
         },
     );
     let odo = (proptest::array::uniform4(hostile_f32()), proptest::array::uniform6(hostile_f32()), any::<u64>())
-        .prop_map(|(q, v, t)| {
-            Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-                time_usec: t,
-                x: v[0],
-                y: v[1],
-                z: v[2],
-                q,
-                vx: v[3],
-                vy: v[4],
-                vz: v[5],
-                rollspeed: v[0],
-                pitchspeed: 0.0,
-                yawspeed: 0.0,
-                pose_covariance: [0.0; 21],
-                velocity_covariance: [0.0; 21],
-                frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-                child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-                reset_counter: 0,
-                estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-                quality: 100,
-            }))
-        });
+        .prop_map(|(q, v, t)| odometry(t, [v[0], v[1], v[2]], q, [v[3], v[4], v[5]], [v[0], 0.0, 0.0]));
     let o3d = (proptest::array::uniform3(hostile_f32()), hostile_f32(), any::<u32>(), any::<u16>()).prop_map(
         |(p, mx, t, id)| {
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
@@ -309,17 +288,6 @@ struct Counts {
     largest_output: usize,
 }
 
-fn add_sitl(a: &mut SitlStats, b: &SitlStats) {
-    a.handled += b.handled;
-    a.other_system += b.other_system;
-    a.forwarded += b.forwarded;
-    a.rejected_setpoints += b.rejected_setpoints;
-    a.stale_setpoints += b.stale_setpoints;
-    a.refused_commands += b.refused_commands;
-    a.refused_mission_items += b.refused_mission_items;
-    a.refused_params += b.refused_params;
-}
-
 /// Random bytes, then the messages as damaged v1/v2 frames, through the codec into the sim,
 /// then the messages themselves; the sim steps in between. Err on a broken invariant.
 fn sim_case(msgs: &[(Msg, bool, Damage)], garbage: &[u8], c: &mut Counts) -> Result<(), String> {
@@ -355,7 +323,7 @@ fn sim_case(msgs: &[(Msg, bool, Damage)], garbage: &[u8], c: &mut Counts) -> Res
         s.step(&mut out);
     }
     c.sim_frames += (frames.len() + msgs.len()) as u64;
-    add_sitl(&mut c.sim, &s.stats());
+    c.sim.add(&s.stats());
     c.largest_output = c.largest_output.max(out.len());
     if let Some(v) = s.sim().vehicles().iter().find(|v| !v.state().is_finite()) {
         return Err(format!("non-finite state {:?}", v.state()));
@@ -371,14 +339,11 @@ fn sim_case(msgs: &[(Msg, bool, Damage)], garbage: &[u8], c: &mut Counts) -> Res
 fn good_tick(k: usize) -> [Msg; 3] {
     let t_ms = 20 * (k as u32 + 1);
     [
-        Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-            custom_mode: 6 << 16,
-            mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-            autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-            system_status: m::MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        })),
+        px4_heartbeat(
+            6 << 16,
+            m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            m::MavState::MAV_STATE_ACTIVE,
+        ),
         Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
             time_boot_ms: t_ms,
             x: 0.9,
@@ -390,26 +355,7 @@ fn good_tick(k: usize) -> [Msg; 3] {
             sensor_type: m::MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
             frame: m::MavFrame::MAV_FRAME_BODY_FRD,
         })),
-        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-            time_usec: u64::from(t_ms) * 1000,
-            x: 0.0,
-            y: 0.01 * k as f32,
-            z: -2.5,
-            q: [1.0, 0.0, 0.0, 0.0],
-            vx: 0.0,
-            vy: 0.2,
-            vz: 0.0,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
-            yawspeed: 0.0,
-            pose_covariance: [0.0; 21],
-            velocity_covariance: [0.0; 21],
-            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-            reset_counter: 0,
-            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-            quality: 100,
-        })),
+        odometry(u64::from(t_ms) * 1000, [0.0, 0.01 * k as f32, -2.5], [1.0, 0.0, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0; 3]),
     ]
 }
 

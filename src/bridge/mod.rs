@@ -249,8 +249,6 @@ pub struct Bridge {
     /// often: repeated every 0.5 s while the autopilot still shows OFFBOARD, as a lost
     /// command would leave the vehicle without setpoints until COM_OF_LOSS_T.
     handback: Option<(Option<m::MavCmd>, f64, u32)>,
-    /// Time of the last `tick`.
-    last_tick_s: f64,
     /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
     att: Option<(UnitQuaternion<f64>, Vec3)>,
     odometry_rx_s: Option<f64>,
@@ -334,7 +332,6 @@ impl Bridge {
             last_set_current_s: f64::NEG_INFINITY,
             took_over: false,
             handback: None,
-            last_tick_s: 0.0,
             att: None,
             odometry_rx_s: None,
             autopilot_current: None,
@@ -441,18 +438,17 @@ impl Bridge {
                 self.heartbeat_rx_s = Some(now_s);
                 self.mode = (((h.custom_mode >> 16) & 0xFF) as u8, ((h.custom_mode >> 24) & 0xFF) as u8);
                 self.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                if self.mode == (6, 0) && matches!(self.state, State::Waiting | State::Flying | State::Reached) {
-                    self.took_over = true;
-                } else if self.took_over
-                    && self.mode != (6, 0)
-                    && matches!(self.state, State::Waiting | State::Flying | State::Reached)
-                {
-                    // Someone else chose the mode: never fight a pilot, a ground station or
-                    // a failsafe for the vehicle.
-                    self.took_over = false;
-                    self.goal = None;
-                    self.mission = None;
-                    self.set_state(State::Preempted, out);
+                if matches!(self.state, State::Waiting | State::Flying | State::Reached) {
+                    if self.mode == (6, 0) {
+                        self.took_over = true;
+                    } else if self.took_over {
+                        // Someone else chose the mode: never fight a pilot, a ground station
+                        // or a failsafe for the vehicle.
+                        self.took_over = false;
+                        self.goal = None;
+                        self.mission = None;
+                        self.set_state(State::Preempted, out);
+                    }
                 }
                 if self.cfg.take_over_missions
                     && self.mode == (4, 4)
@@ -976,7 +972,7 @@ impl Bridge {
                     out.push(self.set_current(run.current));
                 }
                 let Some(it) = run.items.get(run.current).copied() else {
-                    self.finish_mission(Some(m::MavCmd::MAV_CMD_DO_SET_MODE), out);
+                    self.finish_mission(Some(m::MavCmd::MAV_CMD_DO_SET_MODE), now_s, out);
                     return;
                 };
                 match it.command {
@@ -1028,7 +1024,7 @@ impl Bridge {
                             if now_s >= until {
                                 if it.command == mcmd::NAV_LAND {
                                     self.item_reached(run.current, out);
-                                    self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_LAND), out);
+                                    self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_LAND), now_s, out);
                                 } else {
                                     self.item_reached(run.current, out);
                                 }
@@ -1037,7 +1033,7 @@ impl Bridge {
                     }
                     mcmd::NAV_RETURN_TO_LAUNCH => {
                         self.item_reached(run.current, out);
-                        self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH), out);
+                        self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH), now_s, out);
                     }
                     _ => self.item_reached(run.current, out),
                 }
@@ -1079,9 +1075,9 @@ impl Bridge {
     }
 
     /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold).
-    fn finish_mission(&mut self, how: Option<m::MavCmd>, out: &mut Vec<Msg>) {
+    fn finish_mission(&mut self, how: Option<m::MavCmd>, now_s: f64, out: &mut Vec<Msg>) {
         out.push(self.handback_command(how));
-        self.handback = Some((how, self.last_tick_s, 0));
+        self.handback = Some((how, now_s, 0));
         out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: mission complete, handing back"));
         if let Some(r) = self.mission.as_mut() {
             r.phase = MissionPhase::Done;
@@ -1121,7 +1117,6 @@ impl Bridge {
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        self.last_tick_s = now_s;
         if let Some((how, sent_s, tries)) = self.handback {
             if self.mode != (6, 0) || tries >= 10 {
                 self.handback = None;
@@ -1400,37 +1395,11 @@ mod tests {
         if armed {
             base |= m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
         }
-        Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-            custom_mode: u32::from(main) << 16,
-            mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-            autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: base,
-            system_status: m::MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        }))
+        crate::link::dialect::px4_heartbeat(u32::from(main) << 16, base, m::MavState::MAV_STATE_ACTIVE)
     }
 
     fn odometry(t_ms: u32, z: f32) -> Msg {
-        Msg::Std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-            time_usec: u64::from(t_ms) * 1000,
-            x: 0.0,
-            y: 0.0,
-            z,
-            q: [1.0, 0.0, 0.0, 0.0],
-            vx: 0.0,
-            vy: 0.0,
-            vz: 0.0,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
-            yawspeed: 0.0,
-            pose_covariance: [0.0; 21],
-            velocity_covariance: [0.0; 21],
-            frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-            child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-            reset_counter: 0,
-            estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-            quality: 100,
-        }))
+        crate::link::dialect::odometry(u64::from(t_ms) * 1000, [0.0, 0.0, z], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3])
     }
 
     fn scan_msg() -> Msg {

@@ -94,8 +94,6 @@ pub struct RunSummary {
     pub tx_errors: u64,
     /// Lockstep ticks taken after the timeout instead of on a setpoint.
     pub lockstep_timeouts: u64,
-    /// Commands with an id the dialect does not know, answered MAV_RESULT_UNSUPPORTED.
-    pub unknown_commands: u64,
     /// The simulator's own counters.
     pub sitl: crate::sitl::SitlStats,
 }
@@ -105,6 +103,15 @@ struct Link {
     peer: SocketAddr,
     seq: u8,
     signing: Option<frame::Signing>,
+}
+
+impl Link {
+    /// This link's next sequence number.
+    fn next_seq(&mut self) -> u8 {
+        let s = self.seq;
+        self.seq = self.seq.wrapping_add(1);
+        s
+    }
 }
 
 /// Binds every link; returns them with their local addresses.
@@ -283,25 +290,15 @@ fn receive(
         links[k].peer = from;
     }
     let t = sitl.unix_time_us();
-    // A command id the dialect cannot name, for this vehicle's autopilot: UNSUPPORTED, as
-    // PX4 answers commands it does not know (a client would otherwise wait and retry).
-    let own_sys = (k / 2 + 1) as u8;
-    for uc in unknown.iter().filter(|u| {
-        (u.target_system == own_sys || u.target_system == 0) && (u.target_component == 1 || u.target_component == 0)
-    }) {
-        let l = &mut links[k];
-        let header = mavlink::MavHeader { system_id: u32::from(own_sys), component_id: 1, sequence: l.seq };
-        l.seq = l.seq.wrapping_add(1);
-        let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
-        let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
-        match l.socket.try_send_to(&bytes, l.peer) {
-            Ok(_) => summary.tx_frames += 1,
-            Err(_) => summary.tx_errors += 1,
-        }
-        summary.unknown_commands += 1;
-        if let Some(w) = tlog.as_mut() {
-            w.write_all(&t.to_be_bytes())?;
-            w.write_all(&bytes)?;
+    // A command id the dialect cannot name, for this vehicle's autopilot: UNSUPPORTED (the
+    // ACK is built from the raw id, which `Msg` cannot carry).
+    for uc in &unknown {
+        if sitl.unknown_command(k, uc) {
+            let l = &mut links[k];
+            let header = mavlink::MavHeader { system_id: (k / 2 + 1) as u32, component_id: 1, sequence: l.next_seq() };
+            let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
+            let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
+            transmit(l, &bytes, summary, tlog, t)?;
         }
     }
     for f in frames.iter() {
@@ -323,25 +320,33 @@ fn send_all(
 ) -> std::io::Result<()> {
     for o in out.drain(..) {
         let Some(l) = links.get_mut(o.link) else { continue };
-        let seq = o.sequence.unwrap_or_else(|| {
-            let s = l.seq;
-            l.seq = l.seq.wrapping_add(1);
-            s
-        });
+        let seq = o.sequence.unwrap_or_else(|| l.next_seq());
         let header =
             mavlink::MavHeader { system_id: u32::from(o.system_id), component_id: o.component_id, sequence: seq };
         let bytes = match &l.signing {
             Some(sg) => sg.encode(header, &o.msg),
             None => frame::encode_v2(header, &o.msg),
         };
-        match l.socket.try_send_to(&bytes, l.peer) {
-            Ok(_) => summary.tx_frames += 1,
-            Err(_) => summary.tx_errors += 1,
-        }
-        if let Some(w) = tlog.as_mut() {
-            w.write_all(&t_us.to_be_bytes())?;
-            w.write_all(&bytes)?;
-        }
+        transmit(l, &bytes, summary, tlog, t_us)?;
+    }
+    Ok(())
+}
+
+/// Sends one encoded frame on `l` (counted) and records it in the tlog.
+fn transmit(
+    l: &Link,
+    bytes: &[u8],
+    summary: &mut RunSummary,
+    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+    t_us: u64,
+) -> std::io::Result<()> {
+    match l.socket.try_send_to(bytes, l.peer) {
+        Ok(_) => summary.tx_frames += 1,
+        Err(_) => summary.tx_errors += 1,
+    }
+    if let Some(w) = tlog.as_mut() {
+        w.write_all(&t_us.to_be_bytes())?;
+        w.write_all(bytes)?;
     }
     Ok(())
 }

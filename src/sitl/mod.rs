@@ -37,6 +37,14 @@ const STATE_IDS: [u32; 4] = [30, 31, 32, 331];
 const LOCKSTEP_IDS: [u32; 6] = [30, 31, 32, 331, 330, 11037];
 pub use vehicle::{Mode, SetpointRejection};
 
+/// The message of `e` when it goes out on `link` and is one of `ids`.
+fn onboard_msg<'a>(e: &'a vehicle::Event, link: usize, ids: &[u32]) -> Option<&'a Msg> {
+    match e {
+        vehicle::Event::Send { link: l, msg } if *l == link && ids.contains(&msg.message_id()) => Some(msg),
+        _ => None,
+    }
+}
+
 /// MAV_COMP_ID_AUTOPILOT1.
 pub const AUTOPILOT_COMPID: u8 = 1;
 
@@ -120,6 +128,24 @@ pub struct SitlStats {
     pub refused_params: u64,
     /// Lockstep re-sends of a tick's state to a vehicle that had not answered it.
     pub lockstep_resends: u64,
+    /// Commands with an id the dialect does not know, answered MAV_RESULT_UNSUPPORTED.
+    pub unknown_commands: u64,
+}
+
+impl SitlStats {
+    /// Adds `o` to these counters (summing runs).
+    pub fn add(&mut self, o: &SitlStats) {
+        self.handled += o.handled;
+        self.other_system += o.other_system;
+        self.forwarded += o.forwarded;
+        self.rejected_setpoints += o.rejected_setpoints;
+        self.stale_setpoints += o.stale_setpoints;
+        self.refused_commands += o.refused_commands;
+        self.refused_mission_items += o.refused_mission_items;
+        self.refused_params += o.refused_params;
+        self.lockstep_resends += o.lockstep_resends;
+        self.unknown_commands += o.unknown_commands;
+    }
 }
 
 /// The simulator: physics of every vehicle plus one autopilot each.
@@ -311,6 +337,20 @@ impl Sitl {
         }
     }
 
+    /// A command whose id the dialect cannot name arrived on `link` (see
+    /// [`UnknownCommand`](crate::link::frame::UnknownCommand)): true when it is for this link's autopilot, which then
+    /// answers MAV_RESULT_UNSUPPORTED as PX4 does (the shell builds that ACK from the raw id).
+    pub fn unknown_command(&mut self, link: usize, uc: &crate::link::frame::UnknownCommand) -> bool {
+        let own_sys = (link / 2 + 1) as u8;
+        let ours = link / 2 < self.pilots.len()
+            && (uc.target_system == own_sys || uc.target_system == 0)
+            && (uc.target_component == AUTOPILOT_COMPID || uc.target_component == 0);
+        if ours {
+            self.stats.unknown_commands += 1;
+        }
+        ours
+    }
+
     /// Handles one frame received on `link`.
     pub fn handle(&mut self, link: usize, frame: &Frame, out: &mut Vec<Outgoing>) {
         let i = link / 2;
@@ -409,22 +449,15 @@ impl Sitl {
             self.pilots[i].after_step(landed, t, ev);
         }
         let ctx = telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
+        let now_ms = self.time_boot_ms();
         for (i, ev) in events.iter_mut().enumerate() {
             telemetry::due(&mut self.pilots[i], i, &self.sim, &ctx, &mut self.scan_rngs[i], ev);
-            let lockstep: Vec<Msg> = ev
-                .iter()
-                .filter_map(|e| match e {
-                    vehicle::Event::Send { link, msg }
-                        if *link == 2 * i && LOCKSTEP_IDS.contains(&msg.message_id()) =>
-                    {
-                        Some(msg.clone())
-                    }
-                    _ => None,
-                })
-                .collect();
-            if lockstep.iter().any(|m| STATE_IDS.contains(&m.message_id())) {
-                self.lockstep_msgs[i] = lockstep;
-                self.lockstep_ms[i] = (t * 1000.0).round() as u32;
+            if ev.iter().any(|e| onboard_msg(e, 2 * i, &STATE_IDS).is_some()) {
+                // Refilled in place: no allocation per tick once the buffer has grown.
+                let cache = &mut self.lockstep_msgs[i];
+                cache.clear();
+                cache.extend(ev.iter().filter_map(|e| onboard_msg(e, 2 * i, &LOCKSTEP_IDS)).cloned());
+                self.lockstep_ms[i] = now_ms;
             }
         }
         for (i, ev) in events.into_iter().enumerate() {

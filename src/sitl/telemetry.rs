@@ -234,15 +234,7 @@ pub(super) fn build(
             } else {
                 m::MavState::MAV_STATE_STANDBY
             };
-            // Every field explicit: mavlink's Default sets SAFETY_ARMED in base_mode.
-            std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-                custom_mode: p.mode().custom_mode(),
-                mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-                autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-                base_mode: p.base_mode(),
-                system_status: status,
-                mavlink_version: 3,
-            }))
+            Some(vec![crate::link::dialect::px4_heartbeat(p.mode().custom_mode(), p.base_mode(), status)])
         }
         id::SYS_STATUS => {
             use m::MavSysStatusSensor as S;
@@ -338,28 +330,13 @@ pub(super) fn build(
         id::ODOMETRY => {
             // Velocity in the child frame (body FRD), as PX4 sends it.
             let v_body = q.inverse() * v_ned;
-            let mut cov = [0.0f32; 21];
-            cov[0] = f32::NAN;
-            std(m::MavMessage::ODOMETRY(m::ODOMETRY_DATA {
-                time_usec: (t * 1e6).round() as u64,
-                x: ned.x as f32,
-                y: ned.y as f32,
-                z: ned.z as f32,
-                q: qv,
-                vx: v_body.x as f32,
-                vy: v_body.y as f32,
-                vz: v_body.z as f32,
-                rollspeed: rates.x as f32,
-                pitchspeed: rates.y as f32,
-                yawspeed: rates.z as f32,
-                pose_covariance: cov,
-                velocity_covariance: cov,
-                frame_id: m::MavFrame::MAV_FRAME_LOCAL_NED,
-                child_frame_id: m::MavFrame::MAV_FRAME_BODY_FRD,
-                reset_counter: 0,
-                estimator_type: m::MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-                quality: 100,
-            }))
+            Some(vec![crate::link::dialect::odometry(
+                (t * 1e6).round() as u64,
+                [ned.x as f32, ned.y as f32, ned.z as f32],
+                qv,
+                [v_body.x as f32, v_body.y as f32, v_body.z as f32],
+                [rates.x as f32, rates.y as f32, rates.z as f32],
+            )])
         }
         id::GLOBAL_POSITION_INT => std(m::MavMessage::GLOBAL_POSITION_INT(m::GLOBAL_POSITION_INT_DATA {
             time_boot_ms: boot_ms,
