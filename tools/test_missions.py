@@ -50,9 +50,11 @@ def test_every_mission_succeeds_under_five_percent_loss(plan):
 
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
 def test_every_mission_survives_loss_duplication_reordering_and_delay_at_once(plan):
-    # 5 % lost, 5 % duplicated, 5 % reordered, every datagram delayed 2 ms, both ways. (The
-    # mission's hand-back command is repeated while the autopilot stays in OFFBOARD: a lost or
-    # held-back NAV_LAND once left the vehicle to the offboard-loss failsafe.)
+    # 5 % lost, 5 % duplicated, 5 % reordered, every datagram delayed 2 ms, both ways. At the end
+    # the bridge keeps streaming setpoints and repeating NAV_LAND (every 0.25 s of its clock or
+    # the autopilot's) until the autopilot shows Land; a lost NAV_LAND once left the vehicle to
+    # the offboard-loss failsafe's Hold about one run in ten (issue #17,
+    # tests/regress_17_handback_race.rs).
     args = [plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05", "--proxy-arg=--dup=0.05",
             "--proxy-arg=--reorder=0.05", "--proxy-arg=--delay-ms=2", "--proxy-arg=--seed=2"]
     assert run_mission.main(args) == 0

@@ -168,7 +168,70 @@ pub enum State {
     /// station or a failsafe chose another mode): not commanding, and not taking over again,
     /// until a new goal or MISSION_START.
     Preempted,
+    /// The mission is done and the vehicle is being handed back (land, RTL or Hold): the
+    /// hand-back command is repeated and the last goal is held with setpoints until the
+    /// autopilot shows the mode asked for, so a lost command can never leave the vehicle to
+    /// the offboard-loss failsafe.
+    HandingBack,
 }
+
+/// How a finished mission hands the vehicle back to the autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Handover {
+    /// NAV_LAND: PX4 AUTO.LAND.
+    Land,
+    /// NAV_RETURN_TO_LAUNCH: PX4 AUTO.RTL.
+    ReturnToLaunch,
+    /// DO_SET_MODE Hold: PX4 AUTO.LOITER.
+    Hold,
+}
+
+impl Handover {
+    /// PX4 (main, sub) mode the autopilot shows once it has taken the vehicle back.
+    fn px4_mode(self) -> (u8, u8) {
+        match self {
+            Self::Land => (4, 6),
+            Self::ReturnToLaunch => (4, 5),
+            Self::Hold => (4, 3),
+        }
+    }
+
+    fn command(self) -> m::MavCmd {
+        match self {
+            Self::Land => m::MavCmd::MAV_CMD_NAV_LAND,
+            Self::ReturnToLaunch => m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            Self::Hold => m::MavCmd::MAV_CMD_DO_SET_MODE,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Land => "land",
+            Self::ReturnToLaunch => "return",
+            Self::Hold => "hold",
+        }
+    }
+}
+
+/// A hand-back in progress.
+#[derive(Debug, Clone, Copy)]
+struct Handback {
+    how: Handover,
+    /// The bridge's clock (s) and the autopilot's (time_boot_ms of the newest state) when the
+    /// command was last sent: it is repeated after [`HANDBACK_REPEAT_S`] of either, so a run
+    /// faster than real time (lockstep) repeats in simulated time, not only in wall time.
+    sent_s: f64,
+    sent_ms: Option<u32>,
+    tries: u32,
+    /// The failsafe's mode was seen and said so (once).
+    failsafe_noted: bool,
+}
+
+/// Repeat period of the hand-back command (s, of the bridge's or the autopilot's clock),
+/// well under PX4's COM_OF_LOSS_T default of 1 s.
+const HANDBACK_REPEAT_S: f64 = 0.25;
+/// Hand-back commands sent before a Land or Return that never shows falls back to Hold.
+const HANDBACK_TRIES: u32 = 20;
 
 /// Counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -245,10 +308,12 @@ pub struct Bridge {
     last_set_current_s: f64,
     /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
     took_over: bool,
-    /// The mission's hand-back command (land / RTL / hold), when it was last sent and how
-    /// often: repeated every 0.5 s while the autopilot still shows OFFBOARD, as a lost
-    /// command would leave the vehicle without setpoints until COM_OF_LOSS_T.
-    handback: Option<(Option<m::MavCmd>, f64, u32)>,
+    /// The mission's hand-back (land / RTL / hold) in progress.
+    handback: Option<Handback>,
+    /// HEARTBEAT.system_status of the autopilot: PX4 reports MAV_STATE_CRITICAL while a
+    /// failsafe is active (`streams/HEARTBEAT.hpp`), which tells a failsafe's mode change
+    /// from a pilot's.
+    autopilot_failsafe: bool,
     /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
     att: Option<(UnitQuaternion<f64>, Vec3)>,
     odometry_rx_s: Option<f64>,
@@ -332,6 +397,7 @@ impl Bridge {
             last_set_current_s: f64::NEG_INFINITY,
             took_over: false,
             handback: None,
+            autopilot_failsafe: false,
             att: None,
             odometry_rx_s: None,
             autopilot_current: None,
@@ -387,6 +453,10 @@ impl Bridge {
                 State::Preempted => {
                     format!("fieldpilot: preempted (mode {}.{}), not commanding", self.mode.0, self.mode.1)
                 }
+                State::HandingBack => {
+                    let how = self.handback.map_or("hold", |h| h.how.name());
+                    format!("fieldpilot: mission complete, handing back ({how})")
+                }
             };
             let sev = match s {
                 State::Holding | State::Lost | State::Preempted => m::MavSeverity::MAV_SEVERITY_WARNING,
@@ -438,6 +508,10 @@ impl Bridge {
                 self.heartbeat_rx_s = Some(now_s);
                 self.mode = (((h.custom_mode >> 16) & 0xFF) as u8, ((h.custom_mode >> 24) & 0xFF) as u8);
                 self.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.autopilot_failsafe = h.system_status == m::MavState::MAV_STATE_CRITICAL;
+                if self.state == State::HandingBack {
+                    self.handback_progress(now_s, out);
+                }
                 if matches!(self.state, State::Waiting | State::Flying | State::Reached) {
                     if self.mode == (6, 0) {
                         self.took_over = true;
@@ -595,6 +669,13 @@ impl Bridge {
                 if from_autopilot && it.target_component == self.cfg.component_id =>
             {
                 self.mission_item(it, now_s, out);
+            }
+            Msg::Std(m::MavMessage::COMMAND_ACK(a))
+                if from_autopilot
+                    && (a.target_component == self.cfg.component_id || a.target_component == 0)
+                    && self.handback.is_some_and(|h| h.how.command() == a.command) =>
+            {
+                self.handback_ack(a.result, out);
             }
             Msg::Std(m::MavMessage::COMMAND_ACK(a))
                 if from_autopilot
@@ -972,7 +1053,7 @@ impl Bridge {
                     out.push(self.set_current(run.current));
                 }
                 let Some(it) = run.items.get(run.current).copied() else {
-                    self.finish_mission(Some(m::MavCmd::MAV_CMD_DO_SET_MODE), now_s, out);
+                    self.finish_mission(Handover::Hold, now_s, out);
                     return;
                 };
                 match it.command {
@@ -1024,7 +1105,7 @@ impl Bridge {
                             if now_s >= until {
                                 if it.command == mcmd::NAV_LAND {
                                     self.item_reached(run.current, out);
-                                    self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_LAND), now_s, out);
+                                    self.finish_mission(Handover::Land, now_s, out);
                                 } else {
                                     self.item_reached(run.current, out);
                                 }
@@ -1033,7 +1114,7 @@ impl Bridge {
                     }
                     mcmd::NAV_RETURN_TO_LAUNCH => {
                         self.item_reached(run.current, out);
-                        self.finish_mission(Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH), now_s, out);
+                        self.finish_mission(Handover::ReturnToLaunch, now_s, out);
                     }
                     _ => self.item_reached(run.current, out),
                 }
@@ -1055,13 +1136,10 @@ impl Bridge {
         }
     }
 
-    fn handback_command(&self, how: Option<m::MavCmd>) -> Msg {
+    fn handback_command(&self, how: Handover) -> Msg {
         match how {
-            Some(m::MavCmd::MAV_CMD_NAV_LAND) => self.command(m::MavCmd::MAV_CMD_NAV_LAND, [f32::NAN; 7]),
-            Some(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
-                self.command(m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [f32::NAN; 7])
-            }
-            _ => self.hold_command(),
+            Handover::Hold => self.hold_command(),
+            _ => self.command(how.command(), [f32::NAN; 7]),
         }
     }
 
@@ -1074,16 +1152,116 @@ impl Bridge {
         }))
     }
 
-    /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold).
-    fn finish_mission(&mut self, how: Option<m::MavCmd>, now_s: f64, out: &mut Vec<Msg>) {
-        out.push(self.handback_command(how));
-        self.handback = Some((how, now_s, 0));
-        out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: mission complete, handing back"));
+    /// Hands the vehicle back: land, RTL, or hold (`DO_SET_MODE` = Hold). The goal stays: the
+    /// bridge keeps answering every state with a setpoint that holds it, and repeats the
+    /// command, until the autopilot shows the mode asked for ([`Self::handback_progress`]).
+    fn finish_mission(&mut self, how: Handover, now_s: f64, out: &mut Vec<Msg>) {
         if let Some(r) = self.mission.as_mut() {
             r.phase = MissionPhase::Done;
         }
-        self.goal = None;
-        self.state = State::Idle;
+        self.handback =
+            Some(Handback { how, sent_s: f64::NEG_INFINITY, sent_ms: None, tries: 0, failsafe_noted: false });
+        self.set_state(State::HandingBack, out);
+        self.handback_send(now_s, out);
+    }
+
+    /// Sends the hand-back command now.
+    fn handback_send(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(mut h) = self.handback else { return };
+        h.sent_s = now_s;
+        h.sent_ms = self.estimate.as_ref().map(|e| e.boot_ms);
+        h.tries += 1;
+        self.handback = Some(h);
+        out.push(self.handback_command(h.how));
+    }
+
+    /// Repeats the hand-back command when it is due: [`HANDBACK_REPEAT_S`] after the last one
+    /// by the bridge's clock or by the autopilot's, while the autopilot shows OFFBOARD or the
+    /// mode of a failsafe. After [`HANDBACK_TRIES`] a Land or Return that never shows falls
+    /// back to Hold.
+    fn handback_due(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(h) = self.handback else { return };
+        if self.state != State::HandingBack || !(self.mode == (6, 0) || self.autopilot_failsafe) {
+            return;
+        }
+        let by_wall = now_s - h.sent_s >= HANDBACK_REPEAT_S;
+        let by_autopilot = match (h.sent_ms, self.estimate.as_ref()) {
+            (Some(t0), Some(e)) => f64::from(e.boot_ms.saturating_sub(t0)) / 1000.0 >= HANDBACK_REPEAT_S,
+            _ => false,
+        };
+        if !(by_wall || by_autopilot) {
+            return;
+        }
+        if h.tries >= HANDBACK_TRIES && h.how != Handover::Hold {
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("fieldpilot: {} not taken after {} tries, holding", h.how.name(), h.tries),
+            ));
+            self.handback = Some(Handback { how: Handover::Hold, tries: 0, ..h });
+        }
+        self.handback_send(now_s, out);
+    }
+
+    /// The autopilot's mode during a hand-back: the mode asked for ends it; a failsafe's mode
+    /// (HEARTBEAT system_status CRITICAL) does not — the command is sent again so the vehicle
+    /// lands (or returns) as the mission asked instead of hovering in the failsafe's Hold;
+    /// any other mode is a pilot's or a ground station's choice, which the bridge leaves alone.
+    fn handback_progress(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(mut h) = self.handback else { return };
+        if self.mode == h.how.px4_mode() && !self.autopilot_failsafe {
+            self.handback = None;
+            self.goal = None;
+            self.state = State::Idle;
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_INFO,
+                &format!("fieldpilot: handed back ({}), idle", h.how.name()),
+            ));
+        } else if self.mode == (6, 0) {
+            // Still ours: keep holding the goal and repeating the command.
+        } else if self.autopilot_failsafe {
+            if !h.failsafe_noted {
+                h.failsafe_noted = true;
+                self.handback = Some(h);
+                out.push(statustext(
+                    m::MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!(
+                        "fieldpilot: failsafe mode {}.{} during the hand-back, asking {} again",
+                        self.mode.0,
+                        self.mode.1,
+                        h.how.name()
+                    ),
+                ));
+                self.handback_send(now_s, out);
+            } else {
+                self.handback_due(now_s, out);
+            }
+        } else {
+            self.handback = None;
+            self.goal = None;
+            self.state = State::Idle;
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_INFO,
+                &format!("fieldpilot: hand-back ended in mode {}.{} chosen elsewhere, idle", self.mode.0, self.mode.1),
+            ));
+        }
+    }
+
+    /// COMMAND_ACK of the hand-back command: a refusal that will not change (DENIED,
+    /// UNSUPPORTED, FAILED) of a Land or Return falls back to Hold at once; TEMPORARILY_REJECTED
+    /// is retried when due.
+    fn handback_ack(&mut self, result: m::MavResult, out: &mut Vec<Msg>) {
+        use m::MavResult as R;
+        let Some(h) = self.handback else { return };
+        if matches!(result, R::MAV_RESULT_DENIED | R::MAV_RESULT_UNSUPPORTED | R::MAV_RESULT_FAILED)
+            && h.how != Handover::Hold
+        {
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("fieldpilot: the autopilot refused {} ({result:?}), holding", h.how.name()),
+            ));
+            self.handback =
+                Some(Handback { how: Handover::Hold, sent_s: f64::NEG_INFINITY, sent_ms: None, tries: 0, ..h });
+        }
     }
 
     /// The autopilot's clock restarted: forget the state, the goal and the mission, and say so
@@ -1109,7 +1287,17 @@ impl Bridge {
     /// The bridge is shutting down: if it is commanding the vehicle, tell the autopilot to
     /// Hold now (instead of letting the last setpoint run for COM_OF_LOSS_T).
     pub fn release(&mut self, out: &mut Vec<Msg>) {
-        if matches!(self.state, State::Flying | State::Reached | State::Waiting) && self.mode == (6, 0) {
+        if self.mode != (6, 0) {
+            return;
+        }
+        if let (State::HandingBack, Some(h)) = (self.state, self.handback) {
+            // Stopping in the middle of a hand-back: what the mission asked for, once more.
+            out.push(self.handback_command(h.how));
+            out.push(statustext(
+                m::MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("fieldpilot: bridge stopping, {}", h.how.name()),
+            ));
+        } else if matches!(self.state, State::Flying | State::Reached | State::Waiting) {
             out.push(self.hold_command());
             out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
         }
@@ -1117,14 +1305,7 @@ impl Bridge {
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        if let Some((how, sent_s, tries)) = self.handback {
-            if self.mode != (6, 0) || tries >= 10 {
-                self.handback = None;
-            } else if now_s - sent_s > 0.5 {
-                out.push(self.handback_command(how));
-                self.handback = Some((how, now_s, tries + 1));
-            }
-        }
+        self.handback_due(now_s, out);
         if now_s - self.last_heartbeat_tx_s >= 1.0 {
             self.last_heartbeat_tx_s = now_s;
             out.push(Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
@@ -1196,12 +1377,19 @@ impl Bridge {
         }
         let Some((goal, yaw)) = self.goal else { return };
         if self.state == State::Lost {
-            // The heartbeat came back (handled by `handle`): resume waiting.
+            // The heartbeat came back (handled by `handle`): resume waiting, or the hand-back.
             if self.heartbeat_rx_s.is_some_and(|t| now_s - t <= self.cfg.heartbeat_timeout_s) {
-                self.set_state(State::Waiting, out);
+                let back = if self.handback.is_some() { State::HandingBack } else { State::Waiting };
+                self.set_state(back, out);
             } else {
                 return;
             }
+        }
+        let handing_back = self.state == State::HandingBack;
+        if handing_back && self.mode != (6, 0) {
+            // The autopilot has the vehicle (or its failsafe has): nothing to stream.
+            self.handback_due(now_s, out);
+            return;
         }
         if self.stale(now_s) {
             return;
@@ -1291,6 +1479,10 @@ impl Bridge {
         self.last_setpoint = Some((e.boot_ms, sp.clone()));
         out.push(sp);
         self.stats.setpoints += 1;
+        if handing_back {
+            self.handback_due(now_s, out);
+            return;
+        }
         if self.mode != (6, 0) {
             // Take over: PX4 enters OFFBOARD only with a fresh setpoint, which just went out.
             if now_s - self.last_mode_request_s > 0.5 {

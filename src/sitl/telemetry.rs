@@ -229,6 +229,8 @@ pub(super) fn build(
         id::HEARTBEAT => {
             let status = if p.is_crashed() {
                 m::MavState::MAV_STATE_EMERGENCY
+            } else if p.armed() && p.in_failsafe() {
+                m::MavState::MAV_STATE_CRITICAL
             } else if p.armed() {
                 m::MavState::MAV_STATE_ACTIVE
             } else {

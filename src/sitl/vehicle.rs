@@ -227,6 +227,10 @@ pub(super) struct Autopilot {
     gcs_heartbeat_s: Option<f64>,
     /// The data link loss failsafe has fired and the GCS has not come back.
     gcs_lost: bool,
+    /// A failsafe chose the current mode (offboard loss, data link loss): HEARTBEAT says
+    /// MAV_STATE_CRITICAL, as PX4's does while `vehicle_status.failsafe` is set. Cleared by
+    /// the next mode change and by disarming.
+    failsafe: bool,
 }
 
 const UNIT_TOLERANCE: f64 = 1e-3;
@@ -307,6 +311,7 @@ impl Autopilot {
             lockstep_paused: false,
             gcs_heartbeat_s: None,
             gcs_lost: false,
+            failsafe: false,
         }
     }
 
@@ -320,6 +325,11 @@ impl Autopilot {
 
     pub(super) fn is_crashed(&self) -> bool {
         self.crashed
+    }
+
+    /// True while a failsafe's mode is in force.
+    pub(super) fn in_failsafe(&self) -> bool {
+        self.failsafe
     }
 
     pub(super) fn setpoint_stamp_ms(&self) -> u32 {
@@ -337,6 +347,7 @@ impl Autopilot {
     fn set_mode(&mut self, mode: Mode, why: &str, ev: &mut Vec<Event>) {
         if self.mode != mode {
             self.mode = mode;
+            self.failsafe = false;
             // Hold keeps the reference where it is now (after a takeoff or a waypoint the
             // carrot is on the target); every other mode starts its own.
             self.nav = match (mode, self.nav) {
@@ -366,6 +377,7 @@ impl Autopilot {
     fn disarm(&mut self, why: &str, ev: &mut Vec<Event>) {
         if self.armed {
             self.armed = false;
+            self.failsafe = false;
             self.drl.reset();
             self.se3.reset();
             ev.push(Event::Both(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &format!("Disarmed{why}"))));
@@ -757,6 +769,7 @@ impl Autopilot {
         )));
         if let Some(mode) = mode {
             self.set_mode(mode, " (data link lost)", ev);
+            self.failsafe = true;
         }
     }
 
@@ -1185,6 +1198,7 @@ impl Autopilot {
         // Offboard proof of life (COM_OF_LOSS_T): fall back to Hold, as PX4 does without RC.
         if self.mode == Mode::Offboard && !self.offboard_fresh(t) {
             self.set_mode(Mode::Loiter, " (offboard setpoints lost)", ev);
+            self.failsafe = true;
             ev.push(Event::Both(statustext(
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 "Failsafe: offboard setpoints lost, holding",

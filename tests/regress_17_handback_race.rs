@@ -1,0 +1,274 @@
+//! Regression for issue #17: a mission under combined faults ended in a failsafe Hold instead
+//! of landing, about one run in seven of the combined-fault mission test.
+//!
+//! The old behaviour: at the end of a mission the bridge sent NAV_LAND once, went idle and
+//! stopped streaming setpoints, and repeated the command only every 0.5 s of its own (wall)
+//! clock while the autopilot still showed OFFBOARD. At `--speed 10` that is 5 s of simulated
+//! time, while PX4's offboard-loss failsafe fires after COM_OF_LOSS_T = 1 s: a lost NAV_LAND
+//! left the vehicle in Hold (the failsafe), the bridge saw "not OFFBOARD", gave up, and the
+//! vehicle hovered over its landing point for ever.
+//!
+//! Here the bridge and the simulator are wired in-process, the bridge's clock runs at a tenth
+//! of simulated time (a 10x lockstep run), a seeded 5 % loss drops messages both ways, and on
+//! top the hand-back's first commands are dropped and the autopilot's heartbeats (the mode
+//! report) are held back for two simulated seconds once the hand-back starts.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use fieldpilot::bridge::{Bridge, BridgeConfig, State};
+use fieldpilot::link::Msg;
+use fieldpilot::link::dialect::std_msgs as m;
+use fieldpilot::link::frame::Frame;
+use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
+use fieldpilot::sitl::mission::{MissionItem, parse_plan};
+use fieldpilot::sitl::{Mode, Outgoing, Sitl, SitlConfig};
+
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::world::World;
+use mavlink::{MavHeader, MavlinkVersion};
+
+/// Simulated seconds per second of the bridge's clock (the wall clock of `--speed 10`).
+const SPEED: f64 = 10.0;
+
+fn frame(system_id: u8, component_id: u8, msg: Msg) -> Frame {
+    let header = MavHeader { system_id: u32::from(system_id), component_id, sequence: 0 };
+    Frame { header, version: MavlinkVersion::V2, msg, signed: false }
+}
+
+/// Uploads `items` over the sim's GCS link (link 1) the way a ground station does.
+fn upload(sitl: &mut Sitl, items: &[MissionItem]) {
+    let mut out = Vec::new();
+    let count = m::MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    };
+    sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_COUNT(count))), &mut out);
+    for _ in 0..=items.len() {
+        let Some(seq) = out.iter().find_map(|o| match &o.msg {
+            Msg::Std(m::MavMessage::MISSION_REQUEST_INT(r)) => Some(r.seq),
+            _ => None,
+        }) else {
+            break;
+        };
+        out.clear();
+        let it = items[usize::from(seq)];
+        let item = m::MISSION_ITEM_INT_DATA {
+            param1: it.params[0],
+            param2: it.params[1],
+            param3: it.params[2],
+            param4: it.params[3],
+            x: it.x,
+            y: it.y,
+            z: it.z,
+            seq,
+            command: num_traits::FromPrimitive::from_u16(it.command).unwrap(),
+            target_system: 1,
+            target_component: 1,
+            frame: num_traits::FromPrimitive::from_u8(it.frame).unwrap(),
+            current: u8::from(seq == 0),
+            autocontinue: u8::from(it.autocontinue),
+            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+        };
+        sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_ITEM_INT(item))), &mut out);
+    }
+    let accepted = out.iter().any(|o| {
+        matches!(&o.msg, Msg::Std(m::MavMessage::MISSION_ACK(a)) if a.mavtype == m::MavMissionResult::MAV_MISSION_ACCEPTED)
+    });
+    assert!(accepted, "the sim accepted the mission");
+}
+
+/// What goes between bridge and sim: a seeded loss on everything, plus the faults of the race.
+struct Faults {
+    rng: ComponentRng,
+    loss: f64,
+    /// Hand-back commands (NAV_LAND / RTL / DO_SET_MODE Hold after the mission) still to drop.
+    drop_handback_commands: u32,
+    /// Simulated time when the first hand-back command went out.
+    handback_started_s: Option<f64>,
+    /// How long after that the autopilot's heartbeats do not reach the bridge (s, simulated).
+    hold_back_heartbeats_s: f64,
+    /// How long after that nothing from the bridge reaches the sim (s, simulated): long enough
+    /// and the offboard-loss failsafe wins whatever the bridge does.
+    blackout_s: f64,
+    /// The autopilot said "Failsafe: offboard setpoints lost" (seen before any loss).
+    failsafe_seen: bool,
+}
+
+fn is_handback_command(msg: &Msg) -> bool {
+    match msg {
+        Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
+            matches!(c.command, m::MavCmd::MAV_CMD_NAV_LAND | m::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH)
+                || (c.command == m::MavCmd::MAV_CMD_DO_SET_MODE && c.param2 == 4.0)
+        }
+        _ => false,
+    }
+}
+
+impl Faults {
+    fn passes_to_sim(&mut self, msg: &Msg, t_s: f64) -> bool {
+        if is_handback_command(msg) {
+            self.handback_started_s.get_or_insert(t_s);
+            if self.drop_handback_commands > 0 {
+                self.drop_handback_commands -= 1;
+                return false;
+            }
+        }
+        if self.handback_started_s.is_some_and(|t0| t_s < t0 + self.blackout_s) {
+            return false;
+        }
+        !bernoulli(&mut self.rng, self.loss)
+    }
+
+    fn passes_to_bridge(&mut self, msg: &Msg, t_s: f64) -> bool {
+        self.failsafe_seen |= matches!(msg, Msg::Std(m::MavMessage::STATUSTEXT(s))
+            if s.text.to_str().is_ok_and(|x| x.contains("offboard setpoints lost")));
+        if matches!(msg, Msg::Std(m::MavMessage::HEARTBEAT(_)))
+            && self.handback_started_s.is_some_and(|t0| t_s < t0 + self.hold_back_heartbeats_s)
+        {
+            return false;
+        }
+        !bernoulli(&mut self.rng, self.loss)
+    }
+}
+
+fn exchange(sitl: &mut Sitl, bridge: &mut Bridge, out: &mut Vec<Outgoing>, faults: &mut Faults, t_s: f64) {
+    let mut to_sim = Vec::new();
+    for _ in 0..10 {
+        if out.is_empty() {
+            break;
+        }
+        for o in out.drain(..) {
+            if o.link == 0 && faults.passes_to_bridge(&o.msg, t_s) {
+                bridge.handle(&o.msg, o.system_id, o.component_id, t_s / SPEED, &mut to_sim);
+            }
+        }
+        for msg in to_sim.drain(..) {
+            if faults.passes_to_sim(&msg, t_s) {
+                sitl.handle(0, &frame(1, 196, msg), out);
+            }
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Run {
+    landed_and_disarmed_s: Option<f64>,
+    failsafe_hold_seen: bool,
+    final_mode: Mode,
+    bridge_state: State,
+}
+
+/// Flies `missions/forest_crossing.plan` (take-off, one waypoint, land) started in the air.
+fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blackout_s: f64) -> Run {
+    let world = World::from_file(std::path::Path::new("missions/worlds/forest_crossing.toml")).unwrap().only_vehicle(0);
+    let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
+    cfg.start_on_ground = false;
+    let mut sitl = Sitl::try_new(cfg).unwrap();
+    let plan = parse_plan(&std::fs::read_to_string("missions/forest_crossing.plan").unwrap()).unwrap();
+    upload(&mut sitl, &plan.items);
+    let mut bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let mut faults = Faults {
+        rng: component_rng(seed, "test/regress-17"),
+        loss: 0.05,
+        drop_handback_commands,
+        handback_started_s: None,
+        hold_back_heartbeats_s,
+        blackout_s,
+        failsafe_seen: false,
+    };
+    let start = m::COMMAND_LONG_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: m::MavCmd::MAV_CMD_MISSION_START,
+        target_system: 1,
+        target_component: 196,
+        confirmation: 0,
+    };
+    let mut out: Vec<Outgoing> = Vec::new();
+    let mut to_sim = Vec::new();
+    bridge.handle(&Msg::Std(m::MavMessage::COMMAND_LONG(start)), 245, 190, 0.0, &mut to_sim);
+    for msg in to_sim.drain(..) {
+        sitl.handle(0, &frame(1, 196, msg), &mut out);
+    }
+    let mut run = Run {
+        landed_and_disarmed_s: None,
+        failsafe_hold_seen: false,
+        final_mode: sitl.mode(0),
+        bridge_state: bridge.state(),
+    };
+    while sitl.time_s() < 120.0 {
+        sitl.step(&mut out);
+        let t = sitl.time_s();
+        exchange(&mut sitl, &mut bridge, &mut out, &mut faults, t);
+        // Lockstep as the server does it: a few re-sends while a setpoint is owed, then the
+        // timeout (the sim stops waiting and its failsafe runs in simulated time).
+        let mut tries = 0;
+        while sitl.waiting_for_setpoints() && tries < 3 {
+            sitl.resend_lockstep_state(&mut out);
+            exchange(&mut sitl, &mut bridge, &mut out, &mut faults, t);
+            tries += 1;
+        }
+        if sitl.waiting_for_setpoints() {
+            sitl.lockstep_timed_out(&mut out);
+        }
+        // The bridge's 20 Hz wall-clock tick: 0.05 s of its clock is 0.5 s simulated at
+        // 10x, i.e. every 25th control period.
+        if ((t * 50.0).round() as u64).is_multiple_of(25) {
+            bridge.tick(t / SPEED, &mut to_sim);
+            for msg in to_sim.drain(..) {
+                if faults.passes_to_sim(&msg, t) {
+                    sitl.handle(0, &frame(1, 196, msg), &mut out);
+                }
+            }
+        }
+        run.failsafe_hold_seen = faults.failsafe_seen;
+        out.retain(|o| o.link == 0);
+        let landed = sitl.sim().vehicles()[0].status() == fieldpilot::sim::VehicleStatus::Landed;
+        if landed && !sitl.armed(0) {
+            run.landed_and_disarmed_s = Some(t);
+            break;
+        }
+    }
+    run.final_mode = sitl.mode(0);
+    run.bridge_state = bridge.state();
+    run
+}
+
+#[test]
+fn the_mission_lands_when_the_first_hand_back_commands_are_lost_and_the_mode_report_is_late() {
+    for seed in 1..=3 {
+        let r = fly(seed, 2, 2.0, 0.0);
+        assert!(r.landed_and_disarmed_s.is_some(), "seed {seed}: the vehicle did not land: {r:?}");
+        assert!(!r.failsafe_hold_seen, "seed {seed}: the offboard-loss failsafe fired: {r:?}");
+        assert_eq!(r.final_mode, Mode::Land, "seed {seed}");
+        assert_eq!(r.bridge_state, State::Idle, "seed {seed}: the hand-back finished");
+    }
+}
+
+#[test]
+fn the_mission_lands_without_faults_too() {
+    let r = fly(4, 0, 0.0, 0.0);
+    assert!(r.landed_and_disarmed_s.is_some() && !r.failsafe_hold_seen, "{r:?}");
+}
+
+#[test]
+fn when_the_failsafe_wins_anyway_the_bridge_finishes_the_hand_back() {
+    // Nothing from the bridge gets through for 1.5 s of simulated time after the hand-back
+    // starts, so the offboard-loss failsafe (COM_OF_LOSS_T = 1 s) puts the vehicle in Hold.
+    // The bridge sees the failsafe's Hold (HEARTBEAT system_status CRITICAL, as PX4 sends it),
+    // not a pilot's choice, and lands the vehicle as the mission asked.
+    for seed in 1..=2 {
+        let r = fly(seed, 0, 0.0, 1.5);
+        assert!(r.failsafe_hold_seen, "seed {seed}: the blackout did trigger the failsafe: {r:?}");
+        assert!(r.landed_and_disarmed_s.is_some(), "seed {seed}: the vehicle did not land: {r:?}");
+        assert_eq!(r.final_mode, Mode::Land, "seed {seed}");
+        assert_eq!(r.bridge_state, State::Idle, "seed {seed}");
+    }
+}
