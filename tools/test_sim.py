@@ -139,7 +139,10 @@ def test_offboard_needs_a_fresh_setpoint_rejects_bad_ones_and_falls_back_to_hold
         # Stop feeding: after COM_OF_LOSS_T (1 s) PX4 falls back; here to Hold (AUTO.LOITER).
         hb = fpmav.wait(m, "HEARTBEAT", timeout=5, cond=lambda h: h.custom_mode == (4 << 16) | (3 << 24))
         assert hb is not None, "no fallback to Hold"
-        assert hb.system_status == MC.MAV_STATE_ACTIVE, "still flying, no crash"
+        # PX4 reports MAV_STATE_CRITICAL while a failsafe is in force (streams/HEARTBEAT.hpp):
+        # still flying (not EMERGENCY, the crash status), and a companion can tell the
+        # failsafe's Hold from a pilot's (issue #17).
+        assert hb.system_status == MC.MAV_STATE_CRITICAL, "the failsafe's Hold, still flying, no crash"
 
 
 def test_commands_are_acked_unsupported_or_refused_and_other_systems_ignored():
