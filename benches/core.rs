@@ -173,13 +173,13 @@ fn percentiles(mut ns: Vec<f64>) -> (f64, f64) {
 
 fn bridge_benches(model: &Quadrotor, world: &fieldpilot::world::World) {
     use fieldpilot::bridge::{Bridge, BridgeConfig, ObstacleSource};
-    use fieldpilot::link::Msg;
-    use fieldpilot::link::dialect::std_msgs as m;
-    use fieldpilot::link::frame::{decode, encode_v2};
+    use fieldpilot::wire::Msg;
+    use fieldpilot::wire::dialect::std_msgs as m;
+    use fieldpilot::wire::frame::{decode, encode_v2};
     // A vehicle in the middle of the (0.7, 15) forest, 15 obstacles reported (ranges kept ≤ 2 m).
     let p_ned = [0.3f32, -0.2, -2.5];
     let odometry =
-        |t_us: u64| fieldpilot::link::dialect::odometry(t_us, p_ned, [1.0, 0.0, 0.0, 0.0], [0.4, 0.1, 0.0], [0.0; 3]);
+        |t_us: u64| fieldpilot::wire::messages::odometry(t_us, p_ned, [1.0, 0.0, 0.0, 0.0], [0.4, 0.1, 0.0], [0.0; 3]);
     let obstacles = |t_ms: u32| -> Vec<Msg> {
         (0..15u16)
             .map(|k| {
@@ -199,7 +199,7 @@ fn bridge_benches(model: &Quadrotor, world: &fieldpilot::world::World) {
             })
             .collect()
     };
-    let hb = fieldpilot::link::dialect::px4_heartbeat(
+    let hb = fieldpilot::wire::messages::px4_heartbeat(
         6 << 16,
         m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
         m::MavState::MAV_STATE_ACTIVE,

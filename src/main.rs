@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use fieldpilot::control::{Controller, Se3Controller};
-use fieldpilot::replay::{InitialState, OutputFrame, Schedule, replay, to_csv};
+use fieldpilot::sim::replay::{InitialState, OutputFrame, Schedule, replay, to_csv};
 use fieldpilot::sim::{SimConfig, TrialLimits, TrialResult, run_trial};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::world::{World, scenario};
@@ -823,7 +823,7 @@ fn vehicle(a: VehicleArgs) -> Result<ExitCode> {
 
 fn train(a: TrainArgs) -> Result<ExitCode> {
     use fieldpilot::control::DrlPolicies;
-    use fieldpilot::plot::{Series, line_chart};
+    use fieldpilot::eval::plot::{Series, line_chart};
     use fieldpilot::train::{EpisodeLog, TrainConfig, Trained, train_angular, train_horizontal, train_vertical};
     use std::time::Instant;
 
@@ -1149,7 +1149,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
             std::fs::rename(&tmp, dir.join(format!("{name}_trials.jsonl")))?;
             let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
             let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
-            let svg = fieldpilot::plot::bar_chart(
+            let svg = fieldpilot::eval::plot::bar_chart(
                 &format!("{name}: success rate per vehicle ({} trials per cell)", e.trials),
                 "SCR",
                 &groups,
@@ -1163,8 +1163,8 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
 
 fn plot(a: PlotArgs) -> Result<ExitCode> {
     use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly};
+    use fieldpilot::eval::plot::{Track, top_view};
     use fieldpilot::eval::tables::variant_of;
-    use fieldpilot::plot::{Track, top_view};
     use fieldpilot::sim::Outcome;
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
@@ -1182,7 +1182,7 @@ fn plot(a: PlotArgs) -> Result<ExitCode> {
         None => scenario.world(a.seed)?,
     };
     let method = if a.controller == "astar" {
-        Method::AstarSe3(fieldpilot::plan::PlannerParams::default())
+        Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default())
     } else {
         let k: usize = a
             .controller
@@ -1271,7 +1271,8 @@ fn sim_world(a: &SimArgs) -> Result<World> {
 
 fn sim(a: SimArgs) -> Result<ExitCode> {
     use fieldpilot::link::sim_server::{ServerConfig, run};
-    use fieldpilot::sitl::{Geo, InnerLoop, Sitl, SitlConfig};
+    use fieldpilot::mission::Geo;
+    use fieldpilot::sitl::{InnerLoop, Sitl, SitlConfig};
     if !(a.speed.is_finite() && a.speed >= 0.0) {
         bail!("--speed must be >= 0 (0 = as fast as possible)");
     }
@@ -1307,7 +1308,7 @@ fn sim(a: SimArgs) -> Result<ExitCode> {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("cannot read the signing key {}", p.display()))?;
             Some(
-                fieldpilot::link::frame::Signing::key_from_file_text(&text)
+                fieldpilot::wire::frame::Signing::key_from_file_text(&text)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
             )
         }
@@ -1449,13 +1450,13 @@ fn bridge(a: BridgeArgs) -> Result<ExitCode> {
 
 fn fly(a: FlyArgs) -> Result<ExitCode> {
     use fieldpilot::bridge::Bridge;
-    use fieldpilot::link::Msg;
     use fieldpilot::link::bridge_server::{Endpoint, run_bridge};
-    use fieldpilot::link::dialect::{own, std_msgs as m};
-    use fieldpilot::link::frame::{decode, encode_v2};
     use fieldpilot::link::sim_server::{ServerConfig, run};
     use fieldpilot::math::Vec3;
     use fieldpilot::sitl::{Sitl, SitlConfig};
+    use fieldpilot::wire::Msg;
+    use fieldpilot::wire::dialect::{own, std_msgs as m};
+    use fieldpilot::wire::frame::{decode, encode_v2};
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
     let world = match &a.world {
@@ -1713,15 +1714,15 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
         let pts: Vec<Vec3> = paths[i].iter().map(|(_, p)| *p).collect();
         let upto =
             reached[i].map_or(pts.len(), |t| paths[i].iter().position(|(tt, _)| *tt >= t).map_or(pts.len(), |k| k + 1));
-        let kappa = fieldpilot::metrics::curvatures(&pts[..upto], dt);
-        let turns = fieldpilot::metrics::sharp_turns(&kappa, fieldpilot::metrics::SHARP_TURN_CURVATURE);
+        let kappa = fieldpilot::sim::metrics::curvatures(&pts[..upto], dt);
+        let turns = fieldpilot::sim::metrics::sharp_turns(&kappa, fieldpilot::sim::metrics::SHARP_TURN_CURVATURE);
         let outcome = match (&reached[i], &collided[i]) {
             (Some(t), _) => format!("reached at {t:.2} s"),
             (None, Some((t, what))) => format!("collided with {what} at {t:.2} s"),
             _ => "timed out".to_string(),
         };
         println!("{:<8} {:<32} {:>12.3} m {:>12}", world.vehicles[i].name, outcome, clearance[i], turns);
-        tracks.push(fieldpilot::plot::Track {
+        tracks.push(fieldpilot::eval::plot::Track {
             name: format!("{}: {outcome}", world.vehicles[i].name),
             points: pts.iter().map(|p| (p.x, p.y)).collect(),
             target: (targets[i].x, targets[i].y),
@@ -1730,7 +1731,10 @@ fn fly(a: FlyArgs) -> Result<ExitCode> {
     }
     let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
     let svg = a.out.join("fly.svg");
-    std::fs::write(&svg, fieldpilot::plot::top_view(&format!("fieldpilot fly — {}", world.name), &circles, &tracks))?;
+    std::fs::write(
+        &svg,
+        fieldpilot::eval::plot::top_view(&format!("fieldpilot fly — {}", world.name), &circles, &tracks),
+    )?;
     let all = reached.iter().all(Option::is_some);
     println!(
         "{}/{n} reached; {:.1} s simulated in {:.1} s wall; {} lockstep timeouts; wrote {} and {}",

@@ -4,11 +4,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
-use fieldpilot::link::Msg;
 use fieldpilot::link::bridge_server::{Endpoint, run_bridge};
-use fieldpilot::link::dialect::std_msgs as m;
-use fieldpilot::link::frame::{decode, encode_v2};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::Msg;
+use fieldpilot::wire::dialect::std_msgs as m;
+use fieldpilot::wire::frame::{decode, encode_v2};
 use mavlink::MavHeader;
 use std::io::{Read, Write};
 use std::sync::Arc;
@@ -31,7 +31,7 @@ fn the_bridge_flies_over_tcp() {
     let (mut s, _) = listener.accept().unwrap();
     s.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
     let ap = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
-    let hb = fieldpilot::link::dialect::px4_heartbeat(
+    let hb = fieldpilot::wire::messages::px4_heartbeat(
         6 << 16,
         m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
         m::MavState::MAV_STATE_ACTIVE,
@@ -48,7 +48,7 @@ fn the_bridge_flies_over_tcp() {
         frame: m::MavFrame::MAV_FRAME_BODY_FRD,
     }));
     let odo = |t_ms: u64| {
-        fieldpilot::link::dialect::odometry(t_ms * 1000, [0.0, 0.0, -2.5], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3])
+        fieldpilot::wire::messages::odometry(t_ms * 1000, [0.0, 0.0, -2.5], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3])
     };
     let mut got = None;
     let mut buf = Vec::new();

@@ -6,11 +6,12 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
-use fieldpilot::link::Msg;
-use fieldpilot::link::dialect::{odometry, own, px4_heartbeat, std_msgs as m};
-use fieldpilot::link::frame::{Frame, RxStats, decode, encode_v2};
 use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig, SitlStats};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::Msg;
+use fieldpilot::wire::dialect::{own, std_msgs as m};
+use fieldpilot::wire::frame::{Frame, RxStats, decode, encode_v2};
+use fieldpilot::wire::messages::{odometry, px4_heartbeat};
 use fieldpilot::world::{Cylinder, VehicleSpec, World};
 use mavlink::{MavHeader, MavlinkVersion};
 use num_traits::FromPrimitive;

@@ -7,14 +7,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig, State};
-use fieldpilot::link::Msg;
-use fieldpilot::link::dialect::std_msgs as m;
-use fieldpilot::link::frame::Frame;
 use fieldpilot::math::Vec3;
+use fieldpilot::mission::{Geo, PX4_SITL_HOME, parse_plan};
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
-use fieldpilot::sitl::mission::{Geo, PX4_SITL_HOME, parse_plan};
 use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::Msg;
+use fieldpilot::wire::dialect::std_msgs as m;
+use fieldpilot::wire::frame::Frame;
 use fieldpilot::world::World;
 use mavlink::{MavHeader, MavlinkVersion};
 

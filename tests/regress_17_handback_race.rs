@@ -15,14 +15,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig, State};
-use fieldpilot::link::Msg;
-use fieldpilot::link::dialect::std_msgs as m;
-use fieldpilot::link::frame::Frame;
+use fieldpilot::mission::{MissionItem, parse_plan};
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
-use fieldpilot::sitl::mission::{MissionItem, parse_plan};
-use fieldpilot::sitl::{Mode, Outgoing, Sitl, SitlConfig};
-
+use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::Msg;
+use fieldpilot::wire::Px4Mode;
+use fieldpilot::wire::dialect::std_msgs as m;
+use fieldpilot::wire::frame::Frame;
 use fieldpilot::world::World;
 use mavlink::{MavHeader, MavlinkVersion};
 
@@ -156,7 +156,7 @@ fn exchange(sitl: &mut Sitl, bridge: &mut Bridge, out: &mut Vec<Outgoing>, fault
 struct Run {
     landed_and_disarmed_s: Option<f64>,
     failsafe_hold_seen: bool,
-    final_mode: Mode,
+    final_mode: Px4Mode,
     bridge_state: State,
 }
 
@@ -247,7 +247,7 @@ fn the_mission_lands_when_the_first_hand_back_commands_are_lost_and_the_mode_rep
         let r = fly(seed, 2, 2.0, 0.0);
         assert!(r.landed_and_disarmed_s.is_some(), "seed {seed}: the vehicle did not land: {r:?}");
         assert!(!r.failsafe_hold_seen, "seed {seed}: the offboard-loss failsafe fired: {r:?}");
-        assert_eq!(r.final_mode, Mode::Land, "seed {seed}");
+        assert_eq!(r.final_mode, Px4Mode::Land, "seed {seed}");
         assert_eq!(r.bridge_state, State::Idle, "seed {seed}: the hand-back finished");
     }
 }
@@ -268,7 +268,7 @@ fn when_the_failsafe_wins_anyway_the_bridge_finishes_the_hand_back() {
         let r = fly(seed, 0, 0.0, 1.5);
         assert!(r.failsafe_hold_seen, "seed {seed}: the blackout did trigger the failsafe: {r:?}");
         assert!(r.landed_and_disarmed_s.is_some(), "seed {seed}: the vehicle did not land: {r:?}");
-        assert_eq!(r.final_mode, Mode::Land, "seed {seed}");
+        assert_eq!(r.final_mode, Px4Mode::Land, "seed {seed}");
         assert_eq!(r.bridge_state, State::Idle, "seed {seed}");
     }
 }

@@ -3,12 +3,12 @@
 //! bitwise the same over UDP twice and in-process without sockets.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use fieldpilot::link::Msg;
-use fieldpilot::link::dialect::std_msgs as m;
-use fieldpilot::link::frame::{Frame, decode, encode_v2};
 use fieldpilot::link::sim_server::{ServerConfig, run};
 use fieldpilot::sitl::{Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::Msg;
+use fieldpilot::wire::dialect::std_msgs as m;
+use fieldpilot::wire::frame::{Frame, decode, encode_v2};
 use fieldpilot::world::{VehicleSpec, World};
 use mavlink::{MavHeader, MavlinkVersion};
 use std::net::UdpSocket;

@@ -1,225 +1,435 @@
-//! The bridge's parameters: one table for the MAVLink parameter microservice (on the
-//! bridge's own component) and for the TOML file (`fieldpilot bridge --config FILE`). Every
-//! change goes through [`super::BridgeConfig::validate`]; a refused value keeps the old one.
+//! The bridge's parameters: one descriptor table ([`PARAMS`]) from which the MAVLink
+//! parameter microservice (on the bridge's own component), the TOML file (`fieldpilot bridge
+//! --config FILE`), `--param NAME=VALUE` and `fieldpilot bridge --list-params` are all
+//! derived, as PX4 derives its parameters from `*_params.yaml`. Every change goes through
+//! [`BridgeConfig::validate`]; a refused value keeps the old one.
 
-use super::{BridgeConfig, ObstacleSource, Output};
+use super::config::{BridgeConfig, ObstacleSource, Output};
 use crate::control::apf::{ApfVariant, TargetVelocityMethod};
-use serde::Deserialize;
+use crate::wire::Msg;
+use crate::wire::dialect::std_msgs as m;
+use crate::wire::messages::statustext;
 
-/// Parameter names (≤ 16 characters), in PARAM_VALUE index order.
-pub const NAMES: [&str; 16] = [
-    "FP_LAMBDA",
-    "FP_SENSE_RANGE",
-    "FP_CLIP",
-    "FP_V_BAR",
-    "FP_V_TILDE",
-    "FP_VARIANT",
-    "FP_HESSIAN",
-    "FP_VORTEX",
-    "FP_GNRON_RAD",
-    "FP_OUTPUT",
-    "FP_STALE_S",
-    "FP_HB_TIMEOUT",
-    "FP_MAX_TILT",
-    "FP_REACH_RAD",
-    "FP_STATUS_HZ",
-    "FP_OBS_HOLD",
-];
-
-/// True for integer parameters (sent bytewise, as PX4 does).
-pub fn is_int(name: &str) -> bool {
-    matches!(name, "FP_VARIANT" | "FP_HESSIAN" | "FP_OUTPUT")
+/// How a parameter's value is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// A real number (MAV_PARAM_TYPE_REAL32).
+    Real,
+    /// One of the named choices, numbered from `first` (MAV_PARAM_TYPE_INT32, bytewise).
+    Choice {
+        /// The TOML spellings.
+        names: &'static [&'static str],
+        /// The number of the first choice.
+        first: u8,
+    },
+    /// Off (0) or on (1) (MAV_PARAM_TYPE_INT32, bytewise; a TOML boolean).
+    Bool,
 }
 
-/// Current value of `name`.
-pub fn get(c: &BridgeConfig, name: &str) -> Option<f64> {
-    let a = &c.apf;
-    Some(match name {
-        "FP_LAMBDA" => a.lambda,
-        "FP_SENSE_RANGE" => a.sensing_range_m,
-        "FP_CLIP" => a.clip_m,
-        "FP_V_BAR" => a.v_bar_mps,
-        "FP_V_TILDE" => a.v_tilde_mps,
-        "FP_VARIANT" => match a.variant {
+/// One parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct Param {
+    /// MAVLink name (≤ 16 characters).
+    pub name: &'static str,
+    /// TOML table and key.
+    pub toml: (&'static str, &'static str),
+    /// Value kind.
+    pub kind: Kind,
+    /// Unit of the value ("" for none).
+    pub unit: &'static str,
+    /// What it does, its typical value and why.
+    pub help: &'static str,
+    /// Reads it.
+    pub get: fn(&BridgeConfig) -> f64,
+    /// Writes it (the caller validates the whole configuration after).
+    pub set: fn(&mut BridgeConfig, f64),
+}
+
+impl Param {
+    /// True for the parameters sent as MAV_PARAM_TYPE_INT32.
+    pub fn is_int(&self) -> bool {
+        !matches!(self.kind, Kind::Real)
+    }
+
+    /// Checks that `v` is a value of this kind.
+    fn check(&self, v: f64) -> Result<(), String> {
+        let range = match self.kind {
+            Kind::Real => {
+                return if v.is_finite() { Ok(()) } else { Err(format!("{} must be finite (got {v})", self.name)) };
+            }
+            Kind::Choice { names, first } => (f64::from(first), f64::from(first) + names.len() as f64 - 1.0),
+            Kind::Bool => (0.0, 1.0),
+        };
+        if v.fract() == 0.0 && v >= range.0 && v <= range.1 {
+            Ok(())
+        } else {
+            Err(format!("{} must be an integer {}..{} (got {v})", self.name, range.0, range.1))
+        }
+    }
+}
+
+const OUTPUTS: &[&str] = &["attitude", "actuators"];
+const SENSORS: &[&str] = &["closest", "scan"];
+
+/// Every bridge parameter, in PARAM_VALUE index order.
+pub const PARAMS: &[Param] = &[
+    Param {
+        name: "FP_LAMBDA",
+        toml: ("apf", "lambda"),
+        kind: Kind::Real,
+        unit: "m^3",
+        help: "lambda of Eq. (23), the repulsion's scale; the paper's 0.18",
+        get: |c| c.apf.lambda,
+        set: |c, v| c.apf.lambda = v,
+    },
+    Param {
+        name: "FP_SENSE_RANGE",
+        toml: ("apf", "sensing_range_m"),
+        kind: Kind::Real,
+        unit: "m",
+        help: "sensing range d of Eq. (23): farther obstacles do not repel; the paper's 2",
+        get: |c| c.apf.sensing_range_m,
+        set: |c, v| c.apf.sensing_range_m = v,
+    },
+    Param {
+        name: "FP_CLIP",
+        toml: ("apf", "clip_m"),
+        kind: Kind::Real,
+        unit: "m",
+        help: "clipping bound d_c of the radial error, Eq. (19)/(21); the paper's 0.5",
+        get: |c| c.apf.clip_m,
+        set: |c, v| c.apf.clip_m = v,
+    },
+    Param {
+        name: "FP_V_BAR",
+        toml: ("apf", "v_bar_mps"),
+        kind: Kind::Real,
+        unit: "m/s",
+        help: "v-bar, the test-time velocity bound of Eq. (18); the paper's 2",
+        get: |c| c.apf.v_bar_mps,
+        set: |c, v| c.apf.v_bar_mps = v,
+    },
+    Param {
+        name: "FP_V_TILDE",
+        toml: ("apf", "v_tilde_mps"),
+        kind: Kind::Real,
+        unit: "m/s",
+        help: "v-tilde of Eq. (18), the networks' natural velocity; the paper's 1.5",
+        get: |c| c.apf.v_tilde_mps,
+        set: |c, v| c.apf.v_tilde_mps = v,
+    },
+    Param {
+        name: "FP_VARIANT",
+        toml: ("apf", "variant"),
+        kind: Kind::Choice { names: &["1", "2", "3"], first: 1 },
+        unit: "",
+        help: "the paper's controller: 1 full, 2 no radial cancellation, 3 no velocity terms",
+        get: |c| match c.apf.variant {
             ApfVariant::Full => 1.0,
             ApfVariant::NoRadialCancellation => 2.0,
             ApfVariant::NoVelocity => 3.0,
         },
-        "FP_HESSIAN" => f64::from(u8::from(a.target_velocity == TargetVelocityMethod::Hessian)),
-        "FP_VORTEX" => a.vortex_gain,
-        "FP_GNRON_RAD" => a.gnron_radius_m,
-        "FP_OUTPUT" => f64::from(u8::from(c.output == Output::Actuators)),
-        "FP_STALE_S" => c.stale_s,
-        "FP_HB_TIMEOUT" => c.heartbeat_timeout_s,
-        "FP_MAX_TILT" => c.max_tilt_rad,
-        "FP_REACH_RAD" => c.reach_radius_m,
-        "FP_STATUS_HZ" => c.status_hz,
-        "FP_OBS_HOLD" => c.obstacle_hold_s,
-        _ => return None,
-    })
+        set: |c, v| {
+            c.apf.variant = match v as u8 {
+                2 => ApfVariant::NoRadialCancellation,
+                3 => ApfVariant::NoVelocity,
+                _ => ApfVariant::Full,
+            }
+        },
+    },
+    Param {
+        name: "FP_HESSIAN",
+        toml: ("apf", "hessian"),
+        kind: Kind::Bool,
+        unit: "",
+        help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan",
+        get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)),
+        set: |c, v| {
+            c.apf.target_velocity =
+                if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference }
+        },
+    },
+    Param {
+        name: "FP_VORTEX",
+        toml: ("apf", "vortex_gain"),
+        kind: Kind::Real,
+        unit: "",
+        help: "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off",
+        get: |c| c.apf.vortex_gain,
+        set: |c, v| c.apf.vortex_gain = v,
+    },
+    Param {
+        name: "FP_GNRON_RAD",
+        toml: ("apf", "gnron_radius_m"),
+        kind: Kind::Real,
+        unit: "m",
+        help: "beyond the paper: damp the repulsion within this distance of the goal; 0 = off",
+        get: |c| c.apf.gnron_radius_m,
+        set: |c, v| c.apf.gnron_radius_m = v,
+    },
+    Param {
+        name: "FP_OUTPUT",
+        toml: ("bridge", "output"),
+        kind: Kind::Choice { names: OUTPUTS, first: 0 },
+        unit: "",
+        help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT)",
+        get: |c| f64::from(u8::from(c.output == Output::Actuators)),
+        set: |c, v| c.output = if v >= 0.5 { Output::Actuators } else { Output::Attitude },
+    },
+    Param {
+        name: "FP_STALE_S",
+        toml: ("bridge", "stale_s"),
+        kind: Kind::Real,
+        unit: "s",
+        help: "state or proximity older than this is stale and the vehicle is told to Hold; 0.5 = PX4's and ArduPilot's proximity timeout",
+        get: |c| c.stale_s,
+        set: |c, v| c.stale_s = v,
+    },
+    Param {
+        name: "FP_HB_TIMEOUT",
+        toml: ("bridge", "heartbeat_timeout_s"),
+        kind: Kind::Real,
+        unit: "s",
+        help: "no autopilot heartbeat for this long: stop commanding; 3 = MAVSDK's",
+        get: |c| c.heartbeat_timeout_s,
+        set: |c, v| c.heartbeat_timeout_s = v,
+    },
+    Param {
+        name: "FP_MAX_TILT",
+        toml: ("bridge", "max_tilt_rad"),
+        kind: Kind::Real,
+        unit: "rad",
+        help: "largest commanded tilt; 0.6",
+        get: |c| c.max_tilt_rad,
+        set: |c, v| c.max_tilt_rad = v,
+    },
+    Param {
+        name: "FP_REACH_RAD",
+        toml: ("bridge", "reach_radius_m"),
+        kind: Kind::Real,
+        unit: "m",
+        help: "distance that counts as reaching the goal; the paper's 0.1",
+        get: |c| c.reach_radius_m,
+        set: |c, v| c.reach_radius_m = v,
+    },
+    Param {
+        name: "FP_STATUS_HZ",
+        toml: ("bridge", "status_hz"),
+        kind: Kind::Real,
+        unit: "Hz",
+        help: "FIELDPILOT_APF_STATUS rate; 4",
+        get: |c| c.status_hz,
+        set: |c, v| c.status_hz = v,
+    },
+    Param {
+        name: "FP_OBS_HOLD",
+        toml: ("bridge", "obstacle_hold_s"),
+        kind: Kind::Real,
+        unit: "s",
+        help: "a closest-point reading stays in use this long without a newer one (autopilot time); 0.1 = 5 ticks at 50 Hz",
+        get: |c| c.obstacle_hold_s,
+        set: |c, v| c.obstacle_hold_s = v,
+    },
+    Param {
+        name: "FP_SENSOR",
+        toml: ("bridge", "sensor"),
+        kind: Kind::Choice { names: SENSORS, first: 0 },
+        unit: "",
+        help: "where obstacles come from: 0 closest (OBSTACLE_DISTANCE_3D), 1 scan (OBSTACLE_DISTANCE, clustered)",
+        get: |c| f64::from(u8::from(c.obstacles == ObstacleSource::Scan)),
+        set: |c, v| c.obstacles = if v >= 0.5 { ObstacleSource::Scan } else { ObstacleSource::Closest3d },
+    },
+    Param {
+        name: "FP_TAKE_OVER",
+        toml: ("bridge", "take_over_missions"),
+        kind: Kind::Bool,
+        unit: "",
+        help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode",
+        get: |c| f64::from(u8::from(c.take_over_missions)),
+        set: |c, v| c.take_over_missions = v >= 0.5,
+    },
+];
+
+/// The parameter called `name`.
+pub fn find(name: &str) -> Option<(usize, &'static Param)> {
+    PARAMS.iter().enumerate().find(|(_, p)| p.name == name)
+}
+
+/// Current value of `name`.
+pub fn get(c: &BridgeConfig, name: &str) -> Option<f64> {
+    find(name).map(|(_, p)| (p.get)(c))
 }
 
 /// `c` with `name` set to `value`, checked.
 ///
 /// # Errors
-/// Why the value is refused (unknown name, not an allowed value, or what validation says).
+/// Why the value is refused (unknown name, not a value of the parameter's kind, or what
+/// validation says).
 pub fn set(c: &BridgeConfig, name: &str, value: f64) -> Result<BridgeConfig, String> {
+    let (_, p) = find(name).ok_or_else(|| format!("no parameter {name}"))?;
+    p.check(value)?;
     let mut n = c.clone();
-    let choice = |v: f64, k: u8| -> Result<u8, String> {
-        if v.fract() == 0.0 && v >= 0.0 && v <= f64::from(k) {
-            Ok(v as u8)
-        } else {
-            Err(format!("{name} must be an integer 0..{k} (got {v})"))
-        }
-    };
-    match name {
-        "FP_LAMBDA" => n.apf.lambda = value,
-        "FP_SENSE_RANGE" => n.apf.sensing_range_m = value,
-        "FP_CLIP" => n.apf.clip_m = value,
-        "FP_V_BAR" => n.apf.v_bar_mps = value,
-        "FP_V_TILDE" => n.apf.v_tilde_mps = value,
-        "FP_VARIANT" => {
-            n.apf.variant = match choice(value, 3)? {
-                1 => ApfVariant::Full,
-                2 => ApfVariant::NoRadialCancellation,
-                3 => ApfVariant::NoVelocity,
-                _ => return Err("FP_VARIANT must be 1, 2 or 3".into()),
-            }
-        }
-        "FP_HESSIAN" => {
-            n.apf.target_velocity = if choice(value, 1)? == 1 {
-                TargetVelocityMethod::Hessian
-            } else {
-                TargetVelocityMethod::TimeDifference
-            }
-        }
-        "FP_VORTEX" => n.apf.vortex_gain = value,
-        "FP_GNRON_RAD" => n.apf.gnron_radius_m = value,
-        "FP_OUTPUT" => n.output = if choice(value, 1)? == 1 { Output::Actuators } else { Output::Attitude },
-        "FP_STALE_S" => n.stale_s = value,
-        "FP_HB_TIMEOUT" => n.heartbeat_timeout_s = value,
-        "FP_MAX_TILT" => n.max_tilt_rad = value,
-        "FP_REACH_RAD" => n.reach_radius_m = value,
-        "FP_STATUS_HZ" => n.status_hz = value,
-        "FP_OBS_HOLD" => n.obstacle_hold_s = value,
-        _ => return Err(format!("no parameter {name}")),
-    }
+    (p.set)(&mut n, value);
     n.validate().map_err(|e| e.0)?;
     Ok(n)
 }
 
-/// The TOML file: every key optional, unknown keys refused.
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct ConfigFile {
-    /// APF parameters.
-    #[serde(default)]
-    pub apf: ApfSection,
-    /// Bridge behaviour.
-    #[serde(default)]
-    pub bridge: BridgeSection,
-}
-
-/// `[apf]` of the TOML file.
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct ApfSection {
-    /// λ.
-    pub lambda: Option<f64>,
-    /// d (m).
-    pub sensing_range_m: Option<f64>,
-    /// d_c (m).
-    pub clip_m: Option<f64>,
-    /// v̄ (m/s).
-    pub v_bar_mps: Option<f64>,
-    /// ṽ (m/s).
-    pub v_tilde_mps: Option<f64>,
-    /// 1, 2 or 3.
-    pub variant: Option<u8>,
-    /// Hessian target velocity.
-    pub hessian: Option<bool>,
-    /// Vortex gain.
-    pub vortex_gain: Option<f64>,
-    /// GNRON damping radius (m).
-    pub gnron_radius_m: Option<f64>,
-}
-
-/// `[bridge]` of the TOML file.
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct BridgeSection {
-    /// "attitude" or "actuators".
-    pub output: Option<String>,
-    /// "closest" or "scan".
-    pub sensor: Option<String>,
-    /// Stale limit (s).
-    pub stale_s: Option<f64>,
-    /// Heartbeat timeout (s).
-    pub heartbeat_timeout_s: Option<f64>,
-    /// Tilt limit (rad).
-    pub max_tilt_rad: Option<f64>,
-    /// Reach radius (m).
-    pub reach_radius_m: Option<f64>,
-    /// Status rate (Hz).
-    pub status_hz: Option<f64>,
-    /// Take over AUTO.MISSION.
-    pub take_over_missions: Option<bool>,
-    /// Obstacle reading hold (s).
-    pub obstacle_hold_s: Option<f64>,
-}
-
-/// `base` with the file's settings applied, checked.
+/// `c` with `NAME=VALUE` applied (the `--param` option).
 ///
 /// # Errors
-/// Parse errors (with the key) and validation errors.
-pub fn from_toml(base: &BridgeConfig, text: &str) -> Result<BridgeConfig, String> {
-    let f: ConfigFile = toml::from_str(text).map_err(|e| e.to_string())?;
-    let mut c = base.clone();
-    let a = &f.apf;
-    let set_f = |v: Option<f64>, dst: &mut f64| {
-        if let Some(v) = v {
-            *dst = v;
+/// A malformed assignment, or what [`set`] says.
+pub fn assign(c: &BridgeConfig, assignment: &str) -> Result<BridgeConfig, String> {
+    let (name, value) = assignment.split_once('=').ok_or_else(|| format!("{assignment}: expected NAME=VALUE"))?;
+    let (_, p) = find(name.trim()).ok_or_else(|| format!("no parameter {}", name.trim()))?;
+    let value = value.trim();
+    let v = match p.kind {
+        Kind::Choice { names, first } if names.contains(&value) => {
+            f64::from(first) + names.iter().position(|n| *n == value).unwrap_or(0) as f64
         }
+        Kind::Bool if value == "true" || value == "false" => f64::from(u8::from(value == "true")),
+        _ => value.parse::<f64>().map_err(|_| format!("{name}: {value} is not a value"))?,
     };
-    set_f(a.lambda, &mut c.apf.lambda);
-    set_f(a.sensing_range_m, &mut c.apf.sensing_range_m);
-    set_f(a.clip_m, &mut c.apf.clip_m);
-    set_f(a.v_bar_mps, &mut c.apf.v_bar_mps);
-    set_f(a.v_tilde_mps, &mut c.apf.v_tilde_mps);
-    set_f(a.vortex_gain, &mut c.apf.vortex_gain);
-    set_f(a.gnron_radius_m, &mut c.apf.gnron_radius_m);
-    if let Some(v) = a.variant {
-        c = set(&c, "FP_VARIANT", f64::from(v))?;
+    set(c, p.name, v)
+}
+
+/// The value a PARAM_SET carries for `p`: integers bytewise (PX4 and MAVSDK), or a plain float
+/// that is already a small integer (a C-cast sender).
+pub fn from_wire(p: &Param, v: f32) -> f64 {
+    if p.is_int() && !(v.is_finite() && v.abs() >= 1e-30) { f64::from(v.to_bits().cast_signed()) } else { f64::from(v) }
+}
+
+/// PARAM_VALUE of parameter `i`.
+pub fn value_message(c: &BridgeConfig, i: usize) -> Msg {
+    let p = &PARAMS[i];
+    let v = (p.get)(c);
+    let mut id = [0u8; 16];
+    for (b, ch) in id.iter_mut().zip(p.name.bytes()) {
+        *b = ch;
     }
-    if let Some(h) = a.hessian {
-        c.apf.target_velocity = if h { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference };
+    let (value, ty) = if p.is_int() {
+        (f32::from_bits((v as i32).cast_unsigned()), m::MavParamType::MAV_PARAM_TYPE_INT32)
+    } else {
+        (v as f32, m::MavParamType::MAV_PARAM_TYPE_REAL32)
+    };
+    Msg::Std(m::MavMessage::PARAM_VALUE(m::PARAM_VALUE_DATA {
+        param_value: value,
+        param_count: PARAMS.len() as u16,
+        param_index: i as u16,
+        param_id: id.into(),
+        param_type: ty,
+    }))
+}
+
+/// The parameter microservice on the bridge's component: PARAM_REQUEST_LIST,
+/// PARAM_REQUEST_READ and PARAM_SET answered into `out`. A set that `accept` (the whole new
+/// configuration, e.g. the controller built from it) takes is returned to be applied; one it
+/// refuses is said in a STATUSTEXT, and the value in force is sent either way.
+pub fn service(
+    c: &BridgeConfig,
+    msg: &Msg,
+    accept: impl Fn(&BridgeConfig) -> Result<(), String>,
+    out: &mut Vec<Msg>,
+) -> Option<BridgeConfig> {
+    match msg {
+        Msg::Std(m::MavMessage::PARAM_REQUEST_LIST(_)) => {
+            out.extend((0..PARAMS.len()).map(|i| value_message(c, i)));
+            None
+        }
+        Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) => {
+            let i = if r.param_index >= 0 {
+                Some(r.param_index as usize).filter(|i| *i < PARAMS.len())
+            } else {
+                r.param_id.to_str().ok().and_then(|n| find(n).map(|(i, _)| i))
+            };
+            if let Some(i) = i {
+                out.push(value_message(c, i));
+            }
+            None
+        }
+        Msg::Std(m::MavMessage::PARAM_SET(s)) => {
+            let name = s.param_id.to_str().unwrap_or("").to_string();
+            let Some((i, p)) = find(&name) else {
+                out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("fieldpilot: no parameter {name}")));
+                return None;
+            };
+            match set(c, p.name, from_wire(p, s.param_value)).and_then(|n| accept(&n).map(|()| n)) {
+                Ok(n) => {
+                    out.push(value_message(&n, i));
+                    Some(n)
+                }
+                Err(e) => {
+                    // STATUSTEXT holds 50 characters: the name and the reason, nothing else.
+                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("{name}: {e}")));
+                    out.push(value_message(c, i));
+                    None
+                }
+            }
+        }
+        _ => None,
     }
-    let b = &f.bridge;
-    if let Some(o) = &b.output {
-        c.output = match o.as_str() {
-            "attitude" => Output::Attitude,
-            "actuators" => Output::Actuators,
-            _ => return Err(format!("bridge.output = {o:?}: expected \"attitude\" or \"actuators\"")),
-        };
-    }
-    if let Some(o) = &b.sensor {
-        c.obstacles = match o.as_str() {
-            "closest" => ObstacleSource::Closest3d,
-            "scan" => ObstacleSource::Scan,
-            _ => return Err(format!("bridge.sensor = {o:?}: expected \"closest\" or \"scan\"")),
-        };
-    }
-    set_f(b.stale_s, &mut c.stale_s);
-    set_f(b.heartbeat_timeout_s, &mut c.heartbeat_timeout_s);
-    set_f(b.max_tilt_rad, &mut c.max_tilt_rad);
-    set_f(b.reach_radius_m, &mut c.reach_radius_m);
-    set_f(b.status_hz, &mut c.status_hz);
-    set_f(b.obstacle_hold_s, &mut c.obstacle_hold_s);
-    if let Some(t) = b.take_over_missions {
-        c.take_over_missions = t;
+}
+
+/// `base` with a TOML file's settings applied, checked: `[apf]` and `[bridge]` tables whose
+/// keys are the parameters' TOML names; unknown tables or keys are refused.
+///
+/// # Errors
+/// Parse errors, unknown keys, values of the wrong kind, and validation errors.
+pub fn from_toml(base: &BridgeConfig, text: &str) -> Result<BridgeConfig, String> {
+    let doc: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let mut c = base.clone();
+    for (section, table) in &doc {
+        let table = table.as_table().ok_or_else(|| format!("{section}: expected a table ([apf] or [bridge])"))?;
+        for (key, value) in table {
+            let p = PARAMS
+                .iter()
+                .find(|p| p.toml == (section.as_str(), key.as_str()))
+                .ok_or_else(|| format!("unknown key {section}.{key}"))?;
+            let v = match (p.kind, value) {
+                (Kind::Real, toml::Value::Float(x)) => *x,
+                (Kind::Real | Kind::Choice { .. }, toml::Value::Integer(x)) => *x as f64,
+                (Kind::Bool, toml::Value::Boolean(b)) => f64::from(u8::from(*b)),
+                (Kind::Choice { names, first }, toml::Value::String(s)) => {
+                    let k = names.iter().position(|n| n == s).ok_or_else(|| {
+                        format!(
+                            "{section}.{key} = {s:?}: expected one of {}",
+                            names.iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ")
+                        )
+                    })?;
+                    f64::from(first) + k as f64
+                }
+                _ => return Err(format!("{section}.{key}: {} is not a value of this key", value)),
+            };
+            p.check(v)?;
+            (p.set)(&mut c, v);
+        }
     }
     c.validate().map_err(|e| e.to_string())?;
     Ok(c)
+}
+
+/// The table as text (`fieldpilot bridge --list-params`): name, TOML key, value in `c`,
+/// unit, help.
+pub fn describe(c: &BridgeConfig) -> String {
+    let mut s = format!("{:<15} {:<27} {:>9} {:<5} {}\n", "name", "toml key", "value", "unit", "meaning");
+    for p in PARAMS {
+        let v = (p.get)(c);
+        let value = match p.kind {
+            Kind::Choice { names, first } => {
+                names.get((v as usize).wrapping_sub(usize::from(first))).map_or(v.to_string(), |n| (*n).to_string())
+            }
+            Kind::Bool => (v >= 0.5).to_string(),
+            Kind::Real => format!("{v}"),
+        };
+        s.push_str(&format!(
+            "{:<15} {:<27} {:>9} {:<5} {}\n",
+            p.name,
+            format!("{}.{}", p.toml.0, p.toml.1),
+            value,
+            p.unit,
+            p.help
+        ));
+    }
+    s
 }
 
 #[cfg(test)]
@@ -229,10 +439,10 @@ mod tests {
     #[test]
     fn every_parameter_round_trips_and_bad_values_are_refused_with_a_reason() {
         let c = BridgeConfig::new(1);
-        for n in NAMES {
-            assert!(n.len() <= 16);
-            let v = get(&c, n).unwrap();
-            assert_eq!(get(&set(&c, n, v).unwrap(), n), Some(v), "{n}");
+        for p in PARAMS {
+            assert!(p.name.len() <= 16);
+            let v = get(&c, p.name).unwrap();
+            assert_eq!(get(&set(&c, p.name, v).unwrap(), p.name), Some(v), "{}", p.name);
         }
         assert_eq!(get(&set(&c, "FP_CLIP", 0.7).unwrap(), "FP_CLIP"), Some(0.7));
         assert!(set(&c, "FP_LAMBDA", -1.0).unwrap_err().contains("lambda"));
@@ -240,6 +450,8 @@ mod tests {
         assert!(set(&c, "FP_MAX_TILT", 2.0).unwrap_err().contains("max_tilt"));
         assert!(set(&c, "FP_STALE_S", f64::NAN).is_err());
         assert!(set(&c, "NOPE", 1.0).is_err());
+        let names: std::collections::BTreeSet<_> = PARAMS.iter().map(|p| p.name).collect();
+        assert_eq!(names.len(), PARAMS.len(), "names are unique");
     }
 
     #[test]
@@ -253,5 +465,17 @@ mod tests {
         assert!(from_toml(&BridgeConfig::new(1), "[apf]\nclipp = 0.7\n").unwrap_err().contains("clipp"));
         assert!(from_toml(&BridgeConfig::new(1), "[apf]\nclip_m = -1\n").is_err());
         assert!(from_toml(&BridgeConfig::new(1), "[bridge]\noutput = \"motors\"\n").is_err());
+        assert!(from_toml(&BridgeConfig::new(1), "[apf]\nvariant = 2\n[bridge]\nsensor = \"scan\"\n").is_ok());
+    }
+
+    #[test]
+    fn assignments_take_numbers_and_the_toml_spellings() {
+        let c = BridgeConfig::new(1);
+        assert_eq!(assign(&c, "FP_OUTPUT=actuators").unwrap().output, Output::Actuators);
+        assert_eq!(assign(&c, "FP_CLIP = 0.6").unwrap().apf.clip_m, 0.6);
+        assert!(assign(&c, "FP_TAKE_OVER=true").unwrap().take_over_missions);
+        assert!(assign(&c, "FP_CLIP").is_err());
+        assert!(assign(&c, "FP_CLIP=abc").is_err());
+        assert!(describe(&c).contains("apf.clip_m"));
     }
 }

@@ -8,8 +8,8 @@
 
 use crate::control::apf::ApfParams;
 use crate::control::{ApfDrlController, Controller, DrlCascade, Se3Controller};
+use crate::eval::astar::{PathFollower, PlannerParams, VoxelGrid, astar};
 use crate::math::Vec3;
-use crate::plan::{PathFollower, PlannerParams, VoxelGrid, astar};
 use crate::rng::derive_seed;
 use crate::sensors::{ClusterParams, ScanConfig};
 use crate::sim::{Outcome, Sensing, SimConfig, TrialLimits, TrialResult, run_trial_sensed};

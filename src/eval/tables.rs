@@ -8,7 +8,7 @@
 
 use super::experiment::{Cell, Experiment, Method, Scenario, SensorChoice, Summary, TrialRecord, summarize};
 use crate::control::apf::{ApfParams, ApfVariant, TargetVelocityMethod};
-use crate::plan::PlannerParams;
+use crate::eval::astar::PlannerParams;
 use std::fmt::Write as _;
 
 /// The paper's four forests (d_min, N).

@@ -5,9 +5,9 @@
 //! whoever writes — PX4 SITL's onboard link sends to 14540), `udpout://IP:PORT` (send to the
 //! autopilot's port first), and `udp://:PORT` (= udpin, MAVSDK's deprecated form).
 
-use super::frame::{self, Frame, RxStats};
 use crate::bridge::{Bridge, BridgeStats, State};
-use crate::link::Msg;
+use crate::wire::Msg;
+use crate::wire::frame::{self, Frame, RxStats};
 use mavlink::MavHeader;
 use std::net::SocketAddr;
 use std::sync::Arc;

@@ -1,11 +1,7 @@
-//! MAVLink on the wire: one message type for the standard and fieldpilot's messages
-//! ([`dialect`]), and a datagram codec that never panics and counts what it rejects
-//! ([`frame`]), and the UDP shell of `fieldpilot sim` ([`sim_server`]) — the only module
-//! of the library with sockets and a wall clock.
+//! The socket shells: `fieldpilot sim`'s UDP server ([`sim_server`]) and `fieldpilot
+//! bridge`'s autopilot link ([`bridge_server`]) — the only modules of the library with sockets
+//! and a wall clock. They move bytes and keep time; what the bytes mean is `wire`, what is
+//! done with them is `sitl` and `bridge`.
 
 pub mod bridge_server;
-pub mod dialect;
-pub mod frame;
 pub mod sim_server;
-
-pub use dialect::Msg;

@@ -8,9 +8,9 @@
 //! vehicle, as PX4 SITL). A base port of 0 binds ephemeral ports (tests); the bound ports
 //! are printed on the ready line.
 
-use super::dialect::std_msgs as m;
-use super::frame::{self, Frame, RxStats};
 use crate::sitl::{Outgoing, Sitl};
+use crate::wire::dialect::std_msgs as m;
+use crate::wire::frame::{self, Frame, RxStats};
 use std::io::Write as _;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;

@@ -3,6 +3,8 @@
 //! control period; whoever drives it (a trial runner, the MAVLink simulator, lockstep)
 //! owns time.
 
+pub mod metrics;
+pub mod replay;
 mod trial;
 
 pub use trial::{Outcome, Sensing, TrialLimits, TrialResult, VehicleResult, run_trial, run_trial_sensed};

@@ -5,9 +5,9 @@
 use super::{Sim, SimConfig, VehicleStatus};
 use crate::control::{Controller, PositionTarget};
 use crate::math::Vec3;
-use crate::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
 use crate::rng::{ComponentRng, component_rng};
 use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
+use crate::sim::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
 use crate::vehicle::{MotorCommand, Quadrotor};
 use crate::world::{Hit, World, horizontal_clearance};
 

@@ -11,52 +11,53 @@
 //! Links: vehicle i has link `2i` (onboard/API, PX4's 14580+i → 14540+i) and link `2i+1`
 //! (GCS, PX4's 18570+i → 14550).
 
-pub mod mission;
+mod autopilot;
+mod commands;
+mod flight;
+mod mission_server;
+mod nav;
+mod outbox;
 pub mod params;
+mod setpoints;
+mod stats;
 mod telemetry;
-mod vehicle;
 
 use crate::error::ConfigError;
-use crate::link::Msg;
-use crate::link::frame::Frame;
 use crate::math::Vec3;
+use crate::mission::{Geo, PX4_SITL_HOME};
 use crate::rng::{ComponentRng, component_rng};
 use crate::sensors::ScanConfig;
 use crate::sim::{Sim, SimConfig, VehicleStatus};
 use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::wire::Msg;
+use crate::wire::frame::Frame;
 use crate::world::World;
+use autopilot::Autopilot;
+pub use autopilot::InnerLoop;
 use mavlink::Message as _;
-pub use mission::{Geo, MissionItem, PX4_SITL_HOME, Plan};
-use vehicle::Autopilot;
+use outbox::Event;
+pub use setpoints::SetpointRejection;
+pub use stats::SitlStats;
 
-/// The state messages a companion computer answers (ATTITUDE, ATTITUDE_QUATERNION,
-/// LOCAL_POSITION_NED, ODOMETRY): a tick that sent one of them owes a setpoint.
-const STATE_IDS: [u32; 4] = [30, 31, 32, 331];
-/// What a lockstep re-send repeats: the state messages and the proximity ones
-/// (OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D).
-const LOCKSTEP_IDS: [u32; 6] = [30, 31, 32, 331, 330, 11037];
-pub use vehicle::{Mode, SetpointRejection};
+use crate::wire::Px4Mode;
+use crate::wire::ids::{PROXIMITY_MESSAGES, STATE_MESSAGES};
 
-/// The message of `e` when it goes out on `link` and is one of `ids`.
-fn onboard_msg<'a>(e: &'a vehicle::Event, link: usize, ids: &[u32]) -> Option<&'a Msg> {
+/// A lockstep re-send repeats the state messages (a tick that sent one of them owes a
+/// setpoint) and the proximity ones.
+fn lockstep_message(id: u32) -> bool {
+    STATE_MESSAGES.contains(&id) || PROXIMITY_MESSAGES.contains(&id)
+}
+
+/// The message of `e` when it goes out on `link` and `pick` takes its id.
+fn onboard_msg(e: &Event, link: usize, pick: impl Fn(u32) -> bool) -> Option<&Msg> {
     match e {
-        vehicle::Event::Send { link: l, msg } if *l == link && ids.contains(&msg.message_id()) => Some(msg),
+        Event::Send { link: l, msg } if *l == link && pick(msg.message_id()) => Some(msg),
         _ => None,
     }
 }
 
 /// MAV_COMP_ID_AUTOPILOT1.
 pub const AUTOPILOT_COMPID: u8 = 1;
-
-/// Which controller the simulated autopilot flies its own modes with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum InnerLoop {
-    /// The paper's DRL cascade (shipped policies).
-    #[default]
-    Drl,
-    /// The SE(3) geometric controller.
-    Se3,
-}
 
 /// Simulator settings.
 #[derive(Debug, Clone)]
@@ -105,47 +106,6 @@ pub struct Outgoing {
     pub sequence: Option<u8>,
     /// The message.
     pub msg: Msg,
-}
-
-/// Counters of what the simulator refused.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SitlStats {
-    /// Frames handled.
-    pub handled: u64,
-    /// Frames for other systems (ignored, not acted on).
-    pub other_system: u64,
-    /// Frames forwarded to the vehicle's other link.
-    pub forwarded: u64,
-    /// Setpoints refused (non-unit quaternion, NaN, out of range, bad mask).
-    pub rejected_setpoints: u64,
-    /// Setpoints ignored because they were older than the one in force (reordered).
-    pub stale_setpoints: u64,
-    /// Commands answered UNSUPPORTED / DENIED / TEMPORARILY_REJECTED / FAILED.
-    pub refused_commands: u64,
-    /// Mission items refused with a MISSION_ACK error.
-    pub refused_mission_items: u64,
-    /// PARAM_SET refused.
-    pub refused_params: u64,
-    /// Lockstep re-sends of a tick's state to a vehicle that had not answered it.
-    pub lockstep_resends: u64,
-    /// Commands with an id the dialect does not know, answered MAV_RESULT_UNSUPPORTED.
-    pub unknown_commands: u64,
-}
-
-impl SitlStats {
-    /// Adds `o` to these counters (summing runs).
-    pub fn add(&mut self, o: &SitlStats) {
-        self.handled += o.handled;
-        self.other_system += o.other_system;
-        self.forwarded += o.forwarded;
-        self.rejected_setpoints += o.rejected_setpoints;
-        self.stale_setpoints += o.stale_setpoints;
-        self.refused_commands += o.refused_commands;
-        self.refused_mission_items += o.refused_mission_items;
-        self.refused_params += o.refused_params;
-        self.lockstep_resends += o.lockstep_resends;
-        self.unknown_commands += o.unknown_commands;
-    }
 }
 
 /// The simulator: physics of every vehicle plus one autopilot each.
@@ -241,7 +201,7 @@ impl Sitl {
     }
 
     /// Flight mode of vehicle `i`.
-    pub fn mode(&self, i: usize) -> Mode {
+    pub fn mode(&self, i: usize) -> Px4Mode {
         self.pilots[i].mode()
     }
 
@@ -254,7 +214,7 @@ impl Sitl {
     /// it with a setpoint stamped with the current time (its `time_boot_ms` ≥ the sim's).
     fn owes_setpoint(&self, i: usize, now_ms: u32) -> bool {
         let p = &self.pilots[i];
-        p.mode() == Mode::Offboard && p.armed() && self.lockstep_ms[i] == now_ms && p.setpoint_stamp_ms() < now_ms
+        p.mode() == Px4Mode::Offboard && p.armed() && self.lockstep_ms[i] == now_ms && p.setpoint_stamp_ms() < now_ms
     }
 
     /// Lockstep: true while some vehicle owes its setpoint for this tick (and lockstep has
@@ -277,8 +237,8 @@ impl Sitl {
                 let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
                 self.apply(
                     i,
-                    vec![vehicle::Event::Both(crate::link::dialect::statustext(
-                        crate::link::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING,
+                    vec![Event::Both(crate::wire::messages::statustext(
+                        crate::wire::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING,
                         &text,
                     ))],
                     out,
@@ -300,8 +260,7 @@ impl Sitl {
             }
             n += 1;
             self.stats.lockstep_resends += 1;
-            let ev =
-                self.lockstep_msgs[i].iter().map(|m| vehicle::Event::Send { link: 2 * i, msg: m.clone() }).collect();
+            let ev = self.lockstep_msgs[i].iter().map(|m| Event::Send { link: 2 * i, msg: m.clone() }).collect();
             self.apply(i, ev, out);
         }
         n
@@ -309,7 +268,7 @@ impl Sitl {
 
     /// True when every vehicle is armed and in OFFBOARD.
     pub fn all_offboard(&self) -> bool {
-        self.pilots.iter().all(|p| p.armed() && p.mode() == Mode::Offboard)
+        self.pilots.iter().all(|p| p.armed() && p.mode() == Px4Mode::Offboard)
     }
 
     /// Publishes the present state without advancing time: HEARTBEAT, OBSTACLE_DISTANCE,
@@ -323,13 +282,12 @@ impl Sitl {
                 telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
             let noise = f64::from(self.pilots[i].params.get("SIM_PRX_NOISE"));
             let scan = telemetry::obstacle_distance(i, &self.sim, &ctx, noise, &mut self.scan_rngs[i]);
-            ev.push(vehicle::Event::Send { link: 2 * i, msg: scan });
-            for id in [0u32, 11037, 331] {
-                if let Some(msgs) =
-                    telemetry::build(&self.pilots[i], i, id, &self.sim, self.origin, self.unix_boot_us, t)
-                {
+            ev.push(Event::Send { link: 2 * i, msg: scan });
+            use crate::wire::ids;
+            for id in [ids::HEARTBEAT, ids::OBSTACLE_DISTANCE_3D, ids::ODOMETRY] {
+                if let Some(msgs) = self.pilots[i].build(id, &self.sim, self.origin, self.unix_boot_us, t) {
                     for msg in msgs {
-                        ev.push(vehicle::Event::Send { link: 2 * i, msg });
+                        ev.push(Event::Send { link: 2 * i, msg });
                     }
                 }
             }
@@ -338,9 +296,9 @@ impl Sitl {
     }
 
     /// A command whose id the dialect cannot name arrived on `link` (see
-    /// [`UnknownCommand`](crate::link::frame::UnknownCommand)): true when it is for this link's autopilot, which then
+    /// [`UnknownCommand`](crate::wire::frame::UnknownCommand)): true when it is for this link's autopilot, which then
     /// answers MAV_RESULT_UNSUPPORTED as PX4 does (the shell builds that ACK from the raw id).
-    pub fn unknown_command(&mut self, link: usize, uc: &crate::link::frame::UnknownCommand) -> bool {
+    pub fn unknown_command(&mut self, link: usize, uc: &crate::wire::frame::UnknownCommand) -> bool {
         let own_sys = (link / 2 + 1) as u8;
         let ours = link / 2 < self.pilots.len()
             && (uc.target_system == own_sys || uc.target_system == 0)
@@ -359,8 +317,8 @@ impl Sitl {
         }
         self.stats.handled += 1;
         let own_sys = (i + 1) as u8;
-        let target_sys = crate::link::frame::target_system(&frame.msg);
-        let target_comp = crate::link::frame::target_component(&frame.msg);
+        let target_sys = crate::wire::frame::target_system(&frame.msg);
+        let target_comp = crate::wire::frame::target_component(&frame.msg);
         // PX4 with forwarding on: anything not addressed to the autopilot alone goes to the
         // vehicle's other link, unchanged.
         let for_us_only = target_sys == Some(own_sys) && target_comp == Some(AUTOPILOT_COMPID);
@@ -385,7 +343,7 @@ impl Sitl {
             }
             return;
         }
-        let ctx = vehicle::Ctx {
+        let ctx = autopilot::Ctx {
             link,
             peer_sys: frame.header.system_id as u8,
             peer_comp: frame.header.component_id,
@@ -398,10 +356,10 @@ impl Sitl {
         self.apply(i, events, out);
     }
 
-    fn apply(&mut self, i: usize, events: Vec<vehicle::Event>, out: &mut Vec<Outgoing>) {
+    fn apply(&mut self, i: usize, events: Vec<Event>, out: &mut Vec<Outgoing>) {
         for e in events {
             match e {
-                vehicle::Event::Send { link, msg } => {
+                Event::Send { link, msg } => {
                     out.push(Outgoing {
                         link,
                         system_id: (i + 1) as u8,
@@ -410,7 +368,7 @@ impl Sitl {
                         msg,
                     });
                 }
-                vehicle::Event::Both(msg) => {
+                Event::Both(msg) => {
                     for link in [2 * i, 2 * i + 1] {
                         out.push(Outgoing {
                             link,
@@ -433,7 +391,7 @@ impl Sitl {
         let t = self.sim.time_s();
         let dt = self.sim.config().control_dt();
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(n);
-        let mut events: Vec<Vec<vehicle::Event>> = vec![Vec::new(); n];
+        let mut events: Vec<Vec<Event>> = vec![Vec::new(); n];
         for (i, ev) in events.iter_mut().enumerate() {
             let v = &self.sim.vehicles()[i];
             let landed = v.status() == VehicleStatus::Landed;
@@ -451,12 +409,12 @@ impl Sitl {
         let ctx = telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };
         let now_ms = self.time_boot_ms();
         for (i, ev) in events.iter_mut().enumerate() {
-            telemetry::due(&mut self.pilots[i], i, &self.sim, &ctx, &mut self.scan_rngs[i], ev);
-            if ev.iter().any(|e| onboard_msg(e, 2 * i, &STATE_IDS).is_some()) {
+            self.pilots[i].telemetry_due(&self.sim, &ctx, &mut self.scan_rngs[i], ev);
+            if ev.iter().any(|e| onboard_msg(e, 2 * i, |id| STATE_MESSAGES.contains(&id)).is_some()) {
                 // Refilled in place: no allocation per tick once the buffer has grown.
                 let cache = &mut self.lockstep_msgs[i];
                 cache.clear();
-                cache.extend(ev.iter().filter_map(|e| onboard_msg(e, 2 * i, &LOCKSTEP_IDS)).cloned());
+                cache.extend(ev.iter().filter_map(|e| onboard_msg(e, 2 * i, lockstep_message)).cloned());
                 self.lockstep_ms[i] = now_ms;
             }
         }

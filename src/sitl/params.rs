@@ -1,6 +1,13 @@
 //! The simulated autopilot's parameters: the PX4 names clients use, with PX4's meaning,
-//! plus the simulator's own (`SIM_*`). Values are f32 as PARAM_VALUE carries them; integer
-//! parameters are sent bytewise (the int32 bits in the float field), as PX4 does.
+//! plus the simulator's own (`SIM_*`), and the parameter microservice over them
+//! (PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET → PARAM_VALUE). Values are f32 as
+//! PARAM_VALUE carries them; integer parameters are sent bytewise (the int32 bits in the
+//! float field), as PX4 does.
+
+use super::stats::SitlStats;
+use crate::wire::Msg;
+use crate::wire::dialect::std_msgs as m;
+use crate::wire::messages::statustext;
 
 /// One parameter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -151,6 +158,65 @@ impl Params {
             if v.is_finite() && v.abs() >= 1.0e-30 { v } else { bits as f32 }
         } else {
             v
+        }
+    }
+}
+
+impl Params {
+    /// PARAM_VALUE of parameter `i`.
+    pub fn value_message(&self, i: usize) -> Msg {
+        let p = self.table[i];
+        let mut id = [0u8; 16];
+        for (b, c) in id.iter_mut().zip(p.name.bytes()) {
+            *b = c;
+        }
+        Msg::Std(m::MavMessage::PARAM_VALUE(m::PARAM_VALUE_DATA {
+            param_value: self.wire_value(i),
+            param_count: self.table.len() as u16,
+            param_index: i as u16,
+            param_id: id.into(),
+            param_type: if p.int {
+                m::MavParamType::MAV_PARAM_TYPE_INT32
+            } else {
+                m::MavParamType::MAV_PARAM_TYPE_REAL32
+            },
+        }))
+    }
+
+    /// The parameter microservice: answers PARAM_REQUEST_LIST, PARAM_REQUEST_READ and
+    /// PARAM_SET (with the value in force after it, as PX4 does, and a STATUSTEXT saying why
+    /// a set was refused) into `out`. Other messages are ignored.
+    pub fn handle(&mut self, msg: &Msg, out: &mut Vec<Msg>, st: &mut SitlStats) {
+        match msg {
+            Msg::Std(m::MavMessage::PARAM_REQUEST_LIST(_)) => {
+                out.extend((0..self.table.len()).map(|i| self.value_message(i)));
+            }
+            Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) => {
+                let idx = if r.param_index >= 0 {
+                    Some(r.param_index as usize).filter(|i| *i < self.table.len())
+                } else {
+                    r.param_id.to_str().ok().and_then(|n| self.index_of(n))
+                };
+                if let Some(i) = idx {
+                    out.push(self.value_message(i));
+                }
+            }
+            Msg::Std(m::MavMessage::PARAM_SET(s)) => {
+                let name = s.param_id.to_str().unwrap_or("").to_string();
+                let Some(i) = self.index_of(&name) else {
+                    st.refused_params += 1;
+                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: no {name}")));
+                    return;
+                };
+                let v = self.from_wire(i, s.param_value);
+                if let Err(e) = self.set(&name, v) {
+                    st.refused_params += 1;
+                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: {e}")));
+                }
+                // PX4 answers with the (possibly unchanged) value either way.
+                out.push(self.value_message(i));
+            }
+            _ => {}
         }
     }
 }

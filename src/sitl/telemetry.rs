@@ -3,37 +3,45 @@
 //! builders of every message the simulator sends. Rates above the 50 Hz control rate are
 //! sent once per control period.
 
-use super::mission::Geo;
-use super::vehicle::{Autopilot, Event, Mode};
+use super::outbox::Event;
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned, flu_to_frd};
-use crate::link::Msg;
-use crate::link::dialect::{own, std_msgs as m};
+use crate::math::Vec3;
 use crate::math::euler_zyx;
+use crate::mission::Geo;
 use crate::rng::ComponentRng;
 use crate::sensors::{ScanConfig, ideal_proximity, scan};
-use crate::sim::{Sim, VehicleStatus};
+use crate::sim::Sim;
+use crate::wire::Msg;
+use crate::wire::Px4Mode;
+use crate::wire::dialect::{own, std_msgs as m};
 
-/// Message ids.
-mod id {
-    pub const HEARTBEAT: u32 = 0;
-    pub const SYS_STATUS: u32 = 1;
-    pub const SYSTEM_TIME: u32 = 2;
-    pub const GPS_RAW_INT: u32 = 24;
-    pub const ATTITUDE: u32 = 30;
-    pub const ATTITUDE_QUATERNION: u32 = 31;
-    pub const LOCAL_POSITION_NED: u32 = 32;
-    pub const GLOBAL_POSITION_INT: u32 = 33;
-    pub const MISSION_CURRENT: u32 = 42;
-    pub const VFR_HUD: u32 = 74;
-    pub const DISTANCE_SENSOR: u32 = 132;
-    pub const BATTERY_STATUS: u32 = 147;
-    pub const AUTOPILOT_VERSION: u32 = 148;
-    pub const HOME_POSITION: u32 = 242;
-    pub const EXTENDED_SYS_STATE: u32 = 245;
-    pub const ODOMETRY: u32 = 331;
-    pub const OBSTACLE_DISTANCE: u32 = 330;
-    pub const OBSTACLE_DISTANCE_3D: u32 = 11037;
-    pub const GROUND_TRUTH: u32 = 52502;
+use crate::wire::ids as id;
+
+/// What telemetry reports of an autopilot, as the autopilot sees itself now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Status {
+    /// Flight mode.
+    pub(super) mode: Px4Mode,
+    /// HEARTBEAT.base_mode.
+    pub(super) base_mode: m::MavModeFlag,
+    /// HEARTBEAT.system_status.
+    pub(super) system_status: m::MavState,
+    /// Pre-arm checks pass (SYS_STATUS PREARM_CHECK health bit).
+    pub(super) armable: bool,
+    /// Home, world ENU (m).
+    pub(super) home: Vec3,
+    /// MISSION_CURRENT.seq, .total and .mission_state.
+    pub(super) mission_current: u16,
+    pub(super) mission_count: u16,
+    pub(super) mission_state: m::MissionState,
+    /// EXTENDED_SYS_STATE.landed_state.
+    pub(super) landed_state: m::MavLandedState,
+    /// VFR_HUD throttle, 0..1.
+    pub(super) throttle: f64,
+    /// Battery (millivolts, percent).
+    pub(super) battery: (u16, i8),
+    /// Range noise of the simulated proximity sensor (m, 1 sigma).
+    pub(super) proximity_noise_m: f64,
 }
 
 /// (message id, onboard-link default Hz, GCS-link default Hz).
@@ -55,7 +63,7 @@ const DEFAULTS: [(u32, f32, f32); 18] = [
     // "At the control rate by default" on the onboard link (issue #5); PX4 re-streams 10 Hz.
     (id::OBSTACLE_DISTANCE, 50.0, 1.0),
     (id::OBSTACLE_DISTANCE_3D, 0.0, 0.0),
-    (id::GROUND_TRUTH, 0.0, 0.0),
+    (id::FIELDPILOT_GROUND_TRUTH, 0.0, 0.0),
     // Last in the period: a companion computer that answers on ODOMETRY has every other
     // message of the same tick (obstacles included) already (see `bridge`).
     (id::ODOMETRY, 30.0, 0.0),
@@ -146,13 +154,23 @@ pub(super) struct Ctx<'a> {
 }
 
 /// Appends the telemetry due now on both links of vehicle `i`.
-pub(super) fn due(p: &mut Autopilot, i: usize, sim: &Sim, ctx: &Ctx, rng: &mut ComponentRng, ev: &mut Vec<Event>) {
+#[allow(clippy::too_many_arguments)]
+pub(super) fn due(
+    streams: &mut [Streams; 2],
+    mission_dirty: &mut bool,
+    p: &Status,
+    i: usize,
+    sim: &Sim,
+    ctx: &Ctx,
+    rng: &mut ComponentRng,
+    ev: &mut Vec<Event>,
+) {
     let mut ids = Vec::new();
     let mut obstacle: Option<Vec<Msg>> = None;
-    let noise = f64::from(p.params.get("SIM_PRX_NOISE"));
-    for kind in 0..2 {
-        p.streams[kind].due(ctx.time_s, &mut ids);
-        if p.mission_current_dirty && !ids.contains(&id::MISSION_CURRENT) {
+    let noise = p.proximity_noise_m;
+    for (kind, streams) in streams.iter_mut().enumerate() {
+        streams.due(ctx.time_s, &mut ids);
+        if *mission_dirty && !ids.contains(&id::MISSION_CURRENT) {
             ids.push(id::MISSION_CURRENT);
         }
         for &mid in &ids {
@@ -167,7 +185,7 @@ pub(super) fn due(p: &mut Autopilot, i: usize, sim: &Sim, ctx: &Ctx, rng: &mut C
             }
         }
     }
-    p.mission_current_dirty = false;
+    *mission_dirty = false;
 }
 
 fn heading_cdeg(yaw_ned: f64) -> u16 {
@@ -203,7 +221,7 @@ pub(super) fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng:
 /// Builds message `msg_id` for vehicle `i` now (several for OBSTACLE_DISTANCE_3D and
 /// DISTANCE_SENSOR), or `None` for ids this simulator does not produce.
 pub(super) fn build(
-    p: &Autopilot,
+    p: &Status,
     i: usize,
     msg_id: u32,
     sim: &Sim,
@@ -213,7 +231,6 @@ pub(super) fn build(
 ) -> Option<Vec<Msg>> {
     let v = &sim.vehicles()[i];
     let st = v.state();
-    let landed = v.status() == VehicleStatus::Landed;
     let boot_ms = (t * 1000.0).round() as u32;
     let rel = st.position_m - p.home;
     let ned = enu_to_ned(&rel);
@@ -227,16 +244,7 @@ pub(super) fn build(
     let std = |x: m::MavMessage| Some(vec![Msg::Std(x)]);
     match msg_id {
         id::HEARTBEAT => {
-            let status = if p.is_crashed() {
-                m::MavState::MAV_STATE_EMERGENCY
-            } else if p.armed() && p.in_failsafe() {
-                m::MavState::MAV_STATE_CRITICAL
-            } else if p.armed() {
-                m::MavState::MAV_STATE_ACTIVE
-            } else {
-                m::MavState::MAV_STATE_STANDBY
-            };
-            Some(vec![crate::link::dialect::px4_heartbeat(p.mode().custom_mode(), p.base_mode(), status)])
+            Some(vec![crate::wire::messages::px4_heartbeat(p.mode.custom_mode(), p.base_mode, p.system_status)])
         }
         id::SYS_STATUS => {
             use m::MavSysStatusSensor as S;
@@ -255,10 +263,10 @@ pub(super) fn build(
                 | S::MAV_SYS_STATUS_SENSOR_PROXIMITY
                 | S::MAV_SYS_STATUS_PREARM_CHECK;
             let mut health = sensors;
-            if !p.armable() {
+            if !p.armable {
                 health.remove(S::MAV_SYS_STATUS_PREARM_CHECK | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
             }
-            let (mv, pct) = battery(p, t);
+            let (mv, pct) = p.battery;
             std(m::MavMessage::SYS_STATUS(m::SYS_STATUS_DATA {
                 onboard_control_sensors_present: sensors | S::MAV_SYS_STATUS_EXTENSION_USED,
                 onboard_control_sensors_enabled: sensors,
@@ -332,7 +340,7 @@ pub(super) fn build(
         id::ODOMETRY => {
             // Velocity in the child frame (body FRD), as PX4 sends it.
             let v_body = q.inverse() * v_ned;
-            Some(vec![crate::link::dialect::odometry(
+            Some(vec![crate::wire::messages::odometry(
                 (t * 1e6).round() as u64,
                 [ned.x as f32, ned.y as f32, ned.z as f32],
                 qv,
@@ -353,9 +361,9 @@ pub(super) fn build(
         })),
         id::MISSION_CURRENT => std(m::MavMessage::MISSION_CURRENT(m::MISSION_CURRENT_DATA {
             seq: p.mission_current,
-            total: p.mission.len() as u16,
-            mission_state: p.mission_state(),
-            mission_mode: u8::from(p.mode() == Mode::Mission),
+            total: p.mission_count,
+            mission_state: p.mission_state,
+            mission_mode: u8::from(p.mode == Px4Mode::Mission),
             mission_id: 0,
             fence_id: 0,
             rally_points_id: 0,
@@ -366,10 +374,10 @@ pub(super) fn build(
             alt: geo.alt_m as f32,
             climb: st.velocity_mps.z as f32,
             heading: (f64::from(heading_cdeg(yaw)) / 100.0).round() as i16,
-            throttle: (p.throttle(st) * 100.0).round() as u16,
+            throttle: (p.throttle * 100.0).round() as u16,
         })),
         id::BATTERY_STATUS => {
-            let (mv, pct) = battery(p, t);
+            let (mv, pct) = p.battery;
             let mut voltages = [u16::MAX; 10];
             voltages[0] = mv;
             std(m::MavMessage::BATTERY_STATUS(m::BATTERY_STATUS_DATA {
@@ -430,7 +438,7 @@ pub(super) fn build(
         })),
         id::EXTENDED_SYS_STATE => std(m::MavMessage::EXTENDED_SYS_STATE(m::EXTENDED_SYS_STATE_DATA {
             vtol_state: m::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-            landed_state: p.landed_state(landed),
+            landed_state: p.landed_state,
         })),
         id::OBSTACLE_DISTANCE_3D => {
             let mut others = Vec::new();
@@ -513,7 +521,7 @@ pub(super) fn build(
                 .collect();
             Some(out)
         }
-        id::GROUND_TRUTH => {
+        id::FIELDPILOT_GROUND_TRUTH => {
             let clearance = {
                 let r = v.model().params().body.collision_radius_m;
                 let cyl =
@@ -532,15 +540,6 @@ pub(super) fn build(
         }
         _ => None,
     }
-}
-
-/// A 1S LiPo drained linearly over 7 min of armed flight (the Crazyflie's endurance):
-/// (millivolts, percent). Display only; no battery failsafe.
-fn battery(p: &Autopilot, _t: f64) -> (u16, i8) {
-    let frac = (1.0 - p.armed_time_s / 420.0).clamp(0.0, 1.0);
-    // 4.2 V full to 3.5 V empty.
-    let mv = (3500.0 + 700.0 * frac).round() as u16;
-    (mv, (frac * 100.0).round() as i8)
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 //! end of the payload, then the message's CRC_EXTRA. v2 payloads may arrive with trailing
 //! zeros truncated; the parser pads them.
 
-use super::dialect::Msg;
+use crate::wire::dialect::Msg;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
 const STX_V1: u8 = 0xFE;
@@ -334,7 +334,7 @@ pub fn encode_v2(header: MavHeader, msg: &Msg) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::link::dialect::{own, std_msgs};
+    use crate::wire::dialect::{own, std_msgs};
     use proptest::prelude::*;
 
     fn heartbeat() -> Msg {

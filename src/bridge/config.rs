@@ -1,0 +1,124 @@
+//! The bridge's settings, each checked ([`BridgeConfig::validate`]) before it is used; the
+//! parameter table ([`super::params`]) and the TOML file change them through the same check.
+
+use crate::control::apf::ApfParams;
+use crate::error::ConfigError;
+
+/// MAV_COMP_ID_OBSTACLE_AVOIDANCE.
+pub const BRIDGE_COMPID: u8 = 196;
+
+/// What the bridge sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// SET_ATTITUDE_TARGET (type_mask 7): attitude + thrust normalised to the vehicle's
+    /// maximum thrust — PX4 OFFBOARD. (ArduPilot GUIDED reads thrust as a climb rate unless
+    /// GUID_OPTIONS bit 3 is set; see the README.)
+    Attitude,
+    /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1.
+    Actuators,
+}
+
+/// Where obstacles come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObstacleSource {
+    /// OBSTACLE_DISTANCE_3D closest points (what the paper's ideal sensor gives).
+    Closest3d,
+    /// The OBSTACLE_DISTANCE scan, clustered.
+    Scan,
+}
+
+/// Bridge settings.
+#[derive(Debug, Clone)]
+pub struct BridgeConfig {
+    /// System id of the vehicle this bridge flies.
+    pub target_system: u8,
+    /// The bridge's component id (default MAV_COMP_ID_OBSTACLE_AVOIDANCE).
+    pub component_id: u8,
+    /// APF parameters and variant.
+    pub apf: ApfParams,
+    /// Output kind.
+    pub output: Output,
+    /// Obstacle source.
+    pub obstacles: ObstacleSource,
+    /// Data older than this is stale (s). Default 0.5 (PX4's and ArduPilot's proximity timeout).
+    pub stale_s: f64,
+    /// No autopilot heartbeat for this long → stop commanding (s). Default 3 (MAVSDK's).
+    pub heartbeat_timeout_s: f64,
+    /// Largest commanded tilt (rad). Default 0.6.
+    pub max_tilt_rad: f64,
+    /// Distance that counts as reaching the goal (m). Default 0.1 (the paper's).
+    pub reach_radius_m: f64,
+    /// FIELDPILOT_APF_STATUS rate (Hz). Default 4.
+    pub status_hz: f64,
+    /// Take over when the autopilot enters AUTO.MISSION (as well as on MISSION_START
+    /// addressed to the bridge).
+    pub take_over_missions: bool,
+    /// Also treat other vehicles seen in telemetry (GLOBAL_POSITION_INT of other system ids,
+    /// e.g. forwarded by the autopilot) as obstacles of this radius (m) when the proximity
+    /// sensor does not already see them; 0 = off.
+    pub peer_radius_m: f64,
+    /// How long a closest-point obstacle reading stays in use when no newer reading of that
+    /// obstacle arrives (s of the autopilot's time). Default 0.1 (5 ticks at 50 Hz): a lost
+    /// or late OBSTACLE_DISTANCE_3D does not make the obstacle vanish. 0 = only readings
+    /// of the state's own time.
+    pub obstacle_hold_s: f64,
+}
+
+impl BridgeConfig {
+    /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
+    pub fn new(sysid: u8) -> Self {
+        Self {
+            target_system: sysid,
+            component_id: BRIDGE_COMPID,
+            apf: ApfParams::default(),
+            output: Output::Attitude,
+            obstacles: ObstacleSource::Closest3d,
+            stale_s: 0.5,
+            heartbeat_timeout_s: 3.0,
+            max_tilt_rad: 0.6,
+            reach_radius_m: 0.1,
+            status_hz: 4.0,
+            take_over_missions: false,
+            peer_radius_m: 0.0,
+            obstacle_hold_s: 0.1,
+        }
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.apf.validate()?;
+        for (n, v) in [
+            ("stale_s", self.stale_s),
+            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("max_tilt_rad", self.max_tilt_rad),
+            ("reach_radius_m", self.reach_radius_m),
+            ("status_hz", self.status_hz),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError(format!("bridge.{n} must be finite and > 0 (got {v})")));
+            }
+        }
+        if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
+            return Err(ConfigError("bridge.max_tilt_rad must be below pi/2".into()));
+        }
+        if self.target_system == 0 {
+            return Err(ConfigError("bridge target system must be 1..255".into()));
+        }
+        if !(self.obstacle_hold_s.is_finite() && (0.0..=self.stale_s).contains(&self.obstacle_hold_s)) {
+            return Err(ConfigError(format!(
+                "bridge.obstacle_hold_s must be within 0..stale_s (got {})",
+                self.obstacle_hold_s
+            )));
+        }
+        if !(self.peer_radius_m.is_finite() && self.peer_radius_m >= 0.0) {
+            return Err(ConfigError(format!(
+                "bridge.peer_radius_m must be finite and >= 0 (got {})",
+                self.peer_radius_m
+            )));
+        }
+        Ok(())
+    }
+}

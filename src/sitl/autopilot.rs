@@ -1,0 +1,462 @@
+//! One simulated PX4-like autopilot: its state (mode, arming, home, failsafe, parameters, the
+//! offboard input, the mission, the flight reference) and the dispatch of incoming
+//! messages to the parts that own them — [`super::setpoints`], [`super::mission_server`],
+//! the commands (`commands.rs`), the parameter service — plus the bookkeeping after each
+//! physics step. Flying the modes is `flight.rs`. Inputs are decoded messages and the physics
+//! state; outputs are [`Event`]s and the motor command of each control period.
+//!
+//! SET_MODE (superseded by DO_SET_MODE) is still sent by older QGC and PX4 still accepts it,
+//! so it is handled here on purpose.
+#![allow(deprecated)]
+
+use super::mission_server::{Change, MissionStore};
+use super::nav::{Nav, Phase};
+use super::outbox::{Event, say};
+use super::params::Params;
+use super::setpoints::{self, Offboard, Offered};
+use super::stats::SitlStats;
+use super::telemetry::{self, Status, Streams};
+use crate::control::{Controller, DrlCascade, Se3Controller};
+use crate::math::Vec3;
+use crate::mission::Geo;
+use crate::rng::ComponentRng;
+use crate::sim::{CollisionEvent, Sim};
+use crate::vehicle::{Quadrotor, RigidBodyState};
+use crate::wire::dialect::{own, std_msgs as m};
+use crate::wire::{Msg, Px4Mode};
+use crate::world::Hit;
+
+/// Which controller the simulated autopilot flies its own modes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InnerLoop {
+    /// The paper's DRL cascade (shipped policies).
+    #[default]
+    Drl,
+    /// The SE(3) geometric controller.
+    Se3,
+}
+
+/// Where a message came from and the time it arrived.
+pub(super) struct Ctx {
+    pub link: usize,
+    pub peer_sys: u8,
+    pub peer_comp: u8,
+    pub time_s: f64,
+    pub origin: Geo,
+    pub unix_boot_us: u64,
+}
+
+/// One autopilot. The parts in sibling files (`commands.rs`, `flight.rs`) extend it.
+#[derive(Debug)]
+pub(super) struct Autopilot {
+    pub(super) index: usize,
+    pub(super) params: Params,
+    pub(super) drl: DrlCascade,
+    pub(super) se3: Se3Controller,
+    pub(super) model: Quadrotor,
+    pub(super) armed: bool,
+    pub(super) mode: Px4Mode,
+    pub(super) home: Vec3,
+    pub(super) crashed: bool,
+    pub(super) flew: bool,
+    pub(super) landed_since_s: Option<f64>,
+    pub(super) armed_at_s: f64,
+    pub(super) offboard: Offboard,
+    pub(super) nav: Option<Nav>,
+    pub(super) phase: Phase,
+    pub(super) mission: MissionStore,
+    pub(super) hold_until_s: Option<f64>,
+    pub(super) cruise_mps: Option<f64>,
+    pub(super) streams: [Streams; 2],
+    /// Time spent armed (s), for the battery model.
+    pub(super) armed_time_s: f64,
+    /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
+    /// waited for again as soon as it answers in time.
+    pub(super) lockstep_paused: bool,
+    /// Last HEARTBEAT from a ground station (MAV_TYPE_GCS), simulated time.
+    pub(super) gcs_heartbeat_s: Option<f64>,
+    /// The data link loss failsafe has fired and the GCS has not come back.
+    pub(super) gcs_lost: bool,
+    /// A failsafe chose the current mode (offboard loss, data link loss): HEARTBEAT says
+    /// MAV_STATE_CRITICAL, as PX4's does while `vehicle_status.failsafe` is set. Cleared by
+    /// the next mode change and by disarming.
+    pub(super) failsafe: bool,
+}
+
+impl Autopilot {
+    pub(super) fn new(index: usize, model: &Quadrotor, inner: InnerLoop, home: Vec3, in_air: bool) -> Self {
+        let hover = (1.0 / model.params().rotor.thrust_to_weight) as f32;
+        let mut params = Params::new((index + 1) as u8, hover);
+        if inner == InnerLoop::Se3 {
+            let _ = params.set("SIM_CONTROLLER", 1.0);
+        }
+        Self {
+            index,
+            params,
+            drl: DrlCascade::shipped(model.clone()),
+            se3: Se3Controller::new(model.clone()),
+            model: model.clone(),
+            armed: in_air,
+            mode: Px4Mode::Loiter,
+            home,
+            crashed: false,
+            flew: in_air,
+            landed_since_s: None,
+            armed_at_s: 0.0,
+            offboard: Offboard::default(),
+            nav: None,
+            phase: Phase::Climb,
+            mission: MissionStore::new(),
+            hold_until_s: None,
+            cruise_mps: None,
+            streams: [Streams::onboard(), Streams::gcs()],
+            armed_time_s: 0.0,
+            lockstep_paused: false,
+            gcs_heartbeat_s: None,
+            gcs_lost: false,
+            failsafe: false,
+        }
+    }
+
+    pub(super) fn mode(&self) -> Px4Mode {
+        self.mode
+    }
+
+    pub(super) fn armed(&self) -> bool {
+        self.armed
+    }
+
+    pub(super) fn setpoint_stamp_ms(&self) -> u32 {
+        self.offboard.stamp_ms()
+    }
+
+    pub(super) fn max_thrust_n(&self) -> f64 {
+        self.model.params().rotor.thrust_to_weight * self.model.params().weight_n()
+    }
+
+    /// The offboard proof of life (COM_OF_LOSS_T) holds at `t`.
+    pub(super) fn offboard_fresh(&self, t: f64) -> bool {
+        self.offboard.fresh(t, f64::from(self.params.get("COM_OF_LOSS_T")))
+    }
+
+    pub(super) fn set_mode(&mut self, mode: Px4Mode, why: &str, ev: &mut Vec<Event>) {
+        if self.mode != mode {
+            self.mode = mode;
+            self.failsafe = false;
+            // Hold keeps the reference where it is now (after a takeoff or a waypoint the
+            // carrot is on the target); every other mode starts its own.
+            self.nav = match (mode, self.nav) {
+                (Px4Mode::Loiter, Some(n)) => Some(Nav { target: n.carrot, ..n }),
+                _ => None,
+            };
+            self.phase = Phase::Climb;
+            self.hold_until_s = None;
+            self.offboard.rate_attitude = None;
+            if mode == Px4Mode::Mission {
+                self.mission.complete = false;
+            }
+            say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("{} mode{why}", mode.name()));
+        }
+    }
+
+    pub(super) fn arm(&mut self, t: f64, ev: &mut Vec<Event>) {
+        if !self.armed {
+            self.armed = true;
+            self.armed_at_s = t;
+            self.flew = false;
+            self.landed_since_s = None;
+            say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Armed");
+        }
+    }
+
+    pub(super) fn disarm(&mut self, why: &str, ev: &mut Vec<Event>) {
+        if self.armed {
+            self.armed = false;
+            self.failsafe = false;
+            self.drl.reset();
+            self.se3.reset();
+            say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("Disarmed{why}"));
+        }
+    }
+
+    /// Can the vehicle be armed? (PX4's pre-arm checks, reduced to what the sim knows.)
+    pub(super) fn armable(&self) -> bool {
+        !self.crashed
+    }
+
+    /// HEARTBEAT.system_status as PX4's `HEARTBEAT.hpp` sets it: STANDBY disarmed, ACTIVE
+    /// armed, CRITICAL armed with a failsafe in force; EMERGENCY after a crash.
+    fn system_status(&self) -> m::MavState {
+        if self.crashed {
+            m::MavState::MAV_STATE_EMERGENCY
+        } else if self.armed && self.failsafe {
+            m::MavState::MAV_STATE_CRITICAL
+        } else if self.armed {
+            m::MavState::MAV_STATE_ACTIVE
+        } else {
+            m::MavState::MAV_STATE_STANDBY
+        }
+    }
+
+    /// What telemetry reports now (`s` the vehicle's state, `landed` its contact).
+    pub(super) fn status(&self, s: &RigidBodyState, landed: bool) -> Status {
+        Status {
+            mode: self.mode,
+            base_mode: self.base_mode(),
+            system_status: self.system_status(),
+            armable: self.armable(),
+            home: self.home,
+            mission_current: self.mission.current,
+            mission_count: self.mission.items.len() as u16,
+            mission_state: self.mission_state(),
+            landed_state: self.landed_state(landed),
+            throttle: self.throttle(s),
+            battery: self.battery(),
+            proximity_noise_m: f64::from(self.params.get("SIM_PRX_NOISE")),
+        }
+    }
+
+    /// Appends the telemetry due now on both links.
+    pub(super) fn telemetry_due(
+        &mut self,
+        sim: &Sim,
+        ctx: &telemetry::Ctx,
+        rng: &mut ComponentRng,
+        ev: &mut Vec<Event>,
+    ) {
+        let v = &sim.vehicles()[self.index];
+        let status = self.status(v.state(), v.status() == crate::sim::VehicleStatus::Landed);
+        telemetry::due(&mut self.streams, &mut self.mission.dirty, &status, self.index, sim, ctx, rng, ev);
+    }
+
+    /// Message `id` built now (REQUEST_MESSAGE, lockstep publishing), or `None`.
+    pub(super) fn build(&self, id: u32, sim: &Sim, origin: Geo, unix_boot_us: u64, t: f64) -> Option<Vec<Msg>> {
+        let v = &sim.vehicles()[self.index];
+        let status = self.status(v.state(), v.status() == crate::sim::VehicleStatus::Landed);
+        telemetry::build(&status, self.index, id, sim, origin, unix_boot_us, t)
+    }
+
+    // ---------------------------------------------------------------- incoming messages
+
+    pub(super) fn handle(&mut self, ctx: &Ctx, msg: &Msg, sim: &Sim, ev: &mut Vec<Event>, st: &mut SitlStats) {
+        let peer = (ctx.peer_sys, ctx.peer_comp);
+        let t = ctx.time_s;
+        match msg {
+            Msg::Std(m::MavMessage::HEARTBEAT(h)) if h.mavtype == m::MavType::MAV_TYPE_GCS => {
+                self.gcs_heartbeat_s = Some(t);
+                if self.gcs_lost {
+                    self.gcs_lost = false;
+                    say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Data link regained");
+                }
+            }
+            Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
+                let p = [c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7];
+                self.command_and_ack(c.command, &p, None, ctx, sim, ev, st);
+            }
+            Msg::Std(m::MavMessage::COMMAND_INT(c)) => {
+                let p = [c.param1, c.param2, c.param3, c.param4, c.x as f32 * 1e-7, c.y as f32 * 1e-7, c.z];
+                self.command_and_ack(c.command, &p, Some((c.x, c.y)), ctx, sim, ev, st);
+            }
+            Msg::Std(m::MavMessage::SET_MODE(s)) => {
+                // Superseded by DO_SET_MODE, still sent by older QGC; no ACK exists for it.
+                if let Some(mode) = Px4Mode::from_custom_mode(s.custom_mode) {
+                    let _ = self.request_mode(mode, t, sim, ev);
+                }
+            }
+            Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(s)) => {
+                self.offer_setpoint(setpoints::attitude(s), s.time_boot_ms, t, ev, st);
+            }
+            Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)) => {
+                let r = setpoints::position(s, sim.vehicles()[self.index].state(), self.home);
+                self.offer_setpoint(r, s.time_boot_ms, t, ev, st);
+            }
+            Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(s)) => {
+                self.offer_setpoint(setpoints::motors(s), s.time_boot_ms, t, ev, st);
+            }
+            Msg::Std(
+                m::MavMessage::PARAM_REQUEST_LIST(_)
+                | m::MavMessage::PARAM_REQUEST_READ(_)
+                | m::MavMessage::PARAM_SET(_),
+            ) => {
+                let mut out = Vec::new();
+                self.params.handle(msg, &mut out, st);
+                ev.extend(out.into_iter().map(|msg| Event::Send { link: ctx.link, msg }));
+            }
+            Msg::Std(m::MavMessage::TIMESYNC(ts)) if ts.tc1 == 0 => {
+                let now_ns = (t * 1e9) as i64;
+                ev.push(Event::Send {
+                    link: ctx.link,
+                    msg: Msg::Std(m::MavMessage::TIMESYNC(m::TIMESYNC_DATA {
+                        tc1: now_ns,
+                        ts1: ts.ts1,
+                        target_system: peer.0,
+                        target_component: peer.1,
+                    })),
+                });
+            }
+            _ => {
+                let mut out = Vec::new();
+                let change = self.mission.handle(msg, ctx.link, peer, &mut out, st);
+                ev.extend(out.into_iter().map(|msg| Event::Send { link: ctx.link, msg }));
+                match change {
+                    Some(Change::Replaced) if self.mode == Px4Mode::Mission => {
+                        self.nav = None;
+                        self.phase = Phase::Climb;
+                    }
+                    Some(Change::Cleared) if self.mode == Px4Mode::Mission && self.armed => {
+                        self.set_mode(Px4Mode::Loiter, " (mission cleared)", ev);
+                    }
+                    Some(Change::CurrentSet) => {
+                        self.hold_until_s = None;
+                        self.nav = None;
+                        self.phase = Phase::Climb;
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    fn offer_setpoint(
+        &mut self,
+        r: Result<setpoints::Setpoint, setpoints::SetpointRejection>,
+        stamp: u32,
+        t: f64,
+        ev: &mut Vec<Event>,
+        st: &mut SitlStats,
+    ) {
+        match self.offboard.offer(r, stamp, t) {
+            Offered::Stale => st.stale_setpoints += 1,
+            Offered::Taken => {
+                // An answer to this tick's state or the one before (the sim did not wait
+                // for it) puts the vehicle back under lockstep after a timeout: its companion
+                // is answering again.
+                if f64::from(stamp) + 20.5 >= (t * 1000.0).round() {
+                    self.lockstep_paused = false;
+                }
+            }
+            Offered::Rejected(why) => {
+                st.rejected_setpoints += 1;
+                // Rate-limited: the first rejection and then every 50th.
+                if st.rejected_setpoints % 50 == 1 {
+                    say(
+                        ev,
+                        m::MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("Setpoint rejected: {why:?} ({} so far)", st.rejected_setpoints),
+                    );
+                }
+            }
+        }
+    }
+
+    // ---------------------------------------------------------------- after the physics
+
+    /// After the physics step: landed-state bookkeeping and auto-disarm.
+    pub(super) fn after_step(&mut self, landed: bool, t: f64, ev: &mut Vec<Event>) {
+        if !self.armed {
+            self.landed_since_s = None;
+            return;
+        }
+        if !landed {
+            self.flew = true;
+            self.landed_since_s = None;
+            return;
+        }
+        let since = *self.landed_since_s.get_or_insert(t);
+        if self.flew {
+            let k = f64::from(self.params.get("COM_DISARM_LAND"));
+            if k >= 0.0 && t - since >= k {
+                self.disarm(" (landed)", ev);
+                if matches!(self.mode, Px4Mode::Land | Px4Mode::Rtl | Px4Mode::Mission) {
+                    self.nav = None;
+                }
+            }
+        } else {
+            let k = f64::from(self.params.get("COM_DISARM_PRFLT"));
+            let taking_off = matches!(self.mode, Px4Mode::Takeoff | Px4Mode::Mission | Px4Mode::Offboard);
+            if k > 0.0 && !taking_off && t - self.armed_at_s >= k {
+                self.disarm(" (no takeoff)", ev);
+            }
+        }
+    }
+
+    /// A collision: disarm, report on both links.
+    pub(super) fn crashed(&mut self, h: &CollisionEvent, sim: &Sim, ev: &mut Vec<Event>) {
+        self.crashed = true;
+        self.armed = false;
+        let s = sim.vehicles()[self.index].state();
+        let (hit, index) = match h.hit {
+            Hit::Floor => (own::FieldpilotHit::FIELDPILOT_HIT_FLOOR, 0),
+            Hit::Ceiling => (own::FieldpilotHit::FIELDPILOT_HIT_CEILING, 0),
+            Hit::Cylinder(k) => (own::FieldpilotHit::FIELDPILOT_HIT_CYLINDER, k as u16),
+            Hit::Vehicle(k) => (own::FieldpilotHit::FIELDPILOT_HIT_VEHICLE, k as u16),
+        };
+        let ned = crate::frames::enu_to_ned(&(s.position_m - self.home));
+        say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Collision with {}: vehicle stopped", h.hit));
+        ev.push(Event::Both(Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(own::FIELDPILOT_COLLISION_DATA {
+            time_boot_ms: (h.time_s * 1000.0).round() as u32,
+            index,
+            position: [ned.x as f32, ned.y as f32, ned.z as f32],
+            speed: s.velocity_mps.norm() as f32,
+            hit,
+        }))));
+    }
+
+    fn landed_state(&self, landed: bool) -> m::MavLandedState {
+        use m::MavLandedState as L;
+        if landed {
+            L::MAV_LANDED_STATE_ON_GROUND
+        } else if matches!(self.mode, Px4Mode::Land) || (self.mode == Px4Mode::Rtl && self.phase == Phase::Descend) {
+            L::MAV_LANDED_STATE_LANDING
+        } else if self.mode == Px4Mode::Takeoff {
+            L::MAV_LANDED_STATE_TAKEOFF
+        } else {
+            L::MAV_LANDED_STATE_IN_AIR
+        }
+    }
+
+    fn mission_state(&self) -> m::MissionState {
+        use m::MissionState as S;
+        if self.mission.items.is_empty() {
+            S::MISSION_STATE_NO_MISSION
+        } else if self.mission.complete {
+            S::MISSION_STATE_COMPLETE
+        } else if self.mode == Px4Mode::Mission && self.mission.started {
+            S::MISSION_STATE_ACTIVE
+        } else if self.mission.started {
+            S::MISSION_STATE_PAUSED
+        } else {
+            S::MISSION_STATE_NOT_STARTED
+        }
+    }
+
+    fn base_mode(&self) -> m::MavModeFlag {
+        use m::MavModeFlag as F;
+        let mut f = F::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            f |= F::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        if self.mode.is_auto() {
+            f |= F::MAV_MODE_FLAG_AUTO_ENABLED | F::MAV_MODE_FLAG_GUIDED_ENABLED | F::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        } else if self.mode == Px4Mode::Offboard {
+            f |= F::MAV_MODE_FLAG_GUIDED_ENABLED | F::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        }
+        f
+    }
+
+    /// Mean commanded thrust as a fraction of the maximum (VFR_HUD throttle).
+    fn throttle(&self, s: &RigidBodyState) -> f64 {
+        let kf = self.model.params().rotor.thrust_coefficient_n_per_rpm2;
+        let thrust: f64 = s.rotor_rpm.iter().map(|w| kf * w * w).sum();
+        (thrust / self.max_thrust_n()).clamp(0.0, 1.0)
+    }
+
+    /// A 1S LiPo drained linearly over 7 min of armed flight (the Crazyflie's endurance):
+    /// (millivolts, percent). Display only; no battery failsafe.
+    fn battery(&self) -> (u16, i8) {
+        let frac = (1.0 - self.armed_time_s / 420.0).clamp(0.0, 1.0);
+        // 4.2 V full to 3.5 V empty.
+        let mv = (3500.0 + 700.0 * frac).round() as u16;
+        (mv, (frac * 100.0).round() as i8)
+    }
+}

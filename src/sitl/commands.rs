@@ -1,0 +1,264 @@
+//! MAV_CMD_* commands (COMMAND_LONG and COMMAND_INT) and mode requests, with PX4's entry
+//! conditions and COMMAND_ACK results (`src/modules/commander/Commander.cpp`), and the data
+//! link loss failsafe (COM_DL_LOSS_T, NAV_DLL_ACT).
+//!
+//! MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (superseded by REQUEST_MESSAGE) is still sent by
+//! MAVSDK as a fallback, so it is answered on purpose.
+#![allow(deprecated)]
+
+use super::autopilot::{Autopilot, Ctx};
+use super::nav::Nav;
+use super::outbox::{Event, say};
+use super::stats::SitlStats;
+use super::telemetry;
+use crate::mission::Geo;
+use crate::sim::Sim;
+use crate::wire::dialect::std_msgs as m;
+use crate::wire::{Msg, Px4Mode};
+
+fn ack(command: m::MavCmd, result: m::MavResult, peer: (u8, u8)) -> Msg {
+    Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
+        command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: peer.0,
+        target_component: peer.1,
+    }))
+}
+
+impl Autopilot {
+    /// Runs a command and answers it with COMMAND_ACK on the link it came on (refusals
+    /// counted).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn command_and_ack(
+        &mut self,
+        command: m::MavCmd,
+        p: &[f32; 7],
+        xy: Option<(i32, i32)>,
+        ctx: &Ctx,
+        sim: &Sim,
+        ev: &mut Vec<Event>,
+        st: &mut SitlStats,
+    ) {
+        let r = self.command(command, p, xy, ctx, sim, ev);
+        if r != m::MavResult::MAV_RESULT_ACCEPTED {
+            st.refused_commands += 1;
+        }
+        ev.push(Event::Send { link: ctx.link, msg: ack(command, r, (ctx.peer_sys, ctx.peer_comp)) });
+    }
+
+    /// Tries to switch mode; PX4's entry conditions.
+    /// PX4's data link loss failsafe: a ground station that has sent heartbeats and then none
+    /// for COM_DL_LOSS_T (simulated time) triggers NAV_DLL_ACT — 0 nothing (PX4's default:
+    /// the flight, offboard or mission, goes on), 1 Hold, 2 Return, 3 Land — once, until a
+    /// GCS heartbeat comes back. Called while armed and flying.
+    pub(super) fn data_link_check(&mut self, t: f64, ev: &mut Vec<Event>) {
+        let Some(last) = self.gcs_heartbeat_s else { return };
+        if self.gcs_lost || t - last <= f64::from(self.params.get("COM_DL_LOSS_T")) {
+            return;
+        }
+        self.gcs_lost = true;
+        let (mode, what) = match self.params.get("NAV_DLL_ACT") as u8 {
+            1 => (Some(Px4Mode::Loiter), "holding"),
+            2 => (Some(Px4Mode::Rtl), "returning"),
+            3 => (Some(Px4Mode::Land), "landing"),
+            _ => (None, "no action"),
+        };
+        say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Failsafe: data link lost, {what}"));
+        if let Some(mode) = mode {
+            self.set_mode(mode, " (data link lost)", ev);
+            self.failsafe = true;
+        }
+    }
+
+    pub(super) fn request_mode(&mut self, mode: Px4Mode, t: f64, sim: &Sim, ev: &mut Vec<Event>) -> m::MavResult {
+        use m::MavResult as R;
+        let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
+        match mode {
+            Px4Mode::Manual | Px4Mode::Altctl | Px4Mode::Posctl | Px4Mode::Stabilized => {
+                say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Mode needs manual control input (no RC)");
+                R::MAV_RESULT_TEMPORARILY_REJECTED
+            }
+            Px4Mode::Offboard => {
+                if !self.offboard_fresh(t) {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Offboard: no fresh setpoint");
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                self.set_mode(Px4Mode::Offboard, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+            Px4Mode::Mission => {
+                if self.mission.items.is_empty() {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Mission: no mission");
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                if self.mission.complete {
+                    self.mission.restart_at(0);
+                }
+                self.set_mode(Px4Mode::Mission, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+            Px4Mode::Takeoff => {
+                if !self.armed {
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                self.set_mode(Px4Mode::Takeoff, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+            Px4Mode::Land | Px4Mode::Rtl | Px4Mode::Loiter => {
+                if landed && mode != Px4Mode::Loiter && !self.armed {
+                    return R::MAV_RESULT_ACCEPTED;
+                }
+                self.set_mode(mode, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+        }
+    }
+
+    fn command(
+        &mut self,
+        command: m::MavCmd,
+        p: &[f32; 7],
+        _xy: Option<(i32, i32)>,
+        ctx: &Ctx,
+        sim: &Sim,
+        ev: &mut Vec<Event>,
+    ) -> m::MavResult {
+        use m::MavCmd as C;
+        use m::MavResult as R;
+        let t = ctx.time_s;
+        let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
+        match command {
+            C::MAV_CMD_COMPONENT_ARM_DISARM => {
+                let force = p[1] == 21196.0;
+                if p[0] == 1.0 {
+                    if !self.armable() {
+                        say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, "Arming denied: vehicle crashed");
+                        return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                    }
+                    self.arm(t, ev);
+                    R::MAV_RESULT_ACCEPTED
+                } else if p[0] == 0.0 {
+                    if !landed && self.armed && !force {
+                        say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Disarming denied: not landed");
+                        return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                    }
+                    self.disarm("", ev);
+                    R::MAV_RESULT_ACCEPTED
+                } else {
+                    R::MAV_RESULT_DENIED
+                }
+            }
+            C::MAV_CMD_NAV_TAKEOFF => {
+                if !self.armed || self.crashed {
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                if p[6].is_finite() {
+                    // param7 is AMSL; MIS_TAKEOFF_ALT is relative to home.
+                    let rel = f64::from(p[6]) - (ctx.origin.alt_m + self.home.z);
+                    if self.params.set("MIS_TAKEOFF_ALT", rel as f32).is_err() {
+                        return R::MAV_RESULT_DENIED;
+                    }
+                }
+                self.set_mode(Px4Mode::Takeoff, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_NAV_LAND => self.request_mode(Px4Mode::Land, t, sim, ev),
+            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.request_mode(Px4Mode::Rtl, t, sim, ev),
+            C::MAV_CMD_DO_SET_MODE => {
+                // param1 = base mode (CUSTOM_MODE_ENABLED), param2/param3 = main/sub as small floats.
+                if (p[0] as u32) & 1 == 0 {
+                    return R::MAV_RESULT_DENIED;
+                }
+                match Px4Mode::from_px4(p[1] as u8, p[2] as u8) {
+                    Some(mode) => self.request_mode(mode, t, sim, ev),
+                    None => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_MISSION_START => {
+                if self.mission.items.is_empty() || self.crashed {
+                    return R::MAV_RESULT_DENIED;
+                }
+                let first = if p[0].is_finite() && p[0] >= 0.0 { p[0] as u16 } else { 0 };
+                if usize::from(first) >= self.mission.items.len() {
+                    return R::MAV_RESULT_DENIED;
+                }
+                self.mission.restart_at(first);
+                self.arm(t, ev);
+                self.set_mode(Px4Mode::Mission, "", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_DO_REPOSITION => {
+                if !self.armed || landed {
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                let cur = sim.vehicles()[self.index].state().position_m;
+                let mut target = cur;
+                if p[4].is_finite() && p[5].is_finite() {
+                    let g = Geo { lat_deg: f64::from(p[4]), lon_deg: f64::from(p[5]), alt_m: ctx.origin.alt_m };
+                    let l = ctx.origin.local_of(&g);
+                    target.x = l.x;
+                    target.y = l.y;
+                }
+                if p[6].is_finite() {
+                    target.z = f64::from(p[6]) - ctx.origin.alt_m;
+                }
+                self.set_mode(Px4Mode::Loiter, "", ev);
+                self.nav = Some(Nav {
+                    target,
+                    carrot: cur,
+                    yaw: sim.vehicles()[self.index].state().attitude.euler_angles().2,
+                });
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_DO_CHANGE_SPEED => {
+                if p[1].is_finite() && p[1] > 0.0 {
+                    self.cruise_mps = Some(f64::from(p[1]).min(2.0));
+                }
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p[0] as u32;
+                match self.build(id, sim, ctx.origin, ctx.unix_boot_us, t) {
+                    Some(msgs) => {
+                        for msg in msgs {
+                            ev.push(Event::Send { link: ctx.link, msg });
+                        }
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    None => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                if let Some(msgs) =
+                    self.build(crate::wire::ids::AUTOPILOT_VERSION, sim, ctx.origin, ctx.unix_boot_us, t)
+                {
+                    for msg in msgs {
+                        ev.push(Event::Send { link: ctx.link, msg });
+                    }
+                }
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = p[0] as u32;
+                let interval = p[1];
+                if !interval.is_finite() || !telemetry::streamable(id) {
+                    return R::MAV_RESULT_DENIED;
+                }
+                let kind = ctx.link % 2;
+                self.streams[kind].set_interval(id, interval, t);
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_DO_MOTOR_TEST | C::MAV_CMD_ACTUATOR_TEST => {
+                if self.armed {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Motor test refused while armed");
+                    R::MAV_RESULT_DENIED
+                } else {
+                    R::MAV_RESULT_UNSUPPORTED
+                }
+            }
+            _ => R::MAV_RESULT_UNSUPPORTED,
+        }
+    }
+}

@@ -1,0 +1,70 @@
+//! Message ids, from the generated message types (`MessageData::ID`) so they cannot drift
+//! from the dialect.
+
+use super::dialect::{own, std_msgs as m};
+use mavlink::MessageData;
+
+/// HEARTBEAT.
+pub const HEARTBEAT: u32 = m::HEARTBEAT_DATA::ID;
+/// SYS_STATUS.
+pub const SYS_STATUS: u32 = m::SYS_STATUS_DATA::ID;
+/// SYSTEM_TIME.
+pub const SYSTEM_TIME: u32 = m::SYSTEM_TIME_DATA::ID;
+/// GPS_RAW_INT.
+pub const GPS_RAW_INT: u32 = m::GPS_RAW_INT_DATA::ID;
+/// ATTITUDE.
+pub const ATTITUDE: u32 = m::ATTITUDE_DATA::ID;
+/// ATTITUDE_QUATERNION.
+pub const ATTITUDE_QUATERNION: u32 = m::ATTITUDE_QUATERNION_DATA::ID;
+/// LOCAL_POSITION_NED.
+pub const LOCAL_POSITION_NED: u32 = m::LOCAL_POSITION_NED_DATA::ID;
+/// GLOBAL_POSITION_INT.
+pub const GLOBAL_POSITION_INT: u32 = m::GLOBAL_POSITION_INT_DATA::ID;
+/// MISSION_CURRENT.
+pub const MISSION_CURRENT: u32 = m::MISSION_CURRENT_DATA::ID;
+/// VFR_HUD.
+pub const VFR_HUD: u32 = m::VFR_HUD_DATA::ID;
+/// COMMAND_INT.
+pub const COMMAND_INT: u32 = m::COMMAND_INT_DATA::ID;
+/// COMMAND_LONG.
+pub const COMMAND_LONG: u32 = m::COMMAND_LONG_DATA::ID;
+/// COMMAND_ACK.
+pub const COMMAND_ACK: u32 = m::COMMAND_ACK_DATA::ID;
+/// RADIO_STATUS.
+pub const RADIO_STATUS: u32 = m::RADIO_STATUS_DATA::ID;
+/// DISTANCE_SENSOR.
+pub const DISTANCE_SENSOR: u32 = m::DISTANCE_SENSOR_DATA::ID;
+/// BATTERY_STATUS.
+pub const BATTERY_STATUS: u32 = m::BATTERY_STATUS_DATA::ID;
+/// AUTOPILOT_VERSION.
+pub const AUTOPILOT_VERSION: u32 = m::AUTOPILOT_VERSION_DATA::ID;
+/// HOME_POSITION.
+pub const HOME_POSITION: u32 = m::HOME_POSITION_DATA::ID;
+/// EXTENDED_SYS_STATE.
+pub const EXTENDED_SYS_STATE: u32 = m::EXTENDED_SYS_STATE_DATA::ID;
+/// OBSTACLE_DISTANCE.
+pub const OBSTACLE_DISTANCE: u32 = m::OBSTACLE_DISTANCE_DATA::ID;
+/// ODOMETRY.
+pub const ODOMETRY: u32 = m::ODOMETRY_DATA::ID;
+/// OBSTACLE_DISTANCE_3D (ardupilotmega).
+pub const OBSTACLE_DISTANCE_3D: u32 = m::OBSTACLE_DISTANCE_3D_DATA::ID;
+/// FIELDPILOT_GROUND_TRUTH (fieldpilot's dialect).
+pub const FIELDPILOT_GROUND_TRUTH: u32 = own::FIELDPILOT_GROUND_TRUTH_DATA::ID;
+
+/// The state messages a companion computer answers with a setpoint (ATTITUDE,
+/// ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY).
+pub const STATE_MESSAGES: [u32; 4] = [ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY];
+/// The proximity messages (OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D).
+pub const PROXIMITY_MESSAGES: [u32; 2] = [OBSTACLE_DISTANCE, OBSTACLE_DISTANCE_3D];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_are_the_numbers_of_the_mavlink_xml() {
+        assert_eq!([HEARTBEAT, ATTITUDE, LOCAL_POSITION_NED, COMMAND_LONG, COMMAND_ACK], [0, 30, 32, 76, 77]);
+        assert_eq!([OBSTACLE_DISTANCE, ODOMETRY, OBSTACLE_DISTANCE_3D, HOME_POSITION], [330, 331, 11037, 242]);
+        assert_eq!(FIELDPILOT_GROUND_TRUTH, 52502);
+    }
+}
