@@ -141,7 +141,7 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
         .unwrap()
     });
     let lines = ready_rx.recv_timeout(Duration::from_secs(5)).unwrap();
-    let addr: std::net::SocketAddr = lines[0].split_whitespace().nth(3).unwrap().parse().unwrap();
+    let addr: std::net::SocketAddr = lines[0].local;
     let mut c = Client { sock: client, sim: addr, frames: Vec::new(), last_boot_ms: 0 };
     assert!(
         c.wait(Duration::from_secs(3), |msg| matches!(msg, Msg::Std(m::MavMessage::HEARTBEAT(_))).then_some(()))

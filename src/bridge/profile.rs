@@ -9,6 +9,7 @@
 use super::config::ObstacleSource;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::ids;
+use crate::wire::messages::{command_long, set_message_interval};
 use crate::wire::{Msg, Px4CustomMode, Px4Mode};
 
 /// The modes the bridge reasons about, whatever the autopilot calls them.
@@ -114,19 +115,7 @@ pub struct Commander {
 impl Commander {
     /// COMMAND_LONG `command` with params `p`.
     pub fn command(&self, command: m::MavCmd, p: [f32; 7]) -> Msg {
-        Msg::Std(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: self.target_system,
-            target_component: 1,
-            confirmation: 0,
-        }))
+        command_long((self.target_system, 1), command, p)
     }
 
     /// DO_SET_MODE to `mode` (`None` when the autopilot has no such mode).
@@ -136,7 +125,7 @@ impl Commander {
 
     /// SET_MESSAGE_INTERVAL: message `id` at `hz`.
     pub fn set_interval(&self, id: u32, hz: f32) -> Msg {
-        self.command(m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [id as f32, 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0])
+        set_message_interval((self.target_system, 1), id, 1e6 / hz)
     }
 
     /// REQUEST_MESSAGE `id`.

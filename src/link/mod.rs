@@ -4,4 +4,5 @@
 //! done with them is `sitl` and `bridge`.
 
 pub mod bridge_server;
+pub mod fly;
 pub mod sim_server;

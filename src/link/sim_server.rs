@@ -5,9 +5,11 @@
 //! Sockets: vehicle i's onboard link binds `onboard_port + i` and sends to
 //! `onboard_remote + i` until someone writes to it, then answers the last sender (PX4's
 //! behaviour). The GCS link binds `gcs_port + i` and sends to `gcs_remote` (14550 for every
-//! vehicle, as PX4 SITL). A base port of 0 binds ephemeral ports (tests); the bound ports
-//! are printed on the ready line.
+//! vehicle, as PX4 SITL). A base port of 0 binds ephemeral ports (tests); the bound
+//! addresses are reported ([`BoundLink`]) before the first tick. When to tick is
+//! [`crate::sitl::pacing`]'s decision; this file only moves bytes and reads the clock.
 
+use crate::sitl::pacing::{Next, PaceConfig, Pacer};
 use crate::sitl::{Outgoing, Sitl};
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::frame::{self, Frame, RxStats};
@@ -79,6 +81,38 @@ impl Default for ServerConfig {
     }
 }
 
+/// Which of a vehicle's two links.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkKind {
+    /// The onboard (API / offboard) link: PX4's 14580+i → 14540+i.
+    Onboard,
+    /// The ground-station link: PX4's 18570+i → 14550.
+    Gcs,
+}
+
+/// A bound link, as reported when the simulator is ready.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoundLink {
+    /// The vehicle's MAVLink system id (1 + its index).
+    pub system_id: u8,
+    /// Onboard or GCS.
+    pub kind: LinkKind,
+    /// The local address it is bound to.
+    pub local: SocketAddr,
+    /// Where it sends until someone writes to it.
+    pub remote: SocketAddr,
+}
+
+impl std::fmt::Display for BoundLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self.kind {
+            LinkKind::Onboard => "onboard",
+            LinkKind::Gcs => "gcs",
+        };
+        write!(f, "vehicle {} {kind} {} -> {}", self.system_id, self.local, self.remote)
+    }
+}
+
 /// What a run did.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
@@ -138,28 +172,32 @@ async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
 }
 
 /// Runs the simulator until `duration_s` of simulated time, or until `stop` is set (checked
-/// at least every lockstep timeout). `ready` is called
-/// once with one line per link ("vehicle 1 onboard 127.0.0.1:14580 -> 127.0.0.1:14540").
+/// at least every lockstep timeout). `ready` is called once with every bound link (link
+/// `2i` onboard and `2i + 1` GCS of vehicle i) before the first tick.
 ///
 /// # Errors
 /// Socket errors at bind time, or tlog write errors.
 pub async fn run(
     mut sitl: Sitl,
     cfg: ServerConfig,
-    ready: impl FnOnce(&[String]),
+    ready: impl FnOnce(&[BoundLink]),
     stop: Arc<std::sync::atomic::AtomicBool>,
 ) -> std::io::Result<RunSummary> {
     let n = sitl.vehicle_count();
     let mut links = bind(n, &cfg).await?;
-    let lines: Vec<String> = links
+    let bound = links
         .iter()
         .enumerate()
         .map(|(k, l)| {
-            let local = l.socket.local_addr().map_or_else(|_| "?".into(), |a| a.to_string());
-            format!("vehicle {} {} {} -> {}", k / 2 + 1, if k % 2 == 0 { "onboard" } else { "gcs" }, local, l.peer)
+            Ok(BoundLink {
+                system_id: (k / 2 + 1) as u8,
+                kind: if k % 2 == 0 { LinkKind::Onboard } else { LinkKind::Gcs },
+                local: l.socket.local_addr()?,
+                remote: l.peer,
+            })
         })
-        .collect();
-    ready(&lines);
+        .collect::<std::io::Result<Vec<_>>>()?;
+    ready(&bound);
     let mut tlog = match &cfg.tlog {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
         None => None,
@@ -182,8 +220,8 @@ pub async fn run(
     let start = Instant::now();
     let mut out: Vec<Outgoing> = Vec::new();
     let mut frames: Vec<Frame> = Vec::new();
-    let mut tick_ready_at = Instant::now();
-    let mut resend_at = cfg.lockstep_resend.map(|d| tick_ready_at + d);
+    let since = |t: Instant| t.duration_since(start).as_secs_f64();
+    let at = |s: f64| start + Duration::from_secs_f64(s.max(0.0));
     if let Some(limit) = cfg.wait_for_takeover {
         let until = Instant::now() + limit;
         while Instant::now() < until && !sitl.all_offboard() && !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -197,64 +235,57 @@ pub async fn run(
                 }
             }
         }
-        tick_ready_at = Instant::now();
     } else {
         // First telemetry (heartbeats) before the first tick.
         sitl.step(&mut out);
         send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
     }
+    let pace = PaceConfig {
+        speed: cfg.speed,
+        lockstep: cfg.lockstep,
+        timeout_s: cfg.lockstep_timeout.as_secs_f64(),
+        resend_s: cfg.lockstep_resend.map(|d| d.as_secs_f64()),
+    };
+    let mut pacer = Pacer::new(pace, since(Instant::now()));
     loop {
         if cfg.duration_s.is_some_and(|d| sitl.time_s() >= d) || stop.load(std::sync::atomic::Ordering::Relaxed) {
             break;
         }
-        // The earliest wall time of the next tick: the pace, and in lockstep while a vehicle
-        // in OFFBOARD owes its setpoint, the timeout.
-        let paced = (cfg.speed > 0.0).then(|| start + Duration::from_secs_f64(sitl.time_s() / cfg.speed));
-        let waiting = cfg.lockstep && sitl.waiting_for_setpoints();
-        if let (true, Some(every), Some(at)) = (waiting, cfg.lockstep_resend, resend_at)
-            && Instant::now() >= at
-        {
-            sitl.resend_lockstep_state(&mut out);
-            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
-            resend_at = Some(Instant::now() + every);
-        }
-        let tick_at = if waiting {
-            let lock = tick_ready_at + cfg.lockstep_timeout;
-            Some(paced.map_or(lock, |p| p.max(lock)))
-        } else {
-            paced
-        };
-        if tick_at.is_none_or(|t| Instant::now() >= t) {
-            if waiting {
-                summary.lockstep_timeouts += 1;
-                sitl.lockstep_timed_out(&mut out);
+        let now = since(Instant::now());
+        match pacer.next(now, sitl.time_s(), sitl.waiting_for_setpoints()) {
+            Next::Resend => {
+                sitl.resend_lockstep_state(&mut out);
+                send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+                pacer.resent(now);
             }
-            sitl.step(&mut out);
-            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
-            tick_ready_at = Instant::now();
-            resend_at = cfg.lockstep_resend.map(|d| tick_ready_at + d);
-            while let Ok((k, bytes, from)) = rx.try_recv() {
-                receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+            Next::Tick { timed_out } => {
+                if timed_out {
+                    summary.lockstep_timeouts += 1;
+                    sitl.lockstep_timed_out(&mut out);
+                }
+                sitl.step(&mut out);
+                send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+                pacer.ticked(since(Instant::now()));
+                while let Ok((k, bytes, from)) = rx.try_recv() {
+                    receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+                }
+                if cfg.speed <= 0.0 {
+                    // Flat out: let the receive tasks run between ticks.
+                    tokio::task::yield_now().await;
+                }
             }
-            if tick_at.is_none() {
-                // Flat out: let the receive tasks run between ticks.
-                tokio::task::yield_now().await;
+            Next::Wait { until_s } => {
+                let got = match until_s {
+                    Some(t) => tokio::select! {
+                        m = rx.recv() => m,
+                        () = tokio::time::sleep_until(at(t).into()) => None,
+                    },
+                    None => rx.recv().await,
+                };
+                if let Some((k, bytes, from)) = got {
+                    receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
+                }
             }
-            continue;
-        }
-        let wake_at = match (waiting, tick_at, resend_at) {
-            (true, Some(t), Some(r)) => Some(t.min(r)),
-            _ => tick_at,
-        };
-        let got = match wake_at {
-            Some(t) => tokio::select! {
-                m = rx.recv() => m,
-                () = tokio::time::sleep_until(t.into()) => None,
-            },
-            None => rx.recv().await,
-        };
-        if let Some((k, bytes, from)) = got {
-            receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
         }
     }
     for r in readers {

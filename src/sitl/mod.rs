@@ -17,6 +17,7 @@ mod flight;
 mod mission_server;
 mod nav;
 mod outbox;
+pub mod pacing;
 pub mod params;
 mod setpoints;
 mod stats;

@@ -243,6 +243,34 @@ pub fn train_horizontal(
     train_env(ControllerKind::Horizontal, &mut env, &cfg, progress)
 }
 
+/// Trains the networks `only` names (all three when `None`) in the paper's order: angular
+/// and vertical in parallel, then horizontal, which flies through the angular and vertical
+/// networks just trained or, when those were not trained here, through `given` (e.g. the
+/// shipped ones). Each [`Trained`] comes back in that order.
+pub fn train_selected(
+    model: &Quadrotor,
+    cfg: &TrainConfig,
+    only: Option<ControllerKind>,
+    given: &DrlPolicies,
+    progress: &(dyn Fn(&EpisodeLog) + Sync),
+) -> Vec<Trained> {
+    let wants = |k: ControllerKind| only.is_none_or(|o| o == k);
+    let (ang, ver) = std::thread::scope(|sc| {
+        let a = wants(ControllerKind::Angular).then(|| sc.spawn(|| train_angular(model, cfg, &mut |l| progress(l))));
+        let v = wants(ControllerKind::Vertical).then(|| train_vertical(model, cfg, &mut |l| progress(l)));
+        (a.map(|a| a.join().unwrap_or_else(|e| std::panic::resume_unwind(e))), v)
+    });
+    let mut out: Vec<Trained> = ang.into_iter().chain(ver).collect();
+    if wants(ControllerKind::Horizontal) {
+        let pick = |k: ControllerKind, fallback: &Policy| {
+            out.iter().find(|t| t.kind == k).map_or_else(|| fallback.clone(), |t| t.actor.clone())
+        };
+        let (a, v) = (pick(ControllerKind::Angular, &given.angular), pick(ControllerKind::Vertical, &given.vertical));
+        out.push(train_horizontal(model, &a, &v, cfg, &mut |l| progress(l)));
+    }
+    out
+}
+
 /// Trains all three in the paper's order (angular and vertical in parallel, then
 /// horizontal) and returns them with the assembled policies.
 pub fn train_all(
@@ -250,12 +278,10 @@ pub fn train_all(
     cfg: &TrainConfig,
     progress: &(dyn Fn(&EpisodeLog) + Sync),
 ) -> ([Trained; 3], DrlPolicies) {
-    let (ang, ver) = std::thread::scope(|sc| {
-        let a = sc.spawn(|| train_angular(model, cfg, &mut |l| progress(l)));
-        let v = train_vertical(model, cfg, &mut |l| progress(l));
-        (a.join().unwrap_or_else(|e| std::panic::resume_unwind(e)), v)
-    });
-    let hor = train_horizontal(model, &ang.actor, &ver.actor, cfg, &mut |l| progress(l));
+    let mut t = train_selected(model, cfg, None, &DrlPolicies::shipped(), progress).into_iter();
+    let (Some(ang), Some(ver), Some(hor)) = (t.next(), t.next(), t.next()) else {
+        unreachable!("train_selected(None) trains all three")
+    };
     let policies =
         DrlPolicies { angular: ang.actor.clone(), vertical: ver.actor.clone(), horizontal: hor.actor.clone() };
     ([ang, ver, hor], policies)

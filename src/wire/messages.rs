@@ -63,3 +63,53 @@ pub fn px4_heartbeat(custom_mode: u32, base_mode: std_msgs::MavModeFlag, system_
         mavlink_version: 3,
     }))
 }
+
+/// COMMAND_LONG `command` with params `p`, for `target` (system, component).
+pub fn command_long(target: (u8, u8), command: std_msgs::MavCmd, p: [f32; 7]) -> Msg {
+    Msg::Std(std_msgs::MavMessage::COMMAND_LONG(std_msgs::COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: target.0,
+        target_component: target.1,
+        confirmation: 0,
+    }))
+}
+
+/// SET_MESSAGE_INTERVAL of message `id` to `interval_us` (µs; 0 = default, −1 = off), for
+/// `target`.
+pub fn set_message_interval(target: (u8, u8), id: u32, interval_us: f32) -> Msg {
+    command_long(
+        target,
+        std_msgs::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED with a position only (type_mask 0x09F8: velocity,
+/// acceleration and yaw rate ignored) in LOCAL_NED (m), for `target`; yaw NaN = keep.
+pub fn position_target_local_ned(target: (u8, u8), position_ned_m: [f32; 3], yaw_rad: f32) -> Msg {
+    Msg::Std(std_msgs::MavMessage::SET_POSITION_TARGET_LOCAL_NED(std_msgs::SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: position_ned_m[0],
+        y: position_ned_m[1],
+        z: position_ned_m[2],
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: yaw_rad,
+        yaw_rate: 0.0,
+        target_system: target.0,
+        target_component: target.1,
+        coordinate_frame: std_msgs::MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: std_msgs::PositionTargetTypemask::from_bits_truncate(0x09F8),
+    }))
+}

@@ -1,0 +1,175 @@
+//! `fieldpilot bridge`: one vehicle's companion computer, and the options `fly` shares.
+
+use super::common::{ApfArgs, runtime, stop_on_ctrl_c};
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use fieldpilot::bridge::{Bridge, BridgeConfig, ObstacleSource, Output, params};
+use fieldpilot::link::bridge_server::{parse_endpoint, run_bridge};
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum OutputArg {
+    /// SET_ATTITUDE_TARGET (attitude + normalised thrust): PX4 OFFBOARD, ArduPilot GUIDED.
+    Attitude,
+    /// FIELDPILOT_MOTOR_SETPOINT: per-motor commands, the whole cascade in the bridge.
+    Actuators,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SensorArg {
+    /// OBSTACLE_DISTANCE_3D closest points (the paper's ideal sensor).
+    Closest,
+    /// The OBSTACLE_DISTANCE 72-sector scan, clustered.
+    Scan,
+}
+
+/// Options shared by `bridge` and `fly`.
+#[derive(Args, Debug)]
+pub(crate) struct BridgeOpts {
+    /// The paper's controller variant 1, 2 or 3.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) variant: usize,
+    /// What to send.
+    #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]
+    pub(crate) output: OutputArg,
+    /// Where obstacles come from.
+    #[arg(long, value_enum, default_value_t = SensorArg::Closest)]
+    pub(crate) sensor: SensorArg,
+    #[command(flatten)]
+    pub(crate) apf: ApfArgs,
+    /// Set a bridge parameter, NAME=VALUE (repeatable; after every other option and the
+    /// config file): the names and values of `fieldpilot bridge --list-params`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub(crate) params: Vec<String>,
+}
+
+/// `fieldpilot bridge`: one vehicle's companion computer.
+#[derive(Args, Debug)]
+pub(crate) struct BridgeArgs {
+    /// The autopilot: udpin://IP:PORT (PX4 SITL's onboard link sends to 14540) or udpout://IP:PORT.
+    #[arg(long, default_value = "udpin://127.0.0.1:14540")]
+    autopilot: String,
+    /// System id of the vehicle.
+    #[arg(long, default_value_t = 1)]
+    sysid: u8,
+    /// The bridge's component id (MAV_COMP_ID_OBSTACLE_AVOIDANCE = 196, ONBOARD_COMPUTER = 191).
+    #[arg(long, default_value_t = 196)]
+    compid: u8,
+    /// Fly to this point of the autopilot's local frame, NORTH,EAST,DOWN (m); without it the
+    /// bridge waits for SET_POSITION_TARGET_LOCAL_NED addressed to its component.
+    #[arg(long, value_name = "N,E,D", allow_hyphen_values = true)]
+    goto: Option<String>,
+    /// Stop after this many seconds (wall clock).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Settings from a TOML file ([apf] and [bridge] tables; see the README); command-line
+    /// APF options apply first, the file after.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Treat other vehicles seen in telemetry (GLOBAL_POSITION_INT of other system ids) as
+    /// obstacles of this radius (m) when the proximity sensor does not see them; 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    peers: f64,
+    /// Also take over (download and fly with avoidance) when the autopilot enters AUTO.MISSION;
+    /// MAV_CMD_MISSION_START addressed to the bridge's component always does.
+    #[arg(long)]
+    take_over_missions: bool,
+    /// Print every bridge parameter (MAVLink name, TOML key, value, unit, meaning) and exit.
+    #[arg(long)]
+    list_params: bool,
+    #[command(flatten)]
+    opts: BridgeOpts,
+}
+
+/// The bridge configuration the options give, for vehicle `sysid` on component `compid`.
+pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<BridgeConfig> {
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let base = o.apf.params(&fieldpilot::control::DrlCascade::shipped(model))?;
+    let variant = fieldpilot::eval::tables::variant_of(o.variant)
+        .ok_or_else(|| anyhow::anyhow!("--variant {}: the paper's controllers are 1, 2 and 3", o.variant))?;
+    let mut c = BridgeConfig::new(sysid);
+    c.component_id = compid;
+    c.apf = fieldpilot::control::apf::ApfParams { variant, ..base };
+    c.output = match o.output {
+        OutputArg::Attitude => Output::Attitude,
+        OutputArg::Actuators => Output::Actuators,
+    };
+    c.obstacles = match o.sensor {
+        SensorArg::Closest => ObstacleSource::Closest3d,
+        SensorArg::Scan => ObstacleSource::Scan,
+    };
+    c.validate()?;
+    Ok(c)
+}
+
+/// `c` with the `--param` assignments applied.
+pub(crate) fn apply_params(mut c: BridgeConfig, assignments: &[String]) -> Result<BridgeConfig> {
+    for a in assignments {
+        c = params::assign(&c, a).map_err(|e| anyhow::anyhow!("--param {a}: {e}"))?;
+    }
+    Ok(c)
+}
+
+pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
+    let mut cfg = bridge_config(&a.opts, a.sysid, a.compid)?;
+    cfg.take_over_missions = a.take_over_missions;
+    cfg.peer_radius_m = a.peers;
+    cfg.validate()?;
+    if let Some(p) = &a.config {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        cfg = params::from_toml(&cfg, &text).map_err(|e| anyhow::anyhow!("bad config file {}: {e}", p.display()))?;
+    }
+    cfg = apply_params(cfg, &a.opts.params)?;
+    if a.list_params {
+        print!("{}", params::describe(&cfg));
+        return Ok(ExitCode::SUCCESS);
+    }
+    let endpoint = parse_endpoint(&a.autopilot).map_err(|e| anyhow::anyhow!(e))?;
+    let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x()))?;
+    if let Some(g) = &a.goto {
+        let v: Vec<f64> = g
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--goto {g}: expected N,E,D in metres"))?;
+        if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
+            bail!("--goto {g}: expected N,E,D in metres");
+        }
+        let enu = fieldpilot::frames::ned_to_enu(&fieldpilot::math::Vec3::new(v[0], v[1], v[2]));
+        b.set_goal(enu, 0.0, &mut Vec::new());
+    }
+    let summary = runtime()?
+        .block_on(async {
+            let stop = stop_on_ctrl_c();
+            if let Some(d) = a.duration {
+                let flag = stop.clone();
+                tokio::spawn(async move {
+                    tokio::time::sleep(std::time::Duration::from_secs_f64(d.max(0.0))).await;
+                    flag.store(true, std::sync::atomic::Ordering::Relaxed);
+                });
+            }
+            run_bridge(b, endpoint, a.sysid, a.compid, stop.clone(), |addr| {
+                println!(
+                    "fieldpilot bridge: vehicle {} via {} (local {addr}), component {}",
+                    a.sysid, a.autopilot, a.compid
+                );
+                let _ = std::io::stdout().flush();
+            })
+            .await
+        })
+        .with_context(|| format!("cannot open the autopilot link {}", a.autopilot))?;
+    println!(
+        "fieldpilot bridge: {:?}; {} setpoints sent ({} withheld), {} holds; rx {} frames ({} rejected), tx {}",
+        summary.state.unwrap_or(fieldpilot::bridge::State::Idle),
+        summary.bridge.setpoints,
+        summary.bridge.withheld,
+        summary.bridge.holds,
+        summary.rx.frames,
+        summary.rx.rejected(),
+        summary.tx
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,221 @@
+//! Argument groups and helpers shared by several subcommands: the paper's scenarios, the
+//! vehicle file, the control and physics rates, the APF parameters, world files, output.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use fieldpilot::control::DrlCascade;
+use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
+use fieldpilot::eval::experiment::Scenario;
+use fieldpilot::sim::SimConfig;
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::world::{World, scenario};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The bundled default world of `fieldpilot run` and `fieldpilot sim`.
+pub(crate) const OPEN_CROSSING: &str = include_str!("../../missions/worlds/open_crossing.toml");
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ScenarioKind {
+    /// §5.2: cylinders around the origin, three vehicles crossing over 16 m.
+    Crossing,
+    /// §5.3.2: three r = 1.5 m cylinders trapping three vehicles near the origin.
+    Trap,
+    /// §5.3.4 / Table 6: one vehicle, twelve r = 0.4 m cylinders.
+    Single,
+}
+
+/// One of the paper's seeded worlds.
+#[derive(Args, Debug, Clone)]
+pub(crate) struct ScenarioArgs {
+    /// Which of the paper's scenarios.
+    #[arg(long, value_enum)]
+    pub(crate) scenario: Option<ScenarioKind>,
+    /// Minimum surface gap between cylinders, d_min (m). Crossing default 0.7; trap default
+    /// 0.7 (fieldpilot's choice, the paper gives none); single is fixed at 0.6.
+    #[arg(long, allow_negative_numbers = true)]
+    pub(crate) dmin: Option<f64>,
+    /// Number of cylinders N (crossing only; the paper uses 9, 12 and 15).
+    #[arg(long, default_value_t = 12)]
+    pub(crate) n: usize,
+    /// Master seed of the world: the same seed gives the same world on any machine, and it is
+    /// the `world_seed` column of eval's CSV. Default 0 (`fly`: 2, a (0.7, 12) forest all
+    /// three vehicles cross).
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+}
+
+impl ScenarioArgs {
+    /// The seed, or `default`.
+    pub(crate) fn seed_or(&self, default: u64) -> u64 {
+        self.seed.unwrap_or(default)
+    }
+
+    /// The scenario as the experiment runner names it (for scoring), `default` when none was
+    /// given.
+    pub(crate) fn eval_scenario(&self, default: ScenarioKind) -> Scenario {
+        match self.scenario.unwrap_or(default) {
+            ScenarioKind::Crossing => Scenario::Crossing { d_min_m: self.dmin.unwrap_or(0.7), n: self.n },
+            ScenarioKind::Trap => Scenario::Trap,
+            ScenarioKind::Single => Scenario::Single,
+        }
+    }
+
+    /// The generated world (`default` scenario and seed when none was given), with `agents`
+    /// crossing vehicles.
+    pub(crate) fn generate(&self, default: ScenarioKind, default_seed: u64, agents: usize) -> Result<World> {
+        let seed = self.seed_or(default_seed);
+        Ok(match self.scenario.unwrap_or(default) {
+            ScenarioKind::Crossing => {
+                if agents == 0 {
+                    bail!("--agents must be at least 1");
+                }
+                let mut p = scenario::CrossingParams::paper(self.dmin.unwrap_or(0.7), self.n);
+                p.vehicles = agents;
+                scenario::crossing(&p, seed)?
+            }
+            ScenarioKind::Trap => scenario::trap(self.dmin.unwrap_or(0.7), seed)?,
+            ScenarioKind::Single => {
+                if self.dmin.is_some_and(|d| d != 0.6) {
+                    bail!("--scenario single uses the paper's fixed d_min = 0.6 m");
+                }
+                scenario::single_agent(seed)?
+            }
+        })
+    }
+}
+
+/// A world file, with the file's path in every error.
+pub(crate) fn read_world(p: &Path) -> Result<World> {
+    Ok(World::from_file(p)?)
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct RateArgs {
+    /// Control rate (Hz); commands and output rows are on this grid.
+    #[arg(long, default_value_t = 50)]
+    pub(crate) control_hz: u32,
+    /// Physics rate (Hz); an integer multiple of the control rate.
+    #[arg(long, default_value_t = 500)]
+    pub(crate) physics_hz: u32,
+}
+
+impl RateArgs {
+    pub(crate) fn config(&self) -> Result<SimConfig> {
+        Ok(SimConfig::try_new(self.control_hz, self.physics_hz)?)
+    }
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct VehicleOpt {
+    /// Vehicle file (TOML); default the bundled Crazyflie 2.0 (missions/vehicles/cf2x.toml).
+    #[arg(long)]
+    pub(crate) vehicle: Option<PathBuf>,
+    /// Override the motor time constant T_m of Eq. (4) (s); 0 = instantaneous motors.
+    #[arg(long, allow_negative_numbers = true)]
+    pub(crate) motor_time_constant: Option<f64>,
+}
+
+impl VehicleOpt {
+    pub(crate) fn load(&self) -> Result<Quadrotor> {
+        let mut p = match &self.vehicle {
+            Some(path) => VehicleParams::from_file(path)?,
+            None => VehicleParams::cf2x(),
+        };
+        if let Some(tm) = self.motor_time_constant {
+            p.motor.time_constant_s = tm;
+            p.validate().map_err(|e| anyhow::anyhow!("--motor-time-constant: {e}"))?;
+        }
+        Ok(Quadrotor::new(p))
+    }
+}
+
+/// APF parameters for the paper's controllers (defaults: the paper's §5.2).
+#[derive(Args, Debug)]
+pub(crate) struct ApfArgs {
+    /// λ of Eq. (23).
+    #[arg(long, default_value_t = 0.18)]
+    pub(crate) lambda: f64,
+    /// Sensing range d (m).
+    #[arg(long, default_value_t = 2.0)]
+    pub(crate) sensing_range: f64,
+    /// Clipping bound d_c (m).
+    #[arg(long, default_value_t = 0.5)]
+    pub(crate) clip: f64,
+    /// v̄, the test-time velocity bound (m/s).
+    #[arg(long, default_value_t = 2.0)]
+    pub(crate) v_bar: f64,
+    /// ṽ of Eq. (18) (m/s): the paper's 1.5. `--v-tilde measured` uses the shipped network's
+    /// own natural velocity at e_rad = d_c (0.59 m/s; see the README for both).
+    #[arg(long, default_value = "1.5")]
+    pub(crate) v_tilde: String,
+    /// Target velocity (Eq. 22) by the analytic Hessian instead of the paper's time difference.
+    #[arg(long)]
+    pub(crate) hessian: bool,
+    /// Beyond the paper: damp the repulsion within this distance of the target (m; 0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) gnron_radius: f64,
+    /// Beyond the paper: vortex gain (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) vortex: f64,
+}
+
+impl ApfArgs {
+    /// The parameters, checked (`--v-tilde measured` is measured on `cascade`).
+    pub(crate) fn params(&self, cascade: &DrlCascade) -> Result<ApfParams> {
+        let v_tilde_mps = if self.v_tilde == "measured" {
+            fieldpilot::control::natural_velocity(cascade, self.clip).ok_or_else(|| {
+                anyhow::anyhow!("--v-tilde measured: the network never decelerates at d_c = {}", self.clip)
+            })?
+        } else {
+            self.v_tilde
+                .parse::<f64>()
+                .with_context(|| format!("--v-tilde {}: expected m/s or `measured`", self.v_tilde))?
+        };
+        let p = ApfParams {
+            lambda: self.lambda,
+            sensing_range_m: self.sensing_range,
+            clip_m: self.clip,
+            v_bar_mps: self.v_bar,
+            v_tilde_mps,
+            target_velocity: if self.hessian {
+                TargetVelocityMethod::Hessian
+            } else {
+                TargetVelocityMethod::TimeDifference
+            },
+            gnron_radius_m: self.gnron_radius,
+            vortex_gain: self.vortex,
+            ..ApfParams::default()
+        };
+        p.validate()?;
+        Ok(p)
+    }
+}
+
+/// Writes `text` to `path`, or to standard output.
+pub(crate) fn write_out(path: Option<&Path>, text: &str) -> Result<()> {
+    match path {
+        Some(p) => std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display())),
+        None => {
+            std::io::stdout().write_all(text.as_bytes())?;
+            Ok(())
+        }
+    }
+}
+
+/// A single-threaded tokio runtime for the socket shells.
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_current_thread().enable_all().build()?)
+}
+
+/// A stop flag set by Ctrl-C (SIGINT), for the shells' clean stops.
+pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    stop
+}

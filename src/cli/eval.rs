@@ -1,0 +1,328 @@
+//! `fieldpilot eval` (the paper's Tables 2–7 and the controller report) and `fieldpilot plot`
+//! (one trial from above).
+
+use super::common::{ApfArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world};
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub(crate) struct EvalArgs {
+    #[command(subcommand)]
+    what: Option<EvalWhat>,
+    #[command(flatten)]
+    tables: TablesArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum EvalWhat {
+    /// Step responses and point-to-point flights: DRL cascade beside the SE(3) baseline.
+    Controllers(ControllersArgs),
+}
+
+/// The paper's experiments: `fieldpilot eval --table 2 --trials 1000` is its protocol.
+#[derive(Args, Debug)]
+struct TablesArgs {
+    /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, or `extras` (beyond the paper);
+    /// repeatable; default 2, 4, 5 and 6.
+    #[arg(long = "table")]
+    tables: Vec<String>,
+    /// Trials per cell; the paper's protocol is 1000.
+    #[arg(long, default_value_t = 100)]
+    trials: usize,
+    /// Master seed of the worlds (trial k of every cell flies the same world).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Table 2 only: this environment, as D_MIN,N (repeatable); default the paper's four.
+    #[arg(long = "env", value_name = "D_MIN,N")]
+    envs: Vec<String>,
+    /// Tables 2 and 4 only: these controllers (1, 2, 3; repeatable); default all three.
+    #[arg(long = "controller")]
+    controllers: Vec<usize>,
+    /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here;
+    /// the JSON lines grow trial by trial while the run goes.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue an interrupted run: keep the trials already in <out>/<table>_trials.jsonl and
+    /// run only the missing ones (same options and seed required).
+    #[arg(long, requires = "out")]
+    resume: bool,
+    #[command(flatten)]
+    apf: ApfArgs,
+}
+
+#[derive(Args, Debug)]
+struct ControllersArgs {
+    /// Seed of the random targets.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Attitude, vertical and horizontal steps per section.
+    #[arg(long, default_value_t = 20)]
+    steps: usize,
+    /// 3-D point-to-point flights.
+    #[arg(long, default_value_t = 100)]
+    flights: usize,
+    /// Directory with angular.toml, vertical.toml, horizontal.toml (default: the shipped policies).
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    #[command(flatten)]
+    vehicle: VehicleOpt,
+    /// Write controllers.md and controllers.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// `fieldpilot plot`: one trial, flown in-process, drawn from above.
+#[derive(Args, Debug)]
+pub(crate) struct PlotArgs {
+    /// The world: one of the paper's scenarios (default crossing; ignored with --world).
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Fly this world file instead of a generated one.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Controller: 1, 2, 3 (the paper's APF + DRL variants) or `astar` (A* + SE(3)).
+    #[arg(long, default_value = "1")]
+    controller: String,
+    /// Feed the controllers the clustered 72-sector scan instead of ideal proximity.
+    #[arg(long)]
+    scan: bool,
+    /// Output SVG (default trial.svg).
+    #[arg(long, default_value = "trial.svg")]
+    out: PathBuf,
+    #[command(flatten)]
+    apf: ApfArgs,
+}
+
+pub(crate) fn eval(a: EvalArgs) -> Result<ExitCode> {
+    match a.what {
+        Some(EvalWhat::Controllers(c)) => eval_controllers(c),
+        None => eval_tables(a.tables),
+    }
+}
+
+fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
+    use fieldpilot::control::{DrlCascade, DrlPolicies};
+    let model = a.vehicle.load()?;
+    let policies = match &a.policies {
+        Some(d) => DrlPolicies::from_dir(d)?,
+        None => DrlPolicies::shipped(),
+    };
+    let drl = DrlCascade::new(model.clone(), policies);
+    let report = fieldpilot::eval::controllers::run(&model, &drl, a.seed, a.steps, a.flights);
+    let md = report.to_markdown();
+    print!("{md}");
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::write(dir.join("controllers.md"), &md)?;
+        std::fs::write(dir.join("controllers.json"), report.to_json())?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
+    use fieldpilot::eval::experiment::{Experiment, summarize, to_csv, to_jsonl};
+    use fieldpilot::eval::tables::{Table, cells, markdown, variant_of};
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let base = a.apf.params(&cascade)?;
+    let envs = a
+        .envs
+        .iter()
+        .map(|e| {
+            let (d, n) = e.split_once(',').ok_or_else(|| anyhow::anyhow!("--env {e}: expected D_MIN,N"))?;
+            Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let variants = a
+        .controllers
+        .iter()
+        .map(|&k| {
+            variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: the paper's controllers are 1, 2 and 3"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let names =
+        if a.tables.is_empty() { vec!["2".into(), "4".into(), "5".into(), "6".into()] } else { a.tables.clone() };
+    let mut tables: Vec<Table> = Vec::new();
+    for t in &names {
+        let t = Table::parse(t).ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7 or extras"))?;
+        if !tables.contains(&t) {
+            tables.push(t);
+        }
+    }
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    for table in tables {
+        let e = Experiment { cells: cells(table, &base, &envs, &variants), trials: a.trials, seed: a.seed, threads };
+        let total = e.cells.len() * e.trials;
+        let start = std::time::Instant::now();
+        let name = table.name();
+        // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
+        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        // Incremental record: every finished trial is appended (and flushed) at once, so an
+        // interrupted run loses nothing; `--resume` picks it up.
+        let (done, sink) = match &a.out {
+            Some(dir) => {
+                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+                let path = dir.join(format!("{name}_trials.jsonl"));
+                let done = if a.resume && path.exists() {
+                    let text =
+                        std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+                    let (done, bad) = fieldpilot::eval::experiment::read_jsonl(&e, &text);
+                    eprintln!(
+                        "fieldpilot eval {name}: resuming, {} trials done, {bad} unreadable line(s) skipped",
+                        done.len()
+                    );
+                    done
+                } else {
+                    Vec::new()
+                };
+                // Rewrite what is kept (drops a torn last line), then append.
+                let mut f = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
+                for r in &done {
+                    writeln!(f, "{}", fieldpilot::eval::experiment::to_jsonl_line(&e, r))?;
+                }
+                f.flush()?;
+                (done, Some(std::sync::Mutex::new(f)))
+            }
+            None => (Vec::new(), None),
+        };
+        let write_err = std::sync::Mutex::new(None::<std::io::Error>);
+        let on_record = |r: &fieldpilot::eval::experiment::TrialRecord| {
+            if let Some(m) = &sink {
+                let mut f = m.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                let line = fieldpilot::eval::experiment::to_jsonl_line(&e, r);
+                if let Err(err) = writeln!(f, "{line}").and_then(|()| f.flush()) {
+                    *write_err.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(err);
+                }
+            }
+        };
+        let records =
+            fieldpilot::eval::experiment::run_resumable(&model, &cascade, &e, done, &on_record, &|done, total| {
+                let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
+                if done % every == 0 || done == total {
+                    let el = start.elapsed().as_secs_f64();
+                    let eta = el / done as f64 * (total - done) as f64;
+                    let bar: String = (0..30).map(|i| if i * total < 30 * done { '#' } else { '.' }).collect();
+                    let line =
+                        format!("fieldpilot eval {name}: [{bar}] {done}/{total} trials, {el:.1} s, ~{eta:.0} s left");
+                    if tty { eprint!("\r{line}") } else { eprintln!("{line}") }
+                }
+            });
+        if tty {
+            eprintln!();
+        }
+        if let Some(err) = write_err.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner) {
+            bail!("writing the trial records failed: {err}");
+        }
+        let failed = records.iter().filter(|r| r.error.is_some()).count();
+        if failed > 0 {
+            eprintln!(
+                "fieldpilot eval {name}: {failed} trial(s) panicked; they are in the JSON lines with their message"
+            );
+        }
+        let md = markdown(table, &e, &records);
+        let elapsed = start.elapsed().as_secs_f64();
+        print!("{md}");
+        println!("\n{total} trials in {elapsed:.1} s on {threads} thread(s)\n");
+        if let Some(dir) = &a.out {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            let cmd = format!(
+                "fieldpilot eval --table {} --trials {} --seed {}{}",
+                if table == Table::Extras { "extras" } else { &name[5..] },
+                a.trials,
+                a.seed,
+                if a.envs.is_empty() && a.controllers.is_empty() {
+                    ""
+                } else {
+                    " (restricted: see --env/--controller)"
+                }
+            );
+            let doc =
+                format!("<!-- made by `{cmd}`; {total} trials in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
+            std::fs::write(dir.join(format!("{name}.md")), doc)?;
+            std::fs::write(dir.join(format!("{name}_trials.csv")), to_csv(&e, &records))?;
+            // The complete, ordered file (written beside, then renamed over the incremental one).
+            let tmp = dir.join(format!("{name}_trials.jsonl.tmp"));
+            std::fs::write(&tmp, to_jsonl(&e, &records))?;
+            std::fs::rename(&tmp, dir.join(format!("{name}_trials.jsonl")))?;
+            let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
+            let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
+            let svg = fieldpilot::eval::plot::bar_chart(
+                &format!("{name}: success rate per vehicle ({} trials per cell)", e.trials),
+                "SCR",
+                &groups,
+                &[("SCR".into(), sums.iter().map(|m| m.scr()).collect())],
+            );
+            std::fs::write(dir.join(format!("{name}_scr.svg")), svg)?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
+    use fieldpilot::eval::experiment::{Cell, Method, SensorChoice, fly};
+    use fieldpilot::eval::plot::{Track, top_view};
+    use fieldpilot::eval::tables::variant_of;
+    use fieldpilot::sim::Outcome;
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let base = a.apf.params(&cascade)?;
+    let scenario = a.scenario.eval_scenario(ScenarioKind::Crossing);
+    let seed = a.scenario.seed_or(0);
+    let world = match &a.world {
+        Some(p) => read_world(p)?,
+        None => a.scenario.generate(ScenarioKind::Crossing, 0, 3)?,
+    };
+    let method = if a.controller == "astar" {
+        Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default())
+    } else {
+        let k: usize = a
+            .controller
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--controller {}: expected 1, 2, 3 or astar", a.controller))?;
+        let variant = variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 or astar"))?;
+        Method::Apf(fieldpilot::control::apf::ApfParams { variant, ..base })
+    };
+    let sensor = if a.scan { SensorChoice::Scan { noise_std_m: 0.0 } } else { SensorChoice::Ideal };
+    let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000 };
+    let Some(r) = fly(&model, &cascade, &cell, &world, seed) else {
+        bail!("A* found no path in this world");
+    };
+    let dt = fieldpilot::sim::SimConfig::default().control_dt();
+    let tracks: Vec<Track> = r
+        .vehicles
+        .iter()
+        .zip(&world.vehicles)
+        .map(|(v, spec)| {
+            let collision = match v.outcome {
+                Outcome::Collided { time_s, .. } => {
+                    let k = ((time_s / dt).round() as usize).min(v.path_m.len().saturating_sub(1));
+                    v.path_m.get(k).map(|p| (p.x, p.y))
+                }
+                _ => None,
+            };
+            Track {
+                name: format!("{}: {}", v.name, v.outcome),
+                points: v.path_m.iter().map(|p| (p.x, p.y)).collect(),
+                target: (spec.target_m[0], spec.target_m[1]),
+                collision,
+            }
+        })
+        .collect();
+    let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
+    let title = format!("{} — controller {}{}", world.name, a.controller, if a.scan { ", scan" } else { "" });
+    std::fs::write(&a.out, top_view(&title, &circles, &tracks))
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    for v in &r.vehicles {
+        println!("{}: {} (min clearance {:.3} m, {} sharp turns)", v.name, v.outcome, v.min_clearance_m, v.sharp_turns);
+    }
+    println!("wrote {}", a.out.display());
+    Ok(if r.any_collision() { ExitCode::from(3) } else { ExitCode::SUCCESS })
+}

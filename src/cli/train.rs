@@ -1,0 +1,225 @@
+//! `fieldpilot train`: TD3 (paper §4.1, Table 1) for the three actor networks, with the
+//! per-network seeds, the learning curves and a table of rates.
+
+use super::common::VehicleOpt;
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum TrainWhich {
+    /// The angular network α_a (pitch prototype).
+    Angular,
+    /// The vertical network α_v.
+    Vertical,
+    /// The horizontal network α_h (flies through the angular and vertical networks of --policies).
+    Horizontal,
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct TrainArgs {
+    /// Master seed; the same seeds give bit-identical policy files on the same machine.
+    /// The shipped policies come from `--seed 1 --angular-seed 3` (see README).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Seed of the angular network only (default: --seed).
+    #[arg(long)]
+    angular_seed: Option<u64>,
+    /// Seed of the vertical network only (default: --seed).
+    #[arg(long)]
+    vertical_seed: Option<u64>,
+    /// Seed of the horizontal network only (default: --seed).
+    #[arg(long)]
+    horizontal_seed: Option<u64>,
+    /// Episodes per controller (the paper: 200).
+    #[arg(long, default_value_t = 200)]
+    episodes: usize,
+    /// Output directory for the policy files, learning curve CSV and SVG.
+    #[arg(long, default_value = "train-out")]
+    out: PathBuf,
+    /// Train only one controller.
+    #[arg(long, value_enum)]
+    only: Option<TrainWhich>,
+    /// Directory with angular.toml and vertical.toml for `--only horizontal` (default: the shipped ones).
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    #[command(flatten)]
+    vehicle: VehicleOpt,
+    /// Print a line every N episodes (0 = only the summary).
+    #[arg(long, default_value_t = 1)]
+    print_every: usize,
+    /// Uniformly random actions for this many steps before the actor acts (default: the Td3Config default).
+    #[arg(long)]
+    random_steps: Option<usize>,
+    /// Exploration noise σ on the actor's action, for every network (default: 0.1, and 0.2 for the horizontal one).
+    #[arg(long)]
+    exploration_noise: Option<f32>,
+    /// Adam learning rate (the paper: 1e-3).
+    #[arg(long)]
+    learning_rate: Option<f32>,
+}
+
+pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
+    use fieldpilot::control::DrlPolicies;
+    use fieldpilot::eval::plot::{Series, line_chart};
+    use fieldpilot::train::{ControllerKind, EpisodeLog, TrainConfig, Trained, train_selected};
+    use std::time::Instant;
+
+    let model = a.vehicle.load()?;
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let mut cfg = TrainConfig {
+        episodes: a.episodes,
+        seed: a.seed,
+        seed_overrides: [a.angular_seed, a.vertical_seed, a.horizontal_seed],
+        ..TrainConfig::default()
+    };
+    if let Some(v) = a.random_steps {
+        cfg.td3.random_steps = v;
+    }
+    if let Some(v) = a.exploration_noise {
+        cfg.td3.exploration_noise = v;
+        cfg.horizontal_exploration_noise = v;
+    }
+    if let Some(v) = a.learning_rate {
+        cfg.td3.learning_rate = v;
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let start = Instant::now();
+    let every = a.print_every;
+    let print = move |l: &EpisodeLog| {
+        if every > 0 && (l.episode.is_multiple_of(every) || l.episode == 1) {
+            let secs = start.elapsed().as_secs_f64();
+            eprintln!(
+                "{:<10} episode {:>4}  return {:>8.4}  final |e| {:>8.4}  critic loss {:>10.3e}  {:>6} steps  {:>7.1} s",
+                l.controller.name(),
+                l.episode,
+                l.episode_return,
+                l.final_abs_error,
+                l.critic_loss,
+                l.total_steps,
+                secs
+            );
+        }
+    };
+    // Per network: wall time from its start to its last episode, taken from the progress.
+    let spans = std::sync::Mutex::new(Vec::<(ControllerKind, f64, f64)>::new());
+    let record = |l: &EpisodeLog| {
+        print(l);
+        let now = start.elapsed().as_secs_f64();
+        let mut s = spans.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        match s.iter_mut().find(|x| x.0 == l.controller) {
+            Some(x) => x.2 = now,
+            None => s.push((l.controller, now, now)),
+        }
+    };
+    let which = a.only;
+    let given = match &a.policies {
+        Some(d) => DrlPolicies {
+            angular: fieldpilot::control::drl::load_policy(d, "angular", 2)?,
+            vertical: fieldpilot::control::drl::load_policy(d, "vertical", 2)?,
+            horizontal: DrlPolicies::shipped().horizontal,
+        },
+        None => DrlPolicies::shipped(),
+    };
+    let only = which.map(|w| match w {
+        TrainWhich::Angular => ControllerKind::Angular,
+        TrainWhich::Vertical => ControllerKind::Vertical,
+        TrainWhich::Horizontal => ControllerKind::Horizontal,
+    });
+    let trained = train_selected(&model, &cfg, only, &given, &record);
+    let spans = spans.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+    // Each network's own span, from the time the previous stage ended (the first episode is
+    // logged only at its end).
+    let results: Vec<(Trained, f64)> = trained
+        .into_iter()
+        .map(|t| {
+            let secs = spans.iter().find(|x| x.0 == t.kind).map_or(0.0, |x| {
+                let began = if t.kind == ControllerKind::Horizontal {
+                    spans.iter().filter(|y| y.0 != ControllerKind::Horizontal).map(|y| y.2).fold(0.0, f64::max)
+                } else {
+                    0.0
+                };
+                x.2 - began
+            });
+            (t, secs)
+        })
+        .collect();
+    let mut command = format!("fieldpilot train --seed {} --episodes {}", a.seed, a.episodes);
+    for (flag, v) in [("angular", a.angular_seed), ("vertical", a.vertical_seed), ("horizontal", a.horizontal_seed)] {
+        if let Some(v) = v {
+            command.push_str(&format!(" --{flag}-seed {v}"));
+        }
+    }
+    if let Some(w) = which {
+        command.push_str(&format!(" --only {}", format!("{w:?}").to_lowercase()));
+    }
+    for (flag, v) in [
+        ("random-steps", a.random_steps.map(|v| v.to_string())),
+        ("exploration-noise", a.exploration_noise.map(|v| v.to_string())),
+        ("learning-rate", a.learning_rate.map(|v| v.to_string())),
+    ] {
+        if let Some(v) = v {
+            command.push_str(&format!(" --{flag} {v}"));
+        }
+    }
+    let mut csv = String::from("controller,episode,return,final_abs_error,critic_loss,total_steps\n");
+    let mut panels = Vec::new();
+    println!(
+        "{:<10} {:>9} {:>10} {:>10} {:>12} {:>13} {:>13}",
+        "network", "episodes", "env steps", "updates", "wall time", "env steps/s", "updates/s"
+    );
+    for (t, secs) in &results {
+        let steps = t.env_steps / t.log.len().max(1);
+        let file = t.policy_file(&cfg, &model.params().name, steps, &command);
+        let path = a.out.join(format!("{}.toml", t.kind.name()));
+        std::fs::write(&path, file.to_toml_string()).with_context(|| format!("cannot write {}", path.display()))?;
+        for l in &t.log {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                t.kind.name(),
+                l.episode,
+                l.episode_return,
+                l.final_abs_error,
+                l.critic_loss,
+                l.total_steps
+            ));
+        }
+        panels.push((
+            format!("{} network", t.kind.name()),
+            vec![
+                Series {
+                    name: "return".into(),
+                    points: t.log.iter().map(|l| (l.episode as f64, l.episode_return)).collect(),
+                },
+                Series {
+                    name: "final |e|".into(),
+                    points: t.log.iter().map(|l| (l.episode as f64, l.final_abs_error)).collect(),
+                },
+            ],
+        ));
+        println!(
+            "{:<10} {:>9} {:>10} {:>10} {:>10.1} s {:>13.0} {:>13.0}",
+            t.kind.name(),
+            t.log.len(),
+            t.env_steps,
+            t.updates,
+            secs,
+            t.env_steps as f64 / secs,
+            t.updates as f64 / secs
+        );
+    }
+    std::fs::write(a.out.join("learning_curve.csv"), csv)?;
+    std::fs::write(
+        a.out.join("learning_curve.svg"),
+        line_chart("fieldpilot train: learning curves", "episode", "return / final |e|", &panels),
+    )?;
+    println!(
+        "total wall time {:.1} s; policies, learning_curve.csv and learning_curve.svg in {}",
+        start.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
