@@ -7,16 +7,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig, State};
+use fieldpilot::link::loopback::{Direction, Loopback, LoopbackConfig};
 use fieldpilot::math::Vec3;
 use fieldpilot::mission::{Geo, PX4_SITL_HOME, parse_plan};
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
-use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
+use fieldpilot::sitl::{Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
-use fieldpilot::wire::dialect::std_msgs as m;
-use fieldpilot::wire::frame::Frame;
 use fieldpilot::world::World;
-use mavlink::{MavHeader, MavlinkVersion};
 
 #[derive(Debug, Default, Clone, PartialEq)]
 struct Outcome {
@@ -49,28 +47,6 @@ impl Link {
     }
 }
 
-/// Delivers everything in `out` (sim → bridge on the onboard link, bridge → sim), losing
-/// each message with the link's probability, until nobody has anything more to say.
-fn exchange(sitl: &mut Sitl, bridge: &mut Bridge, out: &mut Vec<Outgoing>, link: &mut Link, now_s: f64) {
-    let hdr = MavHeader { system_id: 1, component_id: 196, sequence: 0 };
-    let mut to_sim = Vec::new();
-    for _ in 0..10 {
-        if out.is_empty() {
-            break;
-        }
-        for o in out.drain(..) {
-            if o.link == 0 && !link.lost() {
-                bridge.handle(&o.msg, o.system_id, o.component_id, now_s, &mut to_sim);
-            }
-        }
-        for msg in to_sim.drain(..) {
-            if !link.lost() {
-                sitl.handle(0, &Frame { header: hdr, version: MavlinkVersion::V2, msg, signed: false }, out);
-            }
-        }
-    }
-}
-
 /// The waypoints of `missions/NAME.plan` in the world frame (ENU about the sim's origin).
 fn waypoints(name: &str) -> Vec<Vec3> {
     let text = std::fs::read_to_string(format!("missions/{name}.plan")).unwrap();
@@ -99,46 +75,28 @@ fn fly_with(name: &str, loss: f64, seed: u64, resend: bool, bridge_cfg: BridgeCo
     let mut goals = waypoints(name).into_iter();
     let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
     cfg.start_on_ground = false;
-    let mut sitl = Sitl::try_new(cfg).unwrap();
+    let sitl = Sitl::try_new(cfg).unwrap();
     let mut bridge = Bridge::try_new(bridge_cfg, Quadrotor::new(VehicleParams::cf2x())).unwrap();
     let home = Vec3::new(spec.start_m[0], spec.start_m[1], 0.0);
     bridge.set_goal(goals.next().unwrap() - home, spec.target_yaw_rad, &mut Vec::new());
     let mut link = Link { rng: component_rng(seed, "test/lossy-link"), loss, dropped: 0, delivered: 0 };
-    let mut out = Vec::new();
+    // Lockstep: re-send while a setpoint is owed (the server does it every 20 ms of wall
+    // time within its 500 ms timeout; three tries stand for that here), then time out.
+    let lcfg = LoopbackConfig { resend_tries: if resend { 3 } else { 0 }, ..LoopbackConfig::default() };
+    let mut lb = Loopback::new(sitl, vec![bridge], lcfg);
+    let mut pass = |_: Direction, _: &Msg, _: f64| !link.lost();
     let mut o = Outcome::default();
-    while sitl.time_s() < 60.0 {
-        sitl.step(&mut out);
-        let t = sitl.time_s();
-        exchange(&mut sitl, &mut bridge, &mut out, &mut link, t);
-        // Lockstep: re-send while a setpoint is owed (the server does it every 20 ms of wall
-        // time within its 500 ms timeout; three tries stand for that here), then time out.
-        let mut tries = 0;
-        while resend && sitl.waiting_for_setpoints() && tries < 3 {
-            sitl.resend_lockstep_state(&mut out);
-            exchange(&mut sitl, &mut bridge, &mut out, &mut link, t);
-            tries += 1;
-        }
-        if sitl.waiting_for_setpoints() {
-            o.timeouts += 1;
-            sitl.lockstep_timed_out(&mut out);
-        }
-        let mut tick = Vec::new();
-        bridge.tick(t, &mut tick);
-        for msg in tick {
-            if !link.lost() {
-                let hdr = MavHeader { system_id: 1, component_id: 196, sequence: 0 };
-                sitl.handle(0, &Frame { header: hdr, version: MavlinkVersion::V2, msg, signed: false }, &mut out);
-            }
-        }
-        out.retain(|x| x.link == 0);
-        let v = &sitl.sim().vehicles()[0];
+    while lb.sitl.time_s() < 60.0 {
+        lb.step(&mut pass);
+        let t = lb.sitl.time_s();
+        let v = &lb.sitl.sim().vehicles()[0];
         if matches!(v.status(), fieldpilot::sim::VehicleStatus::Crashed { .. }) {
             o.collided = true;
             break;
         }
-        if bridge.state() == State::Reached {
+        if lb.bridges[0].state() == State::Reached {
             match goals.next() {
-                Some(g) => bridge.set_goal(g - home, spec.target_yaw_rad, &mut out_of_band()),
+                Some(g) => lb.bridges[0].set_goal(g - home, spec.target_yaw_rad, &mut out_of_band()),
                 None => {
                     o.reached_s = Some(t);
                     break;
@@ -146,12 +104,13 @@ fn fly_with(name: &str, loss: f64, seed: u64, resend: bool, bridge_cfg: BridgeCo
             }
         }
     }
-    let p = sitl.sim().vehicles()[0].state().position_m;
+    let p = lb.sitl.sim().vehicles()[0].state().position_m;
     o.final_position = [p.x, p.y, p.z];
+    o.timeouts = lb.counts().timeouts;
+    o.resends = lb.sitl.stats().lockstep_resends;
+    o.repeated = lb.bridges[0].stats().repeated;
     o.dropped = link.dropped;
     o.delivered = link.delivered;
-    o.resends = sitl.stats().lockstep_resends;
-    o.repeated = bridge.stats().repeated;
     o
 }
 
@@ -191,27 +150,19 @@ fn the_same_seed_gives_the_same_flight_under_loss() {
 
 #[test]
 fn a_message_for_the_gcs_is_not_part_of_the_exchange() {
-    // Guard for the harness itself: only the onboard link (0) reaches the bridge.
-    let mut out = vec![Outgoing {
-        link: 1,
-        system_id: 1,
-        component_id: 1,
-        sequence: None,
-        msg: Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: m::MavType::MAV_TYPE_QUADROTOR,
-            autopilot: m::MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: m::MavModeFlag::empty(),
-            system_status: m::MavState::MAV_STATE_STANDBY,
-            mavlink_version: 3,
-        })),
-    }];
-    let world = World::from_file(std::path::Path::new("missions/worlds/corridor.toml")).unwrap();
-    let mut sitl = Sitl::try_new(SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()))).unwrap();
-    let mut bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
-    let mut link = Link { rng: component_rng(1, "test/lossy-link"), loss: 0.0, dropped: 0, delivered: 0 };
-    exchange(&mut sitl, &mut bridge, &mut out, &mut link, 0.0);
-    assert_eq!(link.delivered, 0);
+    // Guard for the harness itself: only the onboard link reaches the bridge, so a GCS
+    // heartbeat the sim sends on its first tick is never seen by the filter.
+    let world = World::from_file(std::path::Path::new("missions/worlds/corridor.toml")).unwrap().only_vehicle(0);
+    let sitl = Sitl::try_new(SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()))).unwrap();
+    let bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let mut lb = Loopback::new(sitl, vec![bridge], LoopbackConfig::default());
+    let mut seen_gcs = 0;
+    lb.step(&mut |d: Direction, _: &Msg, _: f64| {
+        seen_gcs += usize::from(!matches!(d, Direction::ToBridge(0) | Direction::ToSim(0)));
+        true
+    });
+    assert_eq!(seen_gcs, 0);
+    assert!(lb.counts().delivered > 0, "the onboard link did carry messages");
 }
 
 /// Opt-in measurement (`cargo test --release --test lossy_link -- --ignored --nocapture`):

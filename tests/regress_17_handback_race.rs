@@ -15,9 +15,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig, State};
+use fieldpilot::link::loopback::{Direction, Loopback, LoopbackConfig};
 use fieldpilot::mission::{MissionItem, parse_plan};
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
-use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
+use fieldpilot::sitl::{Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::Px4Mode;
@@ -133,25 +134,6 @@ impl Faults {
     }
 }
 
-fn exchange(sitl: &mut Sitl, bridge: &mut Bridge, out: &mut Vec<Outgoing>, faults: &mut Faults, t_s: f64) {
-    let mut to_sim = Vec::new();
-    for _ in 0..10 {
-        if out.is_empty() {
-            break;
-        }
-        for o in out.drain(..) {
-            if o.link == 0 && faults.passes_to_bridge(&o.msg, t_s) {
-                bridge.handle(&o.msg, o.system_id, o.component_id, t_s / SPEED, &mut to_sim);
-            }
-        }
-        for msg in to_sim.drain(..) {
-            if faults.passes_to_sim(&msg, t_s) {
-                sitl.handle(0, &frame(1, 196, msg), out);
-            }
-        }
-    }
-}
-
 #[derive(Debug)]
 struct Run {
     landed_and_disarmed_s: Option<f64>,
@@ -168,7 +150,7 @@ fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blac
     let mut sitl = Sitl::try_new(cfg).unwrap();
     let plan = parse_plan(&std::fs::read_to_string("missions/forest_crossing.plan").unwrap()).unwrap();
     upload(&mut sitl, &plan.items);
-    let mut bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
     let mut faults = Faults {
         rng: component_rng(seed, "test/regress-17"),
         loss: 0.05,
@@ -191,54 +173,30 @@ fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blac
         target_component: 196,
         confirmation: 0,
     };
-    let mut out: Vec<Outgoing> = Vec::new();
-    let mut to_sim = Vec::new();
-    bridge.handle(&Msg::Std(m::MavMessage::COMMAND_LONG(start)), 245, 190, 0.0, &mut to_sim);
-    for msg in to_sim.drain(..) {
-        sitl.handle(0, &frame(1, 196, msg), &mut out);
-    }
-    let mut run = Run {
-        landed_and_disarmed_s: None,
-        failsafe_hold_seen: false,
-        final_mode: sitl.mode(0),
-        bridge_state: bridge.state(),
+    let cfg = LoopbackConfig { bridge_clock_per_sim_s: 1.0 / SPEED, bridge_tick_every: 25, resend_tries: 3 };
+    let mut lb = Loopback::new(sitl, vec![bridge], cfg);
+    let mut pass = |d: Direction, msg: &Msg, t: f64| match d {
+        Direction::ToSim(_) => faults.passes_to_sim(msg, t),
+        Direction::ToBridge(_) => faults.passes_to_bridge(msg, t),
     };
-    while sitl.time_s() < 120.0 {
-        sitl.step(&mut out);
-        let t = sitl.time_s();
-        exchange(&mut sitl, &mut bridge, &mut out, &mut faults, t);
-        // Lockstep as the server does it: a few re-sends while a setpoint is owed, then the
-        // timeout (the sim stops waiting and its failsafe runs in simulated time).
-        let mut tries = 0;
-        while sitl.waiting_for_setpoints() && tries < 3 {
-            sitl.resend_lockstep_state(&mut out);
-            exchange(&mut sitl, &mut bridge, &mut out, &mut faults, t);
-            tries += 1;
-        }
-        if sitl.waiting_for_setpoints() {
-            sitl.lockstep_timed_out(&mut out);
-        }
-        // The bridge's 20 Hz wall-clock tick: 0.05 s of its clock is 0.5 s simulated at
-        // 10x, i.e. every 25th control period.
-        if ((t * 50.0).round() as u64).is_multiple_of(25) {
-            bridge.tick(t / SPEED, &mut to_sim);
-            for msg in to_sim.drain(..) {
-                if faults.passes_to_sim(&msg, t) {
-                    sitl.handle(0, &frame(1, 196, msg), &mut out);
-                }
-            }
-        }
-        run.failsafe_hold_seen = faults.failsafe_seen;
-        out.retain(|o| o.link == 0);
-        let landed = sitl.sim().vehicles()[0].status() == fieldpilot::sim::VehicleStatus::Landed;
-        if landed && !sitl.armed(0) {
-            run.landed_and_disarmed_s = Some(t);
+    lb.to_bridge(0, &Msg::Std(m::MavMessage::COMMAND_LONG(start)), (245, 190), &mut pass);
+    let mut landed_and_disarmed_s = None;
+    // The bridge's 20 Hz wall-clock tick: 0.05 s of its clock is 0.5 s simulated at 10x,
+    // i.e. every 25th control period (bridge_tick_every above).
+    while lb.sitl.time_s() < 120.0 {
+        lb.step(&mut pass);
+        let landed = lb.sitl.sim().vehicles()[0].status() == fieldpilot::sim::VehicleStatus::Landed;
+        if landed && !lb.sitl.armed(0) {
+            landed_and_disarmed_s = Some(lb.sitl.time_s());
             break;
         }
     }
-    run.final_mode = sitl.mode(0);
-    run.bridge_state = bridge.state();
-    run
+    Run {
+        landed_and_disarmed_s,
+        failsafe_hold_seen: faults.failsafe_seen,
+        final_mode: lb.sitl.mode(0),
+        bridge_state: lb.bridges[0].state(),
+    }
 }
 
 #[test]

@@ -15,12 +15,14 @@ step "docs (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --locked --quiet
 step "core: no sockets, clocks or globals in the pure modules"
 # The core modules must not reach for I/O, time or global RNGs (DESIGN.md §1); only the
-# CLI and the UDP shells (src/link/sim_server.rs, bridge_server.rs) may.
+# CLI (src/main.rs, src/cli/) and the socket shells (src/link/) may.
 if grep -rnE 'std::net|tokio|std::time|SystemTime|Instant::|thread_rng|OnceLock|lazy_static|static mut' \
-    src --include='*.rs' | grep -v -e '^src/main.rs' -e '^src/link/sim_server.rs' -e '^src/link/bridge_server.rs'; then
+    src --include='*.rs' | grep -v -e '^src/main.rs' -e '^src/cli/' -e '^src/link/'; then
   echo "the pure core uses I/O, clocks or globals (see above)" >&2
   exit 1
 fi
+step "layers: no import from a lower layer up, no loop, no file much over 800 lines"
+python3 tools/check_layers.py
 step "rust tests"
 cargo test --release --locked
 step "dialect"

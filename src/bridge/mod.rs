@@ -4,12 +4,12 @@
 //! comes back as messages.
 //!
 //! Data flow per control tick: ODOMETRY (position, attitude, velocity, rates at one time)
-//! closes a tick ([`inputs`]); the obstacles are the closest points of the same time from
-//! OBSTACLE_DISTANCE_3D, or the clustered OBSTACLE_DISTANCE scan ([`obstacles`]); the
+//! closes a tick (`inputs`); the obstacles are the closest points of the same time from
+//! OBSTACLE_DISTANCE_3D, or the clustered OBSTACLE_DISTANCE scan (`obstacles`); the
 //! ApfDrlController gives a desired attitude and thrust (`--output attitude`,
 //! SET_ATTITUDE_TARGET) or motor commands (`--output actuators`, FIELDPILOT_MOTOR_SETPOINT)
-//! ([`offboard`]), stamped with the state's time_boot_ms so a lockstep simulator advances
-//! exactly once per answer. Missions are [`mission`]'s; the autopilot's conventions (mode
+//! (`offboard`), stamped with the state's time_boot_ms so a lockstep simulator advances
+//! exactly once per answer. Missions are `mission`'s; the autopilot's conventions (mode
 //! numbers, streams) are [`profile`]'s; the parameters are [`params`]'.
 //!
 //! Safety: state or proximity older than `stale_s` → the autopilot is told to Hold and the
@@ -223,6 +223,11 @@ impl Bridge {
             State::Holding | State::Lost | State::Preempted => m::MavSeverity::MAV_SEVERITY_WARNING,
             _ => m::MavSeverity::MAV_SEVERITY_INFO,
         };
+        if sev == m::MavSeverity::MAV_SEVERITY_WARNING {
+            tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, state = ?s, "{text}");
+        } else {
+            tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, state = ?s, "{text}");
+        }
         out.push(statustext(sev, &text));
     }
 

@@ -71,183 +71,42 @@ impl Param {
 const OUTPUTS: &[&str] = &["attitude", "actuators"];
 const SENSORS: &[&str] = &["closest", "scan"];
 
+/// A real-valued parameter that is one field of the configuration.
+macro_rules! real {
+    ($name:literal, $toml:expr, $unit:literal, $($field:ident).+, $help:literal) => {
+        Param {
+            name: $name,
+            toml: $toml,
+            kind: Kind::Real,
+            unit: $unit,
+            help: $help,
+            get: |c| c.$($field).+,
+            set: |c, v| c.$($field).+ = v,
+        }
+    };
+}
+
 /// Every bridge parameter, in PARAM_VALUE index order.
+#[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
-    Param {
-        name: "FP_LAMBDA",
-        toml: ("apf", "lambda"),
-        kind: Kind::Real,
-        unit: "m^3",
-        help: "lambda of Eq. (23), the repulsion's scale; the paper's 0.18",
-        get: |c| c.apf.lambda,
-        set: |c, v| c.apf.lambda = v,
-    },
-    Param {
-        name: "FP_SENSE_RANGE",
-        toml: ("apf", "sensing_range_m"),
-        kind: Kind::Real,
-        unit: "m",
-        help: "sensing range d of Eq. (23): farther obstacles do not repel; the paper's 2",
-        get: |c| c.apf.sensing_range_m,
-        set: |c, v| c.apf.sensing_range_m = v,
-    },
-    Param {
-        name: "FP_CLIP",
-        toml: ("apf", "clip_m"),
-        kind: Kind::Real,
-        unit: "m",
-        help: "clipping bound d_c of the radial error, Eq. (19)/(21); the paper's 0.5",
-        get: |c| c.apf.clip_m,
-        set: |c, v| c.apf.clip_m = v,
-    },
-    Param {
-        name: "FP_V_BAR",
-        toml: ("apf", "v_bar_mps"),
-        kind: Kind::Real,
-        unit: "m/s",
-        help: "v-bar, the test-time velocity bound of Eq. (18); the paper's 2",
-        get: |c| c.apf.v_bar_mps,
-        set: |c, v| c.apf.v_bar_mps = v,
-    },
-    Param {
-        name: "FP_V_TILDE",
-        toml: ("apf", "v_tilde_mps"),
-        kind: Kind::Real,
-        unit: "m/s",
-        help: "v-tilde of Eq. (18), the networks' natural velocity; the paper's 1.5",
-        get: |c| c.apf.v_tilde_mps,
-        set: |c, v| c.apf.v_tilde_mps = v,
-    },
-    Param {
-        name: "FP_VARIANT",
-        toml: ("apf", "variant"),
-        kind: Kind::Choice { names: &["1", "2", "3"], first: 1 },
-        unit: "",
-        help: "the paper's controller: 1 full, 2 no radial cancellation, 3 no velocity terms",
-        get: |c| match c.apf.variant {
-            ApfVariant::Full => 1.0,
-            ApfVariant::NoRadialCancellation => 2.0,
-            ApfVariant::NoVelocity => 3.0,
-        },
-        set: |c, v| {
-            c.apf.variant = match v as u8 {
-                2 => ApfVariant::NoRadialCancellation,
-                3 => ApfVariant::NoVelocity,
-                _ => ApfVariant::Full,
-            }
-        },
-    },
-    Param {
-        name: "FP_HESSIAN",
-        toml: ("apf", "hessian"),
-        kind: Kind::Bool,
-        unit: "",
-        help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan",
-        get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)),
-        set: |c, v| {
-            c.apf.target_velocity =
-                if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference }
-        },
-    },
-    Param {
-        name: "FP_VORTEX",
-        toml: ("apf", "vortex_gain"),
-        kind: Kind::Real,
-        unit: "",
-        help: "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off",
-        get: |c| c.apf.vortex_gain,
-        set: |c, v| c.apf.vortex_gain = v,
-    },
-    Param {
-        name: "FP_GNRON_RAD",
-        toml: ("apf", "gnron_radius_m"),
-        kind: Kind::Real,
-        unit: "m",
-        help: "beyond the paper: damp the repulsion within this distance of the goal; 0 = off",
-        get: |c| c.apf.gnron_radius_m,
-        set: |c, v| c.apf.gnron_radius_m = v,
-    },
-    Param {
-        name: "FP_OUTPUT",
-        toml: ("bridge", "output"),
-        kind: Kind::Choice { names: OUTPUTS, first: 0 },
-        unit: "",
-        help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT)",
-        get: |c| f64::from(u8::from(c.output == Output::Actuators)),
-        set: |c, v| c.output = if v >= 0.5 { Output::Actuators } else { Output::Attitude },
-    },
-    Param {
-        name: "FP_STALE_S",
-        toml: ("bridge", "stale_s"),
-        kind: Kind::Real,
-        unit: "s",
-        help: "state or proximity older than this is stale and the vehicle is told to Hold; 0.5 = PX4's and ArduPilot's proximity timeout",
-        get: |c| c.stale_s,
-        set: |c, v| c.stale_s = v,
-    },
-    Param {
-        name: "FP_HB_TIMEOUT",
-        toml: ("bridge", "heartbeat_timeout_s"),
-        kind: Kind::Real,
-        unit: "s",
-        help: "no autopilot heartbeat for this long: stop commanding; 3 = MAVSDK's",
-        get: |c| c.heartbeat_timeout_s,
-        set: |c, v| c.heartbeat_timeout_s = v,
-    },
-    Param {
-        name: "FP_MAX_TILT",
-        toml: ("bridge", "max_tilt_rad"),
-        kind: Kind::Real,
-        unit: "rad",
-        help: "largest commanded tilt; 0.6",
-        get: |c| c.max_tilt_rad,
-        set: |c, v| c.max_tilt_rad = v,
-    },
-    Param {
-        name: "FP_REACH_RAD",
-        toml: ("bridge", "reach_radius_m"),
-        kind: Kind::Real,
-        unit: "m",
-        help: "distance that counts as reaching the goal; the paper's 0.1",
-        get: |c| c.reach_radius_m,
-        set: |c, v| c.reach_radius_m = v,
-    },
-    Param {
-        name: "FP_STATUS_HZ",
-        toml: ("bridge", "status_hz"),
-        kind: Kind::Real,
-        unit: "Hz",
-        help: "FIELDPILOT_APF_STATUS rate; 4",
-        get: |c| c.status_hz,
-        set: |c, v| c.status_hz = v,
-    },
-    Param {
-        name: "FP_OBS_HOLD",
-        toml: ("bridge", "obstacle_hold_s"),
-        kind: Kind::Real,
-        unit: "s",
-        help: "a closest-point reading stays in use this long without a newer one (autopilot time); 0.1 = 5 ticks at 50 Hz",
-        get: |c| c.obstacle_hold_s,
-        set: |c, v| c.obstacle_hold_s = v,
-    },
-    Param {
-        name: "FP_SENSOR",
-        toml: ("bridge", "sensor"),
-        kind: Kind::Choice { names: SENSORS, first: 0 },
-        unit: "",
-        help: "where obstacles come from: 0 closest (OBSTACLE_DISTANCE_3D), 1 scan (OBSTACLE_DISTANCE, clustered)",
-        get: |c| f64::from(u8::from(c.obstacles == ObstacleSource::Scan)),
-        set: |c, v| c.obstacles = if v >= 0.5 { ObstacleSource::Scan } else { ObstacleSource::Closest3d },
-    },
-    Param {
-        name: "FP_TAKE_OVER",
-        toml: ("bridge", "take_over_missions"),
-        kind: Kind::Bool,
-        unit: "",
-        help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode",
-        get: |c| f64::from(u8::from(c.take_over_missions)),
-        set: |c, v| c.take_over_missions = v >= 0.5,
-    },
+    real!("FP_LAMBDA", ("apf", "lambda"), "m^3", apf.lambda, "lambda of Eq. (23), the repulsion's scale; the paper's 0.18"),
+    real!("FP_SENSE_RANGE", ("apf", "sensing_range_m"), "m", apf.sensing_range_m, "sensing range d of Eq. (23): farther obstacles do not repel; the paper's 2"),
+    real!("FP_CLIP", ("apf", "clip_m"), "m", apf.clip_m, "clipping bound d_c of the radial error, Eq. (19)/(21); the paper's 0.5"),
+    real!("FP_V_BAR", ("apf", "v_bar_mps"), "m/s", apf.v_bar_mps, "v-bar, the test-time velocity bound of Eq. (18); the paper's 2"),
+    real!("FP_V_TILDE", ("apf", "v_tilde_mps"), "m/s", apf.v_tilde_mps, "v-tilde of Eq. (18), the networks' natural velocity; the paper's 1.5"),
+    Param { name: "FP_VARIANT", toml: ("apf", "variant"), kind: Kind::Choice { names: &["1", "2", "3"], first: 1 }, unit: "", help: "the paper's controller: 1 full, 2 no radial cancellation, 3 no velocity terms", get: |c| match c.apf.variant { ApfVariant::Full => 1.0, ApfVariant::NoRadialCancellation => 2.0, ApfVariant::NoVelocity => 3.0, }, set: |c, v| { c.apf.variant = match v as u8 { 2 => ApfVariant::NoRadialCancellation, 3 => ApfVariant::NoVelocity, _ => ApfVariant::Full, } }, },
+    Param { name: "FP_HESSIAN", toml: ("apf", "hessian"), kind: Kind::Bool, unit: "", help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan", get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)), set: |c, v| { c.apf.target_velocity = if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference } }, },
+    real!("FP_VORTEX", ("apf", "vortex_gain"), "", apf.vortex_gain, "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off"),
+    real!("FP_GNRON_RAD", ("apf", "gnron_radius_m"), "m", apf.gnron_radius_m, "beyond the paper: damp the repulsion within this distance of the goal; 0 = off"),
+    Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT)", get: |c| f64::from(u8::from(c.output == Output::Actuators)), set: |c, v| c.output = if v >= 0.5 { Output::Actuators } else { Output::Attitude }, },
+    real!("FP_STALE_S", ("bridge", "stale_s"), "s", stale_s, "state or proximity older than this is stale and the vehicle is told to Hold; 0.5 = PX4's and ArduPilot's proximity timeout"),
+    real!("FP_HB_TIMEOUT", ("bridge", "heartbeat_timeout_s"), "s", heartbeat_timeout_s, "no autopilot heartbeat for this long: stop commanding; 3 = MAVSDK's"),
+    real!("FP_MAX_TILT", ("bridge", "max_tilt_rad"), "rad", max_tilt_rad, "largest commanded tilt; 0.6"),
+    real!("FP_REACH_RAD", ("bridge", "reach_radius_m"), "m", reach_radius_m, "distance that counts as reaching the goal; the paper's 0.1"),
+    real!("FP_STATUS_HZ", ("bridge", "status_hz"), "Hz", status_hz, "FIELDPILOT_APF_STATUS rate; 4"),
+    real!("FP_OBS_HOLD", ("bridge", "obstacle_hold_s"), "s", obstacle_hold_s, "a closest-point reading stays in use this long without a newer one (autopilot time); 0.1 = 5 ticks at 50 Hz"),
+    Param { name: "FP_SENSOR", toml: ("bridge", "sensor"), kind: Kind::Choice { names: SENSORS, first: 0 }, unit: "", help: "where obstacles come from: 0 closest (OBSTACLE_DISTANCE_3D), 1 scan (OBSTACLE_DISTANCE, clustered)", get: |c| f64::from(u8::from(c.obstacles == ObstacleSource::Scan)), set: |c, v| c.obstacles = if v >= 0.5 { ObstacleSource::Scan } else { ObstacleSource::Closest3d }, },
+    Param { name: "FP_TAKE_OVER", toml: ("bridge", "take_over_missions"), kind: Kind::Bool, unit: "", help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode", get: |c| f64::from(u8::from(c.take_over_missions)), set: |c, v| c.take_over_missions = v >= 0.5, },
 ];
 
 /// The parameter called `name`.

@@ -186,7 +186,7 @@ fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle
 }
 
 #[test]
-fn a_huge_but_finite_state_is_refused_instead_of_hanging_the_attitude_solver() {
+fn regress_7_a_huge_but_finite_state_hung_the_attitude_solver() {
     // Found by the long fuzz run: nalgebra's from_matrix never returned on the
     // non-finite attitude this state produced.
     let mut b = bridge(Output::Attitude);
@@ -296,7 +296,7 @@ fn another_vehicle_from_its_telemetry_repels_when_the_sensor_does_not_see_it() {
 }
 
 #[test]
-fn an_autopilot_reboot_clears_the_goal_instead_of_holding_forever() {
+fn regress_7_an_autopilot_reboot_left_the_bridge_holding_for_ever() {
     let mut b = bridge(Output::Attitude);
     let mut out = Vec::new();
     b.handle(&hb(6, true), 1, 1, 0.0, &mut out);

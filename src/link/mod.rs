@@ -5,4 +5,5 @@
 
 pub mod bridge_server;
 pub mod fly;
+pub mod loopback;
 pub mod sim_server;

@@ -334,8 +334,7 @@ fn receive(
     }
     for f in frames.iter() {
         if let Some(w) = tlog.as_mut() {
-            w.write_all(&t.to_be_bytes())?;
-            w.write_all(&frame::encode_v2(f.header, &f.msg))?;
+            crate::wire::tlog::write_record(w, t, &frame::encode_v2(f.header, &f.msg))?;
         }
         sitl.handle(k, f, out);
     }
@@ -376,8 +375,7 @@ fn transmit(
         Err(_) => summary.tx_errors += 1,
     }
     if let Some(w) = tlog.as_mut() {
-        w.write_all(&t_us.to_be_bytes())?;
-        w.write_all(bytes)?;
+        crate::wire::tlog::write_record(w, t_us, bytes)?;
     }
     Ok(())
 }

@@ -9,9 +9,9 @@
 //! so it is handled here on purpose.
 #![allow(deprecated)]
 
+use super::messages::{Command, Event, say};
 use super::mission_server::{Change, MissionStore};
 use super::nav::{Nav, Phase};
-use super::outbox::{Event, say};
 use super::params::Params;
 use super::setpoints::{self, Offboard, Offered};
 use super::stats::SitlStats;
@@ -155,6 +155,7 @@ impl Autopilot {
             if mode == Px4Mode::Mission {
                 self.mission.complete = false;
             }
+            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, mode = mode.name(), why, "mode changed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("{} mode{why}", mode.name()));
         }
     }
@@ -165,6 +166,7 @@ impl Autopilot {
             self.armed_at_s = t;
             self.flew = false;
             self.landed_since_s = None;
+            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "armed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Armed");
         }
     }
@@ -175,6 +177,7 @@ impl Autopilot {
             self.failsafe = false;
             self.drl.reset();
             self.se3.reset();
+            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, why, "disarmed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("Disarmed{why}"));
         }
     }
@@ -251,11 +254,11 @@ impl Autopilot {
             }
             Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
                 let p = [c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7];
-                self.command_and_ack(c.command, &p, None, ctx, sim, ev, st);
+                self.command_and_ack(&Command { id: c.command, p }, ctx, sim, ev, st);
             }
             Msg::Std(m::MavMessage::COMMAND_INT(c)) => {
                 let p = [c.param1, c.param2, c.param3, c.param4, c.x as f32 * 1e-7, c.y as f32 * 1e-7, c.z];
-                self.command_and_ack(c.command, &p, Some((c.x, c.y)), ctx, sim, ev, st);
+                self.command_and_ack(&Command { id: c.command, p }, ctx, sim, ev, st);
             }
             Msg::Std(m::MavMessage::SET_MODE(s)) => {
                 // Superseded by DO_SET_MODE, still sent by older QGC; no ACK exists for it.
@@ -392,6 +395,7 @@ impl Autopilot {
             Hit::Vehicle(k) => (own::FieldpilotHit::FIELDPILOT_HIT_VEHICLE, k as u16),
         };
         let ned = crate::frames::enu_to_ned(&(s.position_m - self.home));
+        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = h.time_s, hit = %h.hit, "collision");
         say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Collision with {}: vehicle stopped", h.hit));
         ev.push(Event::Both(Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(own::FIELDPILOT_COLLISION_DATA {
             time_boot_ms: (h.time_s * 1000.0).round() as u32,

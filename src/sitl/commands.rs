@@ -7,8 +7,8 @@
 #![allow(deprecated)]
 
 use super::autopilot::{Autopilot, Ctx};
+use super::messages::{Command, Event, say};
 use super::nav::Nav;
-use super::outbox::{Event, say};
 use super::stats::SitlStats;
 use super::telemetry;
 use crate::mission::Geo;
@@ -30,22 +30,19 @@ fn ack(command: m::MavCmd, result: m::MavResult, peer: (u8, u8)) -> Msg {
 impl Autopilot {
     /// Runs a command and answers it with COMMAND_ACK on the link it came on (refusals
     /// counted).
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn command_and_ack(
         &mut self,
-        command: m::MavCmd,
-        p: &[f32; 7],
-        xy: Option<(i32, i32)>,
+        c: &Command,
         ctx: &Ctx,
         sim: &Sim,
         ev: &mut Vec<Event>,
         st: &mut SitlStats,
     ) {
-        let r = self.command(command, p, xy, ctx, sim, ev);
+        let r = self.command(c, ctx, sim, ev);
         if r != m::MavResult::MAV_RESULT_ACCEPTED {
             st.refused_commands += 1;
         }
-        ev.push(Event::Send { link: ctx.link, msg: ack(command, r, (ctx.peer_sys, ctx.peer_comp)) });
+        ev.push(Event::Send { link: ctx.link, msg: ack(c.id, r, (ctx.peer_sys, ctx.peer_comp)) });
     }
 
     /// Tries to switch mode; PX4's entry conditions.
@@ -65,6 +62,7 @@ impl Autopilot {
             3 => (Some(Px4Mode::Land), "landing"),
             _ => (None, "no action"),
         };
+        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = what, "failsafe: data link lost");
         say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Failsafe: data link lost, {what}"));
         if let Some(mode) = mode {
             self.set_mode(mode, " (data link lost)", ev);
@@ -116,17 +114,10 @@ impl Autopilot {
         }
     }
 
-    fn command(
-        &mut self,
-        command: m::MavCmd,
-        p: &[f32; 7],
-        _xy: Option<(i32, i32)>,
-        ctx: &Ctx,
-        sim: &Sim,
-        ev: &mut Vec<Event>,
-    ) -> m::MavResult {
+    fn command(&mut self, c: &Command, ctx: &Ctx, sim: &Sim, ev: &mut Vec<Event>) -> m::MavResult {
         use m::MavCmd as C;
         use m::MavResult as R;
+        let (command, p) = (c.id, &c.p);
         let t = ctx.time_s;
         let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
         match command {

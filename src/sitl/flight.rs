@@ -4,8 +4,8 @@
 //! with SIM_CONTROLLER = 1) — with the offboard proof of life and the data link failsafe.
 
 use super::autopilot::Autopilot;
+use super::messages::{Event, say};
 use super::nav::{Nav, Phase, Speeds};
-use super::outbox::{Event, say};
 use super::setpoints::Setpoint;
 use crate::control::{Controller, PositionTarget};
 use crate::math::Vec3;
@@ -15,6 +15,20 @@ use crate::wire::Msg;
 use crate::wire::Px4Mode;
 use crate::wire::dialect::std_msgs as m;
 use nalgebra::UnitQuaternion;
+
+/// One control period as the autopilot sees it.
+pub(super) struct Tick<'a> {
+    /// The vehicle's state now.
+    pub(super) state: &'a RigidBodyState,
+    /// On the ground (contact).
+    pub(super) landed: bool,
+    /// Simulated time (s).
+    pub(super) time_s: f64,
+    /// Control period (s).
+    pub(super) dt_s: f64,
+    /// Geodetic position of the world origin.
+    pub(super) origin: Geo,
+}
 
 impl Autopilot {
     /// Local ENU position of a mission item (relative-altitude frames are above home).
@@ -79,15 +93,8 @@ impl Autopilot {
     }
 
     /// The motor command for this control period.
-    pub(super) fn control(
-        &mut self,
-        s: &RigidBodyState,
-        landed: bool,
-        t: f64,
-        dt: f64,
-        origin: Geo,
-        ev: &mut Vec<Event>,
-    ) -> MotorCommand {
+    pub(super) fn control(&mut self, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
+        let (s, landed, t, dt) = (k.state, k.landed, k.time_s, k.dt_s);
         let stop = MotorCommand::uniform_rpm(0.0);
         if !self.armed || self.crashed {
             return stop;
@@ -98,6 +105,7 @@ impl Autopilot {
         if self.mode == Px4Mode::Offboard && !self.offboard_fresh(t) {
             self.set_mode(Px4Mode::Loiter, " (offboard setpoints lost)", ev);
             self.failsafe = true;
+            tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "failsafe: offboard setpoints lost");
             say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failsafe: offboard setpoints lost, holding");
         }
         match self.mode {
@@ -156,7 +164,7 @@ impl Autopilot {
             }
             Px4Mode::Land => self.land(s, landed, dt),
             Px4Mode::Rtl => self.rtl(s, landed, dt),
-            Px4Mode::Mission => self.mission_step(s, landed, t, dt, origin, ev),
+            Px4Mode::Mission => self.mission_step(k, ev),
             Px4Mode::Manual | Px4Mode::Altctl | Px4Mode::Posctl | Px4Mode::Stabilized => stop,
         }
     }
@@ -202,15 +210,8 @@ impl Autopilot {
         self.fly(s, &t, dt)
     }
 
-    fn mission_step(
-        &mut self,
-        s: &RigidBodyState,
-        landed: bool,
-        t: f64,
-        dt: f64,
-        origin: Geo,
-        ev: &mut Vec<Event>,
-    ) -> MotorCommand {
+    fn mission_step(&mut self, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
+        let (s, landed, t, dt, origin) = (k.state, k.landed, k.time_s, k.dt_s, k.origin);
         if self.mission.complete {
             self.set_mode(Px4Mode::Loiter, " (mission complete)", ev);
             return if landed { MotorCommand::uniform_rpm(0.0) } else { self.hold(s, dt) };

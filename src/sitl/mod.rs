@@ -14,9 +14,9 @@
 mod autopilot;
 mod commands;
 mod flight;
+mod messages;
 mod mission_server;
 mod nav;
-mod outbox;
 pub mod pacing;
 pub mod params;
 mod setpoints;
@@ -36,7 +36,7 @@ use crate::world::World;
 use autopilot::Autopilot;
 pub use autopilot::InnerLoop;
 use mavlink::Message as _;
-use outbox::Event;
+use messages::Event;
 pub use setpoints::SetpointRejection;
 pub use stats::SitlStats;
 
@@ -235,6 +235,7 @@ impl Sitl {
         for i in 0..self.pilots.len() {
             if self.owes_setpoint(i, now) && !self.pilots[i].lockstep_paused {
                 self.pilots[i].lockstep_paused = true;
+                tracing::warn!(target: "fieldpilot::sim", system = i + 1, time_boot_ms = now, "lockstep timeout");
                 let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
                 self.apply(
                     i,
@@ -396,7 +397,8 @@ impl Sitl {
         for (i, ev) in events.iter_mut().enumerate() {
             let v = &self.sim.vehicles()[i];
             let landed = v.status() == VehicleStatus::Landed;
-            commands.push(self.pilots[i].control(v.state(), landed, t, dt, self.origin, ev));
+            let tick = flight::Tick { state: v.state(), landed, time_s: t, dt_s: dt, origin: self.origin };
+            commands.push(self.pilots[i].control(&tick, ev));
         }
         let hits = self.sim.step(&commands);
         for h in hits {

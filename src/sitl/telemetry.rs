@@ -3,7 +3,7 @@
 //! builders of every message the simulator sends. Rates above the 50 Hz control rate are
 //! sent once per control period.
 
-use super::outbox::Event;
+use super::messages::Event;
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned, flu_to_frd};
 use crate::math::Vec3;
 use crate::math::euler_zyx;
@@ -547,7 +547,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_50_hz_stream_is_due_every_control_period_for_a_day() {
+    fn regress_7_an_f64_schedule_skipped_a_50_hz_period_after_4300_s() {
         // Times as the sim computes them (physics steps × 2 ms); before the integer schedule
         // a 50 Hz stream skipped a period after about 4300 s.
         let mut st = Streams::onboard();

@@ -12,6 +12,7 @@ pub mod frame;
 pub mod ids;
 pub mod messages;
 pub mod px4_mode;
+pub mod tlog;
 
 pub use dialect::Msg;
 pub use px4_mode::{Px4CustomMode, Px4Mode};
