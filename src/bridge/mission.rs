@@ -232,7 +232,7 @@ impl MissionClient {
         self.download = Some(Download { count: None, items: Vec::new(), progress_s: now_s, retries: 0 });
         self.run = None;
         self.handback = None;
-        out.push(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
+        out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
         out.push(c.request_message(ids::HOME_POSITION));
         out.push(Self::request_list(c));
     }
@@ -245,7 +245,7 @@ impl MissionClient {
         (d.progress_s, d.retries) = (now_s, 0);
         if count == 0 {
             self.download = None;
-            out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: the autopilot has no mission"));
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: the autopilot has no mission"));
         } else {
             out.push(Self::request_item(c, 0));
         }
@@ -274,7 +274,7 @@ impl MissionClient {
             mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
             opaque_id: 0,
         })));
-        out.push(statustext(
+        out.extend(statustext(
             m::MavSeverity::MAV_SEVERITY_INFO,
             &format!("fieldpilot: flying {} mission items with avoidance", items.len()),
         ));
@@ -293,7 +293,7 @@ impl MissionClient {
         }
         d.retries += 1;
         if d.retries > DOWNLOAD_RETRIES {
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 "fieldpilot: mission download timed out, starting over",
             ));
@@ -345,7 +345,7 @@ impl MissionClient {
                     // items from the autopilot's current one.
                     let resume = v.current_item.map_or(0, usize::from).min(run.items.len().saturating_sub(1));
                     if resume > 0 {
-                        out.push(statustext(
+                        out.extend(statustext(
                             m::MavSeverity::MAV_SEVERITY_INFO,
                             &format!("fieldpilot: resuming the mission at item {resume}"),
                         ));
@@ -502,7 +502,7 @@ impl MissionClient {
             return;
         }
         if h.tries >= HANDBACK_TRIES && h.how != Handover::Hold {
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("fieldpilot: {} not taken after {} tries, holding", h.how.name(), h.tries),
             ));
@@ -527,7 +527,7 @@ impl MissionClient {
         let mut h = self.handback?;
         if v.mode.kind == h.how.mode() && !v.failsafe {
             self.handback = None;
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_INFO,
                 &format!("fieldpilot: handed back ({}), idle", h.how.name()),
             ));
@@ -541,7 +541,7 @@ impl MissionClient {
             } else {
                 h.failsafe_noted = true;
                 self.handback = Some(h);
-                out.push(statustext(
+                out.extend(statustext(
                     m::MavSeverity::MAV_SEVERITY_WARNING,
                     &format!(
                         "fieldpilot: failsafe mode {mode_name} during the hand-back, asking {} again",
@@ -553,7 +553,7 @@ impl MissionClient {
             None
         } else {
             self.handback = None;
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_INFO,
                 &format!("fieldpilot: hand-back ended in mode {mode_name} chosen elsewhere, idle"),
             ));
@@ -571,7 +571,7 @@ impl MissionClient {
         if matches!(result, R::MAV_RESULT_DENIED | R::MAV_RESULT_UNSUPPORTED | R::MAV_RESULT_FAILED)
             && h.how != Handover::Hold
         {
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("fieldpilot: the autopilot refused {} ({result:?}), holding", h.how.name()),
             ));

@@ -228,7 +228,7 @@ impl Bridge {
         } else {
             tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, state = ?s, "{text}");
         }
-        out.push(statustext(sev, &text));
+        out.extend(statustext(sev, &text));
     }
 
     fn hold(&mut self, now_s: f64, out: &mut Vec<Msg>) {
@@ -314,7 +314,7 @@ impl Bridge {
             {
                 let id = self.streams_todo.remove(0);
                 if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
-                    out.push(statustext(
+                    out.extend(statustext(
                         m::MavSeverity::MAV_SEVERITY_WARNING,
                         &format!("fieldpilot: autopilot refused the 50 Hz interval of message {id} ({:?})", a.result),
                     ));
@@ -476,7 +476,7 @@ impl Bridge {
         self.streams_requested = false;
         self.streams_todo.clear();
         self.ctrl_reset();
-        out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
+        out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
     }
 
@@ -489,13 +489,13 @@ impl Bridge {
         }
         if let (State::HandingBack, Some(h)) = (self.state, self.mission.handback) {
             out.push(h.how.command(&self.cmd));
-            out.push(statustext(
+            out.extend(statustext(
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("fieldpilot: bridge stopping, {}", h.how.name()),
             ));
         } else if matches!(self.state, State::Flying | State::Reached | State::Waiting) {
             out.extend(self.cmd.set_mode(FlightMode::Hold));
-            out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
         }
     }
 

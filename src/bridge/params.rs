@@ -208,7 +208,10 @@ pub fn service(
         Msg::Std(m::MavMessage::PARAM_SET(s)) => {
             let name = s.param_id.to_str().unwrap_or("").to_string();
             let Some((i, p)) = find(&name) else {
-                out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("fieldpilot: no parameter {name}")));
+                out.extend(statustext(
+                    m::MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("fieldpilot: no parameter {name}"),
+                ));
                 return None;
             };
             match set(c, p.name, from_wire(p, s.param_value)).and_then(|n| accept(&n).map(|()| n)) {
@@ -218,7 +221,7 @@ pub fn service(
                 }
                 Err(e) => {
                     // STATUSTEXT holds 50 characters: the name and the reason, nothing else.
-                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("{name}: {e}")));
+                    out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("{name}: {e}")));
                     out.push(value_message(c, i));
                     None
                 }

@@ -12,8 +12,10 @@ use fieldpilot::world::{World, scenario};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-/// The bundled default world of `fieldpilot run` and `fieldpilot sim`.
+/// The bundled default world of `fieldpilot run`.
 pub(crate) const OPEN_CROSSING: &str = include_str!("../../missions/worlds/open_crossing.toml");
+/// The bundled default world of `fieldpilot sim`: PX4 SITL's open sky, one vehicle.
+pub(crate) const OPEN_SKY: &str = include_str!("../../missions/worlds/open_sky.toml");
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum ScenarioKind {

@@ -1,6 +1,6 @@
 //! `fieldpilot sim`: the bundled simulator as PX4-like SITL vehicles over MAVLink/UDP.
 
-use super::common::{OPEN_CROSSING, ScenarioArgs, ScenarioKind, read_world, runtime, stop_on_ctrl_c};
+use super::common::{OPEN_SKY, ScenarioArgs, ScenarioKind, read_world, runtime, stop_on_ctrl_c};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::link::sim_server::{ServerConfig, run};
@@ -23,7 +23,8 @@ enum InnerLoopArg {
 /// `fieldpilot sim`: N vehicles as PX4-like MAVLink systems over UDP.
 #[derive(Args, Debug)]
 pub(crate) struct SimArgs {
-    /// World file (default: the bundled open_crossing world, three vehicles, no cylinders).
+    /// World file (default: the bundled open_sky world, as PX4 SITL: open sky over a ground
+    /// plane, one vehicle at the origin; `--vehicles N` adds more).
     #[arg(long)]
     world: Option<PathBuf>,
     /// Generate the world instead: one of the paper's scenarios (`--scenario`, `--dmin`,
@@ -93,7 +94,7 @@ fn sim_world(a: &SimArgs) -> Result<World> {
         (Some(_), Some(_)) => bail!("--world and --scenario are exclusive"),
         (Some(p), None) => read_world(p)?,
         (None, Some(_)) => a.scenario.generate(ScenarioKind::Crossing, 0, 3)?,
-        (None, None) => World::from_toml_str(OPEN_CROSSING, "bundled open_crossing.toml")?,
+        (None, None) => World::from_toml_str(OPEN_SKY, "bundled open_sky.toml")?,
     };
     if let Some(n) = a.vehicles {
         if n == 0 || n > 254 {
@@ -147,7 +148,10 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
     cfg.unix_boot_us =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64);
     let n = cfg.world.vehicles.len();
-    let name = cfg.world.name.clone();
+    let name = match cfg.world.room.has_ceiling() {
+        true => format!("{} (ceiling {} m)", cfg.world.name, cfg.world.room.ceiling_m),
+        false => format!("{} (open sky)", cfg.world.name),
+    };
     let sitl = Sitl::try_new(cfg)?;
     let gcs_signing_key = match &a.signing_key {
         Some(p) => {

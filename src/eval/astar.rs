@@ -59,7 +59,15 @@ impl VoxelGrid {
                 hi = hi.sup(&Vec3::new(q[0], q[1], 0.0));
             }
         }
-        let (floor, ceiling) = (world.room.floor_m, world.room.ceiling_m);
+        let floor = world.room.floor_m;
+        // Open sky: the grid ends a margin above the highest start, target or cylinder.
+        let ceiling = if world.room.has_ceiling() {
+            world.room.ceiling_m
+        } else {
+            let top = world.vehicles.iter().flat_map(|v| [v.start_m[2], v.target_m[2]]);
+            let top = top.chain(world.cylinders.iter().map(|c| floor + c.height_m)).fold(floor, f64::max);
+            top + p.margin_m + radius_m + p.inflation_m
+        };
         let origin_m = Vec3::new(lo.x - p.margin_m, lo.y - p.margin_m, floor);
         let extent = Vec3::new(hi.x - lo.x + 2.0 * p.margin_m, hi.y - lo.y + 2.0 * p.margin_m, ceiling - floor);
         let n = |e: f64| ((e / p.voxel_m).ceil() as usize).max(1);

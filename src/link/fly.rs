@@ -198,6 +198,7 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
         monitor.send_to(&encode_v2(header, &req), addr).await?;
     }
     let mut runs = vec![VehicleRun { min_clearance_m: f64::INFINITY, ..VehicleRun::default() }; n];
+    let mut texts = crate::wire::messages::TextAssembler::default();
     let mut buf = vec![0u8; 65536];
     let mut frames: Vec<Frame> = Vec::new();
     let mut sim_t = 0.0;
@@ -255,11 +256,10 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
                                 | m::MavSeverity::MAV_SEVERITY_CRITICAL
                         ) =>
                 {
-                    on_event(FlyEvent::Warning {
-                        time_s: sim_t,
-                        from: (f.header.system_id as u8, f.header.component_id),
-                        text: t.text.to_str().unwrap_or("?").to_string(),
-                    });
+                    let from = (f.header.system_id as u8, f.header.component_id);
+                    if let Some(text) = texts.push(from, t) {
+                        on_event(FlyEvent::Warning { time_s: sim_t, from, text });
+                    }
                 }
                 Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(c)) if r.collided.is_none() && r.reached_s.is_none() => {
                     r.collided = Some((f64::from(c.time_boot_ms) / 1000.0, format!("{:?} {}", c.hit, c.index)));

@@ -83,7 +83,7 @@ pub fn parse_plan(text: &str) -> Result<Plan, PlanError> {
             z: p[6] as f32,
             autocontinue: it.get("autoContinue").and_then(serde_json::Value::as_bool).unwrap_or(true),
         };
-        item.validate().map_err(|error| PlanError::Item { seq, error })?;
+        item.validate(super::MissionType::Mission).map_err(|error| PlanError::Item { seq, error })?;
         out.push(item);
     }
     Ok(Plan { items: out, home })
@@ -163,7 +163,7 @@ pub fn parse_wpl(text: &str) -> Result<Plan, PlanError> {
             z: alt as f32,
             autocontinue: num(11)? != 0.0,
         };
-        item.validate().map_err(|error| PlanError::Item { seq: items.len(), error })?;
+        item.validate(super::MissionType::Mission).map_err(|error| PlanError::Item { seq: items.len(), error })?;
         items.push(item);
     }
     Ok(Plan { items, home })

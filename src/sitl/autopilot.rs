@@ -11,14 +11,17 @@
 
 use super::messages::{Command, Event, say};
 use super::mission_server::{Change, MissionStore};
-use super::nav::{Nav, Phase};
+use super::nav::Nav;
 use super::params::Params;
+use super::progress::{Phase, Return, Run};
 use super::setpoints::{self, Offboard, Offered};
 use super::stats::SitlStats;
 use super::telemetry::{self, Status, Streams};
 use crate::control::{Controller, DrlCascade, Se3Controller};
 use crate::math::Vec3;
 use crate::mission::Geo;
+use crate::mission::feasibility::{self, Verdict};
+use crate::mission::geofence::{Geofence, within_limits};
 use crate::rng::ComponentRng;
 use crate::sim::{CollisionEvent, Sim};
 use crate::vehicle::{Quadrotor, RigidBodyState};
@@ -63,9 +66,27 @@ pub(super) struct Autopilot {
     pub(super) armed_at_s: f64,
     pub(super) offboard: Offboard,
     pub(super) nav: Option<Nav>,
-    pub(super) phase: Phase,
     pub(super) mission: MissionStore,
-    pub(super) hold_until_s: Option<f64>,
+    /// Progress of the mission item being flown.
+    pub(super) run: Run,
+    /// The return in progress (RTL mode, or a mission's RTL item).
+    pub(super) rtl: Option<Return>,
+    /// Where the next AUTO.TAKEOFF goes (set by NAV_TAKEOFF; `None`: MIS_TAKEOFF_ALT up).
+    pub(super) takeoff_target: Option<Vec3>,
+    /// The region of interest the vehicle faces in missions (world ENU).
+    pub(super) roi: Option<Vec3>,
+    /// Height of the room's ceiling (world z; infinite in open sky).
+    pub(super) ceiling_z: f64,
+    /// The uploaded geofence, local to the world origin.
+    pub(super) geofence: Geofence,
+    /// The vehicle is outside the fence (the action fired once; re-armed when back inside).
+    pub(super) fence_breached: bool,
+    /// Next geofence check (PX4 checks every 200 ms).
+    pub(super) next_fence_check_s: f64,
+    /// GF_ACTION 4 (flight termination) fired: motors off until disarmed.
+    pub(super) terminated: bool,
+    /// UNIX time at boot (µs), for NAV_DELAY's time of day.
+    pub(super) unix_boot_us: u64,
     pub(super) cruise_mps: Option<f64>,
     pub(super) streams: [Streams; 2],
     /// Time spent armed (s), for the battery model.
@@ -84,7 +105,14 @@ pub(super) struct Autopilot {
 }
 
 impl Autopilot {
-    pub(super) fn new(index: usize, model: &Quadrotor, inner: InnerLoop, home: Vec3, in_air: bool) -> Self {
+    pub(super) fn new(
+        index: usize,
+        model: &Quadrotor,
+        inner: InnerLoop,
+        home: Vec3,
+        ceiling_z: f64,
+        in_air: bool,
+    ) -> Self {
         let hover = (1.0 / model.params().rotor.thrust_to_weight) as f32;
         let mut params = Params::new((index + 1) as u8, hover);
         if inner == InnerLoop::Se3 {
@@ -105,9 +133,17 @@ impl Autopilot {
             armed_at_s: 0.0,
             offboard: Offboard::default(),
             nav: None,
-            phase: Phase::Climb,
             mission: MissionStore::new(),
-            hold_until_s: None,
+            run: Run::default(),
+            rtl: None,
+            takeoff_target: None,
+            roi: None,
+            ceiling_z,
+            geofence: Geofence::default(),
+            fence_breached: false,
+            next_fence_check_s: 0.0,
+            terminated: false,
+            unix_boot_us: 0,
             cruise_mps: None,
             streams: [Streams::onboard(), Streams::gcs()],
             armed_time_s: 0.0,
@@ -146,12 +182,16 @@ impl Autopilot {
             // Hold keeps the reference where it is now (after a takeoff or a waypoint the
             // carrot is on the target); every other mode starts its own.
             self.nav = match (mode, self.nav) {
-                (Px4Mode::Loiter, Some(n)) => Some(Nav { target: n.carrot, ..n }),
+                (Px4Mode::Loiter, Some(n)) => Some(Nav { target: n.carrot, yaw_target: None, ..n }),
                 _ => None,
             };
-            self.phase = Phase::Climb;
-            self.hold_until_s = None;
+            self.rtl = None;
+            // A mission resumes at its current item, which is flown afresh.
+            self.run.next_item();
             self.offboard.rate_attitude = None;
+            if mode != Px4Mode::Takeoff {
+                self.takeoff_target = None;
+            }
             if mode == Px4Mode::Mission {
                 self.mission.complete = false;
             }
@@ -175,6 +215,7 @@ impl Autopilot {
         if self.armed {
             self.armed = false;
             self.failsafe = false;
+            self.terminated = false;
             self.drl.reset();
             self.se3.reset();
             tracing::info!(target: "fieldpilot::sim", system = self.index + 1, why, "disarmed");
@@ -216,6 +257,12 @@ impl Autopilot {
             throttle: self.throttle(s),
             battery: self.battery(),
             proximity_noise_m: f64::from(self.params.get("SIM_PRX_NOISE")),
+            geofence: self.geofence_active().then_some(!self.fence_breached),
+            list_ids: [
+                super::mission_server::list_id(&self.mission.items),
+                super::mission_server::list_id(&self.mission.fence),
+                super::mission_server::list_id(&self.mission.rally),
+            ],
         }
     }
 
@@ -253,17 +300,21 @@ impl Autopilot {
                 }
             }
             Msg::Std(m::MavMessage::COMMAND_LONG(c)) => {
-                let p = [c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7];
-                self.command_and_ack(&Command { id: c.command, p }, ctx, sim, ev, st);
+                self.command_and_ack(&Command::long(c), ctx, sim, ev, st);
             }
-            Msg::Std(m::MavMessage::COMMAND_INT(c)) => {
-                let p = [c.param1, c.param2, c.param3, c.param4, c.x as f32 * 1e-7, c.y as f32 * 1e-7, c.z];
-                self.command_and_ack(&Command { id: c.command, p }, ctx, sim, ev, st);
-            }
+            Msg::Std(m::MavMessage::COMMAND_INT(c)) => match Command::int(c) {
+                Some(cmd) => self.command_and_ack(&cmd, ctx, sim, ev, st),
+                None => {
+                    st.refused_commands += 1;
+                    let peer = (ctx.peer_sys, ctx.peer_comp);
+                    let ack = super::messages::command_ack(c.command, m::MavResult::MAV_RESULT_DENIED, peer);
+                    ev.push(Event::Send { link: ctx.link, msg: ack });
+                }
+            },
             Msg::Std(m::MavMessage::SET_MODE(s)) => {
                 // Superseded by DO_SET_MODE, still sent by older QGC; no ACK exists for it.
                 if let Some(mode) = Px4Mode::from_custom_mode(s.custom_mode) {
-                    let _ = self.request_mode(mode, t, sim, ev);
+                    let _ = self.request_mode(mode, t, ctx.origin, sim, ev);
                 }
             }
             Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(s)) => {
@@ -301,22 +352,98 @@ impl Autopilot {
                 let mut out = Vec::new();
                 let change = self.mission.handle(msg, ctx.link, peer, &mut out, st);
                 ev.extend(out.into_iter().map(|msg| Event::Send { link: ctx.link, msg }));
-                match change {
-                    Some(Change::Replaced) if self.mode == Px4Mode::Mission => {
-                        self.nav = None;
-                        self.phase = Phase::Climb;
-                    }
-                    Some(Change::Cleared) if self.mode == Px4Mode::Mission && self.armed => {
-                        self.set_mode(Px4Mode::Loiter, " (mission cleared)", ev);
-                    }
-                    Some(Change::CurrentSet) => {
-                        self.hold_until_s = None;
-                        self.nav = None;
-                        self.phase = Phase::Climb;
-                    }
-                    _ => {}
+                self.mission_changed(change, ctx, sim, ev);
+            }
+        }
+    }
+
+    /// What a mission-protocol message changed, acted on.
+    fn mission_changed(&mut self, change: Option<Change>, ctx: &Ctx, sim: &Sim, ev: &mut Vec<Event>) {
+        match change {
+            Some(Change::Replaced) => {
+                self.mission_moved(true);
+                let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
+                let v = self.feasibility(landed, &ctx.origin);
+                for w in &v.warnings {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, w);
+                }
+                if let Some(e) = &v.error {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, e);
                 }
             }
+            Some(Change::Cleared) => {
+                self.mission_moved(true);
+                if self.mode == Px4Mode::Mission && self.armed {
+                    self.set_mode(Px4Mode::Loiter, " (mission cleared)", ev);
+                }
+            }
+            Some(Change::CurrentSet) => self.mission_moved(false),
+            Some(Change::Fence) => {
+                // Checked at upload (the polygons group); nothing can fail here.
+                self.geofence = Geofence::from_items(&self.mission.fence, &ctx.origin).unwrap_or_default();
+                self.fence_breached = false;
+            }
+            Some(Change::Rally) | None => {}
+        }
+    }
+
+    /// PX4's feasibility check of the stored mission (see [`feasibility`]).
+    pub(super) fn feasibility(&self, landed: bool, origin: &Geo) -> Verdict {
+        let cx = feasibility::Context {
+            landed,
+            home: origin.offset(&self.home),
+            acceptance_radius_m: f64::from(self.params.get("NAV_ACC_RAD")),
+            max_first_waypoint_m: f64::from(self.params.get("MIS_DIST_1WP")),
+            takeoff_land_required: self.params.get("MIS_TKO_LAND_REQ") as u8,
+            fence: Some(&self.geofence),
+        };
+        feasibility::check(&self.mission.items, &cx)
+    }
+
+    /// The geofence is in force: an action is set and there is a fence or a distance limit.
+    pub(super) fn geofence_active(&self) -> bool {
+        self.params.get("GF_ACTION") as u8 != 0
+            && (!self.geofence.is_empty()
+                || self.params.get("GF_MAX_HOR_DIST") > 0.0
+                || self.params.get("GF_MAX_VER_DIST") > 0.0)
+    }
+
+    /// True when `p` (world ENU) is inside the fence and the distance limits.
+    pub(super) fn fence_allows(&self, p: &Vec3) -> bool {
+        let hor = f64::from(self.params.get("GF_MAX_HOR_DIST"));
+        let ver = f64::from(self.params.get("GF_MAX_VER_DIST"));
+        !self.geofence_active() || (self.geofence.contains(p) && within_limits(p, &self.home, hor, ver))
+    }
+
+    /// PX4's geofence breach check (every 200 ms while flying): on leaving the fence, GF_ACTION
+    /// once — 1 a warning, 2 Hold, 3 Return, 4 flight termination, 5 Land (a failsafe: the
+    /// HEARTBEAT says CRITICAL); back inside, the check is armed again.
+    pub(super) fn geofence_check(&mut self, s: &RigidBodyState, t: f64, ev: &mut Vec<Event>) {
+        if t < self.next_fence_check_s {
+            return;
+        }
+        self.next_fence_check_s = t + 0.2;
+        let inside = self.fence_allows(&s.position_m);
+        if inside || self.fence_breached {
+            self.fence_breached &= !inside;
+            return;
+        }
+        self.fence_breached = true;
+        let (mode, what) = match self.params.get("GF_ACTION") as u8 {
+            2 => (Some(Px4Mode::Loiter), "holding"),
+            3 => (Some(Px4Mode::Rtl), "returning"),
+            4 => (None, "flight termination"),
+            5 => (Some(Px4Mode::Land), "landing"),
+            _ => (None, "warning only"),
+        };
+        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = what, "geofence breached");
+        say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Geofence breached: {what}"));
+        if let Some(mode) = mode {
+            self.set_mode(mode, " (geofence)", ev);
+            self.failsafe = true;
+        } else if what == "flight termination" {
+            self.terminated = true;
+            self.failsafe = true;
         }
     }
 
@@ -410,7 +537,11 @@ impl Autopilot {
         use m::MavLandedState as L;
         if landed {
             L::MAV_LANDED_STATE_ON_GROUND
-        } else if matches!(self.mode, Px4Mode::Land) || (self.mode == Px4Mode::Rtl && self.phase == Phase::Descend) {
+        } else if matches!(self.mode, Px4Mode::Land)
+            || (matches!(self.mode, Px4Mode::Rtl | Px4Mode::Mission)
+                && self.rtl.is_some_and(|r| r.phase == Phase::Land))
+            || (self.mode == Px4Mode::Mission && self.run.landing)
+        {
             L::MAV_LANDED_STATE_LANDING
         } else if self.mode == Px4Mode::Takeoff {
             L::MAV_LANDED_STATE_TAKEOFF

@@ -7,25 +7,15 @@
 #![allow(deprecated)]
 
 use super::autopilot::{Autopilot, Ctx};
-use super::messages::{Command, Event, say};
+use super::messages::{Command, Event, command_ack, say};
 use super::nav::Nav;
 use super::stats::SitlStats;
 use super::telemetry;
+use crate::math::Vec3;
 use crate::mission::Geo;
 use crate::sim::Sim;
+use crate::wire::Px4Mode;
 use crate::wire::dialect::std_msgs as m;
-use crate::wire::{Msg, Px4Mode};
-
-fn ack(command: m::MavCmd, result: m::MavResult, peer: (u8, u8)) -> Msg {
-    Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
-        command,
-        result,
-        progress: 0,
-        result_param2: 0,
-        target_system: peer.0,
-        target_component: peer.1,
-    }))
-}
 
 impl Autopilot {
     /// Runs a command and answers it with COMMAND_ACK on the link it came on (refusals
@@ -42,7 +32,7 @@ impl Autopilot {
         if r != m::MavResult::MAV_RESULT_ACCEPTED {
             st.refused_commands += 1;
         }
-        ev.push(Event::Send { link: ctx.link, msg: ack(c.id, r, (ctx.peer_sys, ctx.peer_comp)) });
+        ev.push(Event::Send { link: ctx.link, msg: command_ack(c.id, r, (ctx.peer_sys, ctx.peer_comp)) });
     }
 
     /// Tries to switch mode; PX4's entry conditions.
@@ -70,7 +60,14 @@ impl Autopilot {
         }
     }
 
-    pub(super) fn request_mode(&mut self, mode: Px4Mode, t: f64, sim: &Sim, ev: &mut Vec<Event>) -> m::MavResult {
+    pub(super) fn request_mode(
+        &mut self,
+        mode: Px4Mode,
+        t: f64,
+        origin: Geo,
+        sim: &Sim,
+        ev: &mut Vec<Event>,
+    ) -> m::MavResult {
         use m::MavResult as R;
         let landed = sim.vehicles()[self.index].status() == crate::sim::VehicleStatus::Landed;
         match mode {
@@ -89,6 +86,10 @@ impl Autopilot {
             Px4Mode::Mission => {
                 if self.mission.items.is_empty() {
                     say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Mission: no mission");
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                if let Some(why) = self.feasibility(landed, &origin).error {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &why);
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
                 if self.mission.complete {
@@ -112,6 +113,41 @@ impl Autopilot {
                 R::MAV_RESULT_ACCEPTED
             }
         }
+    }
+
+    /// Hold at `target` (kept in the room; refused with PX4's message when the geofence does
+    /// not allow it), at `speed` (param1, m/s; ≤ 0 or NaN: the default) and heading `yaw_ned`
+    /// (param4, rad; NaN: towards the target, per MPC_YAW_MODE).
+    fn reposition(
+        &mut self,
+        target: Vec3,
+        speed: f32,
+        yaw_ned: f32,
+        s: &crate::vehicle::RigidBodyState,
+        ev: &mut Vec<Event>,
+    ) {
+        let entering = self.mode != Px4Mode::Loiter;
+        self.set_mode(Px4Mode::Loiter, "", ev);
+        if !self.fence_allows(&target) {
+            say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, "Reposition is outside geofence");
+            return;
+        }
+        if speed.is_finite() && speed > 0.0 {
+            self.cruise_mps = Some(f64::from(speed));
+        } else if entering {
+            self.cruise_mps = None;
+        }
+        let z = self.limit_altitude(target.z, ev);
+        let target = self.in_room(Vec3::new(target.x, target.y, z));
+        let yaw = if yaw_ned.is_finite() {
+            Some(super::nav::wrap_pi(std::f64::consts::FRAC_PI_2 - f64::from(yaw_ned)))
+        } else {
+            self.heading_to(&target, s)
+        };
+        let mut n = self.nav.unwrap_or_else(|| Nav::here(s));
+        n.target = target;
+        n.yaw_target = yaw;
+        self.nav = Some(n);
     }
 
     fn command(&mut self, c: &Command, ctx: &Ctx, sim: &Sim, ev: &mut Vec<Event>) -> m::MavResult {
@@ -145,25 +181,40 @@ impl Autopilot {
                 if !self.armed || self.crashed {
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
+                // PX4 `navigator/takeoff.cpp`: param7 AMSL if given, else MIS_TAKEOFF_ALT up;
+                // never down ("Already higher than takeoff altitude"); lat/lon from param5/6.
+                let here = sim.vehicles()[self.index].state().position_m;
+                let mut target = here;
+                if c.lat_lon.iter().all(|v| v.is_finite()) {
+                    let g = Geo { lat_deg: c.lat_lon[0], lon_deg: c.lat_lon[1], alt_m: ctx.origin.alt_m };
+                    let l = ctx.origin.local_of(&g);
+                    (target.x, target.y) = (l.x, l.y);
+                }
                 if p[6].is_finite() {
-                    // param7 is AMSL; MIS_TAKEOFF_ALT is relative to home.
-                    let rel = f64::from(p[6]) - (ctx.origin.alt_m + self.home.z);
-                    if self.params.set("MIS_TAKEOFF_ALT", rel as f32).is_err() {
-                        return R::MAV_RESULT_DENIED;
-                    }
+                    target.z = f64::from(p[6]) - ctx.origin.alt_m;
+                } else {
+                    let alt = f64::from(self.params.get("MIS_TAKEOFF_ALT"));
+                    say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("Using default takeoff altitude: {alt:.1} m"));
+                    target.z = here.z + alt;
+                }
+                if target.z < here.z {
+                    target.z = here.z;
+                    say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude");
                 }
                 self.set_mode(Px4Mode::Takeoff, "", ev);
+                self.nav = None;
+                self.takeoff_target = Some(target);
                 R::MAV_RESULT_ACCEPTED
             }
-            C::MAV_CMD_NAV_LAND => self.request_mode(Px4Mode::Land, t, sim, ev),
-            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.request_mode(Px4Mode::Rtl, t, sim, ev),
+            C::MAV_CMD_NAV_LAND => self.request_mode(Px4Mode::Land, t, ctx.origin, sim, ev),
+            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.request_mode(Px4Mode::Rtl, t, ctx.origin, sim, ev),
             C::MAV_CMD_DO_SET_MODE => {
                 // param1 = base mode (CUSTOM_MODE_ENABLED), param2/param3 = main/sub as small floats.
                 if (p[0] as u32) & 1 == 0 {
                     return R::MAV_RESULT_DENIED;
                 }
                 match Px4Mode::from_px4(p[1] as u8, p[2] as u8) {
-                    Some(mode) => self.request_mode(mode, t, sim, ev),
+                    Some(mode) => self.request_mode(mode, t, ctx.origin, sim, ev),
                     None => R::MAV_RESULT_DENIED,
                 }
             }
@@ -171,42 +222,72 @@ impl Autopilot {
                 if self.mission.items.is_empty() || self.crashed {
                     return R::MAV_RESULT_DENIED;
                 }
-                let first = if p[0].is_finite() && p[0] >= 0.0 { p[0] as u16 } else { 0 };
+                let first = if p[0].is_finite() && p[0] >= 0.0 { p[0] as u16 } else { self.mission.current };
                 if usize::from(first) >= self.mission.items.len() {
                     return R::MAV_RESULT_DENIED;
                 }
+                if let Some(why) = self.feasibility(landed, &ctx.origin).error {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &why);
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
                 self.mission.restart_at(first);
+                self.mission_moved(true);
                 self.arm(t, ev);
                 self.set_mode(Px4Mode::Mission, "", ev);
                 R::MAV_RESULT_ACCEPTED
             }
+            C::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                // param1 the item (−1: the current one), param2 = 1 resets the mission (jump
+                // counters, a completed mission back to active); out of range: FAILED.
+                let seq = if p[0] == -1.0 { f32::from(self.mission.current) } else { p[0] };
+                if !(seq.is_finite() && seq >= 0.0 && (seq as usize) < self.mission.items.len()) {
+                    return R::MAV_RESULT_FAILED;
+                }
+                if p[1] != 0.0 && p[1] != 1.0 {
+                    return R::MAV_RESULT_DENIED;
+                }
+                let mut out = Vec::new();
+                let _ = self.mission.set_current(seq as u16, &mut out);
+                self.mission_moved(p[1] == 1.0);
+                R::MAV_RESULT_ACCEPTED
+            }
             C::MAV_CMD_DO_REPOSITION => {
+                // PX4 `commander/Commander.cpp`: bit 0 of param2 (change mode) is required;
+                // `navigator_main.cpp` then reads param1 ground speed, param4 yaw (rad),
+                // param5/6 lat/lon, param7 altitude AMSL (COMMAND_INT's z whatever its frame).
+                if (p[1] as u32) & 1 == 0 || (p[1] as u32) & !1 != 0 {
+                    return R::MAV_RESULT_UNSUPPORTED;
+                }
                 if !self.armed || landed {
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
-                let cur = sim.vehicles()[self.index].state().position_m;
-                let mut target = cur;
-                if p[4].is_finite() && p[5].is_finite() {
-                    let g = Geo { lat_deg: f64::from(p[4]), lon_deg: f64::from(p[5]), alt_m: ctx.origin.alt_m };
+                let s = sim.vehicles()[self.index].state();
+                let cur = s.position_m;
+                let holding = self.nav.map_or(cur, |n| n.target);
+                let mut target = if c.lat_lon.iter().all(|v| v.is_finite()) {
+                    let g = Geo { lat_deg: c.lat_lon[0], lon_deg: c.lat_lon[1], alt_m: ctx.origin.alt_m };
                     let l = ctx.origin.local_of(&g);
-                    target.x = l.x;
-                    target.y = l.y;
-                }
+                    Vec3::new(l.x, l.y, cur.z)
+                } else if p[6].is_finite() || p[3].is_finite() {
+                    Vec3::new(holding.x, holding.y, cur.z)
+                } else {
+                    cur
+                };
                 if p[6].is_finite() {
                     target.z = f64::from(p[6]) - ctx.origin.alt_m;
                 }
-                self.set_mode(Px4Mode::Loiter, "", ev);
-                self.nav = Some(Nav {
-                    target,
-                    carrot: cur,
-                    yaw: sim.vehicles()[self.index].state().attitude.euler_angles().2,
-                });
+                self.reposition(target, p[0], p[3], s, ev);
                 R::MAV_RESULT_ACCEPTED
             }
-            C::MAV_CMD_DO_CHANGE_SPEED => {
-                if p[1].is_finite() && p[1] > 0.0 {
-                    self.cruise_mps = Some(f64::from(p[1]).min(2.0));
+            C::MAV_CMD_DO_CHANGE_ALTITUDE => {
+                // PX4: as a reposition with only the altitude (param1, AMSL).
+                if !self.armed || landed {
+                    return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
+                let s = sim.vehicles()[self.index].state();
+                let holding = self.nav.map_or(s.position_m, |n| n.target);
+                let z = if p[0].is_finite() { f64::from(p[0]) - ctx.origin.alt_m } else { s.position_m.z };
+                self.reposition(Vec3::new(holding.x, holding.y, z), f32::NAN, f32::NAN, s, ev);
                 R::MAV_RESULT_ACCEPTED
             }
             C::MAV_CMD_REQUEST_MESSAGE => {

@@ -1,15 +1,19 @@
-//! The autopilot's side of the MAVLink mission protocol (mavlink.io "Mission Protocol"):
-//! uploads (MISSION_COUNT → MISSION_REQUEST_INT per item → MISSION_ACK), downloads
-//! (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_ITEM_INT per request), clearing and the
-//! current item, with the mission as PX4 stores it. Pure: messages in, messages out, and what
-//! changed for the flight to react to.
+//! The autopilot's side of the MAVLink mission protocol (mavlink.io "Mission Protocol") for
+//! its three lists — the mission, the geofence and the rally points (MAV_MISSION_TYPE 0, 1,
+//! 2), as PX4's `src/modules/mavlink/mavlink_mission.cpp` keeps them: uploads (MISSION_COUNT →
+//! MISSION_REQUEST_INT per item → MISSION_ACK, every answer carrying the transfer's
+//! mission_type), downloads (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_ITEM_INT, or
+//! MISSION_ITEM to a MISSION_REQUEST), clearing (one list or all) and the current item. Items
+//! are checked as PX4's parser checks them ([`MissionItem::validate`]); a fence must also
+//! group into polygons. Pure: messages in, messages out, and what changed for the flight.
 //!
 //! Superseded messages (MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT) are still sent by
 //! QGC, pymavlink and MAVSDK versions in use, and PX4 still accepts them.
 #![allow(deprecated)]
 
 use super::stats::SitlStats;
-use crate::mission::{self, MissionItem};
+use crate::mission::geofence::Geofence;
+use crate::mission::{self, MissionItem, MissionType, PX4_SITL_HOME};
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::messages::statustext;
@@ -18,8 +22,20 @@ use num_traits::FromPrimitive;
 /// An upload in progress.
 #[derive(Debug, Clone)]
 struct Upload {
+    list: MissionType,
     count: u16,
     items: Vec<MissionItem>,
+    /// The item sent with `current` = 1, if any (PX4 starts there).
+    current: Option<u16>,
+    link: usize,
+    peer: (u8, u8),
+}
+
+/// The upload that ended last, so that a repeated last item (its ACK was lost) is acked again.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Done {
+    list: MissionType,
+    count: u16,
     link: usize,
     peer: (u8, u8),
 }
@@ -27,19 +43,27 @@ struct Upload {
 /// What a protocol message changed, for the autopilot to act on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Change {
-    /// A new mission replaced the old one (restart from item 0).
+    /// A new mission replaced the old one.
     Replaced,
     /// The mission was cleared.
     Cleared,
     /// MISSION_SET_CURRENT moved the current item.
     CurrentSet,
+    /// The geofence was replaced or cleared.
+    Fence,
+    /// The rally points were replaced or cleared.
+    Rally,
 }
 
-/// The stored mission and the protocol state.
+/// The stored lists and the protocol state.
 #[derive(Debug, Clone, Default)]
 pub(super) struct MissionStore {
-    /// Items in order.
+    /// Mission items in order.
     pub(super) items: Vec<MissionItem>,
+    /// Geofence items in order.
+    pub(super) fence: Vec<MissionItem>,
+    /// Rally points in order.
+    pub(super) rally: Vec<MissionItem>,
     /// The current item (MISSION_CURRENT.seq).
     pub(super) current: u16,
     /// Every item was reached.
@@ -49,29 +73,68 @@ pub(super) struct MissionStore {
     /// MISSION_CURRENT must go out at the next telemetry (the current item changed).
     pub(super) dirty: bool,
     upload: Option<Upload>,
+    done: Option<Done>,
 }
 
-pub(super) fn mission_ack(result: m::MavMissionResult, peer: (u8, u8)) -> Msg {
+pub(super) fn mission_ack(result: m::MavMissionResult, ty: m::MavMissionType, opaque_id: u32, peer: (u8, u8)) -> Msg {
     Msg::Std(m::MavMessage::MISSION_ACK(m::MISSION_ACK_DATA {
         target_system: peer.0,
         target_component: peer.1,
         mavtype: result,
-        mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
+        mission_type: ty,
+        opaque_id,
     }))
 }
 
-fn request_int(seq: u16, peer: (u8, u8)) -> Msg {
+fn request_int(seq: u16, ty: m::MavMissionType, peer: (u8, u8)) -> Msg {
     Msg::Std(m::MavMessage::MISSION_REQUEST_INT(m::MISSION_REQUEST_INT_DATA {
         seq,
         target_system: peer.0,
         target_component: peer.1,
-        mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: ty,
     }))
 }
 
+/// A list's opaque id (MISSION_CURRENT's mission_id/fence_id/rally_points_id, MISSION_ACK's
+/// opaque_id): FNV-1a over the items, never 0 for a non-empty list (PX4 sends a CRC32; any
+/// value that changes with the list will do for clients, which only compare it).
+pub(super) fn list_id(items: &[MissionItem]) -> u32 {
+    if items.is_empty() {
+        return 0;
+    }
+    let mut h = 0x811c_9dc5u32;
+    let mut eat = |b: &[u8]| {
+        for x in b {
+            h = (h ^ u32::from(*x)).wrapping_mul(0x0100_0193);
+        }
+    };
+    for it in items {
+        eat(&it.command.to_le_bytes());
+        eat(&[it.frame, u8::from(it.autocontinue)]);
+        for p in it.params {
+            eat(&p.to_bits().to_le_bytes());
+        }
+        eat(&it.x.to_le_bytes());
+        eat(&it.y.to_le_bytes());
+        eat(&it.z.to_bits().to_le_bytes());
+    }
+    h.max(1)
+}
+
+fn item_of_float(d: &m::MISSION_ITEM_DATA) -> MissionItem {
+    MissionItem {
+        command: d.command as u16,
+        frame: d.frame as u8,
+        params: [d.param1, d.param2, d.param3, d.param4],
+        x: if mission::frame::is_global(d.frame as u8) { (f64::from(d.x) * 1e7).round() as i32 } else { d.x as i32 },
+        y: if mission::frame::is_global(d.frame as u8) { (f64::from(d.y) * 1e7).round() as i32 } else { d.y as i32 },
+        z: d.z,
+        autocontinue: d.autocontinue != 0,
+    }
+}
+
 impl MissionStore {
-    /// A fresh store: no mission, MISSION_CURRENT due.
+    /// A fresh store: no lists, MISSION_CURRENT due.
     pub(super) fn new() -> Self {
         Self { dirty: true, ..Self::default() }
     }
@@ -81,6 +144,39 @@ impl MissionStore {
         self.current = first;
         self.complete = false;
         self.dirty = true;
+    }
+
+    /// The list of type `ty`.
+    pub(super) fn list(&self, ty: MissionType) -> &[MissionItem] {
+        match ty {
+            MissionType::Mission => &self.items,
+            MissionType::Fence => &self.fence,
+            MissionType::Rally => &self.rally,
+        }
+    }
+
+    fn set_list(&mut self, ty: MissionType, items: Vec<MissionItem>, current: u16) -> Change {
+        match ty {
+            MissionType::Mission => {
+                let cleared = items.is_empty();
+                self.items = items;
+                self.current = current;
+                self.complete = false;
+                self.started = false;
+                self.dirty = true;
+                if cleared { Change::Cleared } else { Change::Replaced }
+            }
+            MissionType::Fence => {
+                self.fence = items;
+                self.dirty = true;
+                Change::Fence
+            }
+            MissionType::Rally => {
+                self.rally = items;
+                self.dirty = true;
+                Change::Rally
+            }
+        }
     }
 
     /// Handles one mission-protocol message from `peer` on `link`; answers go in `out` (for
@@ -96,164 +192,220 @@ impl MissionStore {
     ) -> Option<Change> {
         match msg {
             Msg::Std(m::MavMessage::MISSION_COUNT(c)) => self.count(c, link, peer, out),
-            Msg::Std(m::MavMessage::MISSION_ITEM_INT(d)) => self.item(MissionItem::from(d), d.seq, link, peer, out, st),
+            Msg::Std(m::MavMessage::MISSION_ITEM_INT(d)) => {
+                self.item(MissionItem::from(d), d.seq, d.current != 0, d.mission_type, link, peer, out, st)
+            }
             Msg::Std(m::MavMessage::MISSION_ITEM(d)) => {
-                let item = MissionItem {
-                    command: d.command as u16,
-                    frame: d.frame as u8,
-                    params: [d.param1, d.param2, d.param3, d.param4],
-                    x: (f64::from(d.x) * 1e7).round() as i32,
-                    y: (f64::from(d.y) * 1e7).round() as i32,
-                    z: d.z,
-                    autocontinue: d.autocontinue != 0,
-                };
-                self.item(item, d.seq, link, peer, out, st)
+                self.item(item_of_float(d), d.seq, d.current != 0, d.mission_type, link, peer, out, st)
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(r)) => {
-                // Fence and rally: none stored, an empty list.
-                let mission = r.mission_type == m::MavMissionType::MAV_MISSION_TYPE_MISSION;
+                let n = MissionType::from_mavlink(r.mission_type).map_or(0, |t| self.list(t).len());
                 out.push(Msg::Std(m::MavMessage::MISSION_COUNT(m::MISSION_COUNT_DATA {
-                    count: if mission { self.items.len() as u16 } else { 0 },
+                    count: n as u16,
                     target_system: peer.0,
                     target_component: peer.1,
                     mission_type: r.mission_type,
-                    opaque_id: 0,
+                    opaque_id: MissionType::from_mavlink(r.mission_type).map_or(0, |t| list_id(self.list(t))),
                 })));
                 None
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST_INT(r)) => {
-                self.send_item(r.seq, r.mission_type, peer, out);
+                self.send_item(r.seq, r.mission_type, true, peer, out);
                 None
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST(r)) => {
-                self.send_item(r.seq, r.mission_type, peer, out);
+                self.send_item(r.seq, r.mission_type, false, peer, out);
                 None
             }
             Msg::Std(m::MavMessage::MISSION_CLEAR_ALL(c)) => {
-                let ours = c.mission_type == m::MavMissionType::MAV_MISSION_TYPE_MISSION
-                    || c.mission_type == m::MavMissionType::MAV_MISSION_TYPE_ALL;
-                out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, peer));
-                ours.then(|| {
-                    self.items.clear();
-                    self.current = 0;
-                    self.started = false;
-                    self.complete = false;
-                    self.dirty = true;
-                    Change::Cleared
-                })
-            }
-            Msg::Std(m::MavMessage::MISSION_SET_CURRENT(s)) => {
-                self.dirty = true;
-                if usize::from(s.seq) < self.items.len() {
-                    self.current = s.seq;
-                    self.complete = false;
-                    Some(Change::CurrentSet)
-                } else {
-                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "MISSION_SET_CURRENT: no such item"));
-                    None
+                out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type, 0, peer));
+                let lists = match MissionType::from_mavlink(c.mission_type) {
+                    Some(t) => vec![t],
+                    None if c.mission_type == m::MavMissionType::MAV_MISSION_TYPE_ALL => {
+                        vec![MissionType::Mission, MissionType::Fence, MissionType::Rally]
+                    }
+                    None => Vec::new(),
+                };
+                // The mission's change (if cleared) matters most to the flight: report it.
+                let mut change = None;
+                for t in lists.into_iter().rev() {
+                    change = Some(self.set_list(t, Vec::new(), 0));
                 }
+                change
             }
+            Msg::Std(m::MavMessage::MISSION_SET_CURRENT(s)) => self.set_current(s.seq, out),
             _ => None,
         }
     }
 
+    /// Moves the current item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT); `None` and a
+    /// warning for an item the mission does not have.
+    pub(super) fn set_current(&mut self, seq: u16, out: &mut Vec<Msg>) -> Option<Change> {
+        self.dirty = true;
+        if usize::from(seq) < self.items.len() {
+            self.current = seq;
+            self.complete = false;
+            Some(Change::CurrentSet)
+        } else {
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "MISSION_SET_CURRENT: no such item"));
+            None
+        }
+    }
+
     fn count(&mut self, c: &m::MISSION_COUNT_DATA, link: usize, peer: (u8, u8), out: &mut Vec<Msg>) -> Option<Change> {
-        if c.mission_type != m::MavMissionType::MAV_MISSION_TYPE_MISSION {
-            // No fences or rally points in this sim.
-            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_UNSUPPORTED, peer));
+        let Some(list) = MissionType::from_mavlink(c.mission_type) else {
+            // PX4: "mission type not handled" (MAV_MISSION_TYPE_ALL cannot be uploaded).
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID, c.mission_type, 0, peer));
             return None;
-        }
+        };
         if c.count > mission::MAX_ITEMS {
-            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_NO_SPACE, peer));
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_NO_SPACE, c.mission_type, 0, peer));
             return None;
         }
+        self.done = None;
         if c.count == 0 {
-            self.items.clear();
-            self.current = 0;
-            self.dirty = true;
-            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, peer));
-            return None;
+            self.upload = None;
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type, 0, peer));
+            return Some(self.set_list(list, Vec::new(), 0));
         }
-        self.upload = Some(Upload { count: c.count, items: Vec::with_capacity(usize::from(c.count)), link, peer });
-        out.push(request_int(0, peer));
+        self.upload = Some(Upload {
+            list,
+            count: c.count,
+            items: Vec::with_capacity(usize::from(c.count)),
+            current: None,
+            link,
+            peer,
+        });
+        out.push(request_int(0, c.mission_type, peer));
         None
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn item(
         &mut self,
         item: MissionItem,
         seq: u16,
+        current: bool,
+        ty: m::MavMissionType,
         link: usize,
         peer: (u8, u8),
         out: &mut Vec<Msg>,
         st: &mut SitlStats,
     ) -> Option<Change> {
-        // An item outside an upload: PX4 ignores it.
-        let up = self.upload.as_mut()?;
+        let Some(up) = self.upload.as_mut() else {
+            // The last item again after the upload ended: its ACK was lost (PX4 acks again).
+            if let Some(d) = self.done.filter(|d| d.link == link && d.peer == peer && seq + 1 == d.count) {
+                out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, ty, list_id(self.list(d.list)), peer));
+            }
+            // Any other item outside an upload: PX4 ignores it.
+            return None;
+        };
+        let up_ty = up.list.to_mavlink();
         if up.link != link || up.peer != peer {
-            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_DENIED, peer));
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_DENIED, up_ty, 0, peer));
+            return None;
+        }
+        if ty != up_ty {
+            st.refused_mission_items += 1;
+            self.upload = None;
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ERROR, up_ty, 0, peer));
             return None;
         }
         let expected = up.items.len() as u16;
         if seq != expected {
             if seq < expected {
                 // A duplicate (our request crossed their resend): ask again for the next one.
-                out.push(request_int(expected, peer));
+                out.push(request_int(expected, up_ty, peer));
             } else {
                 st.refused_mission_items += 1;
                 self.upload = None;
-                out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, peer));
+                out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, up_ty, 0, peer));
             }
             return None;
         }
-        if let Err(e) = item.validate() {
+        if let Err(e) = item.validate(up.list) {
             st.refused_mission_items += 1;
             self.upload = None;
             let result = m::MavMissionResult::from_u8(e.code()).unwrap_or(m::MavMissionResult::MAV_MISSION_ERROR);
-            out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Mission item {seq} rejected: {e}")));
-            out.push(mission_ack(result, peer));
+            out.extend(statustext(
+                m::MavSeverity::MAV_SEVERITY_CRITICAL,
+                &format!("IGN MISSION_ITEM: Invalid item {seq} (cmd {}): {e}", item.command),
+            ));
+            out.push(mission_ack(result, up_ty, 0, peer));
             return None;
+        }
+        if current {
+            up.current = Some(seq);
         }
         up.items.push(item);
         if up.items.len() < usize::from(up.count) {
-            out.push(request_int(up.items.len() as u16, peer));
+            out.push(request_int(up.items.len() as u16, up_ty, peer));
             return None;
         }
-        let items = std::mem::take(&mut up.items);
-        self.upload = None;
-        self.items = items;
-        self.current = 0;
-        self.complete = false;
-        self.started = false;
-        self.dirty = true;
-        out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, peer));
-        Some(Change::Replaced)
+        let up = self.upload.take()?;
+        if up.list == MissionType::Fence
+            && let Err(e) = Geofence::from_items(&up.items, &PX4_SITL_HOME)
+        {
+            st.refused_mission_items += 1;
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Fence rejected: {e}")));
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ERROR, up_ty, 0, peer));
+            return None;
+        }
+        self.done = Some(Done { list: up.list, count: up.count, link, peer });
+        let id = list_id(&up.items);
+        let change = self.set_list(up.list, up.items, up.current.unwrap_or(0));
+        out.push(mission_ack(m::MavMissionResult::MAV_MISSION_ACCEPTED, up_ty, id, peer));
+        Some(change)
     }
 
-    fn send_item(&self, seq: u16, mission_type: m::MavMissionType, peer: (u8, u8), out: &mut Vec<Msg>) {
-        let Some(it) =
-            self.items.get(usize::from(seq)).filter(|_| mission_type == m::MavMissionType::MAV_MISSION_TYPE_MISSION)
-        else {
-            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, peer));
+    fn send_item(&self, seq: u16, ty: m::MavMissionType, int: bool, peer: (u8, u8), out: &mut Vec<Msg>) {
+        let Some(it) = MissionType::from_mavlink(ty).and_then(|t| self.list(t).get(usize::from(seq))) else {
+            out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, ty, 0, peer));
             return;
         };
-        out.push(Msg::Std(m::MavMessage::MISSION_ITEM_INT(m::MISSION_ITEM_INT_DATA {
-            param1: it.params[0],
-            param2: it.params[1],
-            param3: it.params[2],
-            param4: it.params[3],
-            x: it.x,
-            y: it.y,
-            z: it.z,
-            seq,
-            command: m::MavCmd::from_u16(it.command).unwrap_or(m::MavCmd::MAV_CMD_NAV_WAYPOINT),
-            target_system: peer.0,
-            target_component: peer.1,
-            frame: m::MavFrame::from_u8(it.frame).unwrap_or(m::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT),
-            current: u8::from(seq == self.current),
-            autocontinue: u8::from(it.autocontinue),
-            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        })));
+        let command = m::MavCmd::from_u16(it.command).unwrap_or(m::MavCmd::MAV_CMD_NAV_WAYPOINT);
+        let frame = m::MavFrame::from_u8(it.frame).unwrap_or(m::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
+        let current = u8::from(ty == m::MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current);
+        let autocontinue = u8::from(it.autocontinue);
+        if int {
+            out.push(Msg::Std(m::MavMessage::MISSION_ITEM_INT(m::MISSION_ITEM_INT_DATA {
+                param1: it.params[0],
+                param2: it.params[1],
+                param3: it.params[2],
+                param4: it.params[3],
+                x: it.x,
+                y: it.y,
+                z: it.z,
+                seq,
+                command,
+                target_system: peer.0,
+                target_component: peer.1,
+                frame,
+                current,
+                autocontinue,
+                mission_type: ty,
+            })));
+        } else {
+            let global = mission::frame::is_global(it.frame);
+            let deg = |v: i32| if global { (f64::from(v) * 1e-7) as f32 } else { v as f32 };
+            out.push(Msg::Std(m::MavMessage::MISSION_ITEM(m::MISSION_ITEM_DATA {
+                param1: it.params[0],
+                param2: it.params[1],
+                param3: it.params[2],
+                param4: it.params[3],
+                x: deg(it.x),
+                y: deg(it.y),
+                z: it.z,
+                seq,
+                command,
+                target_system: peer.0,
+                target_component: peer.1,
+                frame,
+                current,
+                autocontinue,
+                mission_type: ty,
+            })));
+        }
     }
 }
 
@@ -336,5 +488,73 @@ mod tests {
         out.clear();
         assert_eq!(s.handle(&count(1001), 1, GCS, &mut out, &mut st), None);
         assert_eq!(acked(&out), Some(m::MavMissionResult::MAV_MISSION_NO_SPACE));
+    }
+
+    fn fence_vertex(seq: u16, count: f32) -> Msg {
+        let Msg::Std(m::MavMessage::MISSION_ITEM_INT(mut d)) = wp(seq) else { unreachable!() };
+        d.command = m::MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION;
+        d.frame = m::MavFrame::MAV_FRAME_GLOBAL;
+        d.param1 = count;
+        d.x += i32::from(seq) * 1000;
+        d.mission_type = m::MavMissionType::MAV_MISSION_TYPE_FENCE;
+        Msg::Std(m::MavMessage::MISSION_ITEM_INT(d))
+    }
+
+    fn count_of(n: u16, ty: m::MavMissionType) -> Msg {
+        let Msg::Std(m::MavMessage::MISSION_COUNT(mut c)) = count(n) else { unreachable!() };
+        c.mission_type = ty;
+        Msg::Std(m::MavMessage::MISSION_COUNT(c))
+    }
+
+    fn ack_type(out: &[Msg]) -> Option<(m::MavMissionResult, m::MavMissionType)> {
+        out.iter().find_map(|x| match x {
+            Msg::Std(m::MavMessage::MISSION_ACK(a)) => Some((a.mavtype, a.mission_type)),
+            _ => None,
+        })
+    }
+
+    #[test]
+    fn fences_are_lists_of_their_own_with_their_type_in_every_answer() {
+        let fence = m::MavMissionType::MAV_MISSION_TYPE_FENCE;
+        let (mut s, mut st, mut out) = (MissionStore::new(), SitlStats::default(), Vec::new());
+        s.handle(&count_of(3, fence), 1, GCS, &mut out, &mut st);
+        assert!(matches!(&out[0], Msg::Std(m::MavMessage::MISSION_REQUEST_INT(r)) if r.mission_type == fence));
+        for k in 0..3 {
+            out.clear();
+            s.handle(&fence_vertex(k, 3.0), 1, GCS, &mut out, &mut st);
+        }
+        assert_eq!(ack_type(&out), Some((m::MavMissionResult::MAV_MISSION_ACCEPTED, fence)));
+        assert_eq!((s.fence.len(), s.items.len()), (3, 0), "the mission is untouched");
+        // The last item again (its ACK was lost): acked again.
+        out.clear();
+        s.handle(&fence_vertex(2, 3.0), 1, GCS, &mut out, &mut st);
+        assert_eq!(ack_type(&out), Some((m::MavMissionResult::MAV_MISSION_ACCEPTED, fence)));
+        // A mission item in a fence upload, a polygon that does not add up: MAV_MISSION_ERROR.
+        out.clear();
+        s.handle(&count_of(1, fence), 1, GCS, &mut out, &mut st);
+        out.clear();
+        s.handle(&wp(0), 1, GCS, &mut out, &mut st);
+        assert_eq!(ack_type(&out), Some((m::MavMissionResult::MAV_MISSION_ERROR, fence)), "wrong mission_type");
+        out.clear();
+        s.handle(&count_of(2, fence), 1, GCS, &mut out, &mut st);
+        s.handle(&fence_vertex(0, 3.0), 1, GCS, &mut out, &mut st);
+        out.clear();
+        s.handle(&fence_vertex(1, 3.0), 1, GCS, &mut out, &mut st);
+        assert_eq!(
+            ack_type(&out),
+            Some((m::MavMissionResult::MAV_MISSION_ERROR, fence)),
+            "3 vertices announced, 2 sent"
+        );
+        assert_eq!(s.fence.len(), 3, "the old fence stays");
+        // Cleared alone.
+        out.clear();
+        let clear = Msg::Std(m::MavMessage::MISSION_CLEAR_ALL(m::MISSION_CLEAR_ALL_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: fence,
+        }));
+        assert_eq!(s.handle(&clear, 1, GCS, &mut out, &mut st), Some(Change::Fence));
+        assert_eq!(ack_type(&out), Some((m::MavMissionResult::MAV_MISSION_ACCEPTED, fence)));
+        assert!(s.fence.is_empty());
     }
 }

@@ -15,10 +15,13 @@ mod autopilot;
 mod commands;
 mod flight;
 mod messages;
+mod mission_exec;
 mod mission_server;
 mod nav;
 pub mod pacing;
 pub mod params;
+mod progress;
+mod rtl;
 mod setpoints;
 mod stats;
 mod telemetry;
@@ -148,7 +151,10 @@ impl Sitl {
             .map(|i| {
                 let home = sim.vehicles()[i].state().position_m;
                 let home = Vec3::new(home.x, home.y, cfg.world.room.floor_m);
-                Autopilot::new(i, &cfg.model, cfg.inner_loop, home, !cfg.start_on_ground)
+                let mut a =
+                    Autopilot::new(i, &cfg.model, cfg.inner_loop, home, cfg.world.room.ceiling_m, !cfg.start_on_ground);
+                a.unix_boot_us = cfg.unix_boot_us;
+                a
             })
             .collect();
         let scan_rngs = (0..n).map(|i| component_rng(cfg.seed, &format!("sitl/scan/{i}"))).collect();
@@ -237,14 +243,9 @@ impl Sitl {
                 self.pilots[i].lockstep_paused = true;
                 tracing::warn!(target: "fieldpilot::sim", system = i + 1, time_boot_ms = now, "lockstep timeout");
                 let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
-                self.apply(
-                    i,
-                    vec![Event::Both(crate::wire::messages::statustext(
-                        crate::wire::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING,
-                        &text,
-                    ))],
-                    out,
-                );
+                let mut ev = Vec::new();
+                messages::say(&mut ev, crate::wire::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING, &text);
+                self.apply(i, ev, out);
             }
         }
     }

@@ -64,14 +64,22 @@ const fn int(name: &'static str, value: f32, min: f32, max: f32) -> Param {
 }
 
 impl Params {
-    /// PX4's defaults where PX4 has the parameter (scaled to a 27 g vehicle where noted),
-    /// `sysid` for MAV_SYS_ID and `hover_thrust` (normalised) for MPC_THR_HOVER.
+    /// PX4's defaults where PX4 has the parameter (PX4's `*_params.yaml` of the navigator,
+    /// commander and multicopter position controller), except where a 27 g Crazyflie needs
+    /// other values (marked "CF2:"), `sysid` for MAV_SYS_ID and `hover_thrust` (normalised)
+    /// for MPC_THR_HOVER.
     pub fn new(sysid: u8, hover_thrust: f32) -> Self {
         let table = vec![
             Param { read_only: true, ..int("MAV_SYS_ID", f32::from(sysid), 1.0, 255.0) },
             Param { read_only: true, ..int("MAV_COMP_ID", 1.0, 1.0, 1.0) },
             Param { read_only: true, ..int("MAV_TYPE", 2.0, 2.0, 2.0) },
-            real("MIS_TAKEOFF_ALT", 2.5, 0.3, 4.5),
+            // Takeoff altitude above home (the ceiling of a room limits it, see `flight`).
+            real("MIS_TAKEOFF_ALT", 2.5, 0.0, 80.0),
+            // Warning only in PX4 (no effect on mission validity).
+            real("MIS_DIST_1WP", 10_000.0, -1.0, 100_000.0),
+            int("MIS_TKO_LAND_REQ", 0.0, 0.0, 4.0),
+            real("MIS_YAW_TMT", 10.0, -1.0, 60.0),
+            real("MIS_YAW_ERR", 12.0, 0.0, 90.0),
             real("COM_OF_LOSS_T", 1.0, 0.0, 60.0),
             // Data link (GCS heartbeat) loss: PX4's defaults and range; NAV_DLL_ACT 0..3 here
             // (disabled, Hold, Return, Land).
@@ -80,14 +88,38 @@ impl Params {
             int("COM_OBL_RC_ACT", 5.0, 5.0, 5.0),
             real("COM_DISARM_LAND", 2.0, -1.0, 20.0),
             real("COM_DISARM_PRFLT", 10.0, -1.0, 30.0),
-            // PX4's NAV_ACC_RAD is 10 m for full-size vehicles; 0.3 m suits a Crazyflie indoors.
+            // CF2: PX4's NAV_ACC_RAD is 10 m for full-size vehicles; 0.3 m suits a Crazyflie.
             real("NAV_ACC_RAD", 0.3, 0.05, 200.0),
-            // PX4: 5 m/s; the paper's v̄ = 2 m/s is the test-time bound, 1 m/s a safe cruise here.
+            real("NAV_MC_ALT_RAD", 0.8, 0.05, 200.0),
+            // CF2: PX4 cruises at 5 m/s up to 12; the paper's v̄ = 2 m/s is this vehicle's bound,
+            // 1 m/s a safe cruise.
             real("MPC_XY_CRUISE", 1.0, 0.1, 2.0),
+            real("MPC_XY_VEL_MAX", 2.0, 0.1, 2.0),
+            // CF2: PX4 climbs at 3 m/s and descends at 1.
             real("MPC_Z_VEL_MAX_UP", 1.0, 0.2, 2.0),
             real("MPC_Z_VEL_MAX_DN", 0.7, 0.2, 2.0),
+            // CF2: PX4 lands at 0.7 m/s; descents slow from MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1
+            // to MPC_LAND_SPEED at MPC_LAND_ALT2 above the ground (PX4's defaults).
             real("MPC_LAND_SPEED", 0.5, 0.2, 1.0),
-            real("RTL_RETURN_ALT", 2.5, 0.3, 4.5),
+            real("MPC_LAND_ALT1", 10.0, 0.0, 122.0),
+            real("MPC_LAND_ALT2", 5.0, 0.0, 122.0),
+            // Heading in auto modes: 0 towards the waypoint (PX4's default), 1 towards home,
+            // 2 away from home, 3 along the trajectory (as 0 here); the rate limit.
+            int("MPC_YAW_MODE", 0.0, 0.0, 3.0),
+            real("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0),
+            // Return (PX4's navigator/rtl_params.yaml); a room's ceiling limits the altitude.
+            real("RTL_RETURN_ALT", 60.0, 0.0, 150.0),
+            real("RTL_DESCEND_ALT", 30.0, 0.0, 100.0),
+            real("RTL_LAND_DELAY", 0.0, -1.0, 300.0),
+            real("RTL_MIN_DIST", 10.0, 0.5, 100.0),
+            int("RTL_CONE_ANG", 45.0, 0.0, 90.0),
+            // 0: the closest of home and the rally points (PX4's default; the only type here).
+            int("RTL_TYPE", 0.0, 0.0, 0.0),
+            // Geofence (PX4's navigator/geofence_params.yaml): 0 none, 1 warning, 2 Hold,
+            // 3 Return, 4 terminate, 5 Land.
+            int("GF_ACTION", 2.0, 0.0, 5.0),
+            real("GF_MAX_HOR_DIST", 0.0, 0.0, 10_000.0),
+            real("GF_MAX_VER_DIST", 0.0, 0.0, 10_000.0),
             Param { read_only: true, ..real("MPC_THR_HOVER", hover_thrust, 0.0, 1.0) },
             int("MAV_FWDEXTSP", 1.0, 0.0, 1.0),
             // fieldpilot's own: 0 = DRL cascade (the paper), 1 = SE(3), for the sim's own flying.
@@ -205,13 +237,13 @@ impl Params {
                 let name = s.param_id.to_str().unwrap_or("").to_string();
                 let Some(i) = self.index_of(&name) else {
                     st.refused_params += 1;
-                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: no {name}")));
+                    out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: no {name}")));
                     return;
                 };
                 let v = self.from_wire(i, s.param_value);
                 if let Err(e) = self.set(&name, v) {
                     st.refused_params += 1;
-                    out.push(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: {e}")));
+                    out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Param rejected: {e}")));
                 }
                 // PX4 answers with the (possibly unchanged) value either way.
                 out.push(self.value_message(i));
@@ -233,6 +265,7 @@ mod tests {
         assert_eq!(p.get("MIS_TAKEOFF_ALT"), 1.5);
         assert!(matches!(p.set("MIS_TAKEOFF_ALT", f32::NAN), Err(ParamError::Range { .. })));
         assert!(matches!(p.set("MIS_TAKEOFF_ALT", 100.0), Err(ParamError::Range { .. })));
+        assert_eq!(p.get("RTL_RETURN_ALT"), 60.0, "PX4's default");
         assert!(matches!(p.set("MAV_SYS_ID", 4.0), Err(ParamError::ReadOnly(_))));
         assert!(matches!(p.set("NO_SUCH", 1.0), Err(ParamError::Unknown(_))));
         let i = p.index_of("MAV_SYS_ID").unwrap();

@@ -42,6 +42,10 @@ pub(super) struct Status {
     pub(super) battery: (u16, i8),
     /// Range noise of the simulated proximity sensor (m, 1 sigma).
     pub(super) proximity_noise_m: f64,
+    /// The geofence: `None` when not in force, else whether the vehicle is inside it.
+    pub(super) geofence: Option<bool>,
+    /// Opaque ids of the mission, fence and rally lists (MISSION_CURRENT).
+    pub(super) list_ids: [u32; 3],
 }
 
 /// (message id, onboard-link default Hz, GCS-link default Hz).
@@ -262,14 +266,22 @@ pub(super) fn build(
                 | S::MAV_SYS_STATUS_SENSOR_BATTERY
                 | S::MAV_SYS_STATUS_SENSOR_PROXIMITY
                 | S::MAV_SYS_STATUS_PREARM_CHECK;
+            // PX4 (`streams/SYS_STATUS.hpp`) sets no GEOFENCE bit and no EXTENSION_USED. The
+            // GEOFENCE health bit is set here unless the fence is breached, and present and
+            // enabled while a fence is in force: MAVProxy's fence module reports "fence
+            // breach" whenever that health bit is clear.
+            let fence = p.geofence.map_or(S::empty(), |_| S::MAV_SYS_STATUS_GEOFENCE);
             let mut health = sensors;
+            if p.geofence != Some(false) {
+                health |= S::MAV_SYS_STATUS_GEOFENCE;
+            }
             if !p.armable {
                 health.remove(S::MAV_SYS_STATUS_PREARM_CHECK | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
             }
             let (mv, pct) = p.battery;
             std(m::MavMessage::SYS_STATUS(m::SYS_STATUS_DATA {
-                onboard_control_sensors_present: sensors | S::MAV_SYS_STATUS_EXTENSION_USED,
-                onboard_control_sensors_enabled: sensors,
+                onboard_control_sensors_present: sensors | fence,
+                onboard_control_sensors_enabled: sensors | fence,
                 onboard_control_sensors_health: health,
                 load: 0,
                 voltage_battery: mv,
@@ -364,9 +376,9 @@ pub(super) fn build(
             total: p.mission_count,
             mission_state: p.mission_state,
             mission_mode: u8::from(p.mode == Px4Mode::Mission),
-            mission_id: 0,
-            fence_id: 0,
-            rally_points_id: 0,
+            mission_id: p.list_ids[0],
+            fence_id: p.list_ids[1],
+            rally_points_id: p.list_ids[2],
         })),
         id::VFR_HUD => std(m::MavMessage::VFR_HUD(m::VFR_HUD_DATA {
             airspeed: st.velocity_mps.norm() as f32,

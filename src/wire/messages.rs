@@ -3,18 +3,82 @@
 
 use super::dialect::{Msg, std_msgs};
 
-/// A STATUSTEXT (MAVLink holds 50 characters; longer text is cut there).
-pub fn statustext(severity: std_msgs::MavSeverity, text: &str) -> Msg {
-    let mut bytes = [0u8; 50];
-    for (b, c) in bytes.iter_mut().zip(text.bytes()) {
-        *b = c;
+/// Characters one STATUSTEXT holds.
+pub const STATUSTEXT_LEN: usize = 50;
+
+/// STATUSTEXT of `text`, as many messages as it takes (MAVLink 2's id/chunk_seq, as PX4's
+/// `streams/STATUSTEXT.hpp` sends long text): up to 50 bytes, one message with id 0 ("the only
+/// chunk"); longer, 50-byte chunks with chunk_seq 0, 1, … sharing one nonzero id, the last
+/// one ending in a NUL (an empty last chunk when the text is a multiple of 50 bytes). The id
+/// is a hash of the text, not a counter: a sender's chunks go out back to back, so two texts
+/// never interleave, and the function stays pure.
+pub fn statustext(severity: std_msgs::MavSeverity, text: &str) -> Vec<Msg> {
+    let bytes = text.as_bytes();
+    let one = |chunk: &[u8], id: u16, chunk_seq: u8| {
+        let mut b = [0u8; STATUSTEXT_LEN];
+        b[..chunk.len()].copy_from_slice(chunk);
+        Msg::Std(std_msgs::MavMessage::STATUSTEXT(std_msgs::STATUSTEXT_DATA {
+            severity,
+            text: b.into(),
+            id,
+            chunk_seq,
+        }))
+    };
+    if bytes.len() <= STATUSTEXT_LEN {
+        return vec![one(bytes, 0, 0)];
     }
-    Msg::Std(std_msgs::MavMessage::STATUSTEXT(std_msgs::STATUSTEXT_DATA {
-        severity,
-        text: bytes.into(),
-        id: 0,
-        chunk_seq: 0,
-    }))
+    // FNV-1a, folded to 16 bits; 0 is reserved for single messages.
+    let h = bytes.iter().fold(0x811c_9dc5u32, |h, b| (h ^ u32::from(*b)).wrapping_mul(0x0100_0193));
+    let id = ((h >> 16) ^ (h & 0xffff)) as u16;
+    let id = if id == 0 { 1 } else { id };
+    // chunk_seq is a u8: at most 255 full chunks plus the terminating one.
+    let bytes = &bytes[..bytes.len().min(255 * STATUSTEXT_LEN)];
+    let mut out: Vec<Msg> = bytes.chunks(STATUSTEXT_LEN).enumerate().map(|(k, c)| one(c, id, k as u8)).collect();
+    if bytes.len().is_multiple_of(STATUSTEXT_LEN) {
+        out.push(one(&[], id, (bytes.len() / STATUSTEXT_LEN) as u8));
+    }
+    out
+}
+
+/// The text of a STATUSTEXT chunk (up to its first NUL) and whether it is the last chunk.
+pub fn statustext_chunk(s: &std_msgs::STATUSTEXT_DATA) -> (String, bool) {
+    let bytes: Vec<u8> = s.text.iter().copied().take_while(|b| *b != 0).collect();
+    let last = s.id == 0 || bytes.len() < STATUSTEXT_LEN;
+    (String::from_utf8_lossy(&bytes).into_owned(), last)
+}
+
+/// Puts chunked STATUSTEXT back together per sender: [`TextAssembler::push`] returns the whole
+/// text when its last chunk arrives (at once for a single message). Partial texts are kept
+/// for at most 16 senders' ids; a chunk lost on the way leaves its text out.
+#[derive(Debug, Default, Clone)]
+pub struct TextAssembler {
+    open: Vec<((u8, u8, u16), u8, String)>,
+}
+
+impl TextAssembler {
+    /// Adds a chunk from `from` (system, component).
+    pub fn push(&mut self, from: (u8, u8), s: &std_msgs::STATUSTEXT_DATA) -> Option<String> {
+        let (text, last) = statustext_chunk(s);
+        if s.id == 0 {
+            return Some(text);
+        }
+        let key = (from.0, from.1, s.id);
+        let k = match self.open.iter().position(|o| o.0 == key) {
+            Some(k) if s.chunk_seq == self.open[k].1 + 1 => k,
+            _ if s.chunk_seq == 0 => {
+                self.open.retain(|o| o.0 != key);
+                if self.open.len() >= 16 {
+                    self.open.remove(0);
+                }
+                self.open.push((key, 0, String::new()));
+                self.open.len() - 1
+            }
+            _ => return None,
+        };
+        self.open[k].1 = s.chunk_seq;
+        self.open[k].2.push_str(&text);
+        last.then(|| self.open.remove(k).2)
+    }
 }
 
 /// ODOMETRY as PX4 (and `fieldpilot sim`) sends it: position in LOCAL_NED, attitude
@@ -112,4 +176,59 @@ pub fn position_target_local_ned(target: (u8, u8), position_ned_m: [f32; 3], yaw
         coordinate_frame: std_msgs::MavFrame::MAV_FRAME_LOCAL_NED,
         type_mask: std_msgs::PositionTargetTypemask::from_bits_truncate(0x09F8),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chunks(msgs: &[Msg]) -> Vec<(u16, u8, String, bool)> {
+        msgs.iter()
+            .map(|m| match m {
+                Msg::Std(std_msgs::MavMessage::STATUSTEXT(s)) => {
+                    let (t, last) = statustext_chunk(s);
+                    (s.id, s.chunk_seq, t, last)
+                }
+                other => panic!("{other:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn statustext_fits_in_one_message_or_is_chunked_with_a_shared_id() {
+        let sev = std_msgs::MavSeverity::MAV_SEVERITY_INFO;
+        assert_eq!(chunks(&statustext(sev, "Armed")), vec![(0, 0, "Armed".to_string(), true)]);
+        let fifty = "x".repeat(50);
+        assert_eq!(chunks(&statustext(sev, &fifty)), vec![(0, 0, fifty.clone(), true)]);
+        // 51 bytes: two chunks, one id, the second short (so it ends in a NUL).
+        let long = format!("{fifty}y");
+        let c = chunks(&statustext(sev, &long));
+        assert_eq!(c.len(), 2);
+        assert!(c[0].0 != 0 && c[0].0 == c[1].0);
+        assert_eq!((c[0].1, c[1].1), (0, 1));
+        assert_eq!((c[0].3, c[1].3), (false, true));
+        assert_eq!(c.iter().map(|x| x.2.as_str()).collect::<String>(), long);
+        // Exactly 100 bytes: an empty terminating chunk.
+        let c = chunks(&statustext(sev, &"z".repeat(100)));
+        assert_eq!(c.len(), 3);
+        assert_eq!(c[2].2, "");
+        assert!(c[2].3);
+    }
+
+    #[test]
+    fn the_assembler_returns_whole_texts_and_drops_a_text_that_lost_a_chunk() {
+        let sev = std_msgs::MavSeverity::MAV_SEVERITY_INFO;
+        let long = "a".repeat(70);
+        let mut a = TextAssembler::default();
+        let data = |m: &Msg| match m {
+            Msg::Std(std_msgs::MavMessage::STATUSTEXT(s)) => s.clone(),
+            _ => unreachable!(),
+        };
+        let parts: Vec<_> = statustext(sev, &long).iter().map(data).collect();
+        assert_eq!(a.push((1, 1), &parts[0]), None);
+        assert_eq!(a.push((1, 1), &parts[1]), Some(long.clone()));
+        assert_eq!(a.push((1, 1), &data(&statustext(sev, "short")[0])), Some("short".into()));
+        // The first chunk lost: nothing.
+        assert_eq!(a.push((1, 1), &parts[1]), None);
+    }
 }

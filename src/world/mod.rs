@@ -11,14 +11,27 @@ use crate::error::{DataError, check_finite, check_positive};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Floor and ceiling of the room (world z, m). The room is open horizontally.
+/// Floor and ceiling of the room (world z, m). The room is open horizontally; a ceiling of
+/// `inf` (TOML `ceiling_m = inf`) is open sky over a ground plane.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Room {
     /// Height of the floor (m).
     pub floor_m: f64,
-    /// Height of the ceiling (m).
+    /// Height of the ceiling (m; `f64::INFINITY` for open sky).
     pub ceiling_m: f64,
+}
+
+impl Room {
+    /// Open sky over a ground plane at 0 m (PX4 SITL's world).
+    pub fn open_sky() -> Self {
+        Self { floor_m: 0.0, ceiling_m: f64::INFINITY }
+    }
+
+    /// True when there is a ceiling.
+    pub fn has_ceiling(&self) -> bool {
+        self.ceiling_m.is_finite()
+    }
 }
 
 impl Default for Room {
@@ -150,7 +163,9 @@ impl World {
             return Err(format!("version {} is not supported (this build reads 1)", self.version));
         }
         check_finite("room.floor_m", self.room.floor_m)?;
-        check_finite("room.ceiling_m", self.room.ceiling_m)?;
+        if self.room.ceiling_m.is_nan() || self.room.ceiling_m == f64::NEG_INFINITY {
+            return Err(format!("room.ceiling_m must be a height or inf (open sky), got {}", self.room.ceiling_m));
+        }
         if self.room.ceiling_m <= self.room.floor_m {
             return Err("room.ceiling_m must be above room.floor_m".into());
         }
@@ -218,5 +233,17 @@ mod tests {
             World::from_toml_str("format = \"fieldpilot-world\"\nversion = 1\nname = \"x\"\nbogus = 3\n", "t").is_err()
         );
         assert!(World::from_toml_str("format = \"other\"\nversion = 1\nname = \"x\"\n", "t").is_err());
+    }
+
+    #[test]
+    fn open_sky_is_an_infinite_ceiling_that_round_trips_and_collides_with_nothing() {
+        let text = "format = \"fieldpilot-world\"\nversion = 1\nname = \"o\"\n[room]\nfloor_m = 0.0\nceiling_m = inf\n";
+        let w = World::from_toml_str(text, "t").unwrap();
+        assert_eq!(w.room, Room::open_sky());
+        assert!(!w.room.has_ceiling());
+        assert_eq!(World::from_toml_str(&w.to_toml_string(), "t").unwrap(), w);
+        assert_eq!(collision_of(&w, &crate::math::Vec3::new(0.0, 0.0, 1.0e4), 0.1, std::iter::empty()), None);
+        let nan = text.replace("inf", "nan");
+        assert!(World::from_toml_str(&nan, "t").unwrap_err().to_string().contains("ceiling_m"));
     }
 }
