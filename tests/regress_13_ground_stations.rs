@@ -224,3 +224,160 @@ fn regress_13_sys_status_flags_extensions_only_when_used_and_has_the_geofence_bi
     assert!(!s.onboard_control_sensors_present.contains(S::MAV_SYS_STATUS_EXTENSION_USED));
     assert!(s.onboard_control_sensors_health.contains(S::MAV_SYS_STATUS_GEOFENCE));
 }
+
+/// The last SYS_STATUS heard.
+fn sys_status(g: &Gcs) -> m::SYS_STATUS_DATA {
+    g.heard
+        .iter()
+        .rev()
+        .find_map(|(_, x)| match x {
+            Msg::Std(m::MavMessage::SYS_STATUS(s)) => Some(s.clone()),
+            _ => None,
+        })
+        .expect("SYS_STATUS streams")
+}
+
+#[test]
+fn regress_13_the_geofence_is_enforced_with_gf_action_and_refuses_repositions_outside_it() {
+    // PX4 `navigator/navigator_main.cpp` (geofence_breach_check, "Reposition is outside
+    // geofence") and `geofence.cpp` (inclusion zones), GF_ACTION 2 Hold / 3 Return.
+    use m::MavSysStatusSensor as S;
+    let mut g = Gcs::new(OPEN);
+    take_off(&mut g, 3.0);
+    let (x, y) = latlon_e7(15.0, 0.0);
+    assert_eq!(g.int(m::MavCmd::MAV_CMD_DO_REPOSITION, 0, [-1.0, 1.0, 0.0, NAN], x, y, amsl(3.0)), ACCEPTED);
+    assert!(g.run_until(30.0, |g| (g.pos().x - 15.0).abs() < 0.3), "out at 15 m: {}", g.pos());
+    // A fence that leaves the vehicle outside: a 10 m inclusion circle around home.
+    let circle = [Item { p: [10.0, 0.0, 0.0, 0.0], ..Item::at(5003, 0, 0.0, 0.0, 0.0) }];
+    let fence = m::MavMissionType::MAV_MISSION_TYPE_FENCE;
+    assert_eq!(g.upload(&circle, fence).0, m::MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert!(g.run_until(1.0, |g| g.said("Geofence breached: holding")), "{:?}", g.texts());
+    g.run(1.5);
+    assert_eq!(g.sitl.mode(0), Px4Mode::Loiter);
+    let hb = g.heard.iter().rev().find_map(|(_, x)| match x {
+        Msg::Std(m::MavMessage::HEARTBEAT(h)) => Some(h.system_status),
+        _ => None,
+    });
+    assert_eq!(hb, Some(m::MavState::MAV_STATE_CRITICAL), "a failsafe is in force");
+    let s = sys_status(&g);
+    assert!(s.onboard_control_sensors_present.contains(S::MAV_SYS_STATUS_GEOFENCE));
+    assert!(!s.onboard_control_sensors_health.contains(S::MAV_SYS_STATUS_GEOFENCE), "breached");
+    // GF_ACTION 3: the same breach returns the vehicle home, where it lands.
+    g.param("GF_ACTION", f32::from_bits(3));
+    assert_eq!(g.upload(&circle, fence).0, m::MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert!(g.run_until(1.0, |g| g.sitl.mode(0) == Px4Mode::Rtl), "Return on the breach");
+    // 15 m out is beyond RTL_MIN_DIST: the full RTL_RETURN_ALT (60 m), down to RTL_DESCEND_ALT, land.
+    assert!(
+        g.run_until(400.0, |g| g.landed() && !g.armed()),
+        "returned and landed: {} {:?} {:?} {:?}",
+        g.pos(),
+        g.status(),
+        g.sitl.mode(0),
+        g.texts()
+    );
+    assert!(g.pos().xy().norm() < 0.5);
+    // Inside the fence now: a reposition out of it is refused.
+    take_off(&mut g, 3.0);
+    assert_eq!(g.int(m::MavCmd::MAV_CMD_DO_REPOSITION, 0, [-1.0, 1.0, 0.0, NAN], x, y, amsl(3.0)), ACCEPTED);
+    g.run(10.0);
+    assert!(g.said("Reposition is outside geofence"), "{:?}", g.texts());
+    assert!(g.pos().xy().norm() < 1.0, "stayed inside: {}", g.pos());
+    assert!(sys_status(&g).onboard_control_sensors_health.contains(S::MAV_SYS_STATUS_GEOFENCE));
+}
+
+#[test]
+fn regress_13_land_start_lands_the_missions_way_or_is_cancelled_without_one() {
+    // MAVProxy's `land` sends DO_LAND_START; PX4 `navigator_main.cpp` flies the mission
+    // from its landing, or answers CANCELLED when the mission has none.
+    let mut g = Gcs::new(OPEN);
+    take_off(&mut g, 3.0);
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_DO_LAND_START, [0.0; 7]), m::MavResult::MAV_RESULT_CANCELLED);
+    let items = [Item::at(16, 3, 5.0, 0.0, 3.0), Item::at(21, 3, 5.0, 5.0, 0.0)];
+    g.upload(&items, MISSION);
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_DO_LAND_START, [0.0; 7]), ACCEPTED);
+    assert!(g.run_until(60.0, |g| g.landed() && !g.armed()), "landed: {}", g.pos());
+    assert!((g.pos() - fieldpilot::math::Vec3::new(5.0, 5.0, g.pos().z)).norm() < 0.5, "at the landing item");
+    assert_eq!(g.reached(), vec![1], "straight to the landing");
+}
+
+#[test]
+fn reposition_by_command_long_and_int_as_px4_reads_them() {
+    // PX4 `commander/Commander.cpp`: param2 bit 0 (change mode) is required; `navigator_main.cpp`:
+    // param5/6 lat/lon (COMMAND_LONG: f32 degrees, about 0.5 m of precision here), param7 AMSL,
+    // NaN lat/lon (COMMAND_INT: INT32_MAX) = only the altitude changes.
+    let mut g = Gcs::new(OPEN);
+    take_off(&mut g, 3.0);
+    let here = g.geo(fieldpilot::math::Vec3::new(4.0, -3.0, 0.0));
+    let p = [-1.0, 0.0, 0.0, NAN, here.lat_deg as f32, here.lon_deg as f32, amsl(5.0)];
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_DO_REPOSITION, p), m::MavResult::MAV_RESULT_UNSUPPORTED, "no change-mode bit");
+    let p = [-1.0, 1.0, 0.0, NAN, here.lat_deg as f32, here.lon_deg as f32, amsl(5.0)];
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_DO_REPOSITION, p), ACCEPTED);
+    assert!(g.run_until(30.0, |g| (g.pos() - fieldpilot::math::Vec3::new(4.0, -3.0, 5.0)).norm() < 1.0), "{}", g.pos());
+    g.run(3.0);
+    let before = g.pos();
+    assert_eq!(
+        g.int(m::MavCmd::MAV_CMD_DO_REPOSITION, 0, [-1.0, 1.0, 0.0, NAN], i32::MAX, i32::MAX, amsl(3.0)),
+        ACCEPTED
+    );
+    assert!(g.run_until(20.0, |g| (g.pos().z - 3.0).abs() < 0.2), "altitude only: {}", g.pos());
+    assert!((g.pos().xy() - before.xy()).norm() < 0.5, "same place: {} vs {}", g.pos(), before);
+    // x = y = 0x7ff80000 (a NaN cast to an integer): PX4 refuses it.
+    let nan_int = 0x7ff8_0000;
+    assert_eq!(
+        g.int(m::MavCmd::MAV_CMD_DO_REPOSITION, 0, [-1.0, 1.0, 0.0, NAN], nan_int, nan_int, amsl(3.0)),
+        m::MavResult::MAV_RESULT_DENIED
+    );
+}
+
+#[test]
+fn px4s_multicopter_mission_commands_are_flown_and_the_ones_it_refuses_are_refused() {
+    // PX4 `navigator/mission_block.cpp` / `mission.cpp`: DO_CHANGE_SPEED, DO_JUMP (repeat
+    // count), NAV_DELAY, ROI (a vehicle without a gimbal faces it), LOITER_UNLIM (held until
+    // the mission is moved on). `mavlink_mission.cpp` has no NAV_LOITER_TURNS or CONDITION_YAW
+    // (UNSUPPORTED at upload); CONDITION_DELAY passes the parser but not the feasibility check.
+    let mut g = Gcs::new(OPEN);
+    let items = [
+        Item::at(22, 3, 0.0, 0.0, 3.0),
+        Item::cmd(178, [1.0, 2.0, -1.0, 0.0]),
+        Item::at(16, 3, 6.0, 0.0, 3.0),
+        Item::cmd(177, [1.0, 1.0, 0.0, 0.0]),
+        Item::cmd(93, [2.0, -1.0, -1.0, -1.0]),
+        Item::at(195, 3, 0.0, 30.0, 0.0),
+        Item::at(16, 3, 6.0, 8.0, 3.0),
+        Item::at(17, 3, 0.0, 8.0, 3.0),
+    ];
+    assert_eq!(g.upload(&items, MISSION).0, m::MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), ACCEPTED);
+    assert!(g.run_until(120.0, |g| g.has_reached(6)), "{:?}", g.reached());
+    // The jump ran items 1 and 2 once more; item 3 is reached when its count is spent.
+    assert_eq!(g.reached(), vec![0, 1, 2, 1, 2, 3, 4, 5, 6]);
+    assert!(g.said("jump to item 1"), "{:?}", g.texts());
+    let t_of = |g: &Gcs, seq: u16, nth: usize| {
+        g.heard
+            .iter()
+            .filter(|(_, x)| matches!(x, Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(r)) if r.seq == seq))
+            .nth(nth)
+            .map(|(t, _)| *t)
+            .unwrap()
+    };
+    assert!(t_of(&g, 4, 0) - t_of(&g, 3, 0) >= 2.0, "NAV_DELAY held 2 s");
+    // On the way to item 7 (LOITER_UNLIM) the vehicle faces the ROI (30 m north); it then stays.
+    g.run(15.0);
+    let yaw = g.sitl.sim().vehicles()[0].state().attitude.euler_angles().2;
+    let to_roi = (30.0 - g.pos().y).atan2(0.0 - g.pos().x);
+    assert!((yaw - to_roi).abs() < 0.2, "faces the ROI: yaw {yaw:.2}, towards it {to_roi:.2}");
+    g.run(30.0);
+    assert!(!g.has_reached(7), "LOITER_UNLIM holds");
+    assert!((g.pos() - fieldpilot::math::Vec3::new(0.0, 8.0, 3.0)).norm() < 0.5, "{}", g.pos());
+    // What PX4 refuses.
+    let mut g = Gcs::new(OPEN);
+    for (cmd, frame) in [(18u16, 3u8), (115, 2)] {
+        let it = if frame == 2 { Item::cmd(cmd, [0.0; 4]) } else { Item::at(cmd, frame, 1.0, 1.0, 3.0) };
+        let (r, _) = g.upload(&[Item::at(22, 3, 0.0, 0.0, 3.0), it], MISSION);
+        assert_eq!(r, m::MavMissionResult::MAV_MISSION_UNSUPPORTED, "command {cmd}");
+    }
+    let (r, _) = g.upload(&[Item::at(22, 3, 0.0, 0.0, 3.0), Item::cmd(112, [5.0, 0.0, 0.0, 0.0])], MISSION);
+    assert_eq!(r, m::MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(g.long(m::MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), m::MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+    assert!(g.said("Mission rejected: item 2: unsupported cmd: 112"), "{:?}", g.texts());
+}

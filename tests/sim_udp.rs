@@ -257,3 +257,44 @@ fn in_process_and_over_udp_agree() {
     assert!(n > 30);
     assert_eq!(udp[..n], samples[..n]);
 }
+
+#[test]
+fn regress_13_one_tlog_per_link_so_rates_read_as_sent() {
+    // Issue #13: the tlog held both links of a vehicle in one file, so every rate a ground
+    // station's log viewer showed was doubled. Now `tlog` is the GCS link (what QGC's own
+    // tlog holds) and `tlog_onboard` the companion computer's.
+    let dir = std::env::temp_dir().join(format!("fieldpilot-tlog-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (gcs_log, onboard_log) = (dir.join("gcs.tlog"), dir.join("onboard.tlog"));
+    let sinks = [UdpSocket::bind("127.0.0.1:0").unwrap(), UdpSocket::bind("127.0.0.1:0").unwrap()];
+    let cfg = ServerConfig {
+        onboard_port: 0,
+        gcs_port: 0,
+        onboard_remote: sinks[0].local_addr().unwrap().port(),
+        gcs_remote: sinks[1].local_addr().unwrap().port(),
+        lockstep: true,
+        speed: 0.0,
+        duration_s: Some(10.0),
+        tlog: Some(gcs_log.clone()),
+        tlog_onboard: Some(onboard_log.clone()),
+        ..ServerConfig::default()
+    };
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(run(sitl(), cfg, |_| {}, Arc::new(AtomicBool::new(false)))).unwrap();
+    let count = |path: &std::path::Path, id: u32| {
+        let (records, st) = fieldpilot::wire::tlog::read(&std::fs::read(path).unwrap());
+        assert_eq!(st.rejected(), 0);
+        records.iter().filter(|r| mavlink::Message::message_id(&r.frame.msg) == id).count()
+    };
+    // HEARTBEAT at 1 Hz on each link: about 10 in 10 s in each file, not 20 in one.
+    for log in [&gcs_log, &onboard_log] {
+        let n = count(log, 0);
+        assert!((9..=12).contains(&n), "{}: {n} heartbeats in 10 s", log.display());
+    }
+    // ODOMETRY streams on the onboard link only (30 Hz), LOCAL_POSITION_NED at 50 Hz on the
+    // GCS link and 30 Hz onboard.
+    assert!(count(&onboard_log, 331) > 250 && count(&gcs_log, 331) == 0);
+    let (lp_gcs, lp_onboard) = (count(&gcs_log, 32), count(&onboard_log, 32));
+    assert!((480..=520).contains(&lp_gcs) && (280..=320).contains(&lp_onboard), "{lp_gcs} {lp_onboard}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

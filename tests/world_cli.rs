@@ -89,7 +89,8 @@ fn help_lists_every_subcommand() {
     let o = fieldpilot(&["--help"]);
     assert!(o.status.success());
     let help = String::from_utf8(o.stdout).unwrap();
-    for sub in ["sim", "bridge", "train", "eval", "plot", "fly", "world", "replay-motors", "run", "vehicle"] {
+    for sub in ["sim", "bridge", "train", "eval", "plot", "fly", "world", "mission", "replay-motors", "run", "vehicle"]
+    {
         assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{sub} missing from --help:\n{help}");
     }
 }
@@ -278,4 +279,61 @@ fn an_interrupted_eval_resumes_without_redoing_or_losing_trials() {
     assert_eq!(std::fs::read_to_string(out.join("table2_trials.jsonl")).unwrap(), full);
     let o = fieldpilot(&["eval", "--resume"]);
     assert_eq!(o.status.code(), Some(2), "--resume needs --out");
+}
+
+#[test]
+fn regress_13_a_short_patrol_says_its_memory_was_not_sampled_instead_of_0_kib() {
+    // Issue #13: `fly --patrol` printed "RSS 0 KiB" when it ended before the first sample.
+    let d = scratch_dir("patrol");
+    let o = fieldpilot(&["fly", "--patrol", "--max-time", "15", "--out", d.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("RSS not sampled") && !out.contains("RSS 0 KiB"), "{out}");
+}
+
+#[test]
+fn sim_opens_the_open_sky_world_by_default_and_mission_reads_plans() {
+    let o = fieldpilot(&[
+        "sim",
+        "--lockstep",
+        "--speed",
+        "0",
+        "--duration",
+        "0.2",
+        "--onboard-port",
+        "0",
+        "--gcs-port",
+        "0",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("world open_sky (open sky), 1 vehicle(s)"), "{out}");
+    // `fieldpilot mission`: what PX4 would say of a plan; 2 for an unreadable file.
+    let ok = fieldpilot(&["mission", "missions/corridor.plan"]);
+    assert!(ok.status.success() && String::from_utf8_lossy(&ok.stdout).contains("PX4 would fly it"));
+    let d = scratch_dir("mission");
+    let bad = d.join("bad.plan");
+    std::fs::write(&bad, "{\"fileType\": \"Plan\", \"mission\": {\"items\": [{\"type\": \"ComplexItem\", \"complexItemType\": \"StructureScan\"}]}}").unwrap();
+    let o = fieldpilot(&["mission", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("StructureScan"));
+    // A takeoff after a waypoint: PX4's feasibility check refuses it (exit 1), naming why.
+    let late = d.join("late.plan");
+    let item = |cmd: u16, alt: f64| {
+        format!(
+            "{{\"type\": \"SimpleItem\", \"command\": {cmd}, \"frame\": 3, \"autoContinue\": true, \"params\": [0, 0, 0, null, 47.3978, 8.5456, {alt}]}}"
+        )
+    };
+    std::fs::write(
+        &late,
+        format!(
+            "{{\"fileType\": \"Plan\", \"version\": 1, \"mission\": {{\"version\": 2, \"items\": [{}, {}]}}}}",
+            item(16, 5.0),
+            item(22, 5.0)
+        ),
+    )
+    .unwrap();
+    let o = fieldpilot(&["mission", late.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("takeoff not first waypoint item"));
 }

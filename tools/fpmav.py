@@ -9,6 +9,7 @@ import os
 import socket
 import struct
 import subprocess
+import threading
 import time
 
 # MAVLink 2 with the ardupilotmega dialect (common + OBSTACLE_DISTANCE_3D), before pymavlink
@@ -38,6 +39,57 @@ def free_udp_port():
     port = s.getsockname()[1]
     s.close()
     return port
+
+
+class SimProcess:
+    """`fieldpilot sim ARGS` as a subprocess, started once it printed "ready". Its output
+    (stdout and the tracing log on stderr) is drained by a thread into `lines`, so a long
+    run never blocks on a full pipe. `bound` holds the bound addresses: {"onboard": [...],
+    "gcs": [...]}, one per vehicle."""
+
+    def __init__(self, *args, timeout=10.0):
+        self.proc = subprocess.Popen([fieldpilot_binary(), "sim"] + [str(a) for a in args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines, self.bound = [], {"onboard": [], "gcs": []}
+        deadline = time.time() + timeout
+        while True:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError("fieldpilot sim exited: " + "".join(self.lines))
+            self.lines.append(line)
+            parts = line.split()
+            # "fieldpilot sim: vehicle 1 gcs 127.0.0.1:PORT -> ..."
+            if len(parts) >= 6 and parts[2] == "vehicle" and parts[4] in self.bound:
+                self.bound[parts[4]].append(parts[5])
+            if line.strip() == "fieldpilot sim: ready":
+                break
+            if time.time() > deadline:
+                self.proc.kill()
+                raise TimeoutError("fieldpilot sim did not get ready: " + "".join(self.lines))
+        self._drain = threading.Thread(target=self._read, daemon=True)
+        self._drain.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def stop(self, timeout=10.0):
+        """SIGINT (the sim prints its summary), then wait; returns everything it printed."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(2)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._drain.join(timeout=5)
+        return "".join(self.lines)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
 
 
 class Sim:
@@ -146,28 +198,37 @@ def command(m, cmd, *params, target=(1, 1), timeout=3.0):
     return None
 
 
+class PlanError(ValueError):
+    """A mission file that cannot be flown as it is (the message says why and where)."""
+
+
+def read_plan(path):
+    """Everything `fieldpilot mission --json PATH` reads from a QGC .plan (older shapes and
+    complex items included) or WPL file: dict with home, mission, fence, rally (lists of
+    MISSION_ITEM_INT field dicts), notes and PX4's verdict. One reader for the simulator and
+    the tools: the Rust one. Raises PlanError with its message."""
+    r = subprocess.run([fieldpilot_binary(), "mission", "--json", str(path)], capture_output=True, text=True)
+    if r.returncode not in (0, 1):
+        raise PlanError((r.stderr or r.stdout).strip().removeprefix("fieldpilot mission: "))
+    plan = json.loads(r.stdout)
+    for items in (plan["mission"], plan["fence"], plan["rally"]):
+        for it in items:
+            for k in ("param1", "param2", "param3", "param4", "z"):
+                if it[k] is None:
+                    it[k] = math.nan
+    return plan
+
+
 def load_plan(path):
-    """Mission items of a QGC .plan as dicts of MISSION_ITEM_INT fields."""
-    with open(path) as f:
-        plan = json.load(f)
-    if plan.get("fileType") != "Plan":
-        raise ValueError(f"{path}: not a QGC plan")
-    items = []
-    for it in plan["mission"]["items"]:
-        if it.get("type") != "SimpleItem":
-            raise ValueError(f"{path}: only SimpleItem is supported")
-        p = [math.nan if v is None else float(v) for v in it["params"]]
-        items.append(dict(command=int(it["command"]), frame=int(it["frame"]), param1=p[0], param2=p[1],
-                          param3=p[2], param4=p[3], x=int(round(p[4] * 1e7)) if math.isfinite(p[4]) else 0,
-                          y=int(round(p[5] * 1e7)) if math.isfinite(p[5]) else 0, z=p[6],
-                          autocontinue=1 if it.get("autoContinue", True) else 0))
-    return items
+    """Mission items of a QGC .plan or WPL file as dicts of MISSION_ITEM_INT fields."""
+    return read_plan(path)["mission"]
 
 
-def upload_mission(m, items, target=(1, 1), timeout=5.0):
-    """The mission upload protocol: MISSION_COUNT, answer each MISSION_REQUEST_INT with
-    MISSION_ITEM_INT; returns the MISSION_ACK type (0 = accepted) or None on timeout."""
-    m.mav.mission_count_send(target[0], target[1], len(items), 0)
+def upload_mission(m, items, target=(1, 1), timeout=5.0, mission_type=0):
+    """The mission upload protocol for list `mission_type` (0 mission, 1 fence, 2 rally):
+    MISSION_COUNT, answer each MISSION_REQUEST_INT with MISSION_ITEM_INT; returns the
+    MISSION_ACK type (0 = accepted) or None on timeout."""
+    m.mav.mission_count_send(target[0], target[1], len(items), mission_type)
     deadline = time.time() + timeout
     while time.time() < deadline:
         msg = wait(m, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout=deadline - time.time())
@@ -178,7 +239,7 @@ def upload_mission(m, items, target=(1, 1), timeout=5.0):
         it = items[msg.seq]
         m.mav.mission_item_int_send(target[0], target[1], msg.seq, it["frame"], it["command"], int(msg.seq == 0),
                                     it["autocontinue"], it["param1"], it["param2"], it["param3"], it["param4"],
-                                    it["x"], it["y"], it["z"], 0)
+                                    it["x"], it["y"], it["z"], mission_type)
     return None
 
 

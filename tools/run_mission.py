@@ -125,7 +125,11 @@ def main(argv=None):
                     "back and MISSION_START again")
     ap.add_argument("--dll-act", type=int, default=0, help="NAV_DLL_ACT for --gcs-loss-after (0 none, 1 Hold)")
     a = ap.parse_args(argv)
-    items = fpmav.load_plan(a.plan)
+    try:
+        items = fpmav.load_plan(a.plan)
+    except (fpmav.PlanError, OSError) as e:
+        print(f"run_mission: {e}", file=sys.stderr)
+        return 2
     gcs = sim = bridge = proxy = None
     try:
         # A lost state or setpoint costs one lockstep re-send (20 ms wall), not the timeout.

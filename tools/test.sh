@@ -27,13 +27,14 @@ step "rust tests"
 cargo test --release --locked
 step "dialect"
 python3 tools/check_dialect.py dialects/fieldpilot.xml
-step "python environment (target/venv: pymavlink, pytest)"
+step "python environment (target/venv: pymavlink, pytest, MAVSDK, MAVProxy)"
 VENV=target/venv
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 "$VENV/bin/pip" install --quiet --disable-pip-version-check -r tools/requirements.txt
-step "python tools and mission tests (pymavlink against fieldpilot sim over UDP)"
+"$VENV/bin/pip" install --quiet --disable-pip-version-check --no-deps -r tools/requirements-nodeps.txt
+step "python tools, mission tests and real clients (pymavlink, MAVSDK, MAVProxy against fieldpilot sim over UDP)"
 cargo build --release --locked --quiet
 (cd tools && "../$VENV/bin/python" -m pytest -q -p no:cacheprovider .)
 step "main job (README)"

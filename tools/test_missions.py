@@ -5,6 +5,7 @@ import glob
 import json
 import os
 import subprocess
+import sys
 import tempfile
 
 import fpmav  # first: MAVLink 2 + ardupilotmega before pymavlink is imported
@@ -101,8 +102,10 @@ def test_a_malformed_mission_is_refused_and_nothing_flies():
         p["mission"]["items"][1]["frame"] = 1  # LOCAL_NED waypoint: MAV_MISSION_UNSUPPORTED_FRAME
         with open(bad, "w") as f:
             json.dump(p, f)
+        # Read as PX4 would parse the upload: refused before anything starts (exit 2), the
+        # item and the reason named. (The sim's own MISSION_ACK codes: test_sim.py.)
         assert run_mission.main([bad, "--world", world_of(os.path.join(fpmav.ROOT, "missions", "forest_crossing.plan")),
-                                 "--timeout", "20"]) == 1
+                                 "--timeout", "20"]) == 2
 
 
 def test_watch_prints_the_vehicle_state():
@@ -196,3 +199,32 @@ def test_a_simulator_restart_under_a_running_bridge_clears_its_goal():
     finally:
         run_mission.stop(bridge, sim)
         gcs.close()
+
+
+def test_run_mission_reads_older_and_complex_plans_and_refuses_unflyable_ones_without_a_traceback():
+    # Issue #13: run_mission.py died with a Python traceback on an older-format or complex-item
+    # plan. Plans are now read by `fieldpilot mission --json`, as QGC reads them.
+    with tempfile.TemporaryDirectory() as d:
+        def write(name, obj):
+            path = os.path.join(d, name)
+            with open(path, "w") as f:
+                f.write(obj if isinstance(obj, str) else json.dumps(obj))
+            return path
+        older = write("older.plan", {"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": [
+            {"type": "missionItem", "command": 22, "frame": 3, "autoContinue": True, "param1": 0, "param2": 0,
+             "param3": 0, "param4": 0, "coordinate": [47.3978, 8.5456, 5]}]}})
+        survey = write("survey.plan", {"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": [
+            {"type": "ComplexItem", "complexItemType": "survey", "version": 5, "TransectStyleComplexItem": {"Items": [
+                {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True,
+                 "params": [0, 0, 0, None, 47.3979, 8.5457, 10]}]}}]}})
+        assert [i["command"] for i in fpmav.load_plan(older)] == [22]
+        assert [i["command"] for i in fpmav.load_plan(survey)] == [16]
+        scan = write("scan.plan", {"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": [
+            {"type": "ComplexItem", "complexItemType": "StructureScan"}]}})
+        world = world_of(MISSIONS[0])
+        for path, needle in ((scan, "StructureScan"), (write("junk.plan", "{not json"), "not a QGC plan"),
+                             (os.path.join(d, "missing.plan"), "cannot read")):
+            r = subprocess.run([sys.executable, os.path.join(fpmav.ROOT, "tools", "run_mission.py"),
+                                path, "--world", world], capture_output=True, text=True, timeout=60)
+            assert r.returncode == 2, r.stdout + r.stderr
+            assert needle in r.stderr and "Traceback" not in r.stderr, r.stderr

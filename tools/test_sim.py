@@ -170,22 +170,29 @@ def test_commands_are_acked_unsupported_or_refused_and_other_systems_ignored():
         assert fpmav.command(m, 42999, target=(7, 1), timeout=1.0) is None, "not for us: no answer"
 
 
-def test_tlog_is_readable_by_pymavlink():
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "sim.tlog")
-        with fpmav.Sim("--speed", "10", "--tlog", path) as sim:
-            assert fpmav.wait(sim.mav, "ATTITUDE", timeout=3) is not None
-            fpmav.command(sim.mav, MC.MAV_CMD_REQUEST_MESSAGE, MC.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            fpmav.wait(sim.mav, "SYSTEM_TIME", timeout=5, cond=lambda s: s.time_boot_ms > 3000)
+def test_tlogs_are_readable_by_pymavlink_one_per_link_kind():
+    # `--tlog` holds the GCS links (what QGC's own tlog holds), `--tlog-onboard` the onboard
+    # links; this client talks on the onboard link, so its command is in that log only.
+    def counts(path):
         log = mavutil.mavlink_connection(path)
-        counts = {}
+        out = {}
         while True:
             msg = log.recv_match()
             if msg is None:
-                break
-            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
-        assert counts.get("HEARTBEAT", 0) >= 2 and counts.get("ATTITUDE", 0) > 50
-        assert counts.get("COMMAND_LONG", 0) >= 1 and counts.get("AUTOPILOT_VERSION", 0) >= 1
+                return out
+            out[msg.get_type()] = out.get(msg.get_type(), 0) + 1
+
+    with tempfile.TemporaryDirectory() as d:
+        gcs_path, onboard_path = os.path.join(d, "gcs.tlog"), os.path.join(d, "onboard.tlog")
+        with fpmav.Sim("--speed", "10", "--tlog", gcs_path, "--tlog-onboard", onboard_path) as sim:
+            assert fpmav.wait(sim.mav, "ATTITUDE", timeout=3) is not None
+            fpmav.command(sim.mav, MC.MAV_CMD_REQUEST_MESSAGE, MC.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            fpmav.wait(sim.mav, "SYSTEM_TIME", timeout=5, cond=lambda s: s.time_boot_ms > 3000)
+        onboard, gcs = counts(onboard_path), counts(gcs_path)
+        assert onboard.get("HEARTBEAT", 0) >= 2 and onboard.get("ATTITUDE", 0) > 50
+        assert onboard.get("COMMAND_LONG", 0) >= 1 and onboard.get("AUTOPILOT_VERSION", 0) >= 1
+        assert gcs.get("HEARTBEAT", 0) >= 2 and gcs.get("COMMAND_LONG", 0) == 0
+        assert "ODOMETRY" in onboard and "ODOMETRY" not in gcs, "ODOMETRY streams on the onboard link only"
 
 
 def test_gcs_link_signing_accepts_the_key_and_drops_everything_else():

@@ -221,3 +221,16 @@ pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> 
     });
     stop
 }
+
+/// `--home LAT,LON,ALT`: a geodetic position (degrees, degrees, m AMSL).
+pub(crate) fn parse_home(h: &str) -> Result<fieldpilot::mission::Geo> {
+    let v: Vec<f64> = h
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--home {h}: expected LAT,LON,ALT"))?;
+    if v.len() != 3 || !(-90.0..=90.0).contains(&v[0]) || !(-180.0..=180.0).contains(&v[1]) || !v[2].is_finite() {
+        bail!("--home {h}: expected LAT,LON,ALT with |LAT| <= 90, |LON| <= 180");
+    }
+    Ok(fieldpilot::mission::Geo { lat_deg: v[0], lon_deg: v[1], alt_m: v[2] })
+}

@@ -26,7 +26,7 @@ pub(crate) struct FlyArgs {
     /// Give up after this much simulated time (s; the paper: 60).
     #[arg(long, default_value_t = 60.0)]
     max_time: f64,
-    /// Output directory for fly.svg and fly.tlog.
+    /// Output directory for fly.svg and fly.tlog (the bridges' onboard links).
     #[arg(long, default_value = "fly-out")]
     out: PathBuf,
     /// Soak: every vehicle flies back and forth between its start and its target (a new goal
@@ -129,23 +129,27 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
 fn print_patrol(r: &FlyReport) {
     let s = &r.server;
     let legs: Vec<u32> = r.vehicles.iter().map(|v| v.legs).collect();
-    let first = r.rss.first().map_or(0, |x| x.1);
-    let last = r.rss.last().map_or(0, |x| x.1);
+    // The memory is sampled every 10 simulated minutes; a shorter patrol has no sample.
+    let rss = match (r.rss.first(), r.rss.last()) {
+        (Some(first), Some(last)) => format!(
+            "RSS {} KiB at {:.0} s, {} KiB at {:.0} s, min {} KiB, max {} KiB",
+            first.1,
+            first.0,
+            last.1,
+            last.0,
+            r.rss.iter().map(|x| x.1).min().unwrap_or(0),
+            r.rss.iter().map(|x| x.1).max().unwrap_or(0)
+        ),
+        _ => "RSS not sampled (it is every 600 s simulated)".to_string(),
+    };
     println!(
         "fieldpilot fly: patrol of {:.0} s simulated ({:.2} h) in {:.0} s wall ({:.0}x): legs {legs:?}, {} collided; \
-         RSS {} KiB at {:.0} s, {} KiB at {:.0} s, min {} KiB, max {} KiB; {} lockstep timeouts, {} re-sends; \
-         rx {} frames, {} rejected",
+         {rss}; {} lockstep timeouts, {} re-sends; rx {} frames, {} rejected",
         s.sim_s,
         s.sim_s / 3600.0,
         r.wall_s,
         s.sim_s / r.wall_s.max(1e-9),
         r.vehicles.iter().filter(|v| v.collided.is_some()).count(),
-        first,
-        r.rss.first().map_or(0.0, |x| x.0),
-        last,
-        r.rss.last().map_or(0.0, |x| x.0),
-        r.rss.iter().map(|x| x.1).min().unwrap_or(0),
-        r.rss.iter().map(|x| x.1).max().unwrap_or(0),
         s.lockstep_timeouts,
         s.sitl.lockstep_resends,
         s.rx.frames,

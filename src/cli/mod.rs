@@ -6,6 +6,7 @@ mod bridge;
 mod common;
 mod eval;
 mod fly;
+mod mission;
 mod offline;
 mod sim;
 mod train;
@@ -55,6 +56,8 @@ enum Command {
     Fly(fly::FlyArgs),
     /// Write a world file: a seeded scenario generator from the paper.
     World(offline::WorldArgs),
+    /// Read a mission file (QGC .plan, WPL) and say what PX4 would say of it; `--json` for tools.
+    Mission(mission::MissionArgs),
     /// Fly an open-loop motor schedule and write the trajectory (model checking).
     ReplayMotors(offline::ReplayArgs),
     /// Fly a world in-process with a controller and print each vehicle's outcome.
@@ -92,6 +95,7 @@ pub(crate) fn main() -> ExitCode {
         Command::Plot(a) => eval::plot(a),
         Command::Fly(a) => fly::fly(a),
         Command::World(a) => offline::world(a),
+        Command::Mission(a) => mission::mission(a),
         Command::ReplayMotors(a) => offline::replay_motors(a),
         Command::Run(a) => offline::run(a),
         Command::Vehicle(a) => offline::vehicle(a),

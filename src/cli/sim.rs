@@ -1,10 +1,9 @@
 //! `fieldpilot sim`: the bundled simulator as PX4-like SITL vehicles over MAVLink/UDP.
 
-use super::common::{OPEN_SKY, ScenarioArgs, ScenarioKind, read_world, runtime, stop_on_ctrl_c};
+use super::common::{OPEN_SKY, ScenarioArgs, ScenarioKind, parse_home, read_world, runtime, stop_on_ctrl_c};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::link::sim_server::{ServerConfig, run};
-use fieldpilot::mission::Geo;
 use fieldpilot::sitl::{InnerLoop, Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::world::World;
@@ -79,9 +78,13 @@ pub(crate) struct SimArgs {
     /// paper's experiments), instead of landed and disarmed.
     #[arg(long)]
     start_in_air: bool,
-    /// Record every link to this tlog (readable by pymavlink's mavlogdump).
+    /// Record the GCS links to this tlog (what QGroundControl or MAVProxy on 14550 sees, as
+    /// their own tlogs hold it; readable by pymavlink's mavlogdump and MAVExplorer).
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// Record the onboard links (the companion computer's, 14580 → 14540) to this tlog.
+    #[arg(long, value_name = "FILE")]
+    tlog_onboard: Option<PathBuf>,
     /// MAVLink 2 signing on the GCS links with the key in this file (64 hex digits, or a
     /// passphrase whose SHA-256 is the key, as MAVProxy's `signing setup`): everything sent
     /// there is signed, and unsigned or badly signed frames from the ground are dropped.
@@ -135,15 +138,7 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         InnerLoopArg::Se3 => InnerLoop::Se3,
     };
     if let Some(h) = &a.home {
-        let v: Vec<f64> = h
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|_| anyhow::anyhow!("--home {h}: expected LAT,LON,ALT"))?;
-        if v.len() != 3 || !(-90.0..=90.0).contains(&v[0]) || !(-180.0..=180.0).contains(&v[1]) || !v[2].is_finite() {
-            bail!("--home {h}: expected LAT,LON,ALT with |LAT| <= 90, |LON| <= 180");
-        }
-        cfg.origin = Geo { lat_deg: v[0], lon_deg: v[1], alt_m: v[2] };
+        cfg.origin = parse_home(h)?;
     }
     cfg.unix_boot_us =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64);
@@ -177,6 +172,7 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         lockstep_resend: (a.lockstep_resend_ms > 0).then(|| std::time::Duration::from_millis(a.lockstep_resend_ms)),
         duration_s: a.duration,
         tlog: a.tlog.clone(),
+        tlog_onboard: a.tlog_onboard.clone(),
         wait_for_takeover: None,
         gcs_signing_key,
     };

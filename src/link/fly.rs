@@ -43,7 +43,7 @@ pub struct FlyConfig {
     pub max_time_s: f64,
     /// Fly back and forth between start and target until `max_time_s` (a soak).
     pub patrol: bool,
-    /// Record every link here.
+    /// Record the onboard links (every bridge's exchange with the simulator) here.
     pub tlog: Option<PathBuf>,
 }
 
@@ -161,7 +161,7 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
         speed: 0.0,
         lockstep_timeout: Duration::from_millis(500),
         duration_s: Some(cfg.max_time_s + 5.0),
-        tlog: if cfg.patrol { None } else { cfg.tlog.clone() },
+        tlog_onboard: if cfg.patrol { None } else { cfg.tlog.clone() },
         wait_for_takeover: Some(Duration::from_secs(10)),
         ..ServerConfig::default()
     };

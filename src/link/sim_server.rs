@@ -11,6 +11,7 @@
 
 use crate::sitl::pacing::{Next, PaceConfig, Pacer};
 use crate::sitl::{Outgoing, Sitl};
+use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::frame::{self, Frame, RxStats};
 use std::io::Write as _;
@@ -47,15 +48,22 @@ pub struct ServerConfig {
     pub lockstep_resend: Option<Duration>,
     /// Stop after this much simulated time (s).
     pub duration_s: Option<f64>,
-    /// Record every frame sent and received here (tlog: 8-byte big-endian µs + frame).
+    /// Record the GCS links here — what a ground station on 14550 sends and receives, as
+    /// QGroundControl's and MAVProxy's own tlogs hold it (8-byte big-endian µs + frame).
     pub tlog: Option<std::path::PathBuf>,
+    /// Record the onboard links here (what a companion computer sends and receives).
+    pub tlog_onboard: Option<std::path::PathBuf>,
     /// Hold simulated time at 0 until every vehicle is in OFFBOARD (its companion computer
     /// has taken over), re-publishing the initial state every 50 ms of wall time, for at most
     /// this long. `fieldpilot fly` uses it so every run starts from the same state.
     pub wait_for_takeover: Option<Duration>,
     /// MAVLink 2 signing key for the GCS links: their frames are signed, and frames without
     /// a valid signature from the ground are dropped (counted in `rx.bad_signatures` /
-    /// `rx.unsigned`). The onboard links stay unsigned (the companion computer's own wire).
+    /// `rx.unsigned`), HEARTBEAT and RADIO_STATUS excepted (PX4's list). The onboard links
+    /// stay unsigned (the companion computer's own wire). A SETUP_SIGNING received on a link
+    /// (MAVProxy's `signing setup`, QGC's signing) sets that link's key, or clears it with an
+    /// all-zero key sent signed — as PX4's `mavlink_sign_control.cpp` does, except that PX4
+    /// keeps one key for all of a vehicle's links.
     pub gcs_signing_key: Option<[u8; 32]>,
 }
 
@@ -75,6 +83,7 @@ impl Default for ServerConfig {
             lockstep_resend: Some(Duration::from_millis(20)),
             duration_s: None,
             tlog: None,
+            tlog_onboard: None,
             wait_for_takeover: None,
             gcs_signing_key: None,
         }
@@ -130,6 +139,33 @@ pub struct RunSummary {
     pub lockstep_timeouts: u64,
     /// The simulator's own counters.
     pub sitl: crate::sitl::SitlStats,
+}
+
+/// The two tlogs (GCS links, onboard links), each optional.
+struct Tlogs([Option<std::io::BufWriter<std::fs::File>>; 2]);
+
+impl Tlogs {
+    fn open(gcs: Option<&std::path::Path>, onboard: Option<&std::path::Path>) -> std::io::Result<Self> {
+        let f = |p: Option<&std::path::Path>| -> std::io::Result<_> {
+            p.map(|p| std::fs::File::create(p).map(std::io::BufWriter::new)).transpose()
+        };
+        Ok(Self([f(onboard)?, f(gcs)?]))
+    }
+
+    /// Records `bytes` (one frame) of link `k` (even: onboard, odd: GCS).
+    fn write(&mut self, k: usize, t_us: u64, bytes: &[u8]) -> std::io::Result<()> {
+        match self.0[k % 2].as_mut() {
+            Some(w) => crate::wire::tlog::write_record(w, t_us, bytes),
+            None => Ok(()),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        for w in self.0.iter_mut().flatten() {
+            w.flush()?;
+        }
+        Ok(())
+    }
 }
 
 struct Link {
@@ -198,10 +234,7 @@ pub async fn run(
         })
         .collect::<std::io::Result<Vec<_>>>()?;
     ready(&bound);
-    let mut tlog = match &cfg.tlog {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
-        None => None,
-    };
+    let mut tlog = Tlogs::open(cfg.tlog.as_deref(), cfg.tlog_onboard.as_deref())?;
     let (tx, mut rx) = mpsc::channel::<(usize, Vec<u8>, SocketAddr)>(4096);
     let mut readers = Vec::new();
     for (k, l) in links.iter().enumerate() {
@@ -291,9 +324,7 @@ pub async fn run(
     for r in readers {
         r.abort();
     }
-    if let Some(t) = tlog.as_mut() {
-        t.flush()?;
-    }
+    tlog.flush()?;
     summary.sim_s = sitl.time_s();
     summary.wall_s = start.elapsed().as_secs_f64();
     summary.sitl = sitl.stats();
@@ -310,14 +341,15 @@ fn receive(
     frames: &mut Vec<Frame>,
     out: &mut Vec<Outgoing>,
     summary: &mut RunSummary,
-    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+    tlog: &mut Tlogs,
 ) -> std::io::Result<()> {
     frames.clear();
     let mut unknown = Vec::new();
     let st = frame::decode_link(bytes, frames, &mut unknown, links[k].signing.as_ref());
     summary.rx.add(&st);
-    // Answer whoever writes to the link (on a signed link, only someone with the key).
-    if links[k].signing.is_none() || st.frames > 0 {
+    // Answer whoever writes to the link (on a signed link, only someone with the key: the
+    // unsigned HEARTBEAT and RADIO_STATUS it still takes do not move it).
+    if if links[k].signing.is_none() { st.frames > 0 } else { frames.iter().any(|f| f.signed) } {
         links[k].peer = from;
     }
     let t = sitl.unix_time_us();
@@ -329,13 +361,16 @@ fn receive(
             let header = mavlink::MavHeader { system_id: (k / 2 + 1) as u32, component_id: 1, sequence: l.next_seq() };
             let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
             let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
-            transmit(l, &bytes, summary, tlog, t)?;
+            transmit(l, k, &bytes, summary, tlog, t)?;
         }
     }
     for f in frames.iter() {
-        if let Some(w) = tlog.as_mut() {
-            crate::wire::tlog::write_record(w, t, &frame::encode_v2(f.header, &f.msg))?;
+        if let Msg::Std(m::MavMessage::SETUP_SIGNING(s)) = &f.msg {
+            // Never logged (it carries the key) and never forwarded.
+            setup_signing(&mut links[k], k, s, f.signed);
+            continue;
         }
+        tlog.write(k, t, &frame::encode_v2(f.header, &f.msg))?;
         sitl.handle(k, f, out);
     }
     send_all(links, out, summary, tlog, t)
@@ -345,7 +380,7 @@ fn send_all(
     links: &mut [Link],
     out: &mut Vec<Outgoing>,
     summary: &mut RunSummary,
-    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+    tlog: &mut Tlogs,
     t_us: u64,
 ) -> std::io::Result<()> {
     for o in out.drain(..) {
@@ -357,25 +392,41 @@ fn send_all(
             Some(sg) => sg.encode(header, &o.msg),
             None => frame::encode_v2(header, &o.msg),
         };
-        transmit(l, &bytes, summary, tlog, t_us)?;
+        transmit(l, o.link, &bytes, summary, tlog, t_us)?;
     }
     Ok(())
 }
 
-/// Sends one encoded frame on `l` (counted) and records it in the tlog.
+/// Sends one encoded frame on `l` (link `k`; counted) and records it in that link's tlog.
 fn transmit(
     l: &Link,
+    k: usize,
     bytes: &[u8],
     summary: &mut RunSummary,
-    tlog: &mut Option<std::io::BufWriter<std::fs::File>>,
+    tlog: &mut Tlogs,
     t_us: u64,
 ) -> std::io::Result<()> {
     match l.socket.try_send_to(bytes, l.peer) {
         Ok(_) => summary.tx_frames += 1,
         Err(_) => summary.tx_errors += 1,
     }
-    if let Some(w) = tlog.as_mut() {
-        crate::wire::tlog::write_record(w, t_us, bytes)?;
+    tlog.write(k, t_us, bytes)
+}
+
+/// SETUP_SIGNING for this link's vehicle: a key signs the link from now on; the all-zero key
+/// with timestamp 0 turns signing off, and must itself be signed while signing is on.
+fn setup_signing(l: &mut Link, k: usize, s: &m::SETUP_SIGNING_DATA, signed: bool) {
+    if usize::from(s.target_system) != k / 2 + 1 {
+        return;
     }
-    Ok(())
+    let blank = s.initial_timestamp == 0 && s.secret_key.iter().all(|b| *b == 0);
+    if blank {
+        if l.signing.is_none() || signed {
+            l.signing = None;
+            tracing::info!(target: "fieldpilot::sim", system = k / 2 + 1, link = k, "signing off");
+        }
+        return;
+    }
+    l.signing = Some(frame::Signing::new(s.secret_key, (k / 2) as u8));
+    tracing::info!(target: "fieldpilot::sim", system = k / 2 + 1, link = k, "signing on (SETUP_SIGNING)");
 }

@@ -336,6 +336,11 @@ impl Autopilot {
                 self.params.handle(msg, &mut out, st);
                 ev.extend(out.into_iter().map(|msg| Event::Send { link: ctx.link, msg }));
             }
+            Msg::Std(m::MavMessage::FILE_TRANSFER_PROTOCOL(f)) => {
+                if let Some(reply) = ftp_reply(f, peer) {
+                    ev.push(Event::Send { link: ctx.link, msg: reply });
+                }
+            }
             Msg::Std(m::MavMessage::TIMESYNC(ts)) if ts.tc1 == 0 => {
                 let now_ns = (t * 1e9) as i64;
                 ev.push(Event::Send {
@@ -594,4 +599,43 @@ impl Autopilot {
         let mv = (3500.0 + 700.0 * frac).round() as u16;
         (mv, (frac * 100.0).round() as i8)
     }
+}
+
+/// MAVLink FTP (mavlink.io "File Transfer Protocol") without files: every request is answered
+/// at once — TerminateSession and ResetSessions with ACK, opening or listing with NAK
+/// FileNotFound, anything else with NAK InvalidSession — so that clients that try FTP first
+/// (MAVProxy's parameter download, MAVSDK's component metadata) fall back without waiting
+/// for their timeout. Payload: seq (u16), session, opcode, size, req_opcode, burst_complete,
+/// padding, offset (u32), data.
+fn ftp_reply(f: &m::FILE_TRANSFER_PROTOCOL_DATA, peer: (u8, u8)) -> Option<Msg> {
+    const ACK: u8 = 128;
+    const NAK: u8 = 129;
+    const FILE_NOT_FOUND: u8 = 10;
+    const INVALID_SESSION: u8 = 4;
+    let p = &f.payload;
+    let opcode = p[3];
+    if opcode == ACK || opcode == NAK || opcode == 0 {
+        return None;
+    }
+    let seq = u16::from_le_bytes([p[0], p[1]]).wrapping_add(1);
+    let mut out = [0u8; 251];
+    out[..2].copy_from_slice(&seq.to_le_bytes());
+    out[2] = p[2];
+    out[5] = opcode;
+    match opcode {
+        1 | 2 => out[3] = ACK,
+        // ListDirectory, OpenFileRO, CreateFile, OpenFileWO, CalcFileCRC32.
+        3 | 4 | 6 | 11 | 14 => {
+            (out[3], out[4], out[12]) = (NAK, 1, FILE_NOT_FOUND);
+        }
+        _ => {
+            (out[3], out[4], out[12]) = (NAK, 1, INVALID_SESSION);
+        }
+    }
+    Some(Msg::Std(m::MavMessage::FILE_TRANSFER_PROTOCOL(m::FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system: peer.0,
+        target_component: peer.1,
+        payload: out,
+    })))
 }

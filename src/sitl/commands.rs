@@ -236,6 +236,23 @@ impl Autopilot {
                 self.set_mode(Px4Mode::Mission, "", ev);
                 R::MAV_RESULT_ACCEPTED
             }
+            C::MAV_CMD_DO_LAND_START => {
+                // PX4 `navigator_main.cpp`: fly the mission's landing — from its first
+                // DO_LAND_START, else its first NAV_LAND — or CANCELLED when it has none
+                // (what MAVProxy's `land` sends).
+                let items = &self.mission.items;
+                let start = items
+                    .iter()
+                    .position(|i| i.command == crate::mission::cmd::DO_LAND_START)
+                    .or_else(|| items.iter().position(|i| i.command == crate::mission::cmd::NAV_LAND));
+                let Some(k) = start.filter(|_| self.armed && !landed) else {
+                    return R::MAV_RESULT_CANCELLED;
+                };
+                self.mission.restart_at(k as u16);
+                self.mission_moved(false);
+                self.set_mode(Px4Mode::Mission, " (landing)", ev);
+                R::MAV_RESULT_ACCEPTED
+            }
             C::MAV_CMD_DO_SET_MISSION_CURRENT => {
                 // param1 the item (−1: the current one), param2 = 1 resets the mission (jump
                 // counters, a completed mission back to active); out of range: FAILED.

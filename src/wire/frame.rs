@@ -122,9 +122,9 @@ pub fn encode_unknown_command_ack(
     }
 }
 
-/// Messages a signing link still takes unsigned: RADIO_STATUS, which telemetry radios
-/// inject themselves (PX4 and ArduPilot accept it unsigned too).
-pub const UNSIGNED_ALLOWED: [u32; 1] = [109];
+/// Messages a signing link still takes unsigned: HEARTBEAT (link discovery) and RADIO_STATUS,
+/// which telemetry radios inject themselves — PX4's list (`mavlink_sign_control.cpp`).
+pub const UNSIGNED_ALLOWED: [u32; 2] = [0, 109];
 
 /// MAVLink 2 message signing for one link (mavlink.io "Message Signing"), through
 /// rust-mavlink's `mav2-message-signing`: a 32-byte secret key, outgoing frames signed with
@@ -466,9 +466,12 @@ mod tests {
         let n = b.len();
         b[n - 1] ^= 1;
         assert_eq!(decode_link(&b, &mut out, &mut Vec::new(), Some(&rx)).bad_signatures, 1);
-        // Unsigned: refused, except RADIO_STATUS; without signing everything passes.
-        let st = decode_link(&encode_v2(hdr(4), &heartbeat()), &mut out, &mut Vec::new(), Some(&rx));
+        // Unsigned: refused, except HEARTBEAT and RADIO_STATUS (PX4's list); without signing
+        // everything passes.
+        let ping = Msg::Std(std_msgs::MavMessage::PARAM_REQUEST_LIST(std_msgs::PARAM_REQUEST_LIST_DATA::default()));
+        let st = decode_link(&encode_v2(hdr(4), &ping), &mut out, &mut Vec::new(), Some(&rx));
         assert_eq!((st.frames, st.unsigned), (0, 1));
+        assert_eq!(decode_link(&encode_v2(hdr(4), &heartbeat()), &mut out, &mut Vec::new(), Some(&rx)).frames, 1);
         let radio = Msg::Std(std_msgs::MavMessage::RADIO_STATUS(std_msgs::RADIO_STATUS_DATA::default()));
         assert_eq!(decode_link(&encode_v2(hdr(5), &radio), &mut out, &mut Vec::new(), Some(&rx)).frames, 1);
         assert_eq!(decode(&tx.encode(hdr(6), &heartbeat()), &mut out).frames, 1);

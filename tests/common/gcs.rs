@@ -87,11 +87,18 @@ impl Item {
 /// The ground station and the simulator it talks to.
 pub struct Gcs {
     pub sitl: Sitl,
-    /// Everything the vehicle sent on the GCS link, with the simulated time it went out.
+    /// What the vehicle sent on the GCS link, with the simulated time it went out: everything
+    /// but the high-rate streams (attitude, positions, odometry, proximity, GPS, VFR_HUD),
+    /// which a test reads from the physics instead; of those only the last of each is kept.
     pub heard: Vec<(f64, Msg)>,
+    /// Sequence numbers of every MISSION_ITEM_REACHED heard, in order.
+    reached: Vec<u16>,
     /// Highest altitude (world z, m) seen while stepping.
     pub max_z: f64,
 }
+
+/// Ids of the streams not kept in [`Gcs::heard`].
+const STREAMS: [u32; 9] = [30, 31, 32, 33, 331, 330, 24, 74, 2];
 
 fn frame(msg: Msg) -> Frame {
     let header = MavHeader { system_id: u32::from(GCS.0), component_id: GCS.1, sequence: 0 };
@@ -103,12 +110,21 @@ impl Gcs {
     pub fn new(world_toml: &str) -> Self {
         let world = World::from_toml_str(world_toml, "test world").unwrap();
         let cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
-        Self { sitl: Sitl::try_new(cfg).unwrap(), heard: Vec::new(), max_z: f64::NEG_INFINITY }
+        Self { sitl: Sitl::try_new(cfg).unwrap(), heard: Vec::new(), reached: Vec::new(), max_z: f64::NEG_INFINITY }
     }
 
     fn keep(&mut self, out: Vec<Outgoing>) {
+        use mavlink::Message as _;
         let t = self.sitl.time_s();
-        self.heard.extend(out.into_iter().filter(|o| o.link == LINK).map(|o| (t, o.msg)));
+        for o in out.into_iter().filter(|o| o.link == LINK) {
+            if let Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(r)) = &o.msg {
+                self.reached.push(r.seq);
+            }
+            if STREAMS.contains(&o.msg.message_id()) {
+                continue;
+            }
+            self.heard.push((t, o.msg));
+        }
     }
 
     /// Sends `msg` on the GCS link and returns what came back at once.
@@ -305,13 +321,12 @@ impl Gcs {
 
     /// Sequence numbers of every MISSION_ITEM_REACHED heard.
     pub fn reached(&self) -> Vec<u16> {
-        self.heard
-            .iter()
-            .filter_map(|(_, x)| match x {
-                Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(r)) => Some(r.seq),
-                _ => None,
-            })
-            .collect()
+        self.reached.clone()
+    }
+
+    /// True when MISSION_ITEM_REACHED `seq` was heard.
+    pub fn has_reached(&self, seq: u16) -> bool {
+        self.reached.contains(&seq)
     }
 
     /// Custom mode of the last HEARTBEAT heard.
