@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
-use fieldpilot::link::bridge_server::{Endpoint, run_bridge};
+use fieldpilot::link::bridge_server::{Endpoint, LinkOptions, run_bridge};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
@@ -25,7 +25,8 @@ fn the_bridge_flies_over_tcp() {
         let mut b = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
         b.set_goal(fieldpilot::math::Vec3::new(0.0, 2.0, 2.5), 0.0, &mut Vec::new());
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-        rt.block_on(run_bridge(b, Endpoint::Stream(format!("tcpout:127.0.0.1:{port}")), 1, 196, stop2, |_| {})).unwrap()
+        let link = LinkOptions::new(Endpoint::Stream(format!("tcpout:127.0.0.1:{port}")), 1, 196);
+        rt.block_on(run_bridge(b, link, stop2, |_| {})).unwrap()
     });
     listener.set_nonblocking(false).unwrap();
     let (mut s, _) = listener.accept().unwrap();
@@ -78,4 +79,91 @@ fn the_bridge_flies_over_tcp() {
     let stamp = got.expect("a SET_ATTITUDE_TARGET over TCP");
     assert!(stamp >= 20 && stamp % 20 == 0, "stamped with an odometry time: {stamp}");
     assert!(summary.rx.frames >= 3 && summary.bridge.setpoints >= 1);
+}
+
+/// Reads frames from `s` until `pred` holds for one of them or `until` passes.
+fn read_until(s: &mut std::net::TcpStream, until: Instant, mut pred: impl FnMut(&Msg) -> bool) -> bool {
+    s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+    let mut buf = Vec::new();
+    while Instant::now() < until {
+        let mut chunk = [0u8; 4096];
+        match s.read(&mut chunk) {
+            Ok(0) => return false,
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+            Err(_) => continue,
+        }
+        let mut frames = Vec::new();
+        decode(&buf, &mut frames);
+        if frames.iter().any(|f| pred(&f.msg)) {
+            return true;
+        }
+    }
+    false
+}
+
+fn is_text(msg: &Msg, needle: &str) -> bool {
+    match msg {
+        Msg::Std(m::MavMessage::STATUSTEXT(t)) => fieldpilot::wire::messages::statustext_chunk(t).0.contains(needle),
+        _ => false,
+    }
+}
+
+#[test]
+fn regress_14_9_a_closed_tcp_link_is_reopened_with_back_off_and_the_goal_text_reaches_it() {
+    // Issue #14 defect 9: the autopilot closed the TCP link and the bridge spun at 100 % CPU
+    // for ever; defect 10: the --goto goal STATUSTEXT, made before the link was up, was lost
+    // and no startup line was printed on TCP.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let lines = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let lines2 = lines.clone();
+    let bridge = std::thread::spawn(move || {
+        let mut b = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+        let mut out = Vec::new();
+        b.set_goal(fieldpilot::math::Vec3::new(0.0, 2.0, 2.5), 0.0, &mut out);
+        b.queue(fieldpilot::wire::messages::statustext(
+            m::MavSeverity::MAV_SEVERITY_INFO,
+            "fieldpilot: goal set by --goto",
+        ));
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let link = LinkOptions::new(Endpoint::Stream(format!("tcpout:127.0.0.1:{port}")), 1, 196);
+        let t0 = std::time::Instant::now();
+        let cpu0 = cpu_time_s();
+        let summary =
+            rt.block_on(run_bridge(b, link, stop2, move |l| lines2.lock().unwrap().push(l.to_string()))).unwrap();
+        (summary, cpu_time_s().zip(cpu0).map(|(a, b)| a - b), t0.elapsed().as_secs_f64())
+    });
+    // First connection: the held goal text arrives; then the autopilot closes the link.
+    let (mut s, _) = listener.accept().unwrap();
+    let got_goal =
+        read_until(&mut s, Instant::now() + Duration::from_secs(5), |msg| is_text(msg, "goal set by --goto"));
+    assert!(got_goal, "the goal STATUSTEXT made before the link was up reaches the autopilot");
+    drop(s);
+    // The bridge reopens it, after its back-off, and not in a loop.
+    let closed = Instant::now();
+    let (s2, _) = listener.accept().unwrap();
+    let waited = closed.elapsed();
+    assert!(waited >= Duration::from_millis(400), "reopened after a back-off, not at once: {waited:?}");
+    // Leave the second connection open for 1 s without a frame: the bridge waits, idle.
+    std::thread::sleep(Duration::from_secs(1));
+    stop.store(true, Ordering::Relaxed);
+    drop(s2);
+    let (summary, cpu_s, wall_s) = bridge.join().unwrap();
+    assert!(summary.reconnects >= 1, "{summary:?}");
+    let lines = lines.lock().unwrap().clone();
+    assert!(lines.iter().any(|l| l == "connected") && lines.iter().any(|l| l == "connected again"), "{lines:?}");
+    if let Some(cpu_s) = cpu_s {
+        assert!(cpu_s < 0.5 * wall_s, "the bridge used {cpu_s:.2} s of CPU in {wall_s:.2} s: a busy loop");
+    }
+}
+
+/// This process's CPU time (user + system) from /proc, where there is one.
+fn cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

@@ -369,6 +369,12 @@ fn bridge_case(msgs: &[Msg], c: &mut Counts) -> Result<(), String> {
         let mut b = Bridge::try_new(cfg, Quadrotor::new(VehicleParams::cf2x())).map_err(|e| e.0)?;
         let mut out = Vec::new();
         b.set_goal(fieldpilot::math::Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        // `fieldpilot sim` says who it is (actuator output is refused on anything else).
+        let version = Msg::Std(m::MavMessage::AUTOPILOT_VERSION(m::AUTOPILOT_VERSION_DATA {
+            flight_custom_version: *b"fieldplt",
+            ..m::AUTOPILOT_VERSION_DATA::default()
+        }));
+        b.handle(&version, 1, 1, 0.0, &mut out);
         for (k, msg) in msgs.iter().enumerate() {
             let t = k as f64 * 0.02;
             for g in good_tick(k) {

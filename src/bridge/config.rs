@@ -1,6 +1,7 @@
 //! The bridge's settings, each checked ([`BridgeConfig::validate`]) before it is used; the
 //! parameter table ([`super::params`]) and the TOML file change them through the same check.
 
+use super::profile::Profile;
 use crate::control::apf::ApfParams;
 use crate::error::ConfigError;
 
@@ -10,11 +11,11 @@ pub const BRIDGE_COMPID: u8 = 196;
 /// What the bridge sends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Output {
-    /// SET_ATTITUDE_TARGET (type_mask 7): attitude + thrust normalised to the vehicle's
-    /// maximum thrust — PX4 OFFBOARD. (ArduPilot GUIDED reads thrust as a climb rate unless
-    /// GUID_OPTIONS bit 3 is set; see the README.)
+    /// SET_ATTITUDE_TARGET (type_mask 7): attitude + thrust, scaled by the autopilot's hover
+    /// thrust — PX4 OFFBOARD, ArduCopter GUIDED (with GUID_OPTIONS bit 3, checked).
     Attitude,
-    /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1.
+    /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1 — `fieldpilot
+    /// sim` only (refused, with the reason, on any other autopilot).
     Actuators,
 }
 
@@ -27,13 +28,39 @@ pub enum ObstacleSource {
     Scan,
 }
 
+impl ObstacleSource {
+    /// The MAVLink message it reads.
+    pub fn message_id(self) -> u32 {
+        match self {
+            Self::Closest3d => crate::wire::ids::OBSTACLE_DISTANCE_3D,
+            Self::Scan => crate::wire::ids::OBSTACLE_DISTANCE,
+        }
+    }
+}
+
 /// Bridge settings.
 #[derive(Debug, Clone)]
 pub struct BridgeConfig {
     /// System id of the vehicle this bridge flies.
     pub target_system: u8,
+    /// The system id the bridge sends with (a companion computer shares its vehicle's;
+    /// `fieldpilot fly` gives each bridge its own): COMMAND_ACKs addressed elsewhere are not
+    /// the bridge's.
+    pub source_system: u8,
     /// The bridge's component id (default MAV_COMP_ID_OBSTACLE_AVOIDANCE).
     pub component_id: u8,
+    /// The autopilot's conventions: `None` = from its HEARTBEAT (`autopilot` field).
+    pub autopilot: Option<Profile>,
+    /// The component of the vehicle's system whose OBSTACLE_DISTANCE(_3D) the bridge reads:
+    /// 0 = any (the autopilot relaying a sensor, or a sensor companion of its own).
+    pub proximity_component: u8,
+    /// Fly with no proximity data at all (nothing to avoid); otherwise a goal waits for it
+    /// and says so.
+    pub no_proximity_ok: bool,
+    /// Fastest change of the commanded attitude (rad/s): the setpoint follows the controller's
+    /// within this rate, so it does not chatter at the control rate. 0 = unbounded; negative
+    /// (the default, -1) = the autopilot profile's ([`Profile::tilt_rate_radps`]).
+    pub tilt_rate_radps: f64,
     /// APF parameters and variant.
     pub apf: ApfParams,
     /// Output kind.
@@ -65,11 +92,21 @@ pub struct BridgeConfig {
 }
 
 impl BridgeConfig {
+    /// The tilt rate bound (rad/s, 0 = unbounded) in force on an autopilot with `profile`.
+    pub fn tilt_rate_radps_for(&self, profile: Profile) -> f64 {
+        if self.tilt_rate_radps >= 0.0 { self.tilt_rate_radps } else { profile.tilt_rate_radps() }
+    }
+
     /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
     pub fn new(sysid: u8) -> Self {
         Self {
             target_system: sysid,
+            source_system: sysid,
             component_id: BRIDGE_COMPID,
+            autopilot: None,
+            proximity_component: 0,
+            no_proximity_ok: false,
+            tilt_rate_radps: -1.0,
             apf: ApfParams::default(),
             output: Output::Attitude,
             obstacles: ObstacleSource::Closest3d,
@@ -104,8 +141,14 @@ impl BridgeConfig {
         if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(ConfigError("bridge.max_tilt_rad must be below pi/2".into()));
         }
-        if self.target_system == 0 {
-            return Err(ConfigError("bridge target system must be 1..255".into()));
+        if self.target_system == 0 || self.source_system == 0 {
+            return Err(ConfigError("bridge system ids must be 1..255".into()));
+        }
+        if !self.tilt_rate_radps.is_finite() {
+            return Err(ConfigError(format!(
+                "bridge.tilt_rate_radps must be finite: >= 0, or negative for the autopilot's default (got {})",
+                self.tilt_rate_radps
+            )));
         }
         if !(self.obstacle_hold_s.is_finite() && (0.0..=self.stale_s).contains(&self.obstacle_hold_s)) {
             return Err(ConfigError(format!(

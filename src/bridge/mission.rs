@@ -163,6 +163,8 @@ pub(super) struct MissionClient {
     pub(super) handback: Option<Handback>,
     last_step_request_s: f64,
     last_set_current_s: f64,
+    /// The mission's LAND item, handed to the autopilot and reported reached on touchdown.
+    land_pending: Option<usize>,
 }
 
 impl MissionClient {
@@ -195,11 +197,23 @@ impl MissionClient {
         self.run = None;
     }
 
+    /// EXTENDED_SYS_STATE or HEARTBEAT: a LAND item handed over is reached once the vehicle
+    /// is on the ground (or disarmed).
+    pub(super) fn on_landed(&mut self, v: &Vehicle, out: &mut Vec<Msg>) {
+        let down = v.landed == Some(m::MavLandedState::MAV_LANDED_STATE_ON_GROUND) || !v.armed;
+        if let (Some(seq), true) = (self.land_pending, down) {
+            self.land_pending = None;
+            out.push(Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(m::MISSION_ITEM_REACHED_DATA { seq: seq as u16 })));
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: landed, mission done"));
+        }
+    }
+
     /// Forgets the mission, the download and any hand-back (a reboot).
     pub(super) fn abandon(&mut self) {
         self.run = None;
         self.download = None;
         self.handback = None;
+        self.land_pending = None;
     }
 
     fn request_item(c: &Commander, seq: u16) -> Msg {
@@ -232,6 +246,7 @@ impl MissionClient {
         self.download = Some(Download { count: None, items: Vec::new(), progress_s: now_s, retries: 0 });
         self.run = None;
         self.handback = None;
+        self.land_pending = None;
         out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
         out.push(c.request_message(ids::HOME_POSITION));
         out.push(Self::request_list(c));
@@ -306,6 +321,21 @@ impl MissionClient {
         }
     }
 
+    /// The take-off altitude above home (m) where the autopilot needs one (ArduCopter's
+    /// NAV_TAKEOFF param7): the mission's first NAV_TAKEOFF, else its first positional item,
+    /// else PX4's MIS_TAKEOFF_ALT default (2.5 m); at least 1 m.
+    fn takeoff_alt(items: &[MissionItem], home: Option<(Geo, Vec3)>, first: usize) -> f32 {
+        let above_home = |it: &MissionItem| match it.frame {
+            mframe::GLOBAL | mframe::GLOBAL_INT => home.map(|(g, _)| it.z - g.alt_m as f32),
+            f if mframe::is_global(f) => Some(it.z),
+            _ => None,
+        };
+        let items = items.get(first..).unwrap_or_default();
+        let takeoff = items.iter().find(|it| it.command == mcmd::NAV_TAKEOFF);
+        let positional = items.iter().find(|it| it.command == mcmd::NAV_WAYPOINT);
+        takeoff.or(positional).and_then(above_home).filter(|z| z.is_finite()).unwrap_or(2.5).max(1.0)
+    }
+
     /// Local ENU position of a mission item, from the autopilot's home.
     fn item_local(home: Option<(Geo, Vec3)>, it: &MissionItem, here: &Vec3) -> Option<Vec3> {
         let (geo, home) = home?;
@@ -315,7 +345,11 @@ impl MissionClient {
             let g = Geo { lat_deg: f64::from(it.x) * 1e-7, lon_deg: f64::from(it.y) * 1e-7, alt_m: geo.alt_m };
             home + geo.local_of(&g)
         };
-        p.z = if it.frame == mframe::GLOBAL { home.z + f64::from(it.z) - geo.alt_m } else { home.z + f64::from(it.z) };
+        p.z = if matches!(it.frame, mframe::GLOBAL | mframe::GLOBAL_INT) {
+            home.z + f64::from(it.z) - geo.alt_m
+        } else {
+            home.z + f64::from(it.z)
+        };
         Some(p)
     }
 
@@ -339,12 +373,18 @@ impl MissionClient {
             Phase::Done => Action::default(),
             Phase::TakeOff => {
                 let in_air = v.in_air();
-                let taking_off = v.mode.kind == FlightMode::Takeoff;
+                // PX4 shows AUTO.TAKEOFF; ArduCopter takes off in GUIDED and says so only in
+                // EXTENDED_SYS_STATE (`GCS_MAVLink_Copter.cpp`, landed_state()).
+                let taking_off =
+                    v.mode.kind == FlightMode::Takeoff || v.landed == Some(m::MavLandedState::MAV_LANDED_STATE_TAKEOFF);
                 if in_air && v.armed && !taking_off && v.current_item.is_some() {
                     // Airborne (a restarted bridge, or the autopilot's takeoff is done): fly the
-                    // items from the autopilot's current one.
-                    let resume = v.current_item.map_or(0, usize::from).min(run.items.len().saturating_sub(1));
-                    if resume > 0 {
+                    // items from the autopilot's current one — never ArduPilot's item 0, which
+                    // is home (flying it descended to the ground at home, issue #14).
+                    let first = c.profile.first_item();
+                    let resume =
+                        v.current_item.map_or(0, usize::from).min(run.items.len().saturating_sub(1)).max(first);
+                    if resume > first {
                         out.extend(statustext(
                             m::MavSeverity::MAV_SEVERITY_INFO,
                             &format!("fieldpilot: resuming the mission at item {resume}"),
@@ -355,16 +395,13 @@ impl MissionClient {
                         r.current = resume;
                     }
                 } else if v.landed.is_some() && now_s - self.last_step_request_s > 0.3 {
-                    // Arm and take off in one go (the autopilot handles them in order), so
-                    // a fast simulator cannot auto-disarm in between.
                     self.last_step_request_s = now_s;
-                    if !v.armed {
-                        out.push(
-                            c.command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-                        );
-                    }
-                    if !taking_off && !in_air {
-                        out.push(c.command(m::MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]));
+                    if taking_off || in_air {
+                        if !v.armed {
+                            out.push(c.arm());
+                        }
+                    } else {
+                        out.extend(c.takeoff(v.armed, Self::takeoff_alt(&run.items, v.home, c.profile.first_item())));
                     }
                 }
                 Action::default()
@@ -439,9 +476,14 @@ impl MissionClient {
                 r.hold_until_s = Some(until);
             }
             if now_s >= until {
-                self.item_reached(c, run.current, out);
                 if it.command == mcmd::NAV_LAND {
+                    // Reached on touchdown, as PX4's own mission reports it (`mission.cpp`:
+                    // a land item is done when the land detector says landed), not when the
+                    // descent is handed over.
+                    self.land_pending = Some(run.current);
                     action.hand_back = Some(Handover::Land);
+                } else {
+                    self.item_reached(c, run.current, out);
                 }
             }
         }

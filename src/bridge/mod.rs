@@ -17,6 +17,7 @@
 //! commanding; a non-finite or out-of-range setpoint is never sent (Hold instead); tilt
 //! is limited to `max_tilt_rad`.
 
+mod autopilot;
 mod config;
 mod inputs;
 mod mission;
@@ -25,6 +26,7 @@ mod offboard;
 pub mod params;
 pub mod profile;
 
+pub use autopilot::Blocker;
 pub use config::{BRIDGE_COMPID, BridgeConfig, ObstacleSource, Output};
 pub use mission::Handover;
 pub use obstacles::MAX_OBSTACLES;
@@ -37,6 +39,7 @@ use crate::vehicle::{Quadrotor, RigidBodyState};
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::messages::statustext;
+use autopilot::Facts;
 use inputs::{Arrival, Estimate, NOMINAL_DT_S, Vehicle};
 use mission::{MissionClient, StepInput};
 use obstacles::Obstacles;
@@ -112,10 +115,23 @@ pub struct Bridge {
     /// Message ids whose 50 Hz interval the autopilot has not acknowledged yet, requested one
     /// at a time (a COMMAND_ACK does not say which request it answers) and again with every
     /// heartbeat until acknowledged: a lost request must not leave a stream at its default.
-    streams_todo: Vec<u32>,
+    streams_todo: Vec<(u32, f32)>,
     mission: MissionClient,
     /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
     took_over: bool,
+    /// What the bridge has learned of the autopilot (conventions, hover thrust, settings).
+    facts: Facts,
+    /// The reason last given for not commanding, so it is said once.
+    blocked: Option<Blocker>,
+    /// When the first state with a goal came and no proximity reading has been seen (s).
+    no_proximity_since_s: Option<f64>,
+    /// The no-proximity warning was given (for this goal).
+    no_proximity_said: bool,
+    /// The attitude last commanded (tilt-rate limiting) and its state time.
+    last_attitude: Option<(u32, nalgebra::UnitQuaternion<f64>)>,
+    /// Messages made outside `handle`/`tick` (a goal set before the link is up), sent with
+    /// the next tick.
+    outbox: Vec<Msg>,
 }
 
 impl Bridge {
@@ -126,7 +142,8 @@ impl Bridge {
     pub fn try_new(cfg: BridgeConfig, model: Quadrotor) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.apf)?;
-        let cmd = Commander { target_system: cfg.target_system, profile: Profile::Px4 };
+        let cmd = Commander { target_system: cfg.target_system, profile: cfg.autopilot.unwrap_or(Profile::Px4) };
+        let facts = Facts::new(cfg.autopilot);
         Ok(Self {
             cfg,
             ctrl,
@@ -150,7 +167,34 @@ impl Bridge {
             streams_todo: Vec::new(),
             mission: MissionClient::new(),
             took_over: false,
+            facts,
+            blocked: None,
+            no_proximity_since_s: None,
+            no_proximity_said: false,
+            last_attitude: None,
+            outbox: Vec::new(),
         })
+    }
+
+    /// The system id of the vehicle it flies.
+    pub fn target_system(&self) -> u8 {
+        self.cfg.target_system
+    }
+
+    /// The autopilot's conventions, once known.
+    pub fn profile(&self) -> Option<Profile> {
+        self.facts.profile
+    }
+
+    /// Why the bridge is not commanding the autopilot, if it is not allowed to.
+    pub fn blocker(&self) -> Option<Blocker> {
+        self.facts.blocker(self.cfg.output)
+    }
+
+    /// Queues messages to go out with the next [`Bridge::tick`] (e.g. what [`Bridge::set_goal`]
+    /// said before the link was up).
+    pub fn queue(&mut self, msgs: impl IntoIterator<Item = Msg>) {
+        self.outbox.extend(msgs);
     }
 
     /// What it is doing.
@@ -177,6 +221,8 @@ impl Bridge {
     pub fn set_goal(&mut self, position_enu_m: Vec3, yaw_rad: f64, out: &mut Vec<Msg>) {
         self.goal = Some((position_enu_m, yaw_rad));
         self.took_over = false;
+        self.no_proximity_said = false;
+        self.no_proximity_since_s = None;
         self.mission.handback = None;
         self.ctrl_reset();
         self.set_state(State::Waiting, out);
@@ -247,15 +293,27 @@ impl Bridge {
     /// after appending what to send (setpoints are answered at once, on the state's time).
     pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
         let from_autopilot = sys == self.cfg.target_system && comp == 1;
+        // Proximity from the autopilot relaying a sensor, or from a sensor component of the
+        // vehicle's own system (ArduPilot consumes proximity; it does not send it).
+        let from_sensor = sys == self.cfg.target_system
+            && (self.cfg.proximity_component == 0 || comp == self.cfg.proximity_component);
         let for_us = |target_component: u8| target_component == self.cfg.component_id;
+        // A COMMAND_ACK answers this bridge only when addressed to it (or to nobody).
+        let ack_for_us = |a: &m::COMMAND_ACK_DATA| {
+            from_autopilot
+                && (a.target_system == 0 || a.target_system == self.cfg.source_system)
+                && (a.target_component == 0 || a.target_component == self.cfg.component_id)
+        };
         match msg {
             Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => self.on_heartbeat(h, now_s, out),
-            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_autopilot => {
+            Msg::Std(m::MavMessage::PARAM_VALUE(v)) if from_autopilot => self.facts.on_param(v),
+            Msg::Std(m::MavMessage::AUTOPILOT_VERSION(v)) if from_autopilot => self.facts.on_version(v),
+            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_sensor => {
                 let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
                 self.obstacles.on_scan(d, at.map(|e| &e.state), self.cfg.apf.sensing_range_m, now_s);
             }
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d))
-                if from_autopilot && self.cfg.obstacles == ObstacleSource::Closest3d =>
+                if from_sensor && self.cfg.obstacles == ObstacleSource::Closest3d =>
             {
                 self.obstacles.on_closest_point(d, now_s);
             }
@@ -280,7 +338,8 @@ impl Bridge {
                 self.on_state(st, (o.time_usec / 1000) as u32, now_s, out);
             }
             Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => {
-                self.vehicle.landed = Some(x.landed_state)
+                self.vehicle.landed = Some(x.landed_state);
+                self.mission.on_landed(&self.vehicle, out);
             }
             Msg::Std(m::MavMessage::MISSION_CURRENT(c)) if from_autopilot => self.vehicle.current_item = Some(c.seq),
             Msg::Std(m::MavMessage::GLOBAL_POSITION_INT(g))
@@ -304,23 +363,20 @@ impl Bridge {
                 self.mission.on_item(it, &self.cmd, now_s, out);
             }
             Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if from_autopilot
-                    && (for_us(a.target_component) || a.target_component == 0)
-                    && self.mission.handback_ack(a.command, a.result, out) => {}
+                if ack_for_us(a) && self.mission.handback_ack(a.command, a.result, out) => {}
             Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if from_autopilot
+                if ack_for_us(a)
                     && a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
                     && !self.streams_todo.is_empty() =>
             {
-                let id = self.streams_todo.remove(0);
+                let (id, hz) = self.streams_todo.remove(0);
                 if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
-                    out.extend(statustext(
-                        m::MavSeverity::MAV_SEVERITY_WARNING,
-                        &format!("fieldpilot: autopilot refused the 50 Hz interval of message {id} ({:?})", a.result),
-                    ));
+                    let text = format!("fieldpilot: autopilot refused message {id} at {hz} Hz ({:?})", a.result);
+                    tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
+                    out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
                 }
-                if let Some(&next) = self.streams_todo.first() {
-                    out.push(self.cmd.set_interval(next, 50.0));
+                if let Some(&(next, hz)) = self.streams_todo.first() {
+                    out.push(self.cmd.set_interval(next, hz));
                 }
             }
             Msg::Std(m::MavMessage::COMMAND_LONG(c))
@@ -357,6 +413,12 @@ impl Bridge {
                 if let Some(c) = params::service(&self.cfg, msg, accept, out)
                     && let Ok(k) = ApfDrlController::try_new(DrlCascade::shipped(self.model.clone()), c.apf)
                 {
+                    if c.autopilot.is_some() && c.autopilot != self.cfg.autopilot {
+                        // FP_AUTOPILOT forced now: its conventions from here on.
+                        self.facts = Facts::new(c.autopilot);
+                        self.cmd.profile = c.autopilot.unwrap_or_default();
+                        self.streams_requested = false;
+                    }
                     self.cfg = c;
                     self.ctrl = k;
                 }
@@ -381,11 +443,25 @@ impl Bridge {
     }
 
     fn on_heartbeat(&mut self, h: &m::HEARTBEAT_DATA, now_s: f64, out: &mut Vec<Msg>) {
+        if self.facts.on_heartbeat(h.autopilot) {
+            let p = self.facts.profile.unwrap_or_default();
+            self.cmd.profile = p;
+            let text = format!("fieldpilot: {} autopilot, system {}", p.name(), self.cfg.target_system);
+            tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, autopilot = p.name(), "{text}");
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &text));
+        }
+        if self.facts.profile.is_none() {
+            // Not an autopilot the bridge knows the conventions of: say so, never command.
+            self.say_blocker(out);
+            return;
+        }
+        self.facts.ask(&self.cmd, self.cfg.output, now_s, out);
         let v = &mut self.vehicle;
         v.heartbeat_rx_s = Some(now_s);
         v.mode = self.cmd.profile.mode_of(h.custom_mode);
         v.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
         v.failsafe = h.system_status == m::MavState::MAV_STATE_CRITICAL;
+        self.mission.on_landed(&self.vehicle, out);
         if self.state == State::HandingBack {
             let name = self.cmd.profile.mode_name(self.vehicle.mode);
             let end = self.mission.handback_progress(&self.vehicle, &name, &self.cmd, self.autopilot_ms(), now_s, out);
@@ -416,11 +492,27 @@ impl Bridge {
         if !self.streams_requested {
             // The state closes a tick; the obstacles must come every tick too.
             self.streams_requested = true;
-            self.streams_todo = self.cmd.profile.streams(self.cfg.obstacles);
+            self.streams_todo = self.cmd.profile.streams(self.cfg.obstacles.message_id());
         }
-        if let Some(&id) = self.streams_todo.first() {
-            out.push(self.cmd.set_interval(id, 50.0));
+        if let Some(&(id, hz)) = self.streams_todo.first() {
+            out.push(self.cmd.set_interval(id, hz));
         }
+    }
+
+    /// Says why the bridge is not commanding, once per reason (a STATUSTEXT and a log line).
+    fn say_blocker(&mut self, out: &mut Vec<Msg>) {
+        let b = self.facts.blocker(self.cfg.output);
+        if b == self.blocked {
+            return;
+        }
+        if let Some(b) = &b
+            && !matches!(b, Blocker::NoAutopilot | Blocker::Asking(_))
+        {
+            let text = b.text();
+            tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
+        }
+        self.blocked = b;
     }
 
     fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
@@ -483,9 +575,20 @@ impl Bridge {
     /// The bridge is shutting down: if it is commanding the vehicle, tell the autopilot to
     /// Hold now (instead of letting the last setpoint run for COM_OF_LOSS_T), or, in the
     /// middle of a hand-back, what the mission asked for once more.
+    ///
+    /// ArduCopter holds the last attitude setpoint for GUID_TIMEOUT (3 s): a level setpoint at
+    /// hover thrust goes out first, so that what stays in force until BRAKE is taken is never
+    /// tilted (issue #14: 29–33° of roll for 3 s, 25–30 m travelled).
     pub fn release(&mut self, out: &mut Vec<Msg>) {
         if !self.in_offboard() {
             return;
+        }
+        if self.cmd.profile == Profile::ArduPilot
+            && let Some(e) = self.estimate.as_ref()
+        {
+            let hover = self.facts.hover_thrust.unwrap_or(0.5);
+            let yaw = e.state.attitude.euler_angles().2;
+            out.extend(offboard::level_hover(yaw, hover, e.boot_ms, self.cfg.target_system));
         }
         if let (State::HandingBack, Some(h)) = (self.state, self.mission.handback) {
             out.push(h.how.command(&self.cmd));
@@ -493,7 +596,7 @@ impl Bridge {
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("fieldpilot: bridge stopping, {}", h.how.name()),
             ));
-        } else if matches!(self.state, State::Flying | State::Reached | State::Waiting) {
+        } else if matches!(self.state, State::Flying | State::Reached | State::Waiting | State::Holding) {
             out.extend(self.cmd.set_mode(FlightMode::Hold));
             out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
         }
@@ -501,6 +604,7 @@ impl Bridge {
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        out.append(&mut self.outbox);
         if self.state == State::HandingBack {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
         }
@@ -544,7 +648,32 @@ impl Bridge {
 
     fn stale(&self, now_s: f64) -> bool {
         let old = |t: Option<f64>| t.is_none_or(|t| now_s - t > self.cfg.stale_s);
-        old(self.estimate.as_ref().map(|e| e.rx_s)) || old(self.obstacles.rx_s)
+        let obstacles_old = old(self.obstacles.rx_s) && !(self.cfg.no_proximity_ok && self.obstacles.rx_s.is_none());
+        old(self.estimate.as_ref().map(|e| e.rx_s)) || obstacles_old
+    }
+
+    /// A goal, a fresh state, and never a proximity reading for 2 s: say so (once a goal),
+    /// and what to do about it. True while the bridge waits for proximity.
+    fn waiting_for_proximity(&mut self, now_s: f64, out: &mut Vec<Msg>) -> bool {
+        if self.obstacles.rx_s.is_some() || self.cfg.no_proximity_ok {
+            self.no_proximity_since_s = None;
+            return false;
+        }
+        let since = *self.no_proximity_since_s.get_or_insert(now_s);
+        if now_s - since >= 2.0 && !self.no_proximity_said {
+            self.no_proximity_said = true;
+            let what = match self.cfg.obstacles {
+                ObstacleSource::Closest3d => "OBSTACLE_DISTANCE_3D",
+                ObstacleSource::Scan => "OBSTACLE_DISTANCE",
+            };
+            let text = format!(
+                "fieldpilot: no {what} from system {} yet: not flying (FP_PRX_NONE_OK=1 flies without)",
+                self.cfg.target_system
+            );
+            tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
+        }
+        true
     }
 
     /// One mission step: the item's goal, and the hand-back at the end.
@@ -597,7 +726,12 @@ impl Bridge {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
             return;
         }
-        if self.stale(now_s) {
+        if self.facts.blocker(self.cfg.output).is_some() {
+            self.say_blocker(out);
+            return;
+        }
+        self.say_blocker(out);
+        if self.waiting_for_proximity(now_s, out) || self.stale(now_s) {
             return;
         }
         if self.state == State::Holding {
@@ -618,14 +752,26 @@ impl Bridge {
         let sp = match self.cfg.output {
             Output::Attitude => {
                 let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
-                offboard::attitude_target(
+                let limits = offboard::Limits {
+                    max_tilt_rad: self.cfg.max_tilt_rad,
+                    tilt_rate_radps: self.cfg.tilt_rate_radps_for(self.cmd.profile),
+                    hover_thrust: self.facts.hover_thrust,
+                };
+                let prev = self.last_attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
+                let sp = offboard::attitude_target(
                     &r_d,
                     &w,
                     &self.model,
-                    self.cfg.max_tilt_rad,
+                    &limits,
+                    prev,
+                    dt,
                     e.boot_ms,
                     self.cfg.target_system,
-                )
+                );
+                sp.map(|(msg, q)| {
+                    self.last_attitude = Some((e.boot_ms, q));
+                    msg
+                })
             }
             Output::Actuators => {
                 let (_, w) = self.ctrl.attitude_target(&e.state, &target, dt);

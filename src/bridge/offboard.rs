@@ -27,31 +27,23 @@ pub(super) fn limit_tilt(q: &UnitQuaternion<f64>, max: f64) -> UnitQuaternion<f6
     tilt_q * UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
 }
 
-/// SET_ATTITUDE_TARGET for the desired attitude `r_d` (body FLU → ENU) and the wrench's
-/// thrust, tilt limited to `max_tilt_rad`, thrust normalised to the vehicle's maximum; `None`
-/// when anything is not finite.
-pub(super) fn attitude_target(
-    r_d: &Matrix3<f64>,
-    w: &Wrench,
-    model: &Quadrotor,
-    max_tilt_rad: f64,
-    boot_ms: u32,
-    target_system: u8,
-) -> Option<Msg> {
-    // nalgebra's `from_matrix` iterates until it converges, which a non-finite matrix never
-    // does (found by the long fuzz run): bounded, and refused below.
-    let finite = r_d.iter().all(|x| x.is_finite());
-    let r = if finite {
-        nalgebra::Rotation3::from_matrix_eps(r_d, f64::EPSILON, 100, nalgebra::Rotation3::identity())
-    } else {
-        nalgebra::Rotation3::identity()
-    };
-    let q = limit_tilt(&UnitQuaternion::from_rotation_matrix(&r), max_tilt_rad);
-    let max_thrust = model.params().rotor.thrust_to_weight * model.params().weight_n();
-    let thrust = (w.thrust_n / max_thrust).clamp(0.0, 1.0);
-    let q_ned = attitude_enu_flu_to_ned_frd(&q);
+/// What bounds an attitude setpoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Limits {
+    /// Largest tilt (rad).
+    pub(super) max_tilt_rad: f64,
+    /// Fastest change of the commanded attitude (rad/s; 0 = unbounded).
+    pub(super) tilt_rate_radps: f64,
+    /// The autopilot's hover thrust (0..1), when it said: thrust is then `hover × T / (m g)`,
+    /// the acceleration the controller asks for on whatever airframe the autopilot flies.
+    pub(super) hover_thrust: Option<f64>,
+}
+
+/// SET_ATTITUDE_TARGET type_mask 7: attitude and thrust, body rates ignored.
+fn attitude_message(q_enu: &UnitQuaternion<f64>, thrust: f64, boot_ms: u32, target_system: u8) -> Option<Msg> {
+    let q_ned = attitude_enu_flu_to_ned_frd(q_enu);
     let qv = [q_ned.w as f32, q_ned.i as f32, q_ned.j as f32, q_ned.k as f32];
-    if !(finite && qv.iter().all(|x| x.is_finite()) && thrust.is_finite()) {
+    if !(qv.iter().all(|x| x.is_finite()) && thrust.is_finite()) {
         return None;
     }
     use m::AttitudeTargetTypemask as T;
@@ -69,6 +61,58 @@ pub(super) fn attitude_target(
             | T::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
         thrust_body: [0.0; 3],
     })))
+}
+
+/// SET_ATTITUDE_TARGET for the desired attitude `r_d` (body FLU → ENU) and the wrench's
+/// thrust: tilt limited, the change from `prev` (the attitude commanded one state before,
+/// `dt_s` earlier) limited to the tilt rate, thrust scaled by the autopilot's hover thrust or
+/// normalised to the model's maximum; `None` when anything is not finite. Returns the
+/// message and the attitude it commands.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attitude_target(
+    r_d: &Matrix3<f64>,
+    w: &Wrench,
+    model: &Quadrotor,
+    limits: &Limits,
+    prev: Option<UnitQuaternion<f64>>,
+    dt_s: f64,
+    boot_ms: u32,
+    target_system: u8,
+) -> Option<(Msg, UnitQuaternion<f64>)> {
+    // nalgebra's `from_matrix` iterates until it converges, which a non-finite matrix never
+    // does (found by the long fuzz run): bounded, and refused below.
+    let finite = r_d.iter().all(|x| x.is_finite());
+    if !finite {
+        return None;
+    }
+    let r = nalgebra::Rotation3::from_matrix_eps(r_d, f64::EPSILON, 100, nalgebra::Rotation3::identity());
+    let mut q = limit_tilt(&UnitQuaternion::from_rotation_matrix(&r), limits.max_tilt_rad);
+    if let Some(p) = prev
+        && limits.tilt_rate_radps > 0.0
+    {
+        let angle = p.angle_to(&q);
+        let step = limits.tilt_rate_radps * dt_s;
+        if angle > step && angle.is_finite() {
+            q = p.try_slerp(&q, step / angle, 1e-9).unwrap_or(q);
+        }
+    }
+    let params = model.params();
+    let max_thrust = params.rotor.thrust_to_weight * params.weight_n();
+    let model_hover = 1.0 / params.rotor.thrust_to_weight;
+    let thrust = match limits.hover_thrust {
+        // The autopilot's airframe hovers at another thrust: ask for the same acceleration.
+        Some(h) if (h - model_hover).abs() > 1e-4 => w.thrust_n / params.weight_n() * h,
+        _ => w.thrust_n / max_thrust,
+    }
+    .clamp(0.0, 1.0);
+    attitude_message(&q, thrust, boot_ms, target_system).map(|m| (m, q))
+}
+
+/// A level attitude at hover thrust, heading `yaw_rad` (ENU): what a stopping bridge leaves
+/// in force on an autopilot that holds the last setpoint (ArduCopter's GUID_TIMEOUT).
+pub(super) fn level_hover(yaw_rad: f64, hover_thrust: f64, boot_ms: u32, target_system: u8) -> Option<Msg> {
+    let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_rad);
+    attitude_message(&q, hover_thrust.clamp(0.0, 1.0), boot_ms, target_system)
 }
 
 /// FIELDPILOT_MOTOR_SETPOINT for motor command `cmd`, each motor 0..1 of the PWM range;
@@ -141,5 +185,43 @@ mod tests {
         assert!((l.euler_angles().2 - 0.4).abs() < 1e-2);
         let small = UnitQuaternion::from_euler_angles(0.1, 0.0, 0.4);
         assert_eq!(limit_tilt(&small, 0.6), small);
+    }
+
+    #[test]
+    fn regress_14_the_attitude_command_changes_no_faster_than_the_tilt_rate() {
+        // Issue #14: the commanded pitch jumped between about -19 and +19 degrees from one
+        // 20 ms setpoint to the next on ArduCopter.
+        let model = Quadrotor::new(crate::vehicle::VehicleParams::cf2x());
+        let w = Wrench { thrust_n: model.params().weight_n(), torque_nm: Vec3::zeros() };
+        let limits = Limits { max_tilt_rad: 0.6, tilt_rate_radps: 3.0, hover_thrust: None };
+        let back = UnitQuaternion::from_euler_angles(0.0, -0.33, 0.0);
+        let forward = UnitQuaternion::from_euler_angles(0.0, 0.33, 0.0);
+        let (_, q) =
+            attitude_target(forward.to_rotation_matrix().matrix(), &w, &model, &limits, Some(back), 0.02, 1, 1)
+                .unwrap();
+        assert!((back.angle_to(&q) - 0.06).abs() < 1e-9, "{} rad in 20 ms", back.angle_to(&q));
+        // Unbounded without a rate, and without a previous command.
+        let free = Limits { tilt_rate_radps: 0.0, ..limits };
+        let (_, q) =
+            attitude_target(forward.to_rotation_matrix().matrix(), &w, &model, &free, Some(back), 0.02, 1, 1).unwrap();
+        assert!(q.angle_to(&forward) < 1e-9);
+    }
+
+    #[test]
+    fn regress_14_thrust_is_scaled_by_the_autopilots_hover_thrust() {
+        let model = Quadrotor::new(crate::vehicle::VehicleParams::cf2x());
+        let w = Wrench { thrust_n: model.params().weight_n(), torque_nm: Vec3::zeros() };
+        let thrust = |h: Option<f64>| {
+            let limits = Limits { max_tilt_rad: 0.6, tilt_rate_radps: 0.0, hover_thrust: h };
+            let (msg, _) = attitude_target(&Matrix3::identity(), &w, &model, &limits, None, 0.02, 1, 1).unwrap();
+            match msg {
+                Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(a)) => f64::from(a.thrust),
+                _ => unreachable!(),
+            }
+        };
+        // Hovering: the model's own hover thrust without a word from the autopilot, the
+        // autopilot's when it said (an ArduCopter SITL quad hovers near 0.39).
+        assert!((thrust(None) - 1.0 / model.params().rotor.thrust_to_weight).abs() < 1e-6);
+        assert!((thrust(Some(0.39)) - 0.39).abs() < 1e-6);
     }
 }

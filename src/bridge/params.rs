@@ -5,6 +5,7 @@
 //! [`BridgeConfig::validate`]; a refused value keeps the old one.
 
 use super::config::{BridgeConfig, ObstacleSource, Output};
+use super::profile::Profile;
 use crate::control::apf::{ApfVariant, TargetVelocityMethod};
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
@@ -24,6 +25,13 @@ pub enum Kind {
     },
     /// Off (0) or on (1) (MAV_PARAM_TYPE_INT32, bytewise; a TOML boolean).
     Bool,
+    /// An integer in `min..=max` (MAV_PARAM_TYPE_INT32, bytewise).
+    Int {
+        /// Smallest value.
+        min: u8,
+        /// Largest value.
+        max: u8,
+    },
 }
 
 /// One parameter.
@@ -59,6 +67,7 @@ impl Param {
             }
             Kind::Choice { names, first } => (f64::from(first), f64::from(first) + names.len() as f64 - 1.0),
             Kind::Bool => (0.0, 1.0),
+            Kind::Int { min, max } => (f64::from(min), f64::from(max)),
         };
         if v.fract() == 0.0 && v >= range.0 && v <= range.1 {
             Ok(())
@@ -70,6 +79,7 @@ impl Param {
 
 const OUTPUTS: &[&str] = &["attitude", "actuators"];
 const SENSORS: &[&str] = &["closest", "scan"];
+const AUTOPILOTS: &[&str] = &["auto", "px4", "ardupilot"];
 
 /// A real-valued parameter that is one field of the configuration.
 macro_rules! real {
@@ -106,6 +116,10 @@ pub const PARAMS: &[Param] = &[
     real!("FP_STATUS_HZ", ("bridge", "status_hz"), "Hz", status_hz, "FIELDPILOT_APF_STATUS rate; 4"),
     real!("FP_OBS_HOLD", ("bridge", "obstacle_hold_s"), "s", obstacle_hold_s, "a closest-point reading stays in use this long without a newer one (autopilot time); 0.1 = 5 ticks at 50 Hz"),
     Param { name: "FP_SENSOR", toml: ("bridge", "sensor"), kind: Kind::Choice { names: SENSORS, first: 0 }, unit: "", help: "where obstacles come from: 0 closest (OBSTACLE_DISTANCE_3D), 1 scan (OBSTACLE_DISTANCE, clustered)", get: |c| f64::from(u8::from(c.obstacles == ObstacleSource::Scan)), set: |c, v| c.obstacles = if v >= 0.5 { ObstacleSource::Scan } else { ObstacleSource::Closest3d }, },
+    Param { name: "FP_AUTOPILOT", toml: ("bridge", "autopilot"), kind: Kind::Choice { names: AUTOPILOTS, first: 0 }, unit: "", help: "the autopilot's conventions: 0 auto (HEARTBEAT.autopilot), 1 PX4, 2 ArduPilot", get: |c| match c.autopilot { None => 0.0, Some(Profile::Px4) => 1.0, Some(Profile::ArduPilot) => 2.0 }, set: |c, v| c.autopilot = match v as u8 { 1 => Some(Profile::Px4), 2 => Some(Profile::ArduPilot), _ => None }, },
+    Param { name: "FP_PRX_COMP", toml: ("bridge", "proximity_component"), kind: Kind::Int { min: 0, max: 255 }, unit: "", help: "component of the vehicle's system whose OBSTACLE_DISTANCE(_3D) is read; 0 = any (the autopilot or a sensor companion)", get: |c| f64::from(c.proximity_component), set: |c, v| c.proximity_component = v as u8, },
+    Param { name: "FP_PRX_NONE_OK", toml: ("bridge", "no_proximity_ok"), kind: Kind::Bool, unit: "", help: "fly with no proximity data at all (nothing is avoided); off: a goal waits for proximity and says so", get: |c| f64::from(u8::from(c.no_proximity_ok)), set: |c, v| c.no_proximity_ok = v >= 0.5, },
+    real!("FP_TILT_RATE", ("bridge", "tilt_rate_radps"), "rad/s", tilt_rate_radps, "fastest change of the commanded attitude, so setpoints do not chatter at the control rate; 0 = unbounded, -1 = the autopilot's default (ArduPilot: 1.5, PX4: unbounded)"),
     Param { name: "FP_TAKE_OVER", toml: ("bridge", "take_over_missions"), kind: Kind::Bool, unit: "", help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode", get: |c| f64::from(u8::from(c.take_over_missions)), set: |c, v| c.take_over_missions = v >= 0.5, },
 ];
 
@@ -248,7 +262,7 @@ pub fn from_toml(base: &BridgeConfig, text: &str) -> Result<BridgeConfig, String
                 .ok_or_else(|| format!("unknown key {section}.{key}"))?;
             let v = match (p.kind, value) {
                 (Kind::Real, toml::Value::Float(x)) => *x,
-                (Kind::Real | Kind::Choice { .. }, toml::Value::Integer(x)) => *x as f64,
+                (Kind::Real | Kind::Choice { .. } | Kind::Int { .. }, toml::Value::Integer(x)) => *x as f64,
                 (Kind::Bool, toml::Value::Boolean(b)) => f64::from(u8::from(*b)),
                 (Kind::Choice { names, first }, toml::Value::String(s)) => {
                     let k = names.iter().position(|n| n == s).ok_or_else(|| {
@@ -280,7 +294,7 @@ pub fn describe(c: &BridgeConfig) -> String {
                 names.get((v as usize).wrapping_sub(usize::from(first))).map_or(v.to_string(), |n| (*n).to_string())
             }
             Kind::Bool => (v >= 0.5).to_string(),
-            Kind::Real => format!("{v}"),
+            Kind::Real | Kind::Int { .. } => format!("{v}"),
         };
         s.push_str(&format!(
             "{:<15} {:<27} {:>9} {:<5} {}\n",

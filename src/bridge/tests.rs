@@ -31,6 +31,14 @@ fn scan_msg() -> Msg {
     }))
 }
 
+/// AUTOPILOT_VERSION as `fieldpilot sim` answers it (flight_custom_version "fieldplt").
+fn sim_version() -> Msg {
+    Msg::Std(m::MavMessage::AUTOPILOT_VERSION(m::AUTOPILOT_VERSION_DATA {
+        flight_custom_version: *b"fieldplt",
+        ..m::AUTOPILOT_VERSION_DATA::default()
+    }))
+}
+
 fn bridge(output: Output) -> Bridge {
     let mut c = BridgeConfig::new(1);
     c.output = output;
@@ -72,6 +80,7 @@ fn answers_each_state_with_a_setpoint_stamped_with_its_time_and_takes_over() {
     // In OFFBOARD, per-motor output stays in [0, 1].
     let mut a = bridge(Output::Actuators);
     a.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+    a.handle(&sim_version(), 1, 1, 0.0, &mut out);
     a.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
     a.handle(&scan_msg(), 1, 1, 0.0, &mut out);
     out.clear();

@@ -3,8 +3,9 @@
 use super::common::{ApfArgs, runtime, stop_on_ctrl_c};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use fieldpilot::bridge::profile::Profile;
 use fieldpilot::bridge::{Bridge, BridgeConfig, ObstacleSource, Output, params};
-use fieldpilot::link::bridge_server::{parse_endpoint, run_bridge};
+use fieldpilot::link::bridge_server::{LinkOptions, parse_endpoint, run_bridge};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -16,6 +17,16 @@ pub(crate) enum OutputArg {
     Attitude,
     /// FIELDPILOT_MOTOR_SETPOINT: per-motor commands, the whole cascade in the bridge.
     Actuators,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum AutopilotArg {
+    /// From the autopilot's HEARTBEAT (`autopilot` field).
+    Auto,
+    /// PX4 (and `fieldpilot sim`).
+    Px4,
+    /// ArduPilot's ArduCopter.
+    Ardupilot,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,9 +63,20 @@ pub(crate) struct BridgeArgs {
     /// The autopilot: udpin://IP:PORT (PX4 SITL's onboard link sends to 14540) or udpout://IP:PORT.
     #[arg(long, default_value = "udpin://127.0.0.1:14540")]
     autopilot: String,
-    /// System id of the vehicle.
+    /// System id of the vehicle (PX4 SITL instance N is system N+1; ArduPilot's SYSID_THISMAV).
     #[arg(long, default_value_t = 1)]
     sysid: u8,
+    /// The autopilot's conventions (modes, streams, mission numbering, thrust, clean stop).
+    #[arg(long, value_enum, default_value_t = AutopilotArg::Auto)]
+    autopilot_type: AutopilotArg,
+    /// The component of the vehicle's system whose proximity messages are read (a sensor
+    /// companion's id; the autopilot relaying one is 1); 0 = any.
+    #[arg(long, default_value_t = 0)]
+    proximity_compid: u8,
+    /// Fly with no proximity messages at all (nothing is avoided). Without it a goal waits
+    /// for proximity and says why in a STATUSTEXT.
+    #[arg(long)]
+    no_proximity_ok: bool,
     /// The bridge's component id (MAV_COMP_ID_OBSTACLE_AVOIDANCE = 196, ONBOARD_COMPUTER = 191).
     #[arg(long, default_value_t = 196)]
     compid: u8,
@@ -77,6 +99,10 @@ pub(crate) struct BridgeArgs {
     /// MAV_CMD_MISSION_START addressed to the bridge's component always does.
     #[arg(long)]
     take_over_missions: bool,
+    /// Record the autopilot link (every frame in and out) to this .tlog (MAVProxy's and
+    /// QGroundControl's format; pymavlink reads it).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
     /// Print every bridge parameter (MAVLink name, TOML key, value, unit, meaning) and exit.
     #[arg(long)]
     list_params: bool,
@@ -117,6 +143,13 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
     let mut cfg = bridge_config(&a.opts, a.sysid, a.compid)?;
     cfg.take_over_missions = a.take_over_missions;
     cfg.peer_radius_m = a.peers;
+    cfg.autopilot = match a.autopilot_type {
+        AutopilotArg::Auto => None,
+        AutopilotArg::Px4 => Some(Profile::Px4),
+        AutopilotArg::Ardupilot => Some(Profile::ArduPilot),
+    };
+    cfg.proximity_component = a.proximity_compid;
+    cfg.no_proximity_ok = a.no_proximity_ok;
     cfg.validate()?;
     if let Some(p) = &a.config {
         let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
@@ -139,7 +172,10 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
             bail!("--goto {g}: expected N,E,D in metres");
         }
         let enu = fieldpilot::frames::ned_to_enu(&fieldpilot::math::Vec3::new(v[0], v[1], v[2]));
-        b.set_goal(enu, 0.0, &mut Vec::new());
+        // What setting the goal says goes out once the link is up.
+        let mut said = Vec::new();
+        b.set_goal(enu, 0.0, &mut said);
+        b.queue(said);
     }
     let summary = runtime()?
         .block_on(async {
@@ -151,11 +187,9 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
                     flag.store(true, std::sync::atomic::Ordering::Relaxed);
                 });
             }
-            run_bridge(b, endpoint, a.sysid, a.compid, stop.clone(), |addr| {
-                println!(
-                    "fieldpilot bridge: vehicle {} via {} (local {addr}), component {}",
-                    a.sysid, a.autopilot, a.compid
-                );
+            let link = LinkOptions { tlog: a.tlog.clone(), ..LinkOptions::new(endpoint, a.sysid, a.compid) };
+            run_bridge(b, link, stop.clone(), |link| {
+                println!("fieldpilot bridge: vehicle {} via {} ({link}), component {}", a.sysid, a.autopilot, a.compid);
                 let _ = std::io::stdout().flush();
             })
             .await

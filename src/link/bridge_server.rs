@@ -69,46 +69,179 @@ pub struct BridgeSummary {
     pub bridge: BridgeStats,
     /// Final state.
     pub state: Option<State>,
+    /// Times a stream link closed and was reopened (or is being).
+    pub reconnects: u32,
 }
 
-/// Runs one bridge until `stop` is set. `on_ready` gets the local address.
+/// Messages made while the link is down or its peer is not known yet (a UDP `udpin` link
+/// before the autopilot's first datagram, a stream being reopened): STATUSTEXTs are kept, up
+/// to [`HELD_TEXTS`], and go out first once the link is up — the startup and goal messages
+/// must reach the ground station — while setpoints and heartbeats, stale by then, are dropped.
+const HELD_TEXTS: usize = 32;
+
+#[derive(Debug, Default)]
+struct Held(std::collections::VecDeque<Msg>);
+
+impl Held {
+    fn keep(&mut self, out: &mut Vec<Msg>) {
+        for m in out.drain(..) {
+            if matches!(m, Msg::Std(crate::wire::dialect::std_msgs::MavMessage::STATUSTEXT(_))) {
+                if self.0.len() == HELD_TEXTS {
+                    self.0.pop_front();
+                }
+                self.0.push_back(m);
+            }
+        }
+    }
+
+    /// The held messages, then `out`'s.
+    fn release_into(&mut self, out: &mut Vec<Msg>) {
+        if !self.0.is_empty() {
+            let later = std::mem::take(out);
+            out.extend(self.0.drain(..));
+            out.extend(later);
+        }
+    }
+}
+
+/// Where and how the bridge talks to its autopilot.
+#[derive(Debug, Clone)]
+pub struct LinkOptions {
+    /// The autopilot's address.
+    pub endpoint: Endpoint,
+    /// The system id the bridge sends with.
+    pub system_id: u8,
+    /// Its component id.
+    pub component_id: u8,
+    /// Record every frame received and sent on the link here (a `.tlog`, as MAVProxy and
+    /// QGroundControl write them), flushed every second so a killed bridge leaves it readable.
+    pub tlog: Option<std::path::PathBuf>,
+}
+
+impl LinkOptions {
+    /// `endpoint`, sending as `system_id`/`component_id`, no tlog.
+    pub fn new(endpoint: Endpoint, system_id: u8, component_id: u8) -> Self {
+        Self { endpoint, system_id, component_id, tlog: None }
+    }
+}
+
+/// The link's tlog, if one was asked for: frames with their UNIX time.
+struct Tlog {
+    w: Option<std::io::BufWriter<std::fs::File>>,
+    flushed: Instant,
+}
+
+impl Tlog {
+    fn open(path: Option<&std::path::Path>) -> std::io::Result<Self> {
+        let w = path.map(|p| std::fs::File::create(p).map(std::io::BufWriter::new)).transpose()?;
+        Ok(Self { w, flushed: Instant::now() })
+    }
+
+    /// Records one frame; a write error stops the log (said once), never the bridge.
+    fn record(&mut self, bytes: &[u8]) {
+        use std::io::Write as _;
+        let Some(w) = self.w.as_mut() else { return };
+        let t_us =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64);
+        let mut ok = crate::wire::tlog::write_record(w, t_us, bytes).is_ok();
+        if ok && self.flushed.elapsed() >= Duration::from_secs(1) {
+            self.flushed = Instant::now();
+            ok = w.flush().is_ok();
+        }
+        if !ok {
+            tracing::warn!(target: "fieldpilot::link", "tlog write failed: recording stopped");
+            self.w = None;
+        }
+    }
+
+    fn record_msg(&mut self, header: MavHeader, msg: &Msg) {
+        if self.w.is_some() {
+            self.record(&frame::encode_v2(header, msg));
+        }
+    }
+
+    fn flush(&mut self) {
+        use std::io::Write as _;
+        if let Some(w) = self.w.as_mut() {
+            let _ = w.flush();
+        }
+    }
+}
+
+/// Period of the bridge's [`Bridge::tick`] (s).
+const TICK: Duration = Duration::from_millis(50);
+/// First and longest wait before a closed or refused stream link is opened again.
+const REOPEN_FIRST: Duration = Duration::from_millis(500);
+const REOPEN_MAX: Duration = Duration::from_secs(8);
+
+/// Runs one bridge over `link` until `stop` is set. `on_link` is told each time the link is
+/// up: "local ADDR" for UDP, "connected" (or "connected again") for a stream.
+///
+/// A stream link (TCP, serial) that closes or cannot be opened is reopened with back-off
+/// (0.5 s doubling to 8 s), each attempt reported as a warning; the bridge keeps ticking
+/// meanwhile, so its heartbeat-loss rules apply as on a silent UDP link.
 ///
 /// # Errors
-/// Socket errors at bind time.
+/// Socket errors at bind time (UDP), a serial device that cannot be opened at start, or the
+/// tlog cannot be created.
 pub async fn run_bridge(
-    mut bridge: Bridge,
-    endpoint: Endpoint,
-    system_id: u8,
-    component_id: u8,
+    bridge: Bridge,
+    link: LinkOptions,
     stop: Arc<AtomicBool>,
-    on_ready: impl FnOnce(SocketAddr),
+    on_link: impl FnMut(&str),
 ) -> std::io::Result<BridgeSummary> {
-    let (bind, mut peer) = match &endpoint {
-        Endpoint::In(a) => (*a, None),
+    let ids = (link.system_id, link.component_id);
+    let tlog = Tlog::open(link.tlog.as_deref())?;
+    match link.endpoint {
+        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, stop, on_link).await,
+        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, stop, on_link).await,
         Endpoint::Out(a) => {
-            (SocketAddr::new(if a.ip().is_loopback() { a.ip() } else { [0, 0, 0, 0].into() }, 0), Some(*a))
+            let bind = SocketAddr::new(if a.ip().is_loopback() { a.ip() } else { [0, 0, 0, 0].into() }, 0);
+            run_bridge_udp(bridge, bind, Some(a), ids, tlog, stop, on_link).await
         }
-        Endpoint::Stream(url) => return run_bridge_stream(bridge, url, system_id, component_id, stop).await,
-    };
+    }
+}
+
+/// Over UDP: bound at `bind`, sending to `out_to` (udpout) or to whoever wrote last (udpin).
+async fn run_bridge_udp(
+    mut bridge: Bridge,
+    bind: SocketAddr,
+    out_to: Option<SocketAddr>,
+    (system_id, component_id): (u8, u8),
+    mut tlog: Tlog,
+    stop: Arc<AtomicBool>,
+    mut on_link: impl FnMut(&str),
+) -> std::io::Result<BridgeSummary> {
+    let mut peer = out_to;
     let sock = UdpSocket::bind(bind).await?;
-    on_ready(sock.local_addr()?);
+    on_link(&format!("local {}", sock.local_addr()?));
     let start = Instant::now();
     let mut summary = BridgeSummary::default();
     let mut buf = vec![0u8; 65536];
     let mut frames: Vec<Frame> = Vec::new();
     let mut out: Vec<Msg> = Vec::new();
+    let mut held = Held::default();
     let mut seq: u8 = 0;
     let mut next_tick = Instant::now();
-    let send = |sock: &UdpSocket, peer: Option<SocketAddr>, out: &mut Vec<Msg>, seq: &mut u8, tx: &mut u64| {
+    let send = |sock: &UdpSocket,
+                peer: Option<SocketAddr>,
+                out: &mut Vec<Msg>,
+                held: &mut Held,
+                tlog: &mut Tlog,
+                seq: &mut u8,
+                tx: &mut u64| {
         let Some(peer) = peer else {
-            out.clear();
+            held.keep(out);
             return;
         };
+        held.release_into(out);
         for msg in out.drain(..) {
             let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: *seq };
             *seq = seq.wrapping_add(1);
-            if sock.try_send_to(&frame::encode_v2(h, &msg), peer).is_ok() {
+            let bytes = frame::encode_v2(h, &msg);
+            if sock.try_send_to(&bytes, peer).is_ok() {
                 *tx += 1;
+                tlog.record(&bytes);
             }
         }
     };
@@ -116,46 +249,57 @@ pub async fn run_bridge(
         let now = Instant::now();
         if now >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
-            send(&sock, peer, &mut out, &mut seq, &mut summary.tx);
-            next_tick = now + Duration::from_millis(50);
+            send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+            next_tick = now + TICK;
         }
         let r = tokio::time::timeout_at(next_tick.into(), sock.recv_from(&mut buf)).await;
         let Ok(Ok((n, from))) = r else { continue };
-        if peer.is_none() || matches!(endpoint, Endpoint::In(_)) {
-            peer = Some(from);
-        }
         frames.clear();
         summary.rx.add(&frame::decode(&buf[..n], &mut frames));
+        // udpin answers where the autopilot is heard (its system, component 1), not whoever
+        // wrote last: a proximity sensor on the companion sends to the same port.
+        let autopilot = bridge.target_system();
+        if out_to.is_none()
+            && (peer.is_none()
+                || frames.iter().any(|f| f.header.system_id == u32::from(autopilot) && f.header.component_id == 1))
+        {
+            peer = Some(from);
+        }
         let t = start.elapsed().as_secs_f64();
         for f in &frames {
+            tlog.record_msg(f.header, &f.msg);
             bridge.handle(&f.msg, f.header.system_id as u8, f.header.component_id, t, &mut out);
         }
-        send(&sock, peer, &mut out, &mut seq, &mut summary.tx);
+        send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
     }
-    // A clean stop while commanding: leave the vehicle in Hold rather than let the last
+    // A clean stop while commanding: what the autopilot's profile says a clean stop sends
+    // (PX4: Hold; ArduPilot: a level hover setpoint, then BRAKE), rather than let the last
     // setpoint run until the autopilot's own timeout.
     out.clear();
     bridge.release(&mut out);
-    send(&sock, peer, &mut out, &mut seq, &mut summary.tx);
+    send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+    tlog.flush();
     summary.bridge = bridge.stats();
     summary.state = Some(bridge.state());
     Ok(summary)
 }
 
-/// [`run_bridge`] over a rust-mavlink connection (TCP or serial). A reader task owns the
-/// receiving side, so a tick never cancels a half-read frame.
-async fn run_bridge_stream(
-    mut bridge: Bridge,
-    url: &str,
-    system_id: u8,
-    component_id: u8,
-    stop: Arc<AtomicBool>,
-) -> std::io::Result<BridgeSummary> {
-    use mavlink::AsyncMavConnection;
-    let mut conn = mavlink::connect_async::<Msg>(url).await?;
+/// One opened stream: the connection and the reader task that owns its receiving side (so a
+/// tick never cancels a half-read frame); the channel closes when the stream does.
+struct Stream {
+    conn: Arc<mavlink::AsyncConnection<Msg>>,
+    rx: tokio::sync::mpsc::Receiver<(MavHeader, Msg)>,
+    reader: tokio::task::JoinHandle<u64>,
+}
+
+async fn open_stream(url: &str, stop: &Arc<AtomicBool>) -> std::io::Result<Stream> {
+    use mavlink::AsyncMavConnection as _;
+    let mut conn = tokio::time::timeout(Duration::from_secs(5), mavlink::connect_async::<Msg>(url))
+        .await
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::TimedOut, "no answer in 5 s"))??;
     conn.set_protocol_version(mavlink::MavlinkVersion::V2);
     let conn = Arc::new(conn);
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<(MavHeader, Msg)>(1024);
+    let (tx, rx) = tokio::sync::mpsc::channel::<(MavHeader, Msg)>(1024);
     let reader = {
         let conn = conn.clone();
         let stop = stop.clone();
@@ -168,47 +312,132 @@ async fn run_bridge_stream(
                             break;
                         }
                     }
-                    // Bad frames are counted and skipped; a closed stream ends the reader.
-                    Err(mavlink::error::MessageReadError::Io(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
-                        break;
-                    }
+                    // An I/O error is the stream closing (EOF, reset, device gone): the reader
+                    // ends and the channel with it; a bad frame is counted and skipped.
+                    Err(mavlink::error::MessageReadError::Io(_)) => break,
                     Err(_) => rejected += 1,
                 }
             }
             rejected
         })
     };
+    Ok(Stream { conn, rx, reader })
+}
+
+/// [`run_bridge`] over a rust-mavlink connection (TCP or serial), reopened when it closes.
+async fn run_bridge_stream(
+    mut bridge: Bridge,
+    url: &str,
+    (system_id, component_id): (u8, u8),
+    mut tlog: Tlog,
+    stop: Arc<AtomicBool>,
+    mut on_link: impl FnMut(&str),
+) -> std::io::Result<BridgeSummary> {
     let start = Instant::now();
     let mut summary = BridgeSummary::default();
     let mut out: Vec<Msg> = Vec::new();
+    let mut held = Held::default();
     let mut seq: u8 = 0;
     let mut next_tick = Instant::now();
+    let mut stream: Option<Stream> = None;
+    let mut reopen_at = Instant::now();
+    let mut backoff = REOPEN_FIRST;
+    let mut failures = 0u32;
     while !stop.load(Ordering::Relaxed) {
-        if Instant::now() >= next_tick {
-            bridge.tick(start.elapsed().as_secs_f64(), &mut out);
-            next_tick = Instant::now() + Duration::from_millis(50);
-        } else if let Ok(Some((h, msg))) = tokio::time::timeout_at(next_tick.into(), rx.recv()).await {
-            summary.rx.frames += 1;
-            bridge.handle(&msg, h.system_id as u8, h.component_id, start.elapsed().as_secs_f64(), &mut out);
-        }
-        for msg in out.drain(..) {
-            let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: seq };
-            seq = seq.wrapping_add(1);
-            if conn.send(&h, &msg).await.is_ok() {
-                summary.tx += 1;
+        if stream.is_none() && Instant::now() >= reopen_at {
+            match open_stream(url, &stop).await {
+                Ok(s) => {
+                    if failures > 0 || summary.reconnects > 0 {
+                        tracing::info!(target: "fieldpilot::link", "{url}: link open again");
+                    }
+                    on_link(if summary.reconnects == 0 { "connected" } else { "connected again" });
+                    stream = Some(s);
+                    failures = 0;
+                    backoff = REOPEN_FIRST;
+                }
+                // A serial device that is not there at start is a mistake in the command
+                // line, said at once; a TCP autopilot may still be starting (a SITL), and a
+                // link that worked once is reopened whatever the error.
+                Err(e) if url.starts_with("serial:") && summary.reconnects == 0 && failures == 0 => return Err(e),
+                Err(e) => {
+                    failures += 1;
+                    tracing::warn!(target: "fieldpilot::link", "{url}: cannot open ({e}); trying again in {:.1} s", backoff.as_secs_f64());
+                    reopen_at = Instant::now() + backoff;
+                    backoff = (backoff * 2).min(REOPEN_MAX);
+                }
             }
         }
+        if Instant::now() >= next_tick {
+            bridge.tick(start.elapsed().as_secs_f64(), &mut out);
+            next_tick = Instant::now() + TICK;
+        } else if let Some(s) = stream.as_mut() {
+            match tokio::time::timeout_at(next_tick.into(), s.rx.recv()).await {
+                Ok(Some((h, msg))) => {
+                    summary.rx.frames += 1;
+                    tlog.record_msg(h, &msg);
+                    bridge.handle(&msg, h.system_id as u8, h.component_id, start.elapsed().as_secs_f64(), &mut out);
+                }
+                Ok(None) => {
+                    // The stream closed: never spin on it (issue #14), reopen it after a wait.
+                    if let Some(s) = stream.take() {
+                        summary.rx.parse_errors += s.reader.await.unwrap_or(0);
+                    }
+                    summary.reconnects += 1;
+                    tracing::warn!(target: "fieldpilot::link", "{url}: link closed; reopening in {:.1} s", backoff.as_secs_f64());
+                    reopen_at = Instant::now() + backoff;
+                }
+                Err(_) => {}
+            }
+        } else {
+            tokio::time::sleep_until(next_tick.min(reopen_at).max(Instant::now()).into()).await;
+        }
+        send_stream(
+            stream.as_ref(),
+            &mut out,
+            &mut held,
+            &mut tlog,
+            (system_id, component_id),
+            &mut seq,
+            &mut summary.tx,
+        )
+        .await;
     }
     bridge.release(&mut out);
-    for msg in out.drain(..) {
-        let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: seq };
-        seq = seq.wrapping_add(1);
-        let _ = conn.send(&h, &msg).await;
+    send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, (system_id, component_id), &mut seq, &mut summary.tx)
+        .await;
+    if let Some(s) = stream {
+        s.reader.abort();
+        summary.rx.parse_errors += s.reader.await.unwrap_or(0);
     }
-    reader.abort();
+    tlog.flush();
     summary.bridge = bridge.stats();
     summary.state = Some(bridge.state());
     Ok(summary)
+}
+
+async fn send_stream(
+    stream: Option<&Stream>,
+    out: &mut Vec<Msg>,
+    held: &mut Held,
+    tlog: &mut Tlog,
+    (system_id, component_id): (u8, u8),
+    seq: &mut u8,
+    tx: &mut u64,
+) {
+    use mavlink::AsyncMavConnection as _;
+    let Some(s) = stream else {
+        held.keep(out);
+        return;
+    };
+    held.release_into(out);
+    for msg in out.drain(..) {
+        let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: *seq };
+        *seq = seq.wrapping_add(1);
+        if s.conn.send(&h, &msg).await.is_ok() {
+            *tx += 1;
+            tlog.record_msg(h, &msg);
+        }
+    }
 }
 
 #[cfg(test)]

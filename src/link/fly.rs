@@ -3,7 +3,7 @@
 //! truth, records each vehicle's track, outcome and clearance, and (on patrol) sends each
 //! bridge a new goal at each end of its leg. Returns a typed report; printing is the CLI's.
 
-use super::bridge_server::{Endpoint, run_bridge};
+use super::bridge_server::{Endpoint, LinkOptions, run_bridge};
 use super::sim_server::{BoundLink, LinkKind, RunSummary, ServerConfig, run};
 use crate::bridge::{BRIDGE_COMPID, Bridge, BridgeConfig};
 use crate::error::ConfigError;
@@ -184,10 +184,17 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
     let bound = rx.await.map_err(|_| FlyError::Task("the simulator did not start".into()))?;
     let mut bridges = Vec::new();
     for (i, c) in cfg.bridges.iter().enumerate() {
-        let mut b = Bridge::try_new(c.clone(), cfg.model.clone())?;
+        // Each bridge sends as its own system, so the sim's COMMAND_ACKs to it are its own.
+        let c = BridgeConfig { source_system: 255 - i as u8, ..c.clone() };
+        let mut b = Bridge::try_new(c, cfg.model.clone())?;
         b.set_goal(targets[i] - homes[i], world.vehicles[i].target_yaw_rad, &mut Vec::new());
         let ep = Endpoint::Out(link_of(&bound, (i + 1) as u8, LinkKind::Onboard)?);
-        bridges.push(tokio::spawn(run_bridge(b, ep, 255 - i as u8, BRIDGE_COMPID, stop.clone(), |_| {})));
+        bridges.push(tokio::spawn(run_bridge(
+            b,
+            LinkOptions::new(ep, 255 - i as u8, BRIDGE_COMPID),
+            stop.clone(),
+            |_| {},
+        )));
     }
     let gcs: Vec<SocketAddr> =
         (0..n).map(|i| link_of(&bound, (i + 1) as u8, LinkKind::Gcs)).collect::<Result<_, _>>()?;

@@ -1,0 +1,206 @@
+//! What the bridge learns of the autopilot it flies — its conventions ([`Profile`], from the
+//! HEARTBEAT's `autopilot` field unless forced), its hover thrust, ArduCopter's GUID_OPTIONS,
+//! whether it is `fieldpilot sim` (AUTOPILOT_VERSION) — asked for over the parameter and
+//! command protocols until answered, and whether that lets the bridge command it: a reason
+//! it may not ([`Blocker`]) is said once as a STATUSTEXT and a log line, never silently.
+
+use super::config::Output;
+use super::profile::{Commander, GUID_OPTIONS_THRUST, Profile};
+use crate::wire::Msg;
+use crate::wire::dialect::std_msgs as m;
+use crate::wire::ids;
+
+/// How often an unanswered question is asked again (s).
+const ASK_AGAIN_S: f64 = 1.0;
+
+/// Why the bridge may not command the autopilot yet, or at all.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Blocker {
+    /// No HEARTBEAT from the autopilot yet.
+    NoAutopilot,
+    /// The HEARTBEAT's `autopilot` is neither PX4 nor ArduPilot, and none was forced.
+    UnknownAutopilot(m::MavAutopilot),
+    /// Waiting for an answer (a parameter, AUTOPILOT_VERSION).
+    Asking(&'static str),
+    /// ArduCopter would read SET_ATTITUDE_TARGET's thrust as a climb rate.
+    GuidOptions(u32),
+    /// `--output actuators` on an autopilot that takes no FIELDPILOT_MOTOR_SETPOINT.
+    NoActuators(Profile),
+}
+
+impl Blocker {
+    /// What to tell the user.
+    pub fn text(&self) -> String {
+        match self {
+            Self::NoAutopilot => "fieldpilot: no autopilot heartbeat yet".into(),
+            Self::UnknownAutopilot(a) => {
+                format!("fieldpilot: autopilot type {a:?} unknown: not commanding (--autopilot-type px4|ardupilot)")
+            }
+            Self::Asking(what) => format!("fieldpilot: asking the autopilot for {what}"),
+            Self::GuidOptions(v) => format!(
+                "fieldpilot: GUID_OPTIONS is {v}: ArduCopter reads attitude thrust as a climb rate; set bit 3 (add 8) to fly"
+            ),
+            Self::NoActuators(p) => format!(
+                "fieldpilot: --output actuators needs fieldpilot sim (FIELDPILOT_MOTOR_SETPOINT); {} takes attitude",
+                p.name()
+            ),
+        }
+    }
+
+    /// A blocker that will not go away by waiting.
+    pub fn is_final(&self) -> bool {
+        matches!(self, Self::UnknownAutopilot(_) | Self::GuidOptions(_) | Self::NoActuators(_))
+    }
+}
+
+/// The autopilot as the bridge has learned it.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Facts {
+    /// Its conventions (forced, or from the HEARTBEAT).
+    pub(super) profile: Option<Profile>,
+    /// The HEARTBEAT's `autopilot` when it was none the bridge knows.
+    pub(super) unknown: Option<m::MavAutopilot>,
+    /// Hover thrust (0..1) from MPC_THR_HOVER / MOT_THST_HOVER.
+    pub(super) hover_thrust: Option<f64>,
+    /// ArduCopter's GUID_OPTIONS.
+    pub(super) guid_options: Option<u32>,
+    /// AUTOPILOT_VERSION says `fieldpilot sim` (flight_custom_version "fieldplt").
+    pub(super) fieldpilot_sim: Option<bool>,
+    last_ask_s: Option<f64>,
+}
+
+impl Facts {
+    /// Facts with the profile forced (or not).
+    pub(super) fn new(forced: Option<Profile>) -> Self {
+        Self { profile: forced, ..Self::default() }
+    }
+
+    /// A HEARTBEAT's `autopilot` field: the profile, if not known already. True when it just
+    /// became known.
+    pub(super) fn on_heartbeat(&mut self, a: m::MavAutopilot) -> bool {
+        if self.profile.is_some() {
+            return false;
+        }
+        match Profile::of_autopilot(a) {
+            Some(p) => {
+                self.profile = Some(p);
+                true
+            }
+            None => {
+                self.unknown = Some(a);
+                false
+            }
+        }
+    }
+
+    /// A PARAM_VALUE from the autopilot.
+    pub(super) fn on_param(&mut self, v: &m::PARAM_VALUE_DATA) {
+        let Some(p) = self.profile else { return };
+        let name = v.param_id.to_str().unwrap_or("");
+        let int =
+            !matches!(v.param_type, m::MavParamType::MAV_PARAM_TYPE_REAL32 | m::MavParamType::MAV_PARAM_TYPE_REAL64);
+        // PX4 sends integers bytewise (their bits in the float); ArduPilot as float values.
+        let value = if int && p == Profile::Px4 {
+            f64::from(v.param_value.to_bits().cast_signed())
+        } else {
+            f64::from(v.param_value)
+        };
+        if name == p.hover_param() && value.is_finite() && value > 0.05 && value < 0.95 {
+            self.hover_thrust = Some(value);
+        } else if name == "GUID_OPTIONS" && p == Profile::ArduPilot && value.is_finite() && value >= 0.0 {
+            self.guid_options = Some(value as u32);
+        }
+    }
+
+    /// AUTOPILOT_VERSION from the autopilot.
+    pub(super) fn on_version(&mut self, v: &m::AUTOPILOT_VERSION_DATA) {
+        self.fieldpilot_sim = Some(&v.flight_custom_version == b"fieldplt");
+    }
+
+    /// What is still unknown and needed, asked again every [`ASK_AGAIN_S`].
+    pub(super) fn ask(&mut self, c: &Commander, output: Output, now_s: f64, out: &mut Vec<Msg>) {
+        let Some(p) = self.profile else { return };
+        if self.last_ask_s.is_some_and(|t| now_s - t < ASK_AGAIN_S) {
+            return;
+        }
+        let mut asked = false;
+        if self.hover_thrust.is_none() {
+            out.push(c.read_param(p.hover_param()));
+            asked = true;
+        }
+        if p == Profile::ArduPilot && self.guid_options.is_none() && output == Output::Attitude {
+            out.push(c.read_param("GUID_OPTIONS"));
+            asked = true;
+        }
+        if self.fieldpilot_sim.is_none() && output == Output::Actuators {
+            out.push(c.request_message(ids::AUTOPILOT_VERSION));
+            asked = true;
+        }
+        if asked {
+            self.last_ask_s = Some(now_s);
+        }
+    }
+
+    /// Why the bridge may not command with `output`, or `None` when it may.
+    pub(super) fn blocker(&self, output: Output) -> Option<Blocker> {
+        let Some(p) = self.profile else {
+            return Some(self.unknown.map_or(Blocker::NoAutopilot, Blocker::UnknownAutopilot));
+        };
+        match output {
+            Output::Actuators => match self.fieldpilot_sim {
+                None => Some(Blocker::Asking("AUTOPILOT_VERSION")),
+                Some(false) => Some(Blocker::NoActuators(p)),
+                Some(true) => None,
+            },
+            Output::Attitude if p == Profile::ArduPilot => match self.guid_options {
+                None => Some(Blocker::Asking("GUID_OPTIONS")),
+                Some(v) if v & GUID_OPTIONS_THRUST == 0 => Some(Blocker::GuidOptions(v)),
+                Some(_) => None,
+            },
+            Output::Attitude => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn param(name: &str, value: f32, ty: m::MavParamType) -> m::PARAM_VALUE_DATA {
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name.as_bytes());
+        m::PARAM_VALUE_DATA { param_value: value, param_count: 1, param_index: 0, param_id: id.into(), param_type: ty }
+    }
+
+    #[test]
+    fn regress_14_ardupilot_thrust_semantics_are_checked_before_flying() {
+        // Issue #14: with GUID_OPTIONS = 0 (the default) ArduCopter read the bridge's thrust
+        // as a climb rate: bang-bang 0.22 / 0.67, ±0.35 m in altitude.
+        let mut f = Facts::new(None);
+        assert_eq!(f.blocker(Output::Attitude), Some(Blocker::NoAutopilot));
+        assert!(f.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA));
+        let c = Commander { target_system: 1, profile: Profile::ArduPilot };
+        let mut out = Vec::new();
+        f.ask(&c, Output::Attitude, 0.0, &mut out);
+        assert_eq!(out.len(), 2, "MOT_THST_HOVER and GUID_OPTIONS");
+        assert_eq!(f.blocker(Output::Attitude), Some(Blocker::Asking("GUID_OPTIONS")));
+        f.on_param(&param("GUID_OPTIONS", 0.0, m::MavParamType::MAV_PARAM_TYPE_INT32));
+        let b = f.blocker(Output::Attitude).unwrap();
+        assert!(b.is_final() && b.text().contains("add 8"), "{}", b.text());
+        f.on_param(&param("GUID_OPTIONS", 8.0, m::MavParamType::MAV_PARAM_TYPE_INT32));
+        f.on_param(&param("MOT_THST_HOVER", 0.39, m::MavParamType::MAV_PARAM_TYPE_REAL32));
+        assert_eq!(f.blocker(Output::Attitude), None);
+        assert!((f.hover_thrust.unwrap() - 0.39).abs() < 1e-6);
+        // --output actuators: only on fieldpilot sim.
+        assert_eq!(f.blocker(Output::Actuators), Some(Blocker::Asking("AUTOPILOT_VERSION")));
+        f.fieldpilot_sim = Some(false);
+        assert_eq!(f.blocker(Output::Actuators), Some(Blocker::NoActuators(Profile::ArduPilot)));
+        // PX4 sends integers bytewise.
+        let mut p = Facts::new(Some(Profile::Px4));
+        p.on_param(&param("MPC_THR_HOVER", 0.5, m::MavParamType::MAV_PARAM_TYPE_REAL32));
+        assert_eq!(p.hover_thrust, Some(0.5));
+        let mut u = Facts::new(None);
+        assert!(!u.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_GENERIC));
+        assert!(u.blocker(Output::Attitude).unwrap().is_final());
+    }
+}

@@ -1,0 +1,163 @@
+#!/usr/bin/env python3
+"""A proximity sensor companion for autopilots that have none (ArduCopter SITL, PX4 SIH):
+virtual vertical cylinders, sensed from the vehicle's own state.
+
+It reads LOCAL_POSITION_NED and ATTITUDE_QUATERNION from the autopilot on a link of its own
+(asked for at 50 Hz with SET_MESSAGE_INTERVAL), and publishes, as a component of the
+vehicle's system (158, MAV_COMP_ID_PERIPHERAL by default), what a real companion would:
+
+- OBSTACLE_DISTANCE_3D, one per cylinder within range, the closest point of its surface in
+  MAV_FRAME_BODY_FRD, stamped with the state's time_boot_ms (so the bridge places it with the
+  state it was measured from);
+- OBSTACLE_DISTANCE, a 72-sector horizontal scan (5 degrees, body frame, cm; max_distance + 1
+  = nothing in that sector, as the MAVLink spec says), at 10 Hz: it keeps proximity fresh when
+  nothing is in range, and ArduPilot's proximity library (PRX1_TYPE = 2) reads it too.
+
+Usage (ArduCopter started with `--serial2 udpclient:127.0.0.1:14560`, the bridge on
+`udpin:0.0.0.0:14540`):
+
+    python3 tools/proximity.py --autopilot udpin:127.0.0.1:14560 \\
+        --to udpout:127.0.0.1:14540 --cylinder 2.0,0.05,0.15
+
+`--cylinder N,E,RADIUS` (metres, the autopilot's local NED frame) may be repeated.
+"""
+import argparse
+import math
+import os
+import sys
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+from pymavlink import mavutil  # noqa: E402
+
+SECTORS = 72
+INCREMENT_DEG = 5.0
+MAV_FRAME_BODY_FRD = 12
+MAV_DISTANCE_SENSOR_LASER = 0
+
+
+def rotate_ned_to_body(q, v):
+    """v (NED) in the body FRD frame of attitude q = (w, x, y, z), body -> NED."""
+    w, x, y, z = q
+    # R^T v, with R the rotation of q.
+    r = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    return [sum(r[i][k] * v[i] for i in range(3)) for k in range(3)]
+
+
+def yaw_of(q):
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def closest_points(p, cylinders, range_m):
+    """(obstacle id, NED vector from p to the closest surface point) per cylinder in range."""
+    out = []
+    for i, (n, e, r) in enumerate(cylinders):
+        dn, de = p[0] - n, p[1] - e
+        h = math.hypot(dn, de)
+        if h <= r or h - r > range_m:
+            continue
+        k = r / h
+        out.append((i, [n + dn * k - p[0], e + de * k - p[1], 0.0]))
+    return out
+
+
+def ray_distance(p, heading, cylinders):
+    """Distance (m) along a horizontal ray from p at `heading` (rad from north) to the
+    nearest cylinder, or None."""
+    c, s = math.cos(heading), math.sin(heading)
+    best = None
+    for n, e, r in cylinders:
+        fn, fe = p[0] - n, p[1] - e
+        b = fn * c + fe * s
+        disc = b * b - (fn * fn + fe * fe - r * r)
+        if disc < 0:
+            continue
+        t = -b - math.sqrt(disc)
+        if t >= 0 and (best is None or t < best):
+            best = t
+    return best
+
+
+def scan(p, yaw, cylinders, min_cm, max_cm):
+    """72 sector distances (cm), sector 0 straight ahead, clockwise."""
+    out = []
+    for i in range(SECTORS):
+        d = ray_distance(p, yaw + math.radians(i * INCREMENT_DEG), cylinders)
+        if d is None or d * 100 > max_cm:
+            out.append(max_cm + 1)
+        else:
+            out.append(max(min_cm, int(round(d * 100))))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--autopilot", required=True, help="pymavlink URL of the autopilot link to read the state from")
+    ap.add_argument("--to", required=True, help="pymavlink URL to publish to (the bridge's link, or the autopilot's)")
+    ap.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (the autopilot's)")
+    ap.add_argument("--compid", type=int, default=158, help="this sensor's component id")
+    ap.add_argument("--cylinder", action="append", default=[], help="N,E,RADIUS in metres (local NED); repeatable")
+    ap.add_argument("--range", type=float, default=2.0, help="sensing range (m); the paper's 2")
+    ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = never)")
+    args = ap.parse_args(argv)
+    cylinders = []
+    for c in args.cylinder:
+        try:
+            n, e, r = (float(x) for x in c.split(","))
+        except ValueError:
+            ap.error(f"--cylinder {c!r}: expected N,E,RADIUS")
+        if not (r > 0 and all(math.isfinite(v) for v in (n, e, r))):
+            ap.error(f"--cylinder {c!r}: a finite position and a positive radius")
+        cylinders.append((n, e, r))
+    src = mavutil.mavlink_connection(args.autopilot, source_system=255, source_component=args.compid)
+    dst = mavutil.mavlink_connection(args.to, source_system=args.sysid, source_component=args.compid)
+    start = time.time()
+    asked = 0.0
+    q = None
+    last_scan = 0.0
+    sent = 0
+    while args.duration <= 0 or time.time() - start < args.duration:
+        now = time.time()
+        if now - asked > 2.0 and src.target_system:
+            asked = now
+            for msg_id in (31, 32):  # ATTITUDE_QUATERNION, LOCAL_POSITION_NED at 50 Hz
+                src.mav.command_long_send(src.target_system, 1, 511, 0, msg_id, 20000, 0, 0, 0, 0, 0)
+        m = src.recv_match(type=["HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"], blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        if m.get_srcSystem() != args.sysid or m.get_srcComponent() != 1:
+            continue
+        t = m.get_type()
+        if t == "HEARTBEAT":
+            if not src.target_system:
+                src.target_system = args.sysid
+            continue
+        if t == "ATTITUDE_QUATERNION":
+            q = (m.q1, m.q2, m.q3, m.q4)
+            continue
+        if q is None:
+            continue
+        p = (m.x, m.y, m.z)
+        for oid, v_ned in closest_points(p, cylinders, args.range):
+            b = rotate_ned_to_body(q, v_ned)
+            dst.mav.obstacle_distance_3d_send(m.time_boot_ms, MAV_DISTANCE_SENSOR_LASER, MAV_FRAME_BODY_FRD, oid,
+                                              b[0], b[1], b[2], 0.0, args.range)
+            sent += 1
+        if now - last_scan >= 0.1:
+            last_scan = now
+            max_cm = int(args.range * 100)
+            dists = scan(p, yaw_of(q), cylinders, 10, max_cm)
+            dst.mav.obstacle_distance_send(m.time_boot_ms * 1000, MAV_DISTANCE_SENSOR_LASER, dists, int(INCREMENT_DEG),
+                                           10, max_cm, INCREMENT_DEG, 0.0, MAV_FRAME_BODY_FRD)
+    print(f"proximity: {sent} OBSTACLE_DISTANCE_3D sent", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

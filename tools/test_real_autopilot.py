@@ -1,0 +1,430 @@
+"""The bridge on real autopilots (issue #14): opt-in, skipped unless one is given.
+
+    FP_ARDUPILOT_SITL=/path/to/arducopter  pytest -s tools/test_real_autopilot.py
+    FP_PX4_SITL=/path/to/px4_sitl_default  pytest -s tools/test_real_autopilot.py
+
+FP_ARDUPILOT_SITL is an ArduCopter SITL binary (`./waf configure --board sitl && ./waf
+copter`: build/sitl/bin/arducopter), run with its built-in quad model; FP_PX4_SITL is a PX4
+SITL build directory (`make px4_sitl_default`: build/px4_sitl_default), run with the SIH
+quadrotor (PX4_SIM_MODEL=sihsim_quadx, no Gazebo). Neither is part of fieldpilot; both are
+built by hand from their public sources and talk on loopback only.
+
+Per autopilot, one start and four flights in order, each with a fresh bridge process and the
+proximity companion `tools/proximity.py` (component 158) publishing a virtual cylinder:
+
+1. a mission from the ground: take-off, 3 waypoints around the cylinder, land (the bridge
+   takes the mission over when the ground station switches to AUTO, and flies it to the end);
+2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m;
+3. a ground-station mode change in flight: the bridge yields and does not take back;
+4. the bridge killed (SIGKILL) in fast flight: the autopilot ends level and holding within its
+   own timeout (ArduCopter GUID_TIMEOUT 3 s; PX4 COM_OF_LOSS_T 1 s).
+
+Each flight prints one line of numbers (times, errors, the tilt command's step-to-step
+change from the bridge's tlog), which the README's "On PX4 / On ArduPilot" sections quote.
+"""
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fpmav import ROOT, fieldpilot_binary, free_udp_port, mavutil  # noqa: E402
+import fptlog  # noqa: E402
+
+ARDUPILOT = os.environ.get("FP_ARDUPILOT_SITL")
+PX4 = os.environ.get("FP_PX4_SITL")
+# The cylinder on every path: 2 m north, just east of the line, radius 0.15 m (metres, NED).
+CYLINDER = (2.0, 0.05, 0.15)
+ALT = 2.5
+
+
+def wait(conn, types, timeout, pred=lambda m: True):
+    end = time.time() + timeout
+    while time.time() < end:
+        m = conn.recv_match(type=types, blocking=True, timeout=0.2)
+        if m is not None and m.get_srcComponent() == 1 and pred(m):
+            return m
+    return None
+
+
+class Autopilot:
+    """What the flights need of an autopilot: its processes, a ground-station link, its modes."""
+
+    name = ""
+    guided = hold = auto = 0
+
+    def __init__(self, tmp):
+        self.tmp = tmp
+        self.procs = []
+        self.texts = []
+        self.pos = None
+        self.vel = None
+        self.att = None
+        self.mode = None
+        self.armed = False
+        self.landed_state = None
+
+    def pump(self, dt):
+        """Reads the ground-station link for `dt` seconds, keeping the latest state."""
+        end = time.time() + dt
+        while True:
+            left = end - time.time()
+            m = self.gcs.recv_match(blocking=True, timeout=max(0.0, min(0.1, left)))
+            if m is not None and m.get_srcSystem() == 1:
+                k = m.get_type()
+                if k == "LOCAL_POSITION_NED":
+                    self.pos, self.vel = (m.x, m.y, m.z), (m.vx, m.vy, m.vz)
+                elif k == "ATTITUDE":
+                    self.att = (m.roll, m.pitch)
+                elif k == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    self.mode = m.custom_mode
+                    self.armed = bool(m.base_mode & 128)
+                elif k == "EXTENDED_SYS_STATE":
+                    self.landed_state = m.landed_state
+                elif k == "STATUSTEXT":
+                    self.texts.append(m.text)
+            if left <= 0:
+                return
+
+    def until(self, cond, timeout, what):
+        end = time.time() + timeout
+        while time.time() < end:
+            self.pump(0.1)
+            if cond():
+                return
+        raise AssertionError(f"{self.name}: {what} not within {timeout} s (pos {self.pos}, mode {self.mode}, "
+                             f"texts {self.texts[-8:]})")
+
+    def command(self, cmd, *p, timeout=3.0):
+        p = list(p) + [0] * (7 - len(p))
+        for _ in range(3):
+            self.gcs.mav.command_long_send(1, 1, cmd, 0, *p)
+            ack = wait(self.gcs, ["COMMAND_ACK"], timeout, lambda m: m.command == cmd)
+            if ack is not None:
+                return ack.result
+        return None
+
+    def stream(self, msg_id, hz):
+        self.command(511, msg_id, 1e6 / hz)
+
+    def wait_ready(self, timeout=150):
+        """Until the autopilot arms (its estimator and GPS are ready), then disarmed again."""
+        if isinstance(self, ArduCopter):
+            self.set_mode(self.guided)
+        end = time.time() + timeout
+        while time.time() < end and not self.armed:
+            self.command(400, 1)
+            self.pump(2.0)
+        assert self.armed, f"{self.name} never armed: {self.texts[-5:]}"
+        self.command(400, 0)
+        self.until(lambda: not self.armed, 10, "disarmed")
+
+    def tilt_deg(self):
+        return math.degrees(math.acos(max(-1.0, min(1.0, math.cos(self.att[0]) * math.cos(self.att[1])))))
+
+    def speed(self):
+        return math.hypot(self.vel[0], self.vel[1])
+
+    def stop(self):
+        for p in self.procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+class ArduCopter(Autopilot):
+    name = "ArduCopter"
+    guided, hold, auto, land = 4, 5, 3, 9
+
+    def start(self):
+        self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
+        parm = os.path.join(self.tmp, "fp.parm")
+        # A quad X; GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET's thrust is thrust; the
+        # accelerometer calibration SITL would otherwise ask for before arming.
+        lines = ["FRAME_CLASS 1", "FRAME_TYPE 1", "GUID_OPTIONS 8", "FS_GCS_ENABLE 0"]
+        for ax in "XYZ":
+            lines += [f"INS_ACCOFFS_{ax} 0.001", f"INS_ACC2OFFS_{ax} 0.001",
+                      f"INS_ACCSCAL_{ax} 1.001", f"INS_ACC2SCAL_{ax} 1.001"]
+        with open(parm, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        instance = int(os.environ.get("FP_ARDUPILOT_INSTANCE", "5"))
+        self.procs.append(subprocess.Popen(
+            [ARDUPILOT, "-w", "--model", "quad", "--defaults", parm, "-I", str(instance),
+             "--serial0", f"udpclient:127.0.0.1:{self.bridge_port}",
+             "--serial1", f"udpclient:127.0.0.1:{gcs_port}",
+             "--serial2", f"udpclient:127.0.0.1:{self.sensor_port}",
+             "--home", "-35.363261,149.165230,584,0"],
+            cwd=self.tmp, stdout=open(os.path.join(self.tmp, "arducopter.log"), "w"), stderr=subprocess.STDOUT))
+        self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+        assert wait(self.gcs, ["HEARTBEAT"], 60) is not None, "no heartbeat from ArduCopter"
+        for msg_id, hz in ((32, 20), (30, 20), (245, 5)):
+            self.stream(msg_id, hz)
+        self.pump(1.0)
+
+    def set_mode(self, mode):
+        return self.command(176, 1, mode)
+
+    def arm_and_takeoff(self, alt=ALT):
+        # ArduCopter waits for its EKF and GPS before it arms: keep asking.
+        self.set_mode(self.guided)
+        end = time.time() + 150
+        while time.time() < end and not self.armed:
+            self.command(400, 1)
+            self.pump(2.0)
+        assert self.armed, f"ArduCopter never armed: {self.texts[-5:]}"
+        assert self.command(22, 0, 0, 0, 0, 0, 0, alt) == 0
+        self.until(lambda: self.pos and -self.pos[2] > alt - 0.2, 30, "take-off")
+
+    def upload(self, items):
+        """MISSION_ITEM_INTs (home first, as ArduPilot numbers them)."""
+        g = self.gcs
+        g.mav.mission_count_send(1, 1, len(items), 0)
+        for _ in range(len(items)):
+            r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
+            assert r is not None, "ArduCopter did not request the mission"
+            it = items[r.seq]
+            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
+        ack = wait(g, ["MISSION_ACK"], 5)
+        assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
+
+
+class Px4Sih(Autopilot):
+    name = "PX4 SIH"
+    # PX4 custom_mode: main mode << 16 | sub mode << 24.
+    guided = 6 << 16
+    hold = (4 << 16) | (3 << 24)
+    auto = (4 << 16) | (4 << 24)
+    land = (4 << 16) | (6 << 24)
+
+    def start(self):
+        # PX4 instance 0's fixed ports: onboard link 14580 -> 14540 (the bridge), GCS 18570 ->
+        # 14550, and the payload link 14280 -> 14030 (the proximity companion's state).
+        self.bridge_port, gcs_port, self.sensor_port = 14540, 14550, 14030
+        root = os.path.join(self.tmp, "rootfs")
+        os.makedirs(root, exist_ok=True)
+        env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", HEADLESS="1")
+        self.procs.append(subprocess.Popen(
+            [os.path.join(PX4, "bin", "px4"), "-i", "0", "-d", os.path.join(PX4, "etc"), "-w", root,
+             "-s", os.path.join(PX4, "etc", "init.d-posix", "rcS")],
+            cwd=root, env=env, stdin=subprocess.DEVNULL,
+            stdout=open(os.path.join(self.tmp, "px4.log"), "w"), stderr=subprocess.STDOUT))
+        self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+        assert wait(self.gcs, ["HEARTBEAT"], 60) is not None, "no heartbeat from PX4"
+        for msg_id, hz in ((32, 20), (30, 20), (245, 5)):
+            self.stream(msg_id, hz)
+        self.param("MIS_TAKEOFF_ALT", ALT)
+        self.pump(1.0)
+
+    def param(self, name, value):
+        self.gcs.mav.param_set_send(1, 1, name.encode(), value, 9)
+        wait(self.gcs, ["PARAM_VALUE"], 3, lambda m: m.param_id == name)
+
+    def set_mode(self, mode):
+        return self.command(176, 1, (mode >> 16) & 0xFF, (mode >> 24) & 0xFF)
+
+    def arm_and_takeoff(self, alt=ALT):
+        end = time.time() + 120
+        while time.time() < end and not self.armed:
+            self.command(400, 1)
+            self.pump(2.0)
+        assert self.armed, f"PX4 never armed: {self.texts[-5:]}"
+        self.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+        self.until(lambda: self.pos and -self.pos[2] > alt - 0.2, 30, "take-off")
+        self.set_mode(self.hold)
+        self.pump(2.0)
+
+    def upload(self, items):
+        g = self.gcs
+        items = items[1:]  # PX4 has no home item
+        g.mav.mission_count_send(1, 1, len(items), 0)
+        for _ in range(len(items)):
+            r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
+            assert r is not None, "PX4 did not request the mission"
+            it = items[r.seq]
+            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
+        ack = wait(g, ["MISSION_ACK"], 5)
+        assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
+
+
+def autopilots():
+    out = []
+    if ARDUPILOT:
+        out.append(pytest.param(ArduCopter, id="arducopter"))
+    if PX4:
+        out.append(pytest.param(Px4Sih, id="px4-sih"))
+    return out or [pytest.param(None, id="none", marks=pytest.mark.skip(
+        reason="set FP_ARDUPILOT_SITL=/path/to/arducopter or FP_PX4_SITL=/path/to/px4_sitl_default"))]
+
+
+class Companion:
+    """The bridge and the proximity publisher, as processes."""
+
+    def __init__(self, ap, tmp, name, *bridge_args):
+        self.tlog = os.path.join(tmp, f"{name}.tlog")
+        self.prox = subprocess.Popen(
+            [sys.executable, os.path.join(ROOT, "tools", "proximity.py"), "--autopilot",
+             f"udpin:127.0.0.1:{ap.sensor_port}", "--to", f"udpout:127.0.0.1:{ap.bridge_port}",
+             "--cylinder", ",".join(str(x) for x in CYLINDER)],
+            stdout=subprocess.DEVNULL, stderr=open(os.path.join(tmp, f"{name}.proximity.log"), "w"))
+        self.log = os.path.join(tmp, f"{name}.bridge.log")
+        self.bridge = subprocess.Popen(
+            [fieldpilot_binary(), "bridge", "--autopilot", f"udpin://127.0.0.1:{ap.bridge_port}", "--sysid", "1",
+             "--proximity-compid", "158", "--tlog", self.tlog, "--v-tilde", "measured", *bridge_args],
+            stdout=open(self.log, "w"), stderr=subprocess.STDOUT)
+
+    def stop(self, sig=signal.SIGINT):
+        if self.bridge.poll() is None:
+            self.bridge.send_signal(sig)
+        try:
+            self.bridge.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.bridge.kill()
+        self.prox.terminate()
+        self.prox.wait(timeout=10)
+
+
+@pytest.fixture(scope="module", params=autopilots())
+def ap(request):
+    tmp = tempfile.mkdtemp(prefix="fp-real-")
+    a = request.param(tmp)
+    try:
+        a.start()
+        yield a
+    finally:
+        a.stop()
+        print(f"\n{a.name}: logs in {tmp}")
+
+
+def horizontal_to_cylinder(p):
+    return math.hypot(p[0] - CYLINDER[0], p[1] - CYLINDER[1]) - CYLINDER[2]
+
+
+def report(name, **kv):
+    print(f"\n[{name}] " + " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in kv.items()))
+
+
+def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
+    lat0, lon0 = -35.363261, 149.165230
+
+    def ll(n, e):
+        return (int(round((lat0 + n / 111_320.0) * 1e7)),
+                int(round((lon0 + e / (111_320.0 * math.cos(math.radians(lat0)))) * 1e7)))
+
+    rel = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT... as MISSION_ITEM_INT frame 3 (relative alt)
+    home = (0, 16, *ll(0, 0), 584.0)
+    items = [home, (rel, 22, *ll(0, 0), ALT), (rel, 16, *ll(1.2, -0.6), ALT), (rel, 16, *ll(2.8, -0.6), ALT),
+             (rel, 16, *ll(4.0, 0.0), ALT), (rel, 21, *ll(4.0, 0.0), 0.0)]
+    ap.wait_ready()
+    ap.upload(items)
+    ap.pump(1.0)
+    c = Companion(ap, ap.tmp, "mission", "--take-over-missions")
+    try:
+        t0 = time.time()
+        closest = float("inf")
+        # The bridge takes the mission over when the ground station switches to AUTO, and
+        # takes off itself (ArduCopter: GUIDED, arm, NAV_TAKEOFF; PX4: arm, AUTO.TAKEOFF).
+        ap.set_mode(ap.auto)
+        end = time.time() + 240
+        flew = False
+        while time.time() < end:
+            ap.pump(0.2)
+            if ap.pos and -ap.pos[2] > 1.0:
+                flew = True
+                closest = min(closest, horizontal_to_cylinder(ap.pos))
+            if flew and not ap.armed:
+                break
+        took = time.time() - t0
+        assert flew and not ap.armed, f"the mission did not end landed and disarmed: {ap.texts[-10:]}"
+        assert math.hypot(ap.pos[0] - 4.0, ap.pos[1]) < 0.5, f"landed at {ap.pos}"
+        assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
+        r = fptlog.report(c.tlog)
+        report(f"{ap.name} mission", seconds=took, clearance_m=closest, landed_at=tuple(round(x, 2) for x in ap.pos),
+               step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], speed_max=r["speed_max_mps"])
+    finally:
+        c.stop()
+
+
+def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
+    if not ap.armed or -ap.pos[2] < 1.0:
+        ap.arm_and_takeoff()
+    ap.set_mode(ap.hold)
+    ap.until(lambda: ap.speed() < 0.1, 20, "hovering")
+    start = ap.pos
+    goal = (start[0] + 4.0, start[1], -ALT)
+    c = Companion(ap, ap.tmp, "goto", "--goto", ",".join(f"{x:.3f}" for x in goal))
+    try:
+        t0 = time.time()
+        closest = float("inf")
+        reached = None
+        errs = []
+        while time.time() - t0 < 40:
+            ap.pump(0.1)
+            closest = min(closest, horizontal_to_cylinder(ap.pos))
+            e = math.dist(ap.pos, goal)
+            if reached is None and e < 0.1:
+                reached = time.time() - t0
+            if reached is not None and time.time() - t0 > reached + 5:
+                errs.append(e)
+            if len(errs) > 100:
+                break
+        assert reached is not None, f"never within 0.1 m of {goal}: at {ap.pos}"
+        assert errs and max(errs) < 0.1, f"the goal not held to < 0.1 m: max {max(errs):.3f} m"
+        assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
+        r = fptlog.report(c.tlog, goal)
+        report(f"{ap.name} goto", reach_s=reached, hold_max_m=max(errs), hold_mean_m=sum(errs) / len(errs),
+               clearance_m=closest, cruise_mps=r["speed_max_mps"], step_median_deg=r["step_median_deg"],
+               step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], tilt_max_deg=r["tilt_max_deg"])
+    finally:
+        c.stop()
+    ap.until(lambda: ap.mode == ap.hold or ap.mode == 17, 5, "the bridge's clean stop (Hold / BRAKE)")
+
+
+def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):
+    start = ap.pos
+    goal = (start[0] - 4.0, start[1], -ALT)
+    c = Companion(ap, ap.tmp, "yield", "--goto", ",".join(f"{x:.3f}" for x in goal))
+    try:
+        ap.until(lambda: ap.mode == ap.guided and ap.speed() > 0.3, 20, "the bridge flying")
+        ap.set_mode(ap.hold)
+        switched = time.time()
+        ap.until(lambda: ap.mode == ap.hold, 3, "the ground station's mode")
+        ap.pump(4.0)
+        assert ap.mode == ap.hold, f"the bridge took the vehicle back: mode {ap.mode}"
+    finally:
+        c.stop()
+    setpoints, _ = fptlog.read(c.tlog)
+    late = [s for s in setpoints if s[0] > switched + 1.0]
+    report(f"{ap.name} yield", setpoints_after_1s=len(late))
+    assert not late, f"{len(late)} setpoints sent more than 1 s after the mode change"
+
+
+def test_4_a_killed_bridge_leaves_the_vehicle_level_and_holding(ap):
+    start = ap.pos
+    goal = (start[0] + 8.0, start[1], -ALT)
+    c = Companion(ap, ap.tmp, "kill", "--goto", ",".join(f"{x:.3f}" for x in goal))
+    try:
+        ap.until(lambda: ap.mode == ap.guided and ap.speed() > 0.5, 20, "fast flight")
+        z0 = ap.pos[2]
+        c.bridge.kill()
+        killed = time.time()
+        timeout = 3.0 if isinstance(ap, ArduCopter) else 1.0
+        ap.pump(timeout + 1.5)
+        tilt, alt_change = ap.tilt_deg(), abs(ap.pos[2] - z0)
+        ap.pump(2.0)
+        report(f"{ap.name} killed", tilt_after_timeout_deg=tilt, alt_change_m=alt_change, speed_mps=ap.speed(),
+               mode=ap.mode, seconds=time.time() - killed)
+        assert tilt < 5.0, f"still tilted {tilt:.1f} deg {timeout + 1.5} s after the bridge died"
+        assert alt_change < 0.5, f"altitude changed by {alt_change:.2f} m"
+        assert ap.speed() < 1.0, f"still moving at {ap.speed():.2f} m/s"
+    finally:
+        c.stop()
