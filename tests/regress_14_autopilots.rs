@@ -40,6 +40,8 @@ struct FakeCopter {
     mode: u32,
     armed: bool,
     guid_options: f32,
+    /// GUID_TIMEOUT (s): how long the last attitude setpoint stays in force.
+    guid_timeout_s: f32,
     hover: f64,
     /// NED position, velocity (m, m/s).
     p: Vector3<f64>,
@@ -68,6 +70,7 @@ impl FakeCopter {
             mode,
             armed: airborne,
             guid_options: 8.0,
+            guid_timeout_s: GUID_TIMEOUT_S as f32,
             hover: 0.39,
             p: Vector3::new(0.0, 0.0, if airborne { -2.5 } else { 0.0 }),
             v: Vector3::zeros(),
@@ -149,6 +152,7 @@ impl FakeCopter {
                 let name = r.param_id.to_str().unwrap_or("").to_string();
                 let value = match name.as_str() {
                     "GUID_OPTIONS" => self.guid_options,
+                    "GUID_TIMEOUT" => self.guid_timeout_s,
                     "MOT_THST_HOVER" => self.hover as f32,
                     _ => return,
                 };
@@ -159,6 +163,20 @@ impl FakeCopter {
                     param_id: param_id(&name).into(),
                     param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
                 })));
+            }
+            Msg::Std(m::MavMessage::PARAM_SET(p)) if p.target_system == 1 => {
+                // ArduPilot answers a PARAM_SET with the PARAM_VALUE it now has.
+                let name = p.param_id.to_str().unwrap_or("").to_string();
+                if name == "GUID_TIMEOUT" {
+                    self.guid_timeout_s = p.param_value.clamp(0.1, 5.0);
+                    out.push(Msg::Std(m::MavMessage::PARAM_VALUE(m::PARAM_VALUE_DATA {
+                        param_value: self.guid_timeout_s,
+                        param_count: 1000,
+                        param_index: 8,
+                        param_id: param_id(&name).into(),
+                        param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
+                    })));
+                }
             }
             Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(s)) if s.target_system == 1 && self.mode == GUIDED => {
                 let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -209,7 +227,7 @@ impl FakeCopter {
                 (Vector3::new(-self.v.x / 0.4, -self.v.y / 0.4, (vz - self.v.z) / 0.3), UnitQuaternion::identity())
             }
             GUIDED => match self.sp {
-                Some((q_cmd, thrust, t)) if self.t_s - t <= GUID_TIMEOUT_S => {
+                Some((q_cmd, thrust, t)) if self.t_s - t <= f64::from(self.guid_timeout_s) => {
                     let body_z = self.q * Vector3::new(0.0, 0.0, -thrust / self.hover * G);
                     (body_z + g, q_cmd)
                 }
@@ -475,6 +493,32 @@ fn regress_14_2_a_stopping_bridge_leaves_a_level_hover_setpoint_then_brake() {
     }
     assert!(l.ap.tilt_rad() < 0.01, "level within the autopilot's own timeout: {} rad", l.ap.tilt_rad());
     assert!((l.ap.p.z + 2.5).abs() < 0.5, "holding altitude: {}", l.ap.p.z);
+}
+
+#[test]
+fn regress_14_2_a_killed_bridge_leaves_its_last_setpoint_in_force_half_a_second_not_three() {
+    // A SIGKILL sends nothing: what bounds the last (tilted) setpoint is the autopilot's
+    // timeout, which the bridge shortened to FP_AP_SP_TIMEOUT when it started.
+    let mut l = Loop::new(FakeCopter::new(GUIDED, true), cfg());
+    goal_ned(&mut l.b, 8.0, 0.0, -2.5);
+    while l.ap.tilt_rad() < 0.1 && l.ap.t_s < 3.0 {
+        let t = l.ap.t_s + 0.02;
+        l.run_until(t);
+    }
+    assert!((l.ap.guid_timeout_s - 0.5).abs() < 1e-6, "GUID_TIMEOUT {} s", l.ap.guid_timeout_s);
+    assert!(l.texts().contains("GUID_TIMEOUT 3.0 -> 0.5 s"), "{}", l.texts());
+    let t0 = l.ap.t_s;
+    while l.ap.t_s < t0 + 1.0 {
+        l.ap.step(0.0025);
+    }
+    assert!(l.ap.tilt_rad() < 0.02, "level 1 s after the bridge died (0.5 s timeout, then 0.1 s attitude lag): {} rad", l.ap.tilt_rad());
+    // Left alone with FP_AP_SP_TIMEOUT = 0.
+    let mut c = cfg();
+    c.setpoint_timeout_s = 0.0;
+    let mut l = Loop::new(FakeCopter::new(GUIDED, true), c);
+    goal_ned(&mut l.b, 8.0, 0.0, -2.5);
+    l.run_until(2.0);
+    assert_eq!(l.ap.guid_timeout_s, 3.0);
 }
 
 #[test]

@@ -115,11 +115,10 @@ class Autopilot:
 
     def wait_ready(self, timeout=150):
         """Until the autopilot arms (its estimator and GPS are ready), then disarmed again."""
-        if isinstance(self, ArduCopter):
-            self.set_mode(self.guided)
         end = time.time() + timeout
         while time.time() < end and not self.armed:
-            self.command(400, 1)
+            if not isinstance(self, ArduCopter) or self.set_mode(self.guided) == 0:
+                self.command(400, 1)
             self.pump(2.0)
         assert self.armed, f"{self.name} never armed: {self.texts[-5:]}"
         self.command(400, 0)
@@ -144,7 +143,9 @@ class Autopilot:
 
 class ArduCopter(Autopilot):
     name = "ArduCopter"
-    guided, hold, auto, land = 4, 5, 3, 9
+    # BRAKE, not LOITER, for the ground station's "hold": SITL's throttle stick rests low, and
+    # LOITER reads it as a descent.
+    guided, hold, auto, land = 4, 17, 3, 9
 
     def start(self):
         self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
@@ -175,14 +176,21 @@ class ArduCopter(Autopilot):
         return self.command(176, 1, mode)
 
     def arm_and_takeoff(self, alt=ALT):
-        # ArduCopter waits for its EKF and GPS before it arms: keep asking.
-        self.set_mode(self.guided)
+        # ArduCopter takes GUIDED and arms only once its EKF has a position: keep asking.
         end = time.time() + 150
-        while time.time() < end and not self.armed:
-            self.command(400, 1)
+        while time.time() < end and not (self.armed and self.mode == self.guided):
+            if self.set_mode(self.guided) == 0:
+                self.command(400, 1)
             self.pump(2.0)
         assert self.armed, f"ArduCopter never armed: {self.texts[-5:]}"
-        assert self.command(22, 0, 0, 0, 0, 0, 0, alt) == 0
+        # Right after arming the motors spool up and NAV_TAKEOFF may be refused: ask again.
+        results = []
+        for _ in range(5):
+            results.append(self.command(22, 0, 0, 0, 0, 0, 0, alt))
+            if results[-1] == 0:
+                break
+            self.pump(1.0)
+        assert results[-1] == 0, f"NAV_TAKEOFF refused: {results} {self.texts[-5:]}"
         self.until(lambda: self.pos and -self.pos[2] > alt - 0.2, 30, "take-off")
 
     def upload(self, items):
@@ -279,7 +287,7 @@ class Companion:
         self.log = os.path.join(tmp, f"{name}.bridge.log")
         self.bridge = subprocess.Popen(
             [fieldpilot_binary(), "bridge", "--autopilot", f"udpin://127.0.0.1:{ap.bridge_port}", "--sysid", "1",
-             "--proximity-compid", "158", "--tlog", self.tlog, "--v-tilde", "measured", *bridge_args],
+             "--proximity-compid", "158", "--tlog", self.tlog, *bridge_args],
             stdout=open(self.log, "w"), stderr=subprocess.STDOUT)
 
     def stop(self, sig=signal.SIGINT):
@@ -325,6 +333,7 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
     items = [home, (rel, 22, *ll(0, 0), ALT), (rel, 16, *ll(1.2, -0.6), ALT), (rel, 16, *ll(2.8, -0.6), ALT),
              (rel, 16, *ll(4.0, 0.0), ALT), (rel, 21, *ll(4.0, 0.0), 0.0)]
     ap.wait_ready()
+    ap.pump(10.0)  # the estimator settles (a take-off right after its origin is set can reset yaw)
     ap.upload(items)
     ap.pump(1.0)
     c = Companion(ap, ap.tmp, "mission", "--take-over-missions")
@@ -359,8 +368,9 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
         ap.arm_and_takeoff()
     ap.set_mode(ap.hold)
     ap.until(lambda: ap.speed() < 0.1, 20, "hovering")
+    # The goal mirrored through the cylinder's axis: the cylinder is half-way on the path.
     start = ap.pos
-    goal = (start[0] + 4.0, start[1], -ALT)
+    goal = (2 * CYLINDER[0] - start[0], 2 * CYLINDER[1] - start[1], -ALT)
     c = Companion(ap, ap.tmp, "goto", "--goto", ",".join(f"{x:.3f}" for x in goal))
     try:
         t0 = time.time()
@@ -374,16 +384,18 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
             if reached is None and e < 0.1:
                 reached = time.time() - t0
             if reached is not None and time.time() - t0 > reached + 5:
-                errs.append(e)
+                errs.append((math.hypot(ap.pos[0] - goal[0], ap.pos[1] - goal[1]), abs(ap.pos[2] - goal[2])))
             if len(errs) > 100:
                 break
         assert reached is not None, f"never within 0.1 m of {goal}: at {ap.pos}"
-        assert errs and max(errs) < 0.1, f"the goal not held to < 0.1 m: max {max(errs):.3f} m"
-        assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
+        eh, ez = [e[0] for e in errs], [e[1] for e in errs]
         r = fptlog.report(c.tlog, goal)
-        report(f"{ap.name} goto", reach_s=reached, hold_max_m=max(errs), hold_mean_m=sum(errs) / len(errs),
+        report(f"{ap.name} goto", path_m=math.dist(start, goal), reach_s=reached, hold_max_m=max(eh),
+               hold_mean_m=sum(eh) / len(eh), hold_vertical_max_m=max(ez),
                clearance_m=closest, cruise_mps=r["speed_max_mps"], step_median_deg=r["step_median_deg"],
                step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], tilt_max_deg=r["tilt_max_deg"])
+        assert max(eh) < 0.1 and max(ez) < 0.1, f"the goal not held to < 0.1 m: {max(eh):.3f} m, {max(ez):.3f} m"
+        assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
     finally:
         c.stop()
     ap.until(lambda: ap.mode == ap.hold or ap.mode == 17, 5, "the bridge's clean stop (Hold / BRAKE)")
@@ -418,7 +430,11 @@ def test_4_a_killed_bridge_leaves_the_vehicle_level_and_holding(ap):
         c.bridge.kill()
         killed = time.time()
         timeout = 3.0 if isinstance(ap, ArduCopter) else 1.0
-        ap.pump(timeout + 1.5)
+        trace = []
+        while time.time() - killed < timeout + 1.5:
+            ap.pump(0.25)
+            trace.append((round(time.time() - killed, 2), round(ap.pos[2], 2), round(ap.tilt_deg(), 1), ap.mode))
+        print(f"\nafter the kill (s, z, tilt, mode): {trace}")
         tilt, alt_change = ap.tilt_deg(), abs(ap.pos[2] - z0)
         ap.pump(2.0)
         report(f"{ap.name} killed", tilt_after_timeout_deg=tilt, alt_change_m=alt_change, speed_mps=ap.speed(),

@@ -66,6 +66,12 @@ pub(super) struct Facts {
     pub(super) guid_options: Option<u32>,
     /// AUTOPILOT_VERSION says `fieldpilot sim` (flight_custom_version "fieldplt").
     pub(super) fieldpilot_sim: Option<bool>,
+    /// ArduCopter's GUID_TIMEOUT (s), as last read.
+    pub(super) guid_timeout_s: Option<f64>,
+    /// What GUID_TIMEOUT was before the bridge shortened it (said once).
+    pub(super) guid_timeout_was_s: Option<f64>,
+    /// The GUID_TIMEOUT wanted (s; 0 = none), from the configuration at the last [`Facts::ask`].
+    guid_timeout_want_s: f64,
     last_ask_s: Option<f64>,
 }
 
@@ -109,6 +115,12 @@ impl Facts {
             self.hover_thrust = Some(value);
         } else if name == "GUID_OPTIONS" && p == Profile::ArduPilot && value.is_finite() && value >= 0.0 {
             self.guid_options = Some(value as u32);
+        } else if name == "GUID_TIMEOUT" && p == Profile::ArduPilot && value.is_finite() && value >= 0.0 {
+            self.guid_timeout_s = Some(value);
+            if value > self.guid_timeout_want_s + 1e-3 && self.guid_timeout_want_s > 0.0 {
+                // Set it at the next ask, not a second later.
+                self.last_ask_s = None;
+            }
         }
     }
 
@@ -117,13 +129,38 @@ impl Facts {
         self.fieldpilot_sim = Some(&v.flight_custom_version == b"fieldplt");
     }
 
-    /// What is still unknown and needed, asked again every [`ASK_AGAIN_S`].
-    pub(super) fn ask(&mut self, c: &Commander, output: Output, now_s: f64, out: &mut Vec<Msg>) {
+    /// What is still unknown and needed, asked again every [`ASK_AGAIN_S`]; on ArduCopter,
+    /// GUID_TIMEOUT set to `setpoint_timeout_s` when it is longer (0 = left alone): how long
+    /// the last attitude setpoint stays in force when the bridge dies (issue #14: 3 s of a
+    /// tilted setpoint, 1.3 m of altitude lost after a SIGKILL in ArduCopter SITL).
+    pub(super) fn ask(
+        &mut self,
+        c: &Commander,
+        output: Output,
+        setpoint_timeout_s: f64,
+        now_s: f64,
+        out: &mut Vec<Msg>,
+    ) {
         let Some(p) = self.profile else { return };
+        self.guid_timeout_want_s = if output == Output::Attitude { setpoint_timeout_s } else { 0.0 };
         if self.last_ask_s.is_some_and(|t| now_s - t < ASK_AGAIN_S) {
             return;
         }
         let mut asked = false;
+        if p == Profile::ArduPilot && setpoint_timeout_s > 0.0 && output == Output::Attitude {
+            match self.guid_timeout_s {
+                None => {
+                    out.push(c.read_param("GUID_TIMEOUT"));
+                    asked = true;
+                }
+                Some(t) if t > setpoint_timeout_s + 1e-3 => {
+                    self.guid_timeout_was_s.get_or_insert(t);
+                    out.push(c.set_param("GUID_TIMEOUT", setpoint_timeout_s as f32));
+                    asked = true;
+                }
+                Some(_) => {}
+            }
+        }
         if self.hover_thrust.is_none() {
             out.push(c.read_param(p.hover_param()));
             asked = true;
@@ -155,6 +192,13 @@ impl Facts {
             Output::Attitude if p == Profile::ArduPilot => match self.guid_options {
                 None => Some(Blocker::Asking("GUID_OPTIONS")),
                 Some(v) if v & GUID_OPTIONS_THRUST == 0 => Some(Blocker::GuidOptions(v)),
+                // Not before a dead bridge's last setpoint is bounded as configured.
+                Some(_)
+                    if self.guid_timeout_want_s > 0.0
+                        && self.guid_timeout_s.is_none_or(|t| t > self.guid_timeout_want_s + 1e-3) =>
+                {
+                    Some(Blocker::Asking("GUID_TIMEOUT"))
+                }
                 Some(_) => None,
             },
             Output::Attitude => None,
@@ -181,7 +225,7 @@ mod tests {
         assert!(f.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA));
         let c = Commander { target_system: 1, profile: Profile::ArduPilot };
         let mut out = Vec::new();
-        f.ask(&c, Output::Attitude, 0.0, &mut out);
+        f.ask(&c, Output::Attitude, 0.0, 0.0, &mut out);
         assert_eq!(out.len(), 2, "MOT_THST_HOVER and GUID_OPTIONS");
         assert_eq!(f.blocker(Output::Attitude), Some(Blocker::Asking("GUID_OPTIONS")));
         f.on_param(&param("GUID_OPTIONS", 0.0, m::MavParamType::MAV_PARAM_TYPE_INT32));

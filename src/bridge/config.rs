@@ -61,6 +61,10 @@ pub struct BridgeConfig {
     /// within this rate, so it does not chatter at the control rate. 0 = unbounded; negative
     /// (the default, -1) = the autopilot profile's ([`Profile::tilt_rate_radps`]).
     pub tilt_rate_radps: f64,
+    /// How long an autopilot that holds the last setpoint (ArduCopter's GUID_TIMEOUT, 3 s by
+    /// default) may keep it when the bridge falls silent (s): set on the autopilot when its
+    /// own is longer; 0 = leave the autopilot's alone. 0.5 = `stale_s`, PX4's COM_OF_LOSS_T is 1.
+    pub setpoint_timeout_s: f64,
     /// APF parameters and variant.
     pub apf: ApfParams,
     /// Output kind.
@@ -107,6 +111,7 @@ impl BridgeConfig {
             proximity_component: 0,
             no_proximity_ok: false,
             tilt_rate_radps: -1.0,
+            setpoint_timeout_s: 0.5,
             apf: ApfParams::default(),
             output: Output::Attitude,
             obstacles: ObstacleSource::Closest3d,
@@ -143,6 +148,14 @@ impl BridgeConfig {
         }
         if self.target_system == 0 || self.source_system == 0 {
             return Err(ConfigError("bridge system ids must be 1..255".into()));
+        }
+        if !(self.setpoint_timeout_s.is_finite()
+            && (self.setpoint_timeout_s == 0.0 || (0.1..=5.0).contains(&self.setpoint_timeout_s)))
+        {
+            return Err(ConfigError(format!(
+                "bridge.setpoint_timeout_s must be 0 (leave the autopilot's) or 0.1..5 s, GUID_TIMEOUT's range (got {})",
+                self.setpoint_timeout_s
+            )));
         }
         if !self.tilt_rate_radps.is_finite() {
             return Err(ConfigError(format!(

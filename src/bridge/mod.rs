@@ -455,7 +455,8 @@ impl Bridge {
             self.say_blocker(out);
             return;
         }
-        self.facts.ask(&self.cmd, self.cfg.output, now_s, out);
+        self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
+        self.say_setpoint_timeout(out);
         let v = &mut self.vehicle;
         v.heartbeat_rx_s = Some(now_s);
         v.mode = self.cmd.profile.mode_of(h.custom_mode);
@@ -513,6 +514,20 @@ impl Bridge {
             out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
         }
         self.blocked = b;
+    }
+
+    /// Once GUID_TIMEOUT reads back shortened: say from what to what.
+    fn say_setpoint_timeout(&mut self, out: &mut Vec<Msg>) {
+        if let (Some(was), Some(now)) = (self.facts.guid_timeout_was_s, self.facts.guid_timeout_s)
+            && now <= self.cfg.setpoint_timeout_s + 1e-3
+        {
+            self.facts.guid_timeout_was_s = None;
+            let text = format!(
+                "fieldpilot: GUID_TIMEOUT {was:.1} -> {now:.1} s: a lost bridge's last setpoint holds {now:.1} s (FP_AP_SP_TIMEOUT)"
+            );
+            tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
+            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &text));
+        }
     }
 
     fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
@@ -605,6 +620,10 @@ impl Bridge {
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
         out.append(&mut self.outbox);
+        if self.vehicle.heartbeat_rx_s.is_some() {
+            self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
+            self.say_setpoint_timeout(out);
+        }
         if self.state == State::HandingBack {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
         }

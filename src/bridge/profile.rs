@@ -224,14 +224,15 @@ impl Profile {
     /// The default bound on the commanded attitude's rate of change (rad/s, 0 = unbounded).
     /// ArduCopter shapes its attitude input (ATC_INPUT_TC) and tracks well what changes
     /// smoothly, but a command that jumps ±19° every 20 ms (the DRL policy's bang-bang in
-    /// transit) only shakes it: bounded at 1.5 rad/s (1.7° per 20 ms setpoint), chosen from
-    /// the fake-ArduCopter and ArduCopter SITL flights in `docs/bridge.md`. PX4 (and
-    /// `fieldpilot sim`, which flies the paper's DRL attitude controller on the command as
-    /// trained) gets the command unfiltered.
+    /// transit) only shakes it. Measured on ArduCopter SITL (goto 3 m, hold error 16–28 s
+    /// after the start, one flight each, `docs/bridge.md`): unbounded max 0.435 m, 1.5 rad/s
+    /// 0.131 m, 2.5 rad/s 0.075 m, 4 rad/s 0.123 m, 8 rad/s 0.088 m: 2.5 rad/s (2.9° per 20 ms
+    /// setpoint). PX4 (and `fieldpilot sim`, which flies the paper's DRL attitude controller on
+    /// the command as trained) gets the command unfiltered.
     pub fn tilt_rate_radps(self) -> f64 {
         match self {
             Self::Px4 => 0.0,
-            Self::ArduPilot => 1.5,
+            Self::ArduPilot => 2.5,
         }
     }
 
@@ -286,6 +287,21 @@ impl Commander {
             target_system: self.target_system,
             target_component: 1,
             param_id: id.into(),
+        }))
+    }
+
+    /// PARAM_SET of a REAL32 parameter `name` to `value`.
+    pub fn set_param(&self, name: &str, value: f32) -> Msg {
+        let mut id = [0u8; 16];
+        for (b, c) in id.iter_mut().zip(name.bytes()) {
+            *b = c;
+        }
+        Msg::Std(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+            param_value: value,
+            target_system: self.target_system,
+            target_component: 1,
+            param_id: id.into(),
+            param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
         }))
     }
 
