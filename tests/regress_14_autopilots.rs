@@ -511,7 +511,11 @@ fn regress_14_2_a_killed_bridge_leaves_its_last_setpoint_in_force_half_a_second_
     while l.ap.t_s < t0 + 1.0 {
         l.ap.step(0.0025);
     }
-    assert!(l.ap.tilt_rad() < 0.02, "level 1 s after the bridge died (0.5 s timeout, then 0.1 s attitude lag): {} rad", l.ap.tilt_rad());
+    assert!(
+        l.ap.tilt_rad() < 0.02,
+        "level 1 s after the bridge died (0.5 s timeout, then 0.1 s attitude lag): {} rad",
+        l.ap.tilt_rad()
+    );
     // Left alone with FP_AP_SP_TIMEOUT = 0.
     let mut c = cfg();
     c.setpoint_timeout_s = 0.0;

@@ -3,7 +3,7 @@
 virtual vertical cylinders, sensed from the vehicle's own state.
 
 It reads LOCAL_POSITION_NED and ATTITUDE_QUATERNION from the autopilot on a link of its own
-(asked for at 50 Hz with SET_MESSAGE_INTERVAL), and publishes, as a component of the
+(asked for at 50 Hz with SET_MESSAGE_INTERVAL, `--rate`), and publishes, as a component of the
 vehicle's system (158, MAV_COMP_ID_PERIPHERAL by default), what a real companion would:
 
 - OBSTACLE_DISTANCE_3D, one per cylinder within range, the closest point of its surface in
@@ -104,6 +104,8 @@ def main(argv=None):
     ap.add_argument("--compid", type=int, default=158, help="this sensor's component id")
     ap.add_argument("--cylinder", action="append", default=[], help="N,E,RADIUS in metres (local NED); repeatable")
     ap.add_argument("--range", type=float, default=2.0, help="sensing range (m); the paper's 2")
+    ap.add_argument("--rate", type=float, default=50.0,
+                    help="state rate asked of the autopilot (Hz); PX4 SITL's payload link carries 4000 B/s: 20")
     ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = never)")
     args = ap.parse_args(argv)
     cylinders = []
@@ -127,7 +129,7 @@ def main(argv=None):
         if now - asked > 2.0 and src.target_system:
             asked = now
             for msg_id in (31, 32):  # ATTITUDE_QUATERNION, LOCAL_POSITION_NED at 50 Hz
-                src.mav.command_long_send(src.target_system, 1, 511, 0, msg_id, 20000, 0, 0, 0, 0, 0)
+                src.mav.command_long_send(src.target_system, 1, 511, 0, msg_id, 1e6 / args.rate, 0, 0, 0, 0, 0)
         m = src.recv_match(type=["HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"], blocking=True, timeout=0.5)
         if m is None:
             continue

@@ -21,6 +21,7 @@ mod autopilot;
 mod config;
 mod inputs;
 mod mission;
+mod notices;
 mod obstacles;
 mod offboard;
 pub mod params;
@@ -352,7 +353,11 @@ impl Bridge {
                 }
             }
             Msg::Std(m::MavMessage::HOME_POSITION(h)) if from_autopilot => {
-                if let Some(home) = Vehicle::home_of(h) {
+                // Kept while a mission flies: PX4 SIH re-sends home with its altitude
+                // wandering ±0.6 m (issue #14), which moved every waypoint with it.
+                if let Some(home) = Vehicle::home_of(h)
+                    && !(self.mission.flying() && self.vehicle.home.is_some())
+                {
                     self.vehicle.home = Some(home);
                 }
             }
@@ -500,36 +505,6 @@ impl Bridge {
         }
     }
 
-    /// Says why the bridge is not commanding, once per reason (a STATUSTEXT and a log line).
-    fn say_blocker(&mut self, out: &mut Vec<Msg>) {
-        let b = self.facts.blocker(self.cfg.output);
-        if b == self.blocked {
-            return;
-        }
-        if let Some(b) = &b
-            && !matches!(b, Blocker::NoAutopilot | Blocker::Asking(_))
-        {
-            let text = b.text();
-            tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
-            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
-        }
-        self.blocked = b;
-    }
-
-    /// Once GUID_TIMEOUT reads back shortened: say from what to what.
-    fn say_setpoint_timeout(&mut self, out: &mut Vec<Msg>) {
-        if let (Some(was), Some(now)) = (self.facts.guid_timeout_was_s, self.facts.guid_timeout_s)
-            && now <= self.cfg.setpoint_timeout_s + 1e-3
-        {
-            self.facts.guid_timeout_was_s = None;
-            let text = format!(
-                "fieldpilot: GUID_TIMEOUT {was:.1} -> {now:.1} s: a lost bridge's last setpoint holds {now:.1} s (FP_AP_SP_TIMEOUT)"
-            );
-            tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
-            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &text));
-        }
-    }
-
     fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
         self.mission.start_download(&self.cmd, now_s, out);
         if self.state == State::Preempted {
@@ -669,30 +644,6 @@ impl Bridge {
         let old = |t: Option<f64>| t.is_none_or(|t| now_s - t > self.cfg.stale_s);
         let obstacles_old = old(self.obstacles.rx_s) && !(self.cfg.no_proximity_ok && self.obstacles.rx_s.is_none());
         old(self.estimate.as_ref().map(|e| e.rx_s)) || obstacles_old
-    }
-
-    /// A goal, a fresh state, and never a proximity reading for 2 s: say so (once a goal),
-    /// and what to do about it. True while the bridge waits for proximity.
-    fn waiting_for_proximity(&mut self, now_s: f64, out: &mut Vec<Msg>) -> bool {
-        if self.obstacles.rx_s.is_some() || self.cfg.no_proximity_ok {
-            self.no_proximity_since_s = None;
-            return false;
-        }
-        let since = *self.no_proximity_since_s.get_or_insert(now_s);
-        if now_s - since >= 2.0 && !self.no_proximity_said {
-            self.no_proximity_said = true;
-            let what = match self.cfg.obstacles {
-                ObstacleSource::Closest3d => "OBSTACLE_DISTANCE_3D",
-                ObstacleSource::Scan => "OBSTACLE_DISTANCE",
-            };
-            let text = format!(
-                "fieldpilot: no {what} from system {} yet: not flying (FP_PRX_NONE_OK=1 flies without)",
-                self.cfg.target_system
-            );
-            tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
-            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
-        }
-        true
     }
 
     /// One mission step: the item's goal, and the hand-back at the end.
