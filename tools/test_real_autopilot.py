@@ -106,7 +106,9 @@ class Autopilot:
         p = list(p) + [0] * (7 - len(p))
         for _ in range(3):
             self.gcs.mav.command_long_send(1, 1, cmd, 0, *p)
-            ack = wait(self.gcs, ["COMMAND_ACK"], timeout, lambda m: m.command == cmd)
+            # Only an ACK addressed to this ground station (the bridge's are forwarded here too).
+            ack = wait(self.gcs, ["COMMAND_ACK"], timeout,
+                       lambda m: m.command == cmd and m.target_system in (0, 255))
             if ack is not None:
                 return ack.result
         return None
@@ -418,7 +420,8 @@ def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):
     c = Companion(ap, ap.tmp, "yield", "--goto", ",".join(f"{x:.3f}" for x in goal))
     try:
         ap.until(lambda: ap.mode == ap.guided and ap.speed() > 0.3, 20, "the bridge flying")
-        ap.set_mode(ap.hold)
+        result = ap.set_mode(ap.hold)
+        assert result == 0, f"the ground station's DO_SET_MODE answered {result}"
         switched = time.time()
         ap.until(lambda: ap.mode == ap.hold, 3, "the ground station's mode")
         ap.pump(4.0)
