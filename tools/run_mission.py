@@ -149,8 +149,11 @@ def main(argv=None):
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
-        if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
-            print("run_mission: the bridge refused MISSION_START", file=sys.stderr)
+        result = fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE))
+        if result != 0:
+            # None: no COMMAND_ACK in 3 tries (seen once in CI under --loss 0.05, cause not found yet).
+            what = "did not answer MISSION_START" if result is None else f"refused MISSION_START ({result})"
+            print(f"run_mission: the bridge {what}", file=sys.stderr)
             return 1
         flood_stop = threading.Event()
         if a.flood_gcs > 0:
