@@ -13,7 +13,7 @@ use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
 use fieldpilot::wire::ids;
-use fieldpilot::wire::messages::TextAssembler;
+use fieldpilot::wire::messages::{TextAssembler, param_id};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -27,12 +27,6 @@ const G: f64 = 9.81;
 const GUID_TIMEOUT_S: f64 = 3.0;
 /// The proximity companion's component id (MAV_COMP_ID_OBSTACLE_AVOIDANCE).
 const SENSOR_COMP: u8 = 196 - 38;
-
-fn param_id(name: &str) -> [u8; 16] {
-    let mut id = [0u8; 16];
-    id[..name.len()].copy_from_slice(name.as_bytes());
-    id
-}
 
 /// A fake ArduCopter: system 1, component 1.
 struct FakeCopter {

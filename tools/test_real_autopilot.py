@@ -59,6 +59,7 @@ class Autopilot:
     name = ""
     guided = hold = auto = 0
     sensor_rate_hz = 50
+    home_item = True
 
     def __init__(self, tmp):
         self.tmp = tmp
@@ -116,6 +117,19 @@ class Autopilot:
     def stream(self, msg_id, hz):
         self.command(511, msg_id, 1e6 / hz)
 
+    def upload(self, items):
+        """MISSION_ITEM_INTs, home first (ArduPilot's item 0; PX4 has no home item)."""
+        g = self.gcs
+        items = items if self.home_item else items[1:]
+        g.mav.mission_count_send(1, 1, len(items), 0)
+        for _ in range(len(items)):
+            r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
+            assert r is not None, f"{self.name} did not request the mission"
+            it = items[r.seq]
+            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
+        ack = wait(g, ["MISSION_ACK"], 5)
+        assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
+
     def wait_ready(self, timeout=150):
         """Until the autopilot arms (its estimator and GPS are ready), then disarmed again."""
         end = time.time() + timeout
@@ -148,7 +162,7 @@ class ArduCopter(Autopilot):
     name = "ArduCopter"
     # BRAKE, not LOITER, for the ground station's "hold": SITL's throttle stick rests low, and
     # LOITER reads it as a descent.
-    guided, hold, auto, land = 4, 17, 3, 9
+    guided, hold, auto = 4, 17, 3
 
     def start(self):
         self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
@@ -196,27 +210,16 @@ class ArduCopter(Autopilot):
         assert results[-1] == 0, f"NAV_TAKEOFF refused: {results} {self.texts[-5:]}"
         self.until(lambda: self.pos and -self.pos[2] > alt - 0.2, 30, "take-off")
 
-    def upload(self, items):
-        """MISSION_ITEM_INTs (home first, as ArduPilot numbers them)."""
-        g = self.gcs
-        g.mav.mission_count_send(1, 1, len(items), 0)
-        for _ in range(len(items)):
-            r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
-            assert r is not None, "ArduCopter did not request the mission"
-            it = items[r.seq]
-            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
-        ack = wait(g, ["MISSION_ACK"], 5)
-        assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
 
 
 class Px4Sih(Autopilot):
     name = "PX4 SIH"
     sensor_rate_hz = 20  # the payload link's 4000 B/s
+    home_item = False
     # PX4 custom_mode: main mode << 16 | sub mode << 24.
     guided = 6 << 16
     hold = (4 << 16) | (3 << 24)
     auto = (4 << 16) | (4 << 24)
-    land = (4 << 16) | (6 << 24)
 
     def start(self):
         # PX4 instance 0's fixed ports: onboard link 14580 -> 14540 (the bridge), GCS 18570 ->
@@ -255,18 +258,6 @@ class Px4Sih(Autopilot):
         self.until(lambda: self.pos and -self.pos[2] > alt - 0.2, 30, "take-off")
         self.set_mode(self.hold)
         self.pump(2.0)
-
-    def upload(self, items):
-        g = self.gcs
-        items = items[1:]  # PX4 has no home item
-        g.mav.mission_count_send(1, 1, len(items), 0)
-        for _ in range(len(items)):
-            r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
-            assert r is not None, "PX4 did not request the mission"
-            it = items[r.seq]
-            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
-        ack = wait(g, ["MISSION_ACK"], 5)
-        assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
 
 
 def autopilots():

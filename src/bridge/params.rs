@@ -176,10 +176,7 @@ pub fn from_wire(p: &Param, v: f32) -> f64 {
 pub fn value_message(c: &BridgeConfig, i: usize) -> Msg {
     let p = &PARAMS[i];
     let v = (p.get)(c);
-    let mut id = [0u8; 16];
-    for (b, ch) in id.iter_mut().zip(p.name.bytes()) {
-        *b = ch;
-    }
+    let id = crate::wire::messages::param_id(p.name);
     let (value, ty) = if p.is_int() {
         (f32::from_bits((v as i32).cast_unsigned()), m::MavParamType::MAV_PARAM_TYPE_INT32)
     } else {

@@ -278,10 +278,7 @@ impl Commander {
 
     /// PARAM_REQUEST_READ of `name`.
     pub fn read_param(&self, name: &str) -> Msg {
-        let mut id = [0u8; 16];
-        for (b, c) in id.iter_mut().zip(name.bytes()) {
-            *b = c;
-        }
+        let id = crate::wire::messages::param_id(name);
         Msg::Std(m::MavMessage::PARAM_REQUEST_READ(m::PARAM_REQUEST_READ_DATA {
             param_index: -1,
             target_system: self.target_system,
@@ -292,10 +289,7 @@ impl Commander {
 
     /// PARAM_SET of a REAL32 parameter `name` to `value`.
     pub fn set_param(&self, name: &str, value: f32) -> Msg {
-        let mut id = [0u8; 16];
-        for (b, c) in id.iter_mut().zip(name.bytes()) {
-            *b = c;
-        }
+        let id = crate::wire::messages::param_id(name);
         Msg::Std(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
             param_value: value,
             target_system: self.target_system,

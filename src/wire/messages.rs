@@ -40,6 +40,15 @@ pub fn statustext(severity: std_msgs::MavSeverity, text: &str) -> Vec<Msg> {
     out
 }
 
+/// A parameter name as MAVLink's 16-byte `param_id` (NUL-padded, cut at 16).
+pub fn param_id(name: &str) -> [u8; 16] {
+    let mut id = [0u8; 16];
+    for (b, c) in id.iter_mut().zip(name.bytes()) {
+        *b = c;
+    }
+    id
+}
+
 /// The text of a STATUSTEXT chunk (up to its first NUL) and whether it is the last chunk.
 pub fn statustext_chunk(s: &std_msgs::STATUSTEXT_DATA) -> (String, bool) {
     let bytes: Vec<u8> = s.text.iter().copied().take_while(|b| *b != 0).collect();
