@@ -187,6 +187,18 @@ def param_wire(value, ptype):
     return float(value)
 
 
+def set_param(m, name, value, ptype=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, target=(1, 1), timeout=3.0):
+    """PARAM_SET until the PARAM_VALUE echo shows `value` (3 tries within `timeout` s: the set
+    or its echo can be lost); True if it did."""
+    want = param_wire(value, ptype)
+    for _ in range(3):
+        m.mav.param_set_send(target[0], target[1], name.encode(), want, ptype)
+        echo = wait(m, "PARAM_VALUE", timeout=timeout / 3, cond=lambda p: p.param_id == name)
+        if echo is not None and struct.pack("<f", echo.param_value) == struct.pack("<f", want):
+            return True
+    return False
+
+
 def command(m, cmd, *params, target=(1, 1), timeout=3.0):
     """COMMAND_LONG, returns the COMMAND_ACK result (retries like MAVSDK: 3 times)."""
     p = list(params) + [math.nan] * (7 - len(params))

@@ -9,8 +9,9 @@ landed and disarmed.
 
 Options: --speed (sim speed factor, lockstep; default 10), --timeout (wall s, default 120),
 --bridge-arg (repeatable, passed to the bridge, e.g. --bridge-arg=--hessian), --tlog FILE,
---stale-after S (test hook: after S wall seconds of mission, stop the sim's proximity
-streams and expect the bridge to command Hold; exits 0 if it does).
+--stale-after S (test hook: after S wall seconds of mission, fail the sim's proximity
+sensor with MAV_CMD_INJECT_FAILURE, as PX4's `failure distance_sensor off`, and expect the
+bridge to command Hold; exits 0 only if it does).
 """
 import argparse
 import os
@@ -59,6 +60,14 @@ def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), 
                               + list(bridge_args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if gcs.wait_heartbeat(timeout=10) is None:
         raise RuntimeError("no heartbeat from the sim")
+    # The GCS link streams attitude and positions at 50 Hz simulated (PX4 SITL's rates), 500 Hz
+    # of wall time each at 10x: more than this script reads on a busy machine, and the kernel
+    # then drops whatever waits, a COMMAND_ACK or a STATUSTEXT among them (UDP RcvbufErrors).
+    # This script needs none of them fast: 2 Hz, asked as a ground station asks.
+    for mid in (MC.MAVLINK_MSG_ID_ATTITUDE, MC.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                MC.MAVLINK_MSG_ID_LOCAL_POSITION_NED, MC.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        if fpmav.command(gcs, MC.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 500_000) != MC.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"the sim did not slow message {mid} on the GCS link")
     if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
         out = bridge.communicate(timeout=5)[0] if bridge.poll() is not None else ""
         raise RuntimeError("no heartbeat from the bridge " + out)
@@ -142,10 +151,12 @@ def main(argv=None):
             gcs.mav.heartbeat_send(MC.MAV_TYPE_GCS, MC.MAV_AUTOPILOT_INVALID, 0, 0, MC.MAV_STATE_ACTIVE)
             for name, value in (("COM_DL_LOSS_T", 20.0), ("NAV_DLL_ACT", float(a.dll_act))):
                 ptype = MC.MAV_PARAM_TYPE_INT32 if name == "NAV_DLL_ACT" else MC.MAV_PARAM_TYPE_REAL32
-                gcs.mav.param_set_send(1, 1, name.encode(), fpmav.param_wire(value, ptype), ptype)
-                if fpmav.wait(gcs, "PARAM_VALUE", timeout=3, cond=lambda p, n=name: p.param_id == n) is None:
+                if not fpmav.set_param(gcs, name, value, ptype):
                     print(f"run_mission: {name} not set", file=sys.stderr)
                     return 1
+        if a.stale_after is not None and not fpmav.set_param(gcs, "SYS_FAILURE_EN", 1, MC.MAV_PARAM_TYPE_INT32):
+            print("run_mission: SYS_FAILURE_EN not set", file=sys.stderr)
+            return 1
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
@@ -168,9 +179,13 @@ def main(argv=None):
                 last_hb = time.time()
                 gcs.mav.heartbeat_send(MC.MAV_TYPE_GCS, MC.MAV_AUTOPILOT_INVALID, 0, 0, MC.MAV_STATE_ACTIVE)
             if a.stale_after is not None and not stale_sent and time.time() - t0 > a.stale_after:
-                for mid in (MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE_3D):
-                    # Stop the proximity streams on the onboard link: the bridge's input dies.
-                    gcs.mav.command_long_send(1, 1, MC.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1, 0, 0, 0, 0, 0)
+                # The proximity sensor fails (every link): the bridge's obstacle input dies.
+                # (SET_MESSAGE_INTERVAL would only change the GCS link's streams, as in PX4.)
+                result = fpmav.command(gcs, MC.MAV_CMD_INJECT_FAILURE, 7, 1, 0)
+                if result != MC.MAV_RESULT_ACCEPTED:
+                    print(f"run_mission: INJECT_FAILURE answered {result}", file=sys.stderr)
+                    return 1
+                print("run_mission: distance sensor failed")
                 stale_sent = True
             msg = fpmav.wait(gcs, ["MISSION_ITEM_REACHED", "MISSION_CURRENT", "STATUSTEXT", "HEARTBEAT", "FIELDPILOT_COLLISION"],
                              timeout=5)
@@ -234,8 +249,9 @@ def main(argv=None):
                 if a.restart_bridge_after is not None and msg.seq == a.restart_bridge_after and bridge is not None:
                     # The last attitude setpoint stays in force for COM_OF_LOSS_T after its
                     # sender dies (PX4 too): keep that short among obstacles.
-                    gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.2, MC.MAV_PARAM_TYPE_REAL32)
-                    fpmav.wait(gcs, "PARAM_VALUE", timeout=3, cond=lambda p: p.param_id == "COM_OF_LOSS_T")
+                    if not fpmav.set_param(gcs, "COM_OF_LOSS_T", 0.2):
+                        print("run_mission: COM_OF_LOSS_T not set", file=sys.stderr)
+                        return 1
                     bridge.kill()
                     bridge.communicate()
                     hold = fpmav.wait(gcs, "HEARTBEAT", timeout=20,
@@ -253,12 +269,15 @@ def main(argv=None):
                         return 1
                     a.restart_bridge_after = None
                 if reached >= set(range(len(items))) and not lands:
-                    return 0
+                    return 1 if a.stale_after is not None else 0
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items) - 1)):
                 # Landed and disarmed after every earlier item: the land item is done (its own
                 # MISSION_ITEM_REACHED may have been lost).
                 if not msg.base_mode & MC.MAV_MODE_FLAG_SAFETY_ARMED:
                     print(f"run_mission: landed and disarmed, mission complete ({time.time() - t0:.1f} s wall)")
+                    if a.stale_after is not None:
+                        print("run_mission: the mission ended before the bridge held on stale input", file=sys.stderr)
+                        return 1
                     return 0
         print(f"run_mission: timed out; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
         return 1

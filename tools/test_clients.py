@@ -231,6 +231,20 @@ class MavProxy:
                 return found
         raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; last lines:\n" + "".join(self.log[-30:]))
 
+    def command(self, line, pattern, timeout=15.0, tries=3):
+        """Types `line` and waits for `pattern`, typing it again (as a person would) when no
+        answer comes: MAVProxy sends a command once, and while the GCS link still streams at
+        its SITL rates (500 Hz of wall time at 10x) the kernel drops datagrams MAVProxy's
+        Python loop has not read yet, a COMMAND_ACK among them (UDP RcvbufErrors, issue #17).
+        Only for commands that are idempotent on the vehicle."""
+        for k in range(tries):
+            self.send(line)
+            try:
+                return self.expect(pattern, timeout / tries)
+            except AssertionError:
+                if k == tries - 1:
+                    raise
+
     def close(self):
         if self.p.poll() is None:
             try:
@@ -289,8 +303,7 @@ def test_mavproxy_params_wp_load_mission_guided_rtl_and_signing_setup():
             # time at 10x: more than a Python console parses on a busy machine (UDP drops what
             # it cannot read). 5 Hz, as a user would ask for with SET_MESSAGE_INTERVAL.
             for mid in (30, 31, 32, 33):
-                mp.send(f"long SET_MESSAGE_INTERVAL {mid} 200000")
-                mp.expect(r"SET_MESSAGE_INTERVAL: ACCEPTED", 15)
+                mp.command(f"long SET_MESSAGE_INTERVAL {mid} 200000", r"SET_MESSAGE_INTERVAL: ACCEPTED")
             for name, value in (("COM_DL_LOSS_T", 300), ("RTL_RETURN_ALT", 12), ("MPC_XY_CRUISE", 2)):
                 mp.send(f"param set {name} {value}")
                 monitor_param(mon, name, value, 15)
@@ -318,21 +331,18 @@ def test_mavproxy_params_wp_load_mission_guided_rtl_and_signing_setup():
             mp.expect(r"Saved 5 waypoints|Requesting 5 waypoints", 15)
             mp.send("arm throttle")
             monitor_wait(mon, "HEARTBEAT", armed, 15, "an armed vehicle")
-            mp.send("long MISSION_START")
-            mp.expect(r"MISSION_START: ACCEPTED", 15)
+            mp.command("long MISSION_START", r"MISSION_START: ACCEPTED")
             # Streamed state, not the one-off MISSION_ITEM_REACHED (a datagram a busy reader can lose).
             monitor_wait(mon, "MISSION_CURRENT", lambda c: c.get_srcComponent() == 1 and c.total == 5
                          and c.mission_state == MC.MISSION_STATE_COMPLETE, 150, "the mission complete")
             # guided: DO_REPOSITION in the relative frame; PX4 reads z as AMSL, so 8 m above
             # home is home's altitude + 8.
             lat, lon = offset(5, 5)
-            mp.send(f"guided {lat:.7f} {lon:.7f} {HOME[2] + 8}")
-            mp.expect(r"DO_REPOSITION: ACCEPTED", 15)
+            mp.command(f"guided {lat:.7f} {lon:.7f} {HOME[2] + 8}", r"DO_REPOSITION: ACCEPTED")
             monitor_wait(mon, "GLOBAL_POSITION_INT", lambda g: abs(g.lat * 1e-7 - lat) < 5e-6 and abs(g.lon * 1e-7 - lon) < 7e-6
                          and abs(g.relative_alt * 1e-3 - 8) < 1.0, 120, "the guided position")
             # `rtl` and `mode RTL` fail in pymavlink's PX4 mode mapping; the command works.
-            mp.send("long NAV_RETURN_TO_LAUNCH")
-            mp.expect(r"NAV_RETURN_TO_LAUNCH: ACCEPTED", 15)
+            mp.command("long NAV_RETURN_TO_LAUNCH", r"NAV_RETURN_TO_LAUNCH: ACCEPTED")
             monitor_wait(mon, "HEARTBEAT", lambda h: h.get_srcComponent() == 1 and not armed(h), 150, "disarm after RTL")
             landed = monitor_wait(mon, "EXTENDED_SYS_STATE", lambda e: True, 10, "EXTENDED_SYS_STATE")
             assert landed.landed_state == MC.MAV_LANDED_STATE_ON_GROUND

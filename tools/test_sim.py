@@ -245,3 +245,24 @@ def test_gcs_link_signing_accepts_the_key_and_drops_everything_else():
             gcs.close()
         m = re.search(r"(\d+) unsigned, (\d+) bad signature", out)
         assert m and int(m.group(1)) >= 1 and int(m.group(2)) >= 1, out
+
+
+def test_an_injected_distance_sensor_failure_silences_proximity_until_cleared():
+    # PX4's failure injection (MAVSDK failure.inject, `failure distance_sensor off`): denied
+    # unless SYS_FAILURE_EN = 1; the distance sensor (unit 7) off (type 1), then ok (type 0).
+    with fpmav.Sim() as sim:
+        m = sim.mav
+        assert fpmav.wait(m, "OBSTACLE_DISTANCE", timeout=5) is not None
+        assert fpmav.command(m, MC.MAV_CMD_INJECT_FAILURE, 7, 1, 0) == MC.MAV_RESULT_DENIED
+        assert fpmav.set_param(m, "SYS_FAILURE_EN", 1, MC.MAV_PARAM_TYPE_INT32)
+        assert fpmav.command(m, MC.MAV_CMD_INJECT_FAILURE, 4, 1, 0) == MC.MAV_RESULT_UNSUPPORTED, "GPS: not simulated"
+        assert fpmav.command(m, MC.MAV_CMD_INJECT_FAILURE, 7, 1, 0) == MC.MAV_RESULT_ACCEPTED
+        failed_ms = fpmav.wait(m, "ATTITUDE", timeout=5).time_boot_ms
+        # One second of wall time (50 scans' worth): none newer than the failure.
+        deadline = time.time() + 1.0
+        while time.time() < deadline:
+            d = fpmav.wait(m, "OBSTACLE_DISTANCE", timeout=deadline - time.time())
+            assert d is None or d.time_usec // 1000 <= failed_ms, "a scan after the failure"
+        assert fpmav.command(m, MC.MAV_CMD_REQUEST_MESSAGE, MC.MAVLINK_MSG_ID_OBSTACLE_DISTANCE) == MC.MAV_RESULT_DENIED
+        assert fpmav.command(m, MC.MAV_CMD_INJECT_FAILURE, 7, 0, 0) == MC.MAV_RESULT_ACCEPTED
+        assert fpmav.wait(m, "OBSTACLE_DISTANCE", timeout=5) is not None, "the sensor is back"

@@ -370,7 +370,15 @@ impl MissionClient {
         let (v, c, now_s) = (i.vehicle, i.cmd, i.now_s);
         let here = i.here.position_m;
         match run.phase {
-            Phase::Done => Action::default(),
+            Phase::Done => {
+                // Handed back at the last item (a landing): the autopilot's progress must show
+                // it too, or a lost MISSION_SET_CURRENT leaves the ground station one item
+                // behind for good (PX4 resets the mission when it disarms).
+                if v.armed {
+                    self.sync_current(&run, v, c, now_s, out);
+                }
+                Action::default()
+            }
             Phase::TakeOff => {
                 let in_air = v.in_air();
                 // PX4 shows AUTO.TAKEOFF; ArduCopter takes off in GUIDED and says so only in
@@ -407,16 +415,7 @@ impl MissionClient {
                 Action::default()
             }
             Phase::Items => {
-                if run.current < run.items.len()
-                    && v.current_item.is_some_and(|k| usize::from(k) != run.current)
-                    && now_s - self.last_set_current_s > 0.5
-                {
-                    // The autopilot's MISSION_CURRENT lags ours: MISSION_SET_CURRENT has no
-                    // answer, so it is repeated until the autopilot shows it (a lost one
-                    // would leave the ground station's progress behind).
-                    self.last_set_current_s = now_s;
-                    out.push(Self::set_current(c, run.current));
-                }
+                self.sync_current(&run, v, c, now_s, out);
                 let Some(it) = run.items.get(run.current).copied() else {
                     return Action::hand_back(Handover::Hold);
                 };
@@ -432,6 +431,19 @@ impl MissionClient {
                     }
                 }
             }
+        }
+    }
+
+    /// The autopilot's MISSION_CURRENT lags ours: MISSION_SET_CURRENT has no answer, so it is
+    /// repeated every 0.5 s until the autopilot shows it (a lost one would leave the ground
+    /// station's progress behind).
+    fn sync_current(&mut self, run: &Run, v: &Vehicle, c: &Commander, now_s: f64, out: &mut Vec<Msg>) {
+        if run.current < run.items.len()
+            && v.current_item.is_some_and(|k| usize::from(k) != run.current)
+            && now_s - self.last_set_current_s > 0.5
+        {
+            self.last_set_current_s = now_s;
+            out.push(Self::set_current(c, run.current));
         }
     }
 

@@ -312,11 +312,13 @@ impl Bridge {
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_sensor => {
                 let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
                 self.obstacles.on_scan(d, at.map(|e| &e.state), self.cfg.apf.sensing_range_m, now_s);
+                self.obstacles.heard_since_state = true;
             }
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d))
                 if from_sensor && self.cfg.obstacles == ObstacleSource::Closest3d =>
             {
                 self.obstacles.on_closest_point(d, now_s);
+                self.obstacles.heard_since_state = true;
             }
             Msg::Std(m::MavMessage::ATTITUDE_QUATERNION(a)) if from_autopilot => {
                 if let Some(att) = inputs::attitude_of(a) {
@@ -538,6 +540,12 @@ impl Bridge {
             Arrival::Late => return,
         };
         self.state_dt_s = dt;
+        if self.obstacles.heard_since_state {
+            // The sensor spoke since the last state: its reading is of this state's time
+            // (the autopilot sends a tick's proximity before the tick's state).
+            self.obstacles.heard_since_state = false;
+            self.obstacles.rx_boot_ms = Some(boot_ms);
+        }
         let (p, q) = (st.position_m, st.attitude);
         self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
         if self.cfg.obstacles == ObstacleSource::Closest3d {
@@ -621,16 +629,8 @@ impl Bridge {
             self.set_state(State::Lost, out);
         }
         self.mission.tick_download(&self.cmd, now_s, out);
-        if matches!(self.state, State::Flying | State::Reached | State::Waiting)
-            && self.stale(now_s)
-            && self.goal.is_some()
-            && self.vehicle.heartbeat_rx_s.is_some()
-            && (self.state != State::Waiting || self.in_offboard())
-        {
-            self.set_state(State::Holding, out);
-        }
-        if self.state == State::Holding {
-            self.hold(now_s, out);
+        if self.stale(now_s) {
+            self.hold_on_stale(now_s, out);
         }
         if now_s - self.last_status_tx_s >= 1.0 / self.cfg.status_hz {
             self.last_status_tx_s = now_s;
@@ -640,10 +640,32 @@ impl Bridge {
         }
     }
 
+    /// State or proximity older than `stale_s`: by the bridge's clock, and proximity also by
+    /// the autopilot's (its newest state against the one the sensor last spoke at).
     fn stale(&self, now_s: f64) -> bool {
         let old = |t: Option<f64>| t.is_none_or(|t| now_s - t > self.cfg.stale_s);
-        let obstacles_old = old(self.obstacles.rx_s) && !(self.cfg.no_proximity_ok && self.obstacles.rx_s.is_none());
+        let silent = self.obstacles.rx_s.is_none();
+        let old_on_board = match (self.obstacles.rx_boot_ms, self.autopilot_ms()) {
+            (Some(rx), Some(now)) => f64::from(now.saturating_sub(rx)) * 1e-3 > self.cfg.stale_s,
+            _ => false,
+        };
+        let obstacles_old = (old(self.obstacles.rx_s) || old_on_board) && !(self.cfg.no_proximity_ok && silent);
         old(self.estimate.as_ref().map(|e| e.rx_s)) || obstacles_old
+    }
+
+    /// Stale input while the bridge has the vehicle (or is about to): tell the autopilot to
+    /// Hold, and keep telling it until it does.
+    fn hold_on_stale(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        if matches!(self.state, State::Flying | State::Reached | State::Waiting)
+            && self.goal.is_some()
+            && self.vehicle.heartbeat_rx_s.is_some()
+            && (self.state != State::Waiting || self.in_offboard())
+        {
+            self.set_state(State::Holding, out);
+        }
+        if self.state == State::Holding {
+            self.hold(now_s, out);
+        }
     }
 
     /// One mission step: the item's goal, and the hand-back at the end.
@@ -701,7 +723,11 @@ impl Bridge {
             return;
         }
         self.say_blocker(out);
-        if self.waiting_for_proximity(now_s, out) || self.stale(now_s) {
+        if self.waiting_for_proximity(now_s, out) {
+            return;
+        }
+        if self.stale(now_s) {
+            self.hold_on_stale(now_s, out);
             return;
         }
         if self.state == State::Holding {

@@ -61,6 +61,12 @@ pub(super) struct Obstacles {
     pub(super) readings: Vec<ProximityReading>,
     /// When the proximity sensor last spoke (bridge time, s).
     pub(super) rx_s: Option<f64>,
+    /// The autopilot's time (time_boot_ms of the first state after it) when the sensor last spoke:
+    /// in lockstep faster than real time the bridge's clock runs slow against the vehicle's,
+    /// and a sensor silent for 0.5 s of wall time has been silent for 5 s of flight at 10x.
+    pub(super) rx_boot_ms: Option<u32>,
+    /// The sensor spoke since the last state arrived.
+    pub(super) heard_since_state: bool,
     /// Readings dropped because more than [`MAX_OBSTACLES`] were waiting or placed.
     pub(super) dropped: u64,
     pending: Vec<Pending>,
@@ -82,8 +88,10 @@ fn scan_of(d: &m::OBSTACLE_DISTANCE_DATA) -> Scan {
 }
 
 impl Obstacles {
-    /// Forgets everything but the sensor's last time (an autopilot reboot).
+    /// Forgets everything but the sensor's last wall time (an autopilot reboot).
     pub(super) fn clear(&mut self) {
+        self.rx_boot_ms = None;
+        self.heard_since_state = false;
         self.pending.clear();
         self.placed.clear();
         self.recent.clear();

@@ -162,6 +162,40 @@ fn stale_data_commands_a_hold_and_a_lost_heartbeat_stops_commanding() {
 }
 
 #[test]
+fn regress_proximity_silent_in_lockstep_at_10x_holds_after_half_a_second_of_flight() {
+    // Lockstep at 10x: a state every 20 ms of the vehicle's time, 2 ms of the bridge's. The
+    // sensor falls silent at 1 s of flight. Judged by the bridge's clock alone the silence
+    // became stale after 0.5 s of wall time, 5 s of flight: the mission test's injected
+    // sensor failure flew the vehicle into a cylinder. Now: Hold within 0.5 s of flight,
+    // and no setpoint from then on.
+    let mut b = bridge(Output::Attitude);
+    let mut out = Vec::new();
+    b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+    b.set_goal(Vec3::new(0.0, 30.0, 2.5), 0.0, &mut out);
+    let mut held_at_ms = None;
+    for k in 1..=200u32 {
+        let (t_ms, now_s) = (20 * k, 0.002 * f64::from(k));
+        out.clear();
+        if t_ms <= 1000 {
+            b.handle(&scan_msg(), 1, 1, now_s, &mut out);
+        }
+        b.handle(&odometry(t_ms, -2.5), 1, 1, now_s, &mut out);
+        b.tick(now_s, &mut out);
+        if t_ms <= 1000 {
+            assert_eq!(setpoint_stamp(&out), Some(t_ms), "flying while the sensor speaks");
+        } else if held_at_ms.is_some() {
+            assert_eq!(setpoint_stamp(&out), None, "no setpoint on stale proximity");
+        }
+        if held_at_ms.is_none() && mode_request(&out) == Some((4.0, 3.0)) {
+            held_at_ms = Some(t_ms);
+        }
+    }
+    assert_eq!(b.state(), State::Holding);
+    let held = held_at_ms.expect("a Hold was commanded");
+    assert!((1500..=1540).contains(&held), "Hold at {held} ms of flight, the sensor silent since 1000 ms");
+}
+
+#[test]
 fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle_back() {
     let mut b = bridge(Output::Attitude);
     let mut out = Vec::new();
@@ -186,9 +220,11 @@ fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle
         assert_eq!(setpoint_stamp(&out), None, "no setpoints while preempted");
         assert_eq!(mode_request(&out), None, "no mode requests while preempted");
     }
-    // A new goal is a new take-over.
+    // A new goal is a new take-over (with the tick's proximity before its state: a reading
+    // is as old as the state after it).
     b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
     out.clear();
+    b.handle(&scan_msg(), 1, 1, 2.2, &mut out);
     b.handle(&odometry(3000, -2.5), 1, 1, 2.2, &mut out);
     assert_eq!(setpoint_stamp(&out), Some(3000));
     assert_eq!(mode_request(&out), Some((6.0, 0.0)));

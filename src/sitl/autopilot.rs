@@ -102,6 +102,9 @@ pub(super) struct Autopilot {
     /// MAV_STATE_CRITICAL, as PX4's does while `vehicle_status.failsafe` is set. Cleared by
     /// the next mode change and by disarming.
     pub(super) failsafe: bool,
+    /// MAV_CMD_INJECT_FAILURE(distance sensor, off) is in force: no proximity message is sent
+    /// on any link until FAILURE_TYPE_OK.
+    pub(super) proximity_failed: bool,
 }
 
 impl Autopilot {
@@ -140,6 +143,7 @@ impl Autopilot {
             roi: None,
             ceiling_z,
             geofence: Geofence::default(),
+            proximity_failed: false,
             fence_breached: false,
             next_fence_check_s: 0.0,
             terminated: false,
@@ -257,6 +261,7 @@ impl Autopilot {
             throttle: self.throttle(s),
             battery: self.battery(),
             proximity_noise_m: f64::from(self.params.get("SIM_PRX_NOISE")),
+            proximity_failed: self.proximity_failed,
             geofence: self.geofence_active().then_some(!self.fence_breached),
             list_ids: [
                 super::mission_server::list_id(&self.mission.items),

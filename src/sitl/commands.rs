@@ -309,6 +309,9 @@ impl Autopilot {
             }
             C::MAV_CMD_REQUEST_MESSAGE => {
                 let id = p[0] as u32;
+                if self.proximity_failed && telemetry::is_proximity(id) {
+                    return R::MAV_RESULT_DENIED;
+                }
                 match self.build(id, sim, ctx.origin, ctx.unix_boot_us, t) {
                     Some(msgs) => {
                         for msg in msgs {
@@ -338,6 +341,33 @@ impl Autopilot {
                 let kind = ctx.link % 2;
                 self.streams[kind].set_interval(id, interval, t);
                 R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_INJECT_FAILURE => {
+                // PX4 (mavlink_receiver.cpp): denied unless SYS_FAILURE_EN; then the
+                // simulator's failure injector answers. Here: the distance sensor (unit 7),
+                // off (1) or back to normal (0), every instance; the rest is unsupported.
+                if self.params.get("SYS_FAILURE_EN") != 1.0 {
+                    say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failure injection disabled (SYS_FAILURE_EN 0)");
+                    return R::MAV_RESULT_DENIED;
+                }
+                const DISTANCE_SENSOR_UNIT: f32 = 7.0;
+                match (p[0], p[1]) {
+                    (DISTANCE_SENSOR_UNIT, 0.0) => {
+                        if self.proximity_failed {
+                            say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Distance sensor back to normal");
+                        }
+                        self.proximity_failed = false;
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    (DISTANCE_SENSOR_UNIT, 1.0) => {
+                        if !self.proximity_failed {
+                            say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failure injected: distance sensor off");
+                        }
+                        self.proximity_failed = true;
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    _ => R::MAV_RESULT_UNSUPPORTED,
+                }
             }
             C::MAV_CMD_DO_MOTOR_TEST | C::MAV_CMD_ACTUATOR_TEST => {
                 if self.armed {

@@ -86,6 +86,8 @@ impl Params {
             real("COM_DL_LOSS_T", 10.0, 5.0, 300.0),
             int("NAV_DLL_ACT", 0.0, 0.0, 3.0),
             int("COM_OBL_RC_ACT", 5.0, 5.0, 5.0),
+            // MAV_CMD_INJECT_FAILURE is denied unless this is 1 (PX4's default 0).
+            int("SYS_FAILURE_EN", 0.0, 0.0, 1.0),
             real("COM_DISARM_LAND", 2.0, -1.0, 20.0),
             real("COM_DISARM_PRFLT", 10.0, -1.0, 30.0),
             // CF2: PX4's NAV_ACC_RAD is 10 m for full-size vehicles; 0.3 m suits a Crazyflie.

@@ -42,6 +42,9 @@ pub(super) struct Status {
     pub(super) battery: (u16, i8),
     /// Range noise of the simulated proximity sensor (m, 1 sigma).
     pub(super) proximity_noise_m: f64,
+    /// The proximity sensor has failed (injected): OBSTACLE_DISTANCE(_3D) and DISTANCE_SENSOR
+    /// are not sent.
+    pub(super) proximity_failed: bool,
     /// The geofence: `None` when not in force, else whether the vehicle is inside it.
     pub(super) geofence: Option<bool>,
     /// Opaque ids of the mission, fence and rally lists (MISSION_CURRENT).
@@ -177,6 +180,9 @@ pub(super) fn due(
         if *mission_dirty && !ids.contains(&id::MISSION_CURRENT) {
             ids.push(id::MISSION_CURRENT);
         }
+        if p.proximity_failed {
+            ids.retain(|&mid| !is_proximity(mid));
+        }
         for &mid in &ids {
             let msgs = if mid == id::OBSTACLE_DISTANCE {
                 // One scan per period, shared by both links.
@@ -190,6 +196,11 @@ pub(super) fn due(
         }
     }
     *mission_dirty = false;
+}
+
+/// The messages of the proximity sensor (silenced by an injected sensor failure).
+pub(super) fn is_proximity(msg_id: u32) -> bool {
+    matches!(msg_id, id::OBSTACLE_DISTANCE | id::OBSTACLE_DISTANCE_3D | id::DISTANCE_SENSOR)
 }
 
 fn heading_cdeg(yaw_ned: f64) -> u16 {
