@@ -127,6 +127,22 @@ fn main() {
         apf.sense(black_box(&sensed));
         black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
     });
+    // fieldpilot's method (issue #15: at most 1 µs more than controller 1), side by side.
+    let mut fp = fieldpilot::control::ApfDrlController::try_new(
+        fieldpilot::control::DrlCascade::shipped(model.clone()),
+        fieldpilot::control::apf::ApfParams::fieldpilot(),
+    )
+    .unwrap();
+    for round in 1..=2 {
+        bench(&format!("controller 1 update, round {round}"), 31, 20_000, || {
+            apf.sense(black_box(&sensed));
+            black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
+        });
+        bench(&format!("fieldpilot's method update, round {round}"), 31, 20_000, || {
+            fp.sense(black_box(&sensed));
+            black_box(fp.update(black_box(&s_near), black_box(&target), 0.02));
+        });
+    }
     bench("APF + DRL vehicle step incl. ideal proximity", 31, 20_000, || {
         ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
         apf.sense(&out);

@@ -42,6 +42,9 @@
       <entry value="3" name="FIELDPILOT_APF_VARIANT_NO_VELOCITY">
         <description>Repulsion pushes the target position only; no velocity terms.</description>
       </entry>
+      <entry value="4" name="FIELDPILOT_APF_VARIANT_FIELDPILOT">
+        <description>fieldpilot's method: variant 1 with the force shaped so that gaps the vehicle fits through do not hold it off (corridor, chosen side, escape when there is no progress).</description>
+      </entry>
     </enum>
   </enums>
   <messages>
@@ -63,6 +66,9 @@
       <field type="float[3]" name="repulsive_force" units="m">Sum of repulsive forces F_rep (Eq. 23); the paper adds it to position errors, so it is in metres.</field>
       <field type="float[3]" name="target_velocity" units="m/s">Target velocity v_tar (Eq. 22), LOCAL_NED.</field>
       <field type="float" name="nearest_obstacle_distance" units="m">Horizontal distance to the closest obstacle point; NaN if none in range.</field>
+      <extensions/>
+      <field type="float" name="stalled_time" units="s">Time without progress towards the goal (the distance not shrinking by 0.2 m); 0 while progressing.</field>
+      <field type="uint8_t" name="escaping">1 while fieldpilot's method escapes a stall to the freer side.</field>
     </message>
     <message id="52502" name="FIELDPILOT_GROUND_TRUTH">
       <description>The simulator's true state of one vehicle (no estimation error), LOCAL_NED about the vehicle's home, body FRD. Sent by fieldpilot sim for evaluation and logging; a real autopilot does not send it.</description>

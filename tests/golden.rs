@@ -14,9 +14,9 @@
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::control::DrlCascade;
-use fieldpilot::control::apf::ApfParams;
+use fieldpilot::control::apf::{ApfParams, ApfVariant};
 use fieldpilot::eval::experiment::{Experiment, run, to_jsonl};
-use fieldpilot::eval::tables::{Table, cells};
+use fieldpilot::eval::tables::{Table, TableController, cells};
 use fieldpilot::link::loopback::{Loopback, LoopbackConfig, pass_all};
 use fieldpilot::math::Vec3;
 use fieldpilot::sim::VehicleStatus;
@@ -59,7 +59,10 @@ fn golden_fly_default_run_in_process() {
         .iter()
         .enumerate()
         .map(|(i, v)| {
-            let mut b = Bridge::try_new(BridgeConfig::new((i + 1) as u8), model.clone()).unwrap();
+            // The paper's controller 1, pinned: the bridge's default became fieldpilot's
+            // method (issue #15); this digest keeps guarding the reproduction.
+            let c = BridgeConfig { apf: ApfParams::default(), ..BridgeConfig::new((i + 1) as u8) };
+            let mut b = Bridge::try_new(c, model.clone()).unwrap();
             let home = Vec3::new(v.start_m[0], v.start_m[1], world.room.floor_m);
             b.set_goal(Vec3::from(v.target_m) - home, v.target_yaw_rad, &mut Vec::new());
             b
@@ -98,7 +101,7 @@ fn golden_table2_cell() {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
     let cells =
-        cells(Table::Crossing, &ApfParams::default(), &[(0.7, 12)], &[fieldpilot::control::apf::ApfVariant::Full]);
+        cells(Table::Crossing, &ApfParams::default(), &[(0.7, 12)], &[TableController::Paper(ApfVariant::Full)]);
     let e = Experiment { cells, trials: 20, seed: 1, threads: 2 };
     let records = run(&model, &cascade, &e, &|_, _| {});
     let jsonl = to_jsonl(&e, &records);

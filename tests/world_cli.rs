@@ -231,7 +231,7 @@ fn fly_crosses_the_default_forest_over_udp_and_bridge_refuses_bad_options() {
     for (args, needle) in [
         (vec!["bridge", "--autopilot", "serial:///dev/ttyUSB0"], "expected serial:DEVICE:BAUD"),
         (vec!["bridge", "--autopilot", "serial:/dev/fieldpilot-no-such-port:57600"], "cannot open the autopilot link"),
-        (vec!["bridge", "--variant", "4"], "--variant 4"),
+        (vec!["bridge", "--controller", "7"], "--controller 7"),
         (vec!["bridge", "--goto", "1,2"], "--goto"),
         (vec!["fly", "--max-time", "0"], "--max-time"),
     ] {

@@ -6,6 +6,8 @@ worlds come from the seeded generators:
 
     fieldpilot world --scenario crossing --dmin 0.9 --n 9 --seed 4 --out missions/worlds/forest_crossing.toml
     fieldpilot world --scenario trap --seed 2 --out missions/worlds/trap_escape.toml
+    fieldpilot world --scenario crossing --dmin 0.7 --n 15 --agents 3 --seed 1434932655048627015 \
+        --out missions/worlds/dense_forest.toml
     python3 tools/make_missions.py
 """
 import json
@@ -61,3 +63,5 @@ if __name__ == "__main__":
     plan("forest_crossing", (0.0, 8.0), (0.0, -8.0))   # uav0 of the generated crossing world
     plan("corridor", (0.0, 6.0), (0.0, -6.0))
     plan("trap_escape", (0.0, 0.6), (0.0, -8.0))        # uav0 of the generated trap world
+    # uav0 of a (0.7, 15) forest, the paper's densest, where its controller 1 stalls (issue #15)
+    plan("dense_forest", (0.0, 8.0), (0.0, -8.0))

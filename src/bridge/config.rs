@@ -65,8 +65,16 @@ pub struct BridgeConfig {
     /// default) may keep it when the bridge falls silent (s): set on the autopilot when its
     /// own is longer; 0 = leave the autopilot's alone. 0.5 = `stale_s`, PX4's COM_OF_LOSS_T is 1.
     pub setpoint_timeout_s: f64,
-    /// APF parameters and variant.
+    /// APF parameters and variant; by default fieldpilot's method (issue #15), the paper's
+    /// controllers with `FP_VARIANT` 1–3.
     pub apf: ApfParams,
+    /// No progress towards the goal for this long (s of the autopilot's time) is a stall:
+    /// said in a STATUSTEXT and in FIELDPILOT_APF_STATUS, and fieldpilot's method escapes.
+    /// 0 = not watched. Default 2.
+    pub stall_t_s: f64,
+    /// A stall this long (s) hands the vehicle back in Hold and says why; 0 = never.
+    /// Default 60.
+    pub stall_hold_t_s: f64,
     /// Output kind.
     pub output: Output,
     /// Obstacle source.
@@ -101,7 +109,7 @@ impl BridgeConfig {
         if self.tilt_rate_radps >= 0.0 { self.tilt_rate_radps } else { profile.tilt_rate_radps() }
     }
 
-    /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
+    /// fieldpilot's method for system `sysid`, attitude output, closest-point obstacles.
     pub fn new(sysid: u8) -> Self {
         Self {
             target_system: sysid,
@@ -112,7 +120,9 @@ impl BridgeConfig {
             no_proximity_ok: false,
             tilt_rate_radps: -1.0,
             setpoint_timeout_s: 0.5,
-            apf: ApfParams::default(),
+            apf: ApfParams::fieldpilot(),
+            stall_t_s: 2.0,
+            stall_hold_t_s: 60.0,
             output: Output::Attitude,
             obstacles: ObstacleSource::Closest3d,
             stale_s: 0.5,
@@ -168,6 +178,16 @@ impl BridgeConfig {
                 "bridge.obstacle_hold_s must be within 0..stale_s (got {})",
                 self.obstacle_hold_s
             )));
+        }
+        for (n, v) in [("stall_t_s", self.stall_t_s), ("stall_hold_t_s", self.stall_hold_t_s)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError(format!("bridge.{n} must be finite and >= 0 (got {v})")));
+            }
+        }
+        if let Some(fp) = &self.apf.fieldpilot
+            && fp.stall_time_s != self.stall_t_s
+        {
+            return Err(ConfigError("apf: fieldpilot's stall time must be bridge.stall_t_s".into()));
         }
         if !(self.peer_radius_m.is_finite() && self.peer_radius_m >= 0.0) {
             return Err(ConfigError(format!(

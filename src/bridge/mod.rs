@@ -26,6 +26,7 @@ mod obstacles;
 mod offboard;
 pub mod params;
 pub mod profile;
+mod progress;
 
 pub use autopilot::Blocker;
 pub use config::{BRIDGE_COMPID, BridgeConfig, ObstacleSource, Output};
@@ -133,6 +134,8 @@ pub struct Bridge {
     /// Messages made outside `handle`/`tick` (a goal set before the link is up), sent with
     /// the next tick.
     outbox: Vec<Msg>,
+    /// Progress towards the goal (no-progress detection).
+    progress: progress::Progress,
 }
 
 impl Bridge {
@@ -172,6 +175,7 @@ impl Bridge {
             blocked: None,
             no_proximity_since_s: None,
             no_proximity_said: false,
+            progress: progress::Progress::default(),
             last_attitude: None,
             outbox: Vec::new(),
         })
@@ -263,7 +267,8 @@ impl Bridge {
             }
             State::HandingBack => {
                 let how = self.mission.handback.map_or("hold", |h| h.how.name());
-                format!("fieldpilot: mission complete, handing back ({how})")
+                let why = if self.progress.gave_up { "no progress" } else { "mission complete" };
+                format!("fieldpilot: {why}, handing back ({how})")
             }
         };
         let sev = match s {
@@ -799,8 +804,12 @@ impl Bridge {
         let d = (e.state.position_m - goal).norm();
         if d <= self.cfg.reach_radius_m {
             self.set_state(State::Reached, out);
-        } else if self.state != State::Reached {
-            self.set_state(State::Flying, out);
+        } else {
+            if self.state != State::Reached {
+                self.set_state(State::Flying, out);
+            }
+            // A mission's next goal comes while the state still says Reached.
+            self.watch_progress(&e.state.position_m, &goal, e.boot_ms, now_s, out);
         }
     }
 
@@ -809,7 +818,8 @@ impl Bridge {
         let o = self.ctrl.last_output()?;
         let (goal, _) = self.goal?;
         let n = self.obstacles.readings.len();
-        Some(offboard::apf_status(e.boot_ms, goal, o, self.obstacles.nearest_m(), n, self.cfg.apf.variant))
+        let stalled_s = self.progress.stalled_s(e.boot_ms);
+        Some(offboard::apf_status(e.boot_ms, goal, o, self.obstacles.nearest_m(), n, &self.cfg.apf, stalled_s))
     }
 }
 

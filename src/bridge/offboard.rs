@@ -4,7 +4,7 @@
 //! with the state's time_boot_ms so a lockstep simulator advances once per answer; and
 //! FIELDPILOT_APF_STATUS, what the APF is doing. A value that is not finite is never sent.
 
-use crate::control::apf::{ApfOutput, ApfVariant};
+use crate::control::apf::{ApfOutput, ApfParams, ApfVariant};
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned};
 use crate::math::Vec3;
 use crate::vehicle::{MotorCommand, Quadrotor, Wrench};
@@ -149,14 +149,16 @@ pub(super) fn apf_status(
     o: &ApfOutput,
     nearest_m: f64,
     obstacle_count: usize,
-    variant: ApfVariant,
+    apf: &ApfParams,
+    stalled_s: f64,
 ) -> Msg {
     let pushed = goal + Vec3::new(o.repulsive_force.x, o.repulsive_force.y, 0.0);
     let ned = |v: Vec3| {
         let n = enu_to_ned(&v);
         [n.x as f32, n.y as f32, n.z as f32]
     };
-    let variant = match variant {
+    let variant = match apf.variant {
+        _ if apf.fieldpilot.is_some() => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FIELDPILOT,
         ApfVariant::Full => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FULL,
         ApfVariant::NoRadialCancellation => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_RADIAL_CANCELLATION,
         ApfVariant::NoVelocity => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_VELOCITY,
@@ -169,6 +171,8 @@ pub(super) fn apf_status(
         nearest_obstacle_distance: if nearest_m.is_finite() { nearest_m as f32 } else { f32::NAN },
         obstacle_count: obstacle_count.min(255) as u8,
         variant,
+        stalled_time: stalled_s as f32,
+        escaping: u8::from(o.shape.is_some_and(|s| s.escaping)),
     }))
 }
 

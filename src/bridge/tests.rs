@@ -371,3 +371,51 @@ fn regress_7_an_autopilot_reboot_left_the_bridge_holding_for_ever() {
     assert_eq!(setpoint_stamp(&out), None);
     assert_eq!(c.state(), State::Flying);
 }
+
+#[test]
+fn no_progress_for_fp_stall_t_is_said_and_after_fp_stall_hold_t_the_vehicle_is_handed_back_in_hold() {
+    let mut c = BridgeConfig::new(1);
+    c.stall_hold_t_s = 5.0;
+    assert_eq!(c.apf.fieldpilot.map(|f| f.stall_time_s), Some(c.stall_t_s), "fieldpilot's method by default");
+    let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let mut out = Vec::new();
+    b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+    b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+    let text = |out: &[Msg], needle: &str| {
+        out.iter().any(
+            |m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains(needle)),
+        )
+    };
+    let (mut said_at, mut held_at, mut status_stalled) = (None, None, 0.0f32);
+    // The vehicle does not move (held in place): 8 s of states at 50 Hz, in real time.
+    for k in 1..=400u32 {
+        let (t_ms, now_s) = (20 * k, 0.02 * f64::from(k));
+        out.clear();
+        if k % 50 == 0 && held_at.is_none() {
+            b.handle(&hb(6, true), 1, 1, now_s, &mut out);
+        }
+        b.handle(&scan_msg(), 1, 1, now_s, &mut out);
+        b.handle(&odometry(t_ms, -2.5), 1, 1, now_s, &mut out);
+        b.tick(now_s, &mut out);
+        if said_at.is_none() && text(&out, "no progress for 2 s") {
+            said_at = Some(t_ms);
+        }
+        for m in &out {
+            if let Msg::Own(own::MavMessage::FIELDPILOT_APF_STATUS(s)) = m {
+                status_stalled = status_stalled.max(s.stalled_time);
+                assert_eq!(s.variant, own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FIELDPILOT);
+            }
+        }
+        if held_at.is_none() && b.state() == State::HandingBack {
+            held_at = Some(t_ms);
+            // (Longer than a STATUSTEXT: the first chunk says it.)
+            assert!(text(&out, "(FP_STALL_HOLD_T)"), "{out:?}");
+            assert!(text(&out, "no progress, handing back (hold)"), "{out:?}");
+        }
+    }
+    let said = said_at.expect("the stall was said");
+    assert!((2000..=2100).contains(&said), "said at {said} ms");
+    let held = held_at.expect("handed back after FP_STALL_HOLD_T");
+    assert!((5000..=5100).contains(&held), "held at {held} ms");
+    assert!(status_stalled >= 2.0, "FIELDPILOT_APF_STATUS.stalled_time {status_stalled}");
+}

@@ -40,9 +40,10 @@ pub(crate) enum SensorArg {
 /// Options shared by `bridge` and `fly`.
 #[derive(Args, Debug)]
 pub(crate) struct BridgeOpts {
-    /// The paper's controller variant 1, 2 or 3.
-    #[arg(long, default_value_t = 1)]
-    pub(crate) variant: usize,
+    /// The controller: `fieldpilot` (fieldpilot's method, the default) or the paper's
+    /// variant 1, 2 or 3.
+    #[arg(long, alias = "variant", default_value = "fieldpilot")]
+    pub(crate) controller: String,
     /// What to send.
     #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]
     pub(crate) output: OutputArg,
@@ -114,11 +115,14 @@ pub(crate) struct BridgeArgs {
 pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<BridgeConfig> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let base = o.apf.params(&fieldpilot::control::DrlCascade::shipped(model))?;
-    let variant = fieldpilot::eval::tables::variant_of(o.variant)
-        .ok_or_else(|| anyhow::anyhow!("--variant {}: the paper's controllers are 1, 2 and 3", o.variant))?;
+    let controller = fieldpilot::eval::tables::TableController::parse(&o.controller)
+        .ok_or_else(|| anyhow::anyhow!("--controller {}: expected fieldpilot or the paper's 1, 2, 3", o.controller))?;
     let mut c = BridgeConfig::new(sysid);
     c.component_id = compid;
-    c.apf = fieldpilot::control::apf::ApfParams { variant, ..base };
+    c.apf = controller.params(&base);
+    if let Some(fp) = c.apf.fieldpilot {
+        c.stall_t_s = fp.stall_time_s;
+    }
     c.output = match o.output {
         OutputArg::Attitude => Output::Attitude,
         OutputArg::Actuators => Output::Actuators,

@@ -160,6 +160,54 @@ pub(crate) struct ApfArgs {
     /// Beyond the paper: vortex gain (0 = off).
     #[arg(long, default_value_t = 0.0)]
     pub(crate) vortex: f64,
+    #[command(flatten)]
+    pub(crate) fp: FieldpilotArgs,
+}
+
+/// fieldpilot's method (`--controller fieldpilot`): its rules and their settings, for the
+/// ablation (defaults: `fieldpilot::control::fieldpilot::FieldpilotParams::default()`).
+#[derive(Args, Debug)]
+pub(crate) struct FieldpilotArgs {
+    /// Corridor half-width (m): collision radius plus margin.
+    #[arg(long)]
+    pub(crate) fp_half_width: Option<f64>,
+    /// Turn rule 1 (push-back only from obstacles in the corridor) off.
+    #[arg(long)]
+    pub(crate) fp_no_corridor: bool,
+    /// Rule 2's sideways gain on blocking obstacles (0 = off).
+    #[arg(long)]
+    pub(crate) fp_side: Option<f64>,
+    /// Rule 3: seconds without progress before an escape (0 = off); FP_STALL_T in the bridge.
+    #[arg(long)]
+    pub(crate) fp_stall_t: Option<f64>,
+    /// Rule 3: how far the escape pushes the target sideways (m).
+    #[arg(long)]
+    pub(crate) fp_escape_push: Option<f64>,
+    /// Rule 3: how long an escape lasts (s).
+    #[arg(long)]
+    pub(crate) fp_escape_t: Option<f64>,
+}
+
+impl FieldpilotArgs {
+    /// The parameters, or `None` when no option is given (the method's defaults).
+    pub(crate) fn params(&self) -> Option<fieldpilot::control::fieldpilot::FieldpilotParams> {
+        let d = fieldpilot::control::fieldpilot::FieldpilotParams::default();
+        let any = self.fp_half_width.is_some()
+            || self.fp_no_corridor
+            || self.fp_side.is_some()
+            || self.fp_stall_t.is_some()
+            || self.fp_escape_push.is_some()
+            || self.fp_escape_t.is_some();
+        any.then(|| fieldpilot::control::fieldpilot::FieldpilotParams {
+            half_width_m: self.fp_half_width.unwrap_or(d.half_width_m),
+            corridor: !self.fp_no_corridor,
+            side_gain: self.fp_side.unwrap_or(d.side_gain),
+            stall_time_s: self.fp_stall_t.unwrap_or(d.stall_time_s),
+            escape_push_m: self.fp_escape_push.unwrap_or(d.escape_push_m),
+            escape_time_s: self.fp_escape_t.unwrap_or(d.escape_time_s),
+            ..d
+        })
+    }
 }
 
 impl ApfArgs {
@@ -187,6 +235,8 @@ impl ApfArgs {
             },
             gnron_radius_m: self.gnron_radius,
             vortex_gain: self.vortex,
+            // Only `--controller fieldpilot` flies with it (the paper's controllers drop it).
+            fieldpilot: self.fp.params(),
             ..ApfParams::default()
         };
         p.validate()?;

@@ -27,8 +27,9 @@ enum EvalWhat {
 /// The paper's experiments: `fieldpilot eval --table 2 --trials 1000` is its protocol.
 #[derive(Args, Debug)]
 struct TablesArgs {
-    /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, or `extras` (beyond the paper);
-    /// repeatable; default 2, 4, 5 and 6.
+    /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, `extras` (beyond the paper's
+    /// switches) or `beyond` (fieldpilot's method beside controller 1, every scenario and
+    /// sensor); repeatable; default 2, 4, 5 and 6.
     #[arg(long = "table")]
     tables: Vec<String>,
     /// Trials per cell; the paper's protocol is 1000.
@@ -43,9 +44,10 @@ struct TablesArgs {
     /// Table 2 only: this environment, as D_MIN,N (repeatable); default the paper's four.
     #[arg(long = "env", value_name = "D_MIN,N")]
     envs: Vec<String>,
-    /// Tables 2 and 4 only: these controllers (1, 2, 3; repeatable); default all three.
+    /// Tables 2 and 4 only: these controllers (the paper's 1, 2, 3, or `fieldpilot`;
+    /// repeatable); default the paper's three.
     #[arg(long = "controller")]
-    controllers: Vec<usize>,
+    controllers: Vec<String>,
     /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here;
     /// the JSON lines grow trial by trial while the run goes.
     #[arg(long)]
@@ -88,7 +90,8 @@ pub(crate) struct PlotArgs {
     /// Fly this world file instead of a generated one.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Controller: 1, 2, 3 (the paper's APF + DRL variants) or `astar` (A* + SE(3)).
+    /// Controller: 1, 2, 3 (the paper's APF + DRL variants), `fieldpilot` (fieldpilot's
+    /// method) or `astar` (A* + SE(3)).
     #[arg(long, default_value = "1")]
     controller: String,
     /// Feed the controllers the clustered 72-sector scan instead of ideal proximity.
@@ -129,7 +132,7 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
 
 fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
     use fieldpilot::eval::experiment::{Experiment, summarize, to_csv, to_jsonl};
-    use fieldpilot::eval::tables::{Table, cells, markdown, variant_of};
+    use fieldpilot::eval::tables::{Table, TableController, cells, markdown};
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
     let base = a.apf.params(&cascade)?;
@@ -144,15 +147,17 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
     let variants = a
         .controllers
         .iter()
-        .map(|&k| {
-            variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: the paper's controllers are 1, 2 and 3"))
+        .map(|k| {
+            TableController::parse(k)
+                .ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 (the paper's) or fieldpilot"))
         })
         .collect::<Result<Vec<_>>>()?;
     let names =
         if a.tables.is_empty() { vec!["2".into(), "4".into(), "5".into(), "6".into()] } else { a.tables.clone() };
     let mut tables: Vec<Table> = Vec::new();
     for t in &names {
-        let t = Table::parse(t).ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7 or extras"))?;
+        let t = Table::parse(t)
+            .ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7, extras or beyond"))?;
         if !tables.contains(&t) {
             tables.push(t);
         }
@@ -235,7 +240,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
             let cmd = format!(
                 "fieldpilot eval --table {} --trials {} --seed {}{}",
-                if table == Table::Extras { "extras" } else { &name[5..] },
+                if matches!(table, Table::Extras | Table::Beyond) { name } else { &name[5..] },
                 a.trials,
                 a.seed,
                 if a.envs.is_empty() && a.controllers.is_empty() {
@@ -269,7 +274,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
 pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
     use fieldpilot::eval::experiment::{Cell, Method, SensorChoice, fly};
     use fieldpilot::eval::plot::{Track, top_view};
-    use fieldpilot::eval::tables::variant_of;
+    use fieldpilot::eval::tables::TableController;
     use fieldpilot::sim::Outcome;
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
@@ -283,12 +288,9 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
     let method = if a.controller == "astar" {
         Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default())
     } else {
-        let k: usize = a
-            .controller
-            .parse()
-            .map_err(|_| anyhow::anyhow!("--controller {}: expected 1, 2, 3 or astar", a.controller))?;
-        let variant = variant_of(k).ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 or astar"))?;
-        Method::Apf(fieldpilot::control::apf::ApfParams { variant, ..base })
+        let c = TableController::parse(&a.controller)
+            .ok_or_else(|| anyhow::anyhow!("--controller {}: expected 1, 2, 3, fieldpilot or astar", a.controller))?;
+        Method::Apf(c.params(&base))
     };
     let sensor = if a.scan { SensorChoice::Scan { noise_std_m: 0.0 } } else { SensorChoice::Ideal };
     let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000 };

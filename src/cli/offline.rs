@@ -69,6 +69,8 @@ enum ControllerKind {
     Apf2,
     /// APF + DRL, controller 3 (no velocity terms).
     Apf3,
+    /// fieldpilot's method: controller 1 with the force shaped against stalls (issue #15).
+    Fieldpilot,
 }
 
 #[derive(Args, Debug)]
@@ -170,15 +172,17 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
                 ControllerKind::Drl => {
                     Box::new(fieldpilot::control::DrlCascade::shipped(model.clone())) as Box<dyn Controller>
                 }
-                ControllerKind::Apf1 | ControllerKind::Apf2 | ControllerKind::Apf3 => {
-                    use fieldpilot::control::apf::{ApfParams, ApfVariant};
-                    let variant = match a.controller {
-                        ControllerKind::Apf1 => ApfVariant::Full,
-                        ControllerKind::Apf2 => ApfVariant::NoRadialCancellation,
-                        _ => ApfVariant::NoVelocity,
+                ControllerKind::Apf1 | ControllerKind::Apf2 | ControllerKind::Apf3 | ControllerKind::Fieldpilot => {
+                    use fieldpilot::control::apf::ApfVariant;
+                    use fieldpilot::eval::tables::TableController;
+                    let c = match a.controller {
+                        ControllerKind::Apf1 => TableController::Paper(ApfVariant::Full),
+                        ControllerKind::Apf2 => TableController::Paper(ApfVariant::NoRadialCancellation),
+                        ControllerKind::Apf3 => TableController::Paper(ApfVariant::NoVelocity),
+                        _ => TableController::Fieldpilot(None),
                     };
                     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-                    let params = ApfParams { variant, ..apf_base };
+                    let params = c.params(&apf_base);
                     match fieldpilot::control::ApfDrlController::try_new(cascade, params) {
                         Ok(c) => Box::new(c) as Box<dyn Controller>,
                         Err(e) => {

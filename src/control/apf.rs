@@ -7,6 +7,7 @@
 //! for the time difference. Horizontal geometry only, as in the paper (cylinders are
 //! vertical; d_i is the horizontal distance).
 
+use super::fieldpilot::{FieldpilotParams, Repulsion, ShapeInfo, Shaper};
 use crate::error::ConfigError;
 use crate::math::Vec3;
 use crate::sensors::ProximityReading;
@@ -64,6 +65,9 @@ pub struct ApfParams {
     /// counter-clockwise (seen from above, ENU), so the vehicle slides round obstacles and out
     /// of U-shaped traps instead of stalling head-on. 0 = off (the paper's method).
     pub vortex_gain: f64,
+    /// Beyond the paper — fieldpilot's force shaping (corridor, chosen side, escape; see
+    /// [`crate::control::fieldpilot`]). `None` = the paper's Eq. (23).
+    pub fieldpilot: Option<FieldpilotParams>,
 }
 
 impl Default for ApfParams {
@@ -79,6 +83,7 @@ impl Default for ApfParams {
             min_distance_m: 1e-3,
             gnron_radius_m: 0.0,
             vortex_gain: 0.0,
+            fieldpilot: None,
         }
     }
 }
@@ -106,15 +111,38 @@ impl ApfParams {
                 return Err(ConfigError(format!("apf.{n} must be finite and >= 0 (got {v})")));
             }
         }
+        if let Some(fp) = &self.fieldpilot {
+            fp.validate()?;
+        }
         if self.min_distance_m >= self.sensing_range_m {
             return Err(ConfigError("apf.min_distance_m must be below apf.sensing_range_m".into()));
         }
         Ok(())
     }
 
+    /// fieldpilot's method (issue #15): controller 1 (Eq. 22–25 with the radial cancellation)
+    /// with fieldpilot's force shaping at its defaults.
+    pub fn fieldpilot() -> Self {
+        Self { fieldpilot: Some(FieldpilotParams::default()), ..Self::default() }
+    }
+
     /// The velocity scale ṽ/v̄ of Eq. (18).
     pub fn velocity_scale(&self) -> f64 {
         self.v_tilde_mps / self.v_bar_mps
+    }
+}
+
+impl Repulsion for ApfParams {
+    fn force_of(&self, p: &Vec3, r: &ProximityReading) -> Vec3 {
+        repulsive_force_of(p, r, self)
+    }
+
+    fn rate_of(&self, p: &Vec3, v: &Vec3, r: &ProximityReading) -> Vec3 {
+        repulsive_force_rate_of(p, v, r, self)
+    }
+
+    fn clip_m(&self) -> f64 {
+        self.clip_m
     }
 }
 
@@ -176,25 +204,26 @@ pub fn gnron_damping(e_d: &Vec3, a: &ApfParams) -> f64 {
 /// `g'(x) = −2λ/x³` (the Jacobian of F = −∇U is −H, so this is −Σ H_i v). A flat or
 /// unknown surface (R = ∞) keeps only the radial term.
 pub fn repulsive_force_rate(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], a: &ApfParams) -> Vec3 {
+    obstacles.iter().map(|r| repulsive_force_rate_of(p, v, r, a)).sum()
+}
+
+/// One reading's term of [`repulsive_force_rate`].
+pub fn repulsive_force_rate_of(p: &Vec3, v: &Vec3, r: &ProximityReading, a: &ApfParams) -> Vec3 {
     let vh = Vec3::new(v.x, v.y, 0.0);
-    let mut out = Vec3::zeros();
-    for r in obstacles {
-        let d_i = r.horizontal_distance_m.max(a.min_distance_m);
-        if d_i > a.sensing_range_m {
-            continue;
-        }
-        let Some(u) = away(p, r) else { continue };
-        let g = a.lambda * (1.0 / (d_i * d_i) - 1.0 / (a.sensing_range_m * a.sensing_range_m));
-        let g1 = -2.0 * a.lambda / (d_i * d_i * d_i);
-        let radial = u * (g1 * u.dot(&vh));
-        let tangential = if r.surface_radius_m.is_finite() {
-            (vh - u * u.dot(&vh)) * (g / (d_i + r.surface_radius_m))
-        } else {
-            Vec3::zeros()
-        };
-        out += radial + tangential;
+    let d_i = r.horizontal_distance_m.max(a.min_distance_m);
+    if d_i > a.sensing_range_m {
+        return Vec3::zeros();
     }
-    out
+    let Some(u) = away(p, r) else { return Vec3::zeros() };
+    let g = a.lambda * (1.0 / (d_i * d_i) - 1.0 / (a.sensing_range_m * a.sensing_range_m));
+    let g1 = -2.0 * a.lambda / (d_i * d_i * d_i);
+    let radial = u * (g1 * u.dot(&vh));
+    let tangential = if r.surface_radius_m.is_finite() {
+        (vh - u * u.dot(&vh)) * (g / (d_i + r.surface_radius_m))
+    } else {
+        Vec3::zeros()
+    };
+    radial + tangential
 }
 
 /// The radial/tangential frame and the pushed errors of Eq. (17) and (21).
@@ -249,6 +278,8 @@ pub struct ApfOutput {
     pub velocity_rad: f64,
     /// See `velocity_rad`.
     pub velocity_tan: f64,
+    /// fieldpilot's shaping, when on.
+    pub shape: Option<ShapeInfo>,
 }
 
 /// The APF layer of one vehicle: remembers the previous F_rep for the time difference.
@@ -256,6 +287,7 @@ pub struct ApfOutput {
 pub struct Apf {
     params: ApfParams,
     previous_force: Option<Vec3>,
+    shaper: Option<Shaper>,
 }
 
 impl Apf {
@@ -265,7 +297,7 @@ impl Apf {
     /// [`ConfigError`] for invalid parameters.
     pub fn try_new(params: ApfParams) -> Result<Self, ConfigError> {
         params.validate()?;
-        Ok(Self { params, previous_force: None })
+        Ok(Self { params, previous_force: None, shaper: params.fieldpilot.map(Shaper::new) })
     }
 
     /// The parameters.
@@ -276,6 +308,9 @@ impl Apf {
     /// Forgets the previous force (start of a flight).
     pub fn reset(&mut self) {
         self.previous_force = None;
+        if let Some(s) = &mut self.shaper {
+            s.reset();
+        }
     }
 
     /// One control step at position `p`, velocity `v`, error `e_d = p − p_d`, with the
@@ -283,9 +318,17 @@ impl Apf {
     /// no previous force, so its time-difference target velocity is zero.
     pub fn step(&mut self, p: &Vec3, v: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], dt: f64) -> ApfOutput {
         let a = &self.params;
-        let f = shaped_force(p, e_d, obstacles, a);
+        let (f, shape, shaped_rate) = match &mut self.shaper {
+            Some(s) => {
+                let (f, rate, info) = s.force(p, v, e_d, obstacles, a, dt);
+                (f, Some(info), Some(rate))
+            }
+            None => (shaped_force(p, e_d, obstacles, a), None, None),
+        };
         let v_tar = match (a.variant, a.target_velocity) {
             (ApfVariant::NoVelocity, _) => Vec3::zeros(),
+            // fieldpilot's shaping: its own analytic rate (its decisions move no target).
+            _ if shaped_rate.is_some() => shaped_rate.unwrap_or_default(),
             // The Hessian is that of Eq. (23); with the extras on it covers their Eq. 23 part.
             (_, TargetVelocityMethod::Hessian) => repulsive_force_rate(p, v, obstacles, a) * gnron_damping(e_d, a),
             (_, TargetVelocityMethod::TimeDifference) => self.previous_force.map_or(Vec3::zeros(), |f0| (f - f0) / dt),
@@ -293,7 +336,7 @@ impl Apf {
         self.previous_force = Some(f);
         let errors = pushed_errors(e_d, &f, a.clip_m);
         let (velocity_rad, velocity_tan) = velocity_entries(v, &v_tar, &errors, a);
-        ApfOutput { repulsive_force: f, target_velocity: v_tar, errors, velocity_rad, velocity_tan }
+        ApfOutput { repulsive_force: f, target_velocity: v_tar, errors, velocity_rad, velocity_tan, shape }
     }
 }
 

@@ -6,6 +6,7 @@
 pub mod apf;
 mod apf_drl;
 pub mod drl;
+pub mod fieldpilot;
 mod se3;
 
 pub use apf_drl::{ApfDrlController, natural_velocity};

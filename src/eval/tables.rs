@@ -61,6 +61,9 @@ pub enum Table {
     Single,
     /// Beyond the paper: GNRON damping, Hessian, vortex, realistic sensor.
     Extras,
+    /// fieldpilot's method beside the paper's controller 1 in every scenario and sensor
+    /// (issue #15).
+    Beyond,
 }
 
 impl Table {
@@ -72,6 +75,7 @@ impl Table {
             "5" => Some(Self::ClipSweep),
             "6" => Some(Self::Single),
             "extras" => Some(Self::Extras),
+            "beyond" => Some(Self::Beyond),
             _ => None,
         }
     }
@@ -84,6 +88,7 @@ impl Table {
             Self::ClipSweep => "table5",
             Self::Single => "table6",
             Self::Extras => "extras",
+            Self::Beyond => "beyond",
         }
     }
 }
@@ -94,6 +99,47 @@ pub fn variant_number(v: ApfVariant) -> usize {
         ApfVariant::Full => 1,
         ApfVariant::NoRadialCancellation => 2,
         ApfVariant::NoVelocity => 3,
+    }
+}
+
+/// A controller of the tables: one of the paper's three, or fieldpilot's method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TableController {
+    /// The paper's controller 1, 2 or 3.
+    Paper(ApfVariant),
+    /// fieldpilot's method (controller 1 with [`crate::control::fieldpilot`]'s shaping);
+    /// `None`: its defaults.
+    Fieldpilot(Option<crate::control::fieldpilot::FieldpilotParams>),
+}
+
+impl TableController {
+    /// `1`, `2`, `3` or `fieldpilot`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "fieldpilot" | "fp" => Some(Self::Fieldpilot(None)),
+            k => k.parse::<usize>().ok().and_then(variant_of).map(Self::Paper),
+        }
+    }
+
+    /// Its APF parameters on top of `base` (λ, d, d_c, v̄, ṽ and the switches).
+    pub fn params(self, base: &ApfParams) -> ApfParams {
+        match self {
+            Self::Paper(v) => ApfParams { variant: v, fieldpilot: None, ..*base },
+            Self::Fieldpilot(fp) => ApfParams {
+                variant: ApfVariant::Full,
+                fieldpilot: Some(fp.or(base.fieldpilot).unwrap_or_default()),
+                ..*base
+            },
+        }
+    }
+}
+
+/// The name of a cell's controller in the tables, and the paper's controller its row is
+/// compared with (fieldpilot's method: controller 1, which it builds on).
+fn controller_of(a: &ApfParams) -> (String, usize) {
+    match a.fieldpilot {
+        Some(_) => ("fieldpilot".into(), 1),
+        None => (variant_number(a.variant).to_string(), variant_number(a.variant)),
     }
 }
 
@@ -115,27 +161,35 @@ fn apf_cell(label: String, scenario: Scenario, a: ApfParams) -> Cell {
 
 /// The cells of a table. `base` carries λ, d, d_c, v̄, ṽ and options; `envs` and
 /// `variants` restrict the crossing table (empty = the paper's).
-pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], variants: &[ApfVariant]) -> Vec<Cell> {
+pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers: &[TableController]) -> Vec<Cell> {
     let envs = if envs.is_empty() { PAPER_ENVIRONMENTS.to_vec() } else { envs.to_vec() };
-    let variants = if variants.is_empty() { VARIANTS.to_vec() } else { variants.to_vec() };
-    let with = |v: ApfVariant| ApfParams { variant: v, ..*base };
+    let variants: Vec<TableController> = if controllers.is_empty() {
+        VARIANTS.iter().map(|&v| TableController::Paper(v)).collect()
+    } else {
+        controllers.to_vec()
+    };
+    let with = |v: ApfVariant| ApfParams { variant: v, fieldpilot: None, ..*base };
+    // Cell labels (in the CSV and JSON lines): `c1`…`c3` for the paper's, `fieldpilot`.
+    let label = |c: TableController| match c {
+        TableController::Paper(v) => format!("c{}", variant_number(v)),
+        TableController::Fieldpilot(_) => "fieldpilot".to_string(),
+    };
     match table {
         Table::Crossing => envs
             .iter()
             .flat_map(|&(d_min_m, n)| {
-                variants.iter().map(move |&v| {
+                variants.iter().map(move |&c| {
                     apf_cell(
-                        format!("({d_min_m}, {n}) c{}", variant_number(v)),
+                        format!("({d_min_m}, {n}) {}", label(c)),
                         Scenario::Crossing { d_min_m, n },
-                        with(v),
+                        c.params(base),
                     )
                 })
             })
             .collect(),
-        Table::Trap => variants
-            .iter()
-            .map(|&v| apf_cell(format!("trap c{}", variant_number(v)), Scenario::Trap, with(v)))
-            .collect(),
+        Table::Trap => {
+            variants.iter().map(|&c| apf_cell(format!("trap {}", label(c)), Scenario::Trap, c.params(base))).collect()
+        }
         Table::ClipSweep => PAPER_TABLE5
             .iter()
             .map(|&(clip_m, _, _)| Cell {
@@ -149,6 +203,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], variants: &[
             .collect(),
         Table::Single => vec![
             apf_cell("APF + TD3".into(), Scenario::Single, with(ApfVariant::Full)),
+            apf_cell("fieldpilot".into(), Scenario::Single, TableController::Fieldpilot(None).params(base)),
             Cell {
                 label: "A* + SE(3)".into(),
                 scenario: Scenario::Single,
@@ -158,6 +213,33 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], variants: &[
             },
             apf_cell("Controller 3".into(), Scenario::Single, with(ApfVariant::NoVelocity)),
         ],
+        Table::Beyond => {
+            let scenarios = envs
+                .iter()
+                .map(|&(d_min_m, n)| Scenario::Crossing { d_min_m, n })
+                .chain([Scenario::Trap, Scenario::Single]);
+            let sensors = [
+                SensorChoice::Ideal,
+                SensorChoice::Scan { noise_std_m: 0.0 },
+                SensorChoice::Scan { noise_std_m: 0.02 },
+            ];
+            let mut out = Vec::new();
+            for scenario in scenarios {
+                for sensor in sensors {
+                    for c in [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot(None)] {
+                        out.push(Cell {
+                            sensor,
+                            ..apf_cell(
+                                format!("{} {} {}", scenario.label(), sensor_label(&sensor), label(c)),
+                                scenario,
+                                c.params(base),
+                            )
+                        });
+                    }
+                }
+            }
+            out
+        }
         Table::Extras => {
             let full = with(ApfVariant::Full);
             let mut out = Vec::new();
@@ -190,6 +272,15 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], variants: &[
     }
 }
 
+/// `ideal`, `scan`, `scan 2 cm`.
+pub fn sensor_label(s: &SensorChoice) -> String {
+    match *s {
+        SensorChoice::Ideal => "ideal".into(),
+        SensorChoice::Scan { noise_std_m: 0.0 } => "scan".into(),
+        SensorChoice::Scan { noise_std_m } => format!("scan {} cm", noise_std_m * 100.0),
+    }
+}
+
 fn f3(x: f64) -> String {
     if x.is_finite() { format!("{x:.3}") } else { "–".into() }
 }
@@ -205,10 +296,11 @@ fn env_of(c: &Cell) -> Option<usize> {
     }
 }
 
-fn variant_of_cell(c: &Cell) -> Option<usize> {
+/// The cell's controller name and the paper's controller it is compared with.
+fn variant_of_cell(c: &Cell) -> (String, usize) {
     match c.method {
-        Method::Apf(a) => Some(variant_number(a.variant)),
-        Method::AstarSe3(_) => None,
+        Method::Apf(a) => controller_of(&a),
+        Method::AstarSe3(_) => ("A* + SE(3)".into(), 0),
     }
 }
 
@@ -232,11 +324,11 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         Table::Crossing => {
             s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
-                let k = variant_of_cell(c).unwrap_or(0);
+                let (name, k) = variant_of_cell(c);
                 let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
                 let _ = writeln!(
                     s,
-                    "| {} | {k} | {} ({}) | {} | {} ({}) | {} | {} ({}) |",
+                    "| {} | {name} | {} ({}) | {} | {} ({}) | {} | {} ({}) |",
                     c.scenario.label(),
                     f3(m.scr()),
                     p.map_or("–".into(), |p| f3(p.0)),
@@ -250,11 +342,11 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             }
             s.push_str("\n**Table 3** — mean number of sharp turns (|κ| > 1000, Eq. 26) over successful vehicles\n\n| (d_min, N) | controller | sharp turns (paper) | mean abs κ 1/m |\n|---|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
-                let k = variant_of_cell(c).unwrap_or(0);
+                let (name, k) = variant_of_cell(c);
                 let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
                 let _ = writeln!(
                     s,
-                    "| {} | {k} | {} ({}) | {} |",
+                    "| {} | {name} | {} ({}) | {} |",
                     c.scenario.label(),
                     f2(m.sharp_turns),
                     p.map_or("–".into(), |p| f3(p.2)),
@@ -263,11 +355,11 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             }
             s.push_str("\n**Table 7** — GNRON cases: vehicles that failed the 0.1 m criterion but came within 0.3 m\n\n| (d_min, N) | controller | GNRON vehicles (paper, of its 1000 trials) |\n|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
-                let k = variant_of_cell(c).unwrap_or(0);
+                let (name, k) = variant_of_cell(c);
                 let p = env_of(c).and_then(|i| PAPER_TABLE7.get(k.wrapping_sub(1)).map(|row| row[i]));
                 let _ = writeln!(
                     s,
-                    "| {} | {k} | {} ({}) |",
+                    "| {} | {name} | {} ({}) |",
                     c.scenario.label(),
                     m.gnron,
                     p.map_or("–".into(), |p| p.to_string())
@@ -277,11 +369,11 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         Table::Trap => {
             s.push_str("**Table 4** — triangular trap: overshooting trials (a vehicle > 10 m from its target), trapped trials (a vehicle ends within 4 m of the origin)\n\n| controller | overshooting (paper /1000) | trapped (paper /1000) | SCR per vehicle | ART s | collided | timed out |\n|---|---|---|---|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
-                let k = variant_of_cell(c).unwrap_or(0);
+                let (name, k) = variant_of_cell(c);
                 let p = PAPER_TABLE4.get(k.wrapping_sub(1));
                 let _ = writeln!(
                     s,
-                    "| {k} | {} ({}) | {} ({}) | {} | {} | {} | {} |",
+                    "| {name} | {} ({}) | {} ({}) | {} | {} | {} | {} |",
                     m.overshoot_trials,
                     p.map_or("–".into(), |p| p.0.to_string()),
                     m.trapped_trials,
@@ -332,6 +424,41 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             }
             s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
         }
+        Table::Beyond => {
+            s.push_str("**fieldpilot's method beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR fieldpilot | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | overshoot, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n");
+            for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
+                let [c1, _] = pair else { continue };
+                let [a, b] = m else { continue };
+                let paper = match c1.scenario {
+                    Scenario::Crossing { .. } => env_of(c1).map(|i| f3(PAPER_TABLE2[i][0].0)),
+                    Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
+                    Scenario::Trap => None,
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | **{}** | {} | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} | {}, {} / {}, {} |",
+                    c1.scenario.label(),
+                    sensor_label(&c1.sensor),
+                    f3(a.scr()),
+                    f3(b.scr()),
+                    paper.unwrap_or_else(|| "–".into()),
+                    a.collided,
+                    b.collided,
+                    a.timed_out,
+                    a.stalled,
+                    b.timed_out,
+                    b.stalled,
+                    f2(a.art_s),
+                    f2(b.art_s),
+                    f2(a.sharp_turns),
+                    f2(b.sharp_turns),
+                    a.overshoot_trials,
+                    a.trapped_trials,
+                    b.overshoot_trials,
+                    b.trapped_trials
+                );
+            }
+        }
         Table::Extras => {
             s.push_str("**Beyond the paper** — each switch on top of controller 1, on the same worlds\n\n| cell | SCR per vehicle | all reached | ART s | sharp turns | GNRON | overshoot trials | trapped trials | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
@@ -368,10 +495,20 @@ mod tests {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let cascade = DrlCascade::shipped(model.clone());
         let base = ApfParams::default();
-        for (table, expect_cells) in
-            [(Table::Crossing, 2), (Table::Trap, 2), (Table::ClipSweep, 8), (Table::Single, 3), (Table::Extras, 24)]
-        {
-            let mut c = cells(table, &base, &[(0.9, 9)], &[ApfVariant::Full, ApfVariant::NoVelocity]);
+        for (table, expect_cells) in [
+            (Table::Crossing, 2),
+            (Table::Trap, 2),
+            (Table::ClipSweep, 8),
+            (Table::Single, 4),
+            (Table::Extras, 24),
+            (Table::Beyond, 18),
+        ] {
+            let mut c = cells(
+                table,
+                &base,
+                &[(0.9, 9)],
+                &[TableController::Paper(ApfVariant::Full), TableController::Paper(ApfVariant::NoVelocity)],
+            );
             assert_eq!(c.len(), expect_cells, "{table:?}");
             if table != Table::Crossing {
                 c.truncate(2); // keep the test fast; every kind of cell is still covered below
@@ -383,6 +520,9 @@ mod tests {
             assert!(one.iter().all(|r| !r.vehicles.is_empty()));
             let md = markdown(table, &e, &one);
             assert!(md.contains("| ") && md.contains("paper") || table == Table::Extras, "{md}");
+            if table == Table::Beyond {
+                assert_eq!(md.matches("\n| (0.9, 9) | ideal |").count(), 1, "one row per controller pair: {md}");
+            }
         }
     }
 
@@ -393,7 +533,8 @@ mod tests {
         let single = cells(Table::Single, &ApfParams::default(), &[], &[]);
         let extras = cells(Table::Extras, &ApfParams::default(), &[], &[]);
         let scan = extras.iter().find(|c| matches!(c.sensor, SensorChoice::Scan { .. })).unwrap().clone();
-        let e = Experiment { cells: vec![single[1].clone(), scan], trials: 1, seed: 2, threads: 2 };
+        let astar = single.iter().find(|c| matches!(c.method, Method::AstarSe3(_))).unwrap().clone();
+        let e = Experiment { cells: vec![astar, scan], trials: 1, seed: 2, threads: 2 };
         let r = run(&model, &cascade, &e, &|_, _| {});
         assert_eq!(r[0].vehicles.len(), 1);
         assert!(r[0].vehicles[0].outcome.is_success(), "A* + SE(3) reaches: {:?}", r[0].vehicles[0]);
