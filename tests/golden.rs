@@ -59,8 +59,8 @@ fn golden_fly_default_run_in_process() {
         .iter()
         .enumerate()
         .map(|(i, v)| {
-            // The paper's controller 1, pinned: the bridge's default became fieldpilot's
-            // method (issue #15); this digest keeps guarding the reproduction.
+            // The paper's controller 1, pinned whatever the bridge's default (fieldpilot's
+            // method is a parameter away, issue #15): this digest guards the reproduction.
             let c = BridgeConfig { apf: ApfParams::default(), ..BridgeConfig::new((i + 1) as u8) };
             let mut b = Bridge::try_new(c, model.clone()).unwrap();
             let home = Vec3::new(v.start_m[0], v.start_m[1], world.room.floor_m);

@@ -28,7 +28,10 @@ const EPOCH_US: u64 = 1_797_292_800_000_000;
 const GOAL_NED: [f64; 3] = [-3.0, 0.0, -2.5];
 
 fn bridge() -> Bridge {
-    let mut b = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    // The paper's controller 1, as when the log and its digest were made, pinned whatever
+    // the bridge's default.
+    let c = BridgeConfig { apf: fieldpilot::control::apf::ApfParams::default(), ..BridgeConfig::new(1) };
+    let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
     b.set_goal(fieldpilot::frames::ned_to_enu(&Vec3::from(GOAL_NED)), 0.0, &mut Vec::new());
     b
 }

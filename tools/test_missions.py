@@ -13,7 +13,11 @@ import pytest
 import run_mission
 from pymavlink import mavutil
 
-MISSIONS = sorted(glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")))
+# dense_forest.plan is the paper's controller 1 failing (it stalls, issue #15): flown by its own
+# tests below, with fieldpilot's method and with the default.
+MISSIONS = sorted(p for p in glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan"))
+                  if os.path.basename(p) != "dense_forest.plan")
+DENSE = os.path.join(fpmav.ROOT, "missions", "dense_forest.plan")
 
 
 def world_of(plan):
@@ -27,6 +31,25 @@ def test_there_are_missions():
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
 def test_every_mission_succeeds_without_collision(plan):
     assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "90"]) == 0
+
+
+def test_the_densest_forest_is_flown_to_its_landing_by_fieldpilots_method():
+    # A (0.7, 15) forest in which the paper's controller 1 parks all three vehicles in front of
+    # gaps; lockstep, no faults (under combined faults the method collided in 1 of 10 runs:
+    # docs/fieldpilot.md, why it is not the default yet).
+    assert run_mission.main([DENSE, "--world", world_of(DENSE), "--timeout", "90",
+                             "--bridge-arg=--controller", "--bridge-arg=fieldpilot"]) == 0
+
+
+def test_a_stall_is_said_and_after_fp_stall_hold_t_the_bridge_hands_back_in_hold(capsys):
+    # The default (the paper's controller 1) stalls in the same forest: the bridge says so after
+    # FP_STALL_T (2 s) and, FP_STALL_HOLD_T later (10 s here), hands the vehicle back in Hold.
+    rc = run_mission.main([DENSE, "--world", world_of(DENSE), "--timeout", "12",
+                           "--bridge-arg=--param", "--bridge-arg=FP_STALL_HOLD_T=10"])
+    out = capsys.readouterr().out
+    assert rc == 1, "controller 1 does not get through"
+    assert "no progress for 2 s" in out and "no progress, handing back (hold)" in out, out[-3000:]
+    assert "[1:1] Hold mode" in out, out[-3000:]
 
 
 def test_the_same_trial_in_process_has_the_same_outcome():

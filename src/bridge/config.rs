@@ -65,8 +65,8 @@ pub struct BridgeConfig {
     /// default) may keep it when the bridge falls silent (s): set on the autopilot when its
     /// own is longer; 0 = leave the autopilot's alone. 0.5 = `stale_s`, PX4's COM_OF_LOSS_T is 1.
     pub setpoint_timeout_s: f64,
-    /// APF parameters and variant; by default fieldpilot's method (issue #15), the paper's
-    /// controllers with `FP_VARIANT` 1–3.
+    /// APF parameters and variant: the paper's controller 1 by default; fieldpilot's method
+    /// (issue #15) with `FP_VARIANT` 4 — not the default yet: it collides more often (docs/fieldpilot.md).
     pub apf: ApfParams,
     /// No progress towards the goal for this long (s of the autopilot's time) is a stall:
     /// said in a STATUSTEXT and in FIELDPILOT_APF_STATUS, and fieldpilot's method escapes.
@@ -109,7 +109,7 @@ impl BridgeConfig {
         if self.tilt_rate_radps >= 0.0 { self.tilt_rate_radps } else { profile.tilt_rate_radps() }
     }
 
-    /// fieldpilot's method for system `sysid`, attitude output, closest-point obstacles.
+    /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
     pub fn new(sysid: u8) -> Self {
         Self {
             target_system: sysid,
@@ -120,7 +120,7 @@ impl BridgeConfig {
             no_proximity_ok: false,
             tilt_rate_radps: -1.0,
             setpoint_timeout_s: 0.5,
-            apf: ApfParams::fieldpilot(),
+            apf: ApfParams::default(),
             stall_t_s: 2.0,
             stall_hold_t_s: 60.0,
             output: Output::Attitude,

@@ -374,9 +374,9 @@ fn regress_7_an_autopilot_reboot_left_the_bridge_holding_for_ever() {
 
 #[test]
 fn no_progress_for_fp_stall_t_is_said_and_after_fp_stall_hold_t_the_vehicle_is_handed_back_in_hold() {
-    let mut c = BridgeConfig::new(1);
+    let mut c = params::assign(&BridgeConfig::new(1), "FP_VARIANT=4").unwrap();
     c.stall_hold_t_s = 5.0;
-    assert_eq!(c.apf.fieldpilot.map(|f| f.stall_time_s), Some(c.stall_t_s), "fieldpilot's method by default");
+    assert_eq!(c.apf.fieldpilot.map(|f| f.stall_time_s), Some(c.stall_t_s));
     let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
     let mut out = Vec::new();
     b.handle(&hb(6, true), 1, 1, 0.0, &mut out);

@@ -40,9 +40,9 @@ pub(crate) enum SensorArg {
 /// Options shared by `bridge` and `fly`.
 #[derive(Args, Debug)]
 pub(crate) struct BridgeOpts {
-    /// The controller: `fieldpilot` (fieldpilot's method, the default) or the paper's
-    /// variant 1, 2 or 3.
-    #[arg(long, alias = "variant", default_value = "fieldpilot")]
+    /// The controller: the paper's variant 1 (the default), 2 or 3, or `fieldpilot`
+    /// (fieldpilot's method: no stalls in front of gaps, more collisions; docs/fieldpilot.md).
+    #[arg(long, alias = "variant", default_value = "1")]
     pub(crate) controller: String,
     /// What to send.
     #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]

@@ -425,7 +425,7 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
         }
         Table::Beyond => {
-            s.push_str("**fieldpilot's method beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR fieldpilot | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | overshoot, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n");
+            s.push_str("**fieldpilot's method beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR fieldpilot | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n");
             for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
                 let [c1, _] = pair else { continue };
                 let [a, b] = m else { continue };
@@ -434,9 +434,17 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
                     Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
                     Scenario::Trap => None,
                 };
+                // Overshooting and trapped are the trap's measures (Table 4); elsewhere "–".
+                let trap = |m: &Summary| {
+                    if c1.scenario == Scenario::Trap {
+                        format!("{}, {}", m.overshoot_trials, m.trapped_trials)
+                    } else {
+                        "–".into()
+                    }
+                };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | **{}** | {} | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} | {}, {} / {}, {} |",
+                    "| {} | {} | {} | **{}** | {} | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} | {} / {} |",
                     c1.scenario.label(),
                     sensor_label(&c1.sensor),
                     f3(a.scr()),
@@ -452,10 +460,8 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
                     f2(b.art_s),
                     f2(a.sharp_turns),
                     f2(b.sharp_turns),
-                    a.overshoot_trials,
-                    a.trapped_trials,
-                    b.overshoot_trials,
-                    b.trapped_trials
+                    trap(a),
+                    trap(b)
                 );
             }
         }
