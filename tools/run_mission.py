@@ -61,9 +61,8 @@ def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), 
     if gcs.wait_heartbeat(timeout=10) is None:
         raise RuntimeError("no heartbeat from the sim")
     # The GCS link streams attitude and positions at 50 Hz simulated (PX4 SITL's rates), 500 Hz
-    # of wall time each at 10x: more than this script reads on a busy machine, and the kernel
-    # then drops whatever waits, a COMMAND_ACK or a STATUSTEXT among them (UDP RcvbufErrors).
-    # This script needs none of them fast: 2 Hz, asked as a ground station asks.
+    # of wall time each at 10x. This script reads none of them: 2 Hz, asked as a ground station
+    # asks, so it parses less (it did not measurably change the machine's UDP receive drops).
     for mid in (MC.MAVLINK_MSG_ID_ATTITUDE, MC.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                 MC.MAVLINK_MSG_ID_LOCAL_POSITION_NED, MC.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
         if fpmav.command(gcs, MC.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 500_000) != MC.MAV_RESULT_ACCEPTED:

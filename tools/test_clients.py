@@ -192,6 +192,35 @@ def test_mavsdk_flies_params_takeoff_offboard_qgc_mission_goto_land_rtl():
     assert any(t.startswith("Warning: item 6 has no altitude") and t.endswith("current one") for t in texts), texts
 
 
+async def mavsdk_failure_injection(port):
+    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+    from mavsdk.asyncio.plugins.failure import FailureAsync
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.plugins.failure import FailureError, FailureType, FailureUnit
+
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await m.first_autopilot(timeout_s=10.0)
+        assert system is not None, "MAVSDK discovered no autopilot"
+        par = ParamAsync(system)
+        # MAVSDK reads SYS_FAILURE_EN when its failure plugin starts: enable it first, as on PX4.
+        await par.set_param_int("SYS_FAILURE_EN", 1)
+        assert await par.get_param_int("SYS_FAILURE_EN") == 1
+        failure = FailureAsync(system)
+        await failure.inject(FailureUnit.SENSOR_DISTANCE_SENSOR, FailureType.OFF, 0)
+        with pytest.raises(FailureError, match="UNSUPPORTED"):
+            await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        await failure.inject(FailureUnit.SENSOR_DISTANCE_SENSOR, FailureType.OK, 0)
+
+
+def test_mavsdk_failure_plugin_fails_and_restores_the_distance_sensor():
+    # MAVSDK's failure plugin (PX4's failure injection, MAV_CMD_INJECT_FAILURE) against the sim.
+    port = fpmav.free_udp_port()
+    with fpmav.SimProcess("--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", port,
+                          "--gcs-remote", fpmav.free_udp_port()):
+        asyncio.run(asyncio.wait_for(mavsdk_failure_injection(port), 60))
+
+
 # ----------------------------------------------------------------------------------- MAVProxy
 
 MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")

@@ -179,7 +179,7 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
                         ControllerKind::Apf1 => TableController::Paper(ApfVariant::Full),
                         ControllerKind::Apf2 => TableController::Paper(ApfVariant::NoRadialCancellation),
                         ControllerKind::Apf3 => TableController::Paper(ApfVariant::NoVelocity),
-                        _ => TableController::Fieldpilot(None),
+                        _ => TableController::Fieldpilot,
                     };
                     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
                     let params = c.params(&apf_base);

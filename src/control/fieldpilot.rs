@@ -76,11 +76,6 @@ pub struct FieldpilotParams {
     /// rules decide in steps (a side chosen, an escape started), and their time difference
     /// would reach the DRL states as a target velocity spike through Eq. (22).
     pub shaping_rate_mps: f64,
-    /// Adaptive d_c: within this distance of the nearest obstacle the attraction shrinks (m;
-    /// 0 = off).
-    pub slow_within_m: f64,
-    /// Adaptive d_c: the share of the attraction left at contact.
-    pub slow_min_share: f64,
     /// Below this horizontal speed the shaping acts in full (m/s).
     pub slow_mps: f64,
     /// At and above this speed the shaping is off, the paper's force alone (m/s; at most
@@ -112,8 +107,6 @@ impl Default for FieldpilotParams {
             escape_push_m: 0.6,
             near_goal_m: 0.5,
             shaping_rate_mps: 1.0,
-            slow_within_m: 0.0,
-            slow_min_share: 0.4,
             slow_mps: 0.8,
             fast_mps: 1.5,
             keep_clear_m: 0.15,
@@ -141,8 +134,6 @@ impl FieldpilotParams {
             ("escape_push_m", self.escape_push_m),
             ("near_goal_m", self.near_goal_m),
             ("shaping_rate_mps", self.shaping_rate_mps),
-            ("slow_within_m", self.slow_within_m),
-            ("slow_min_share", self.slow_min_share),
             ("slow_mps", self.slow_mps),
             ("fast_mps", self.fast_mps),
             ("keep_clear_m", self.keep_clear_m),
@@ -164,7 +155,17 @@ impl FieldpilotParams {
 /// A cylinder (finite surface radius) is judged by its circle, anything else by its
 /// closest point.
 pub fn blocking_weight(p: &Vec3, ahead: &Vec3, length_m: f64, r: &ProximityReading, fp: &FieldpilotParams) -> f64 {
-    let (centre, radius) = circle_of(p, r);
+    weight_of_circle(p, ahead, length_m, circle_of(p, r), fp)
+}
+
+/// [`blocking_weight`] for an obstacle circle already found.
+fn weight_of_circle(
+    p: &Vec3,
+    ahead: &Vec3,
+    length_m: f64,
+    (centre, radius): (Vec3, f64),
+    fp: &FieldpilotParams,
+) -> f64 {
     let rel = Vec3::new(centre.x - p.x, centre.y - p.y, 0.0);
     let s = rel.dot(ahead).clamp(0.0, length_m.max(0.0));
     let clearance = (rel - ahead * s).norm() - radius;
@@ -224,8 +225,6 @@ pub struct ShapeInfo {
     pub blocking: usize,
     /// An escape is in force.
     pub escaping: bool,
-    /// Seconds without progress.
-    pub stalled_s: f64,
 }
 
 impl Shaper {
@@ -244,11 +243,6 @@ impl Shaper {
             last_blocked_s: f64::NEG_INFINITY,
             escapes: 0,
         }
-    }
-
-    /// The parameters.
-    pub fn params(&self) -> &FieldpilotParams {
-        &self.params
     }
 
     /// Forgets everything (a new flight or a new target).
@@ -293,9 +287,10 @@ impl Shaper {
             }
             lateral += fi.dot(&t);
             raw += fi;
+            let circle = circle_of(p, r);
             let b = if fp.corridor || fp.side_gain > 0.0 {
-                let to_goal = blocking_weight(p, &ahead, goal_m, r, &fp);
-                let moving = blocking_weight(p, &heading, speed * fp.lookahead_s, r, &fp);
+                let to_goal = weight_of_circle(p, &ahead, goal_m, circle, &fp);
+                let moving = weight_of_circle(p, &heading, speed * fp.lookahead_s, circle, &fp);
                 to_goal.max(moving)
             } else {
                 0.0
@@ -312,22 +307,12 @@ impl Shaper {
             }
             if b > 0.0 {
                 blocking += 1;
-                let (centre, _) = circle_of(p, r);
-                let offset = (centre - p).dot(&t);
+                let offset = (circle.0 - p).dot(&t);
                 side_evidence -= b * fi.norm() * offset.signum() * offset.abs().min(1.0);
                 side_push += b * fi.norm();
             }
         }
         f += h * pass_back.min(fp.pass_back_share * a.clip_m());
-        // Adaptive d_c: closer than `slow_within_m` to anything, the attraction of Eq. (21)
-        // shrinks (to `slow_min_share` of d_c at contact), so the vehicle threads clutter
-        // slowly instead of bouncing through it at v̄.
-        if fp.slow_within_m > 0.0 {
-            let nearest = obstacles.iter().map(|r| r.horizontal_distance_m).fold(f64::INFINITY, f64::min);
-            let k = (nearest / fp.slow_within_m).clamp(fp.slow_min_share, 1.0);
-            let pull = e_d.dot(&h).clamp(0.0, a.clip_m());
-            f += h * (pull * (1.0 - k));
-        }
         if fp.side_gain > 0.0 && side_push > 0.0 {
             // The side is chosen when something first blocks the way and kept while the way
             // stays blocked (a side chosen anew at every step dithers between two
@@ -390,7 +375,7 @@ impl Shaper {
         let step = extra - self.extra;
         let max_step = fp.shaping_rate_mps * dt;
         self.extra += if step.norm() > max_step { step * (max_step / step.norm()) } else { step };
-        (raw + self.extra, rate, ShapeInfo { blocking, escaping: self.escape.is_some(), stalled_s })
+        (raw + self.extra, rate, ShapeInfo { blocking, escaping: self.escape.is_some() })
     }
 
     /// Tracks the best distance to the target; returns the time without progress.

@@ -107,16 +107,16 @@ pub fn variant_number(v: ApfVariant) -> usize {
 pub enum TableController {
     /// The paper's controller 1, 2 or 3.
     Paper(ApfVariant),
-    /// fieldpilot's method (controller 1 with [`crate::control::fieldpilot`]'s shaping);
-    /// `None`: its defaults.
-    Fieldpilot(Option<crate::control::fieldpilot::FieldpilotParams>),
+    /// fieldpilot's method (controller 1 with [`crate::control::fieldpilot`]'s shaping): the
+    /// base's settings of it, or its defaults.
+    Fieldpilot,
 }
 
 impl TableController {
     /// `1`, `2`, `3` or `fieldpilot`.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
-            "fieldpilot" | "fp" => Some(Self::Fieldpilot(None)),
+            "fieldpilot" | "fp" => Some(Self::Fieldpilot),
             k => k.parse::<usize>().ok().and_then(variant_of).map(Self::Paper),
         }
     }
@@ -125,11 +125,9 @@ impl TableController {
     pub fn params(self, base: &ApfParams) -> ApfParams {
         match self {
             Self::Paper(v) => ApfParams { variant: v, fieldpilot: None, ..*base },
-            Self::Fieldpilot(fp) => ApfParams {
-                variant: ApfVariant::Full,
-                fieldpilot: Some(fp.or(base.fieldpilot).unwrap_or_default()),
-                ..*base
-            },
+            Self::Fieldpilot => {
+                ApfParams { variant: ApfVariant::Full, fieldpilot: Some(base.fieldpilot.unwrap_or_default()), ..*base }
+            }
         }
     }
 }
@@ -172,7 +170,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
     // Cell labels (in the CSV and JSON lines): `c1`…`c3` for the paper's, `fieldpilot`.
     let label = |c: TableController| match c {
         TableController::Paper(v) => format!("c{}", variant_number(v)),
-        TableController::Fieldpilot(_) => "fieldpilot".to_string(),
+        TableController::Fieldpilot => "fieldpilot".to_string(),
     };
     match table {
         Table::Crossing => envs
@@ -203,7 +201,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
             .collect(),
         Table::Single => vec![
             apf_cell("APF + TD3".into(), Scenario::Single, with(ApfVariant::Full)),
-            apf_cell("fieldpilot".into(), Scenario::Single, TableController::Fieldpilot(None).params(base)),
+            apf_cell("fieldpilot".into(), Scenario::Single, TableController::Fieldpilot.params(base)),
             Cell {
                 label: "A* + SE(3)".into(),
                 scenario: Scenario::Single,
@@ -226,7 +224,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
             let mut out = Vec::new();
             for scenario in scenarios {
                 for sensor in sensors {
-                    for c in [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot(None)] {
+                    for c in [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot] {
                         out.push(Cell {
                             sensor,
                             ..apf_cell(
