@@ -17,7 +17,15 @@ use fieldpilot::world::scenario::{CrossingParams, crossing};
 use std::hint::black_box;
 use std::time::Instant;
 
+/// `cargo bench --bench core -- PATTERN` runs only the cases whose name contains PATTERN.
+fn selected(name: &str) -> bool {
+    std::env::args().skip(1).find(|a| !a.starts_with('-')).is_none_or(|p| name.contains(&p))
+}
+
 fn bench(name: &str, batches: usize, per_batch: usize, mut f: impl FnMut()) {
+    if !selected(name) {
+        return;
+    }
     for _ in 0..per_batch.min(1000) {
         f();
     }
@@ -92,6 +100,26 @@ fn main() {
         actor.forward_one(black_box(&x), &mut y);
         black_box(&y);
     });
+    // Issue #16: the interleaved kernel beside the one-at-a-time reference above, per
+    // call of an odd actor for two states (four evaluations), AVX build and portable one.
+    let odd = fieldpilot::nn::Policy { net: actor.clone(), odd: true };
+    let x2 = [-0.1f32, 0.4, 0.2, -0.05, 0.01, 0.3];
+    bench("odd actor, 2 states one at a time (4 evaluations)", 31, 50_000, || {
+        black_box((odd.eval1(black_box(&x)), odd.eval1(black_box(&x2))));
+    });
+    bench("odd actor, 2 states interleaved (4 evaluations)", 31, 50_000, || {
+        black_box(odd.eval_n([black_box(&x[..]), black_box(&x2[..])]));
+    });
+    let mut lanes = [[0f32; fieldpilot::nn::lanes::MAX_IN]; 4];
+    for (k, l) in lanes.iter_mut().enumerate() {
+        l[..6].copy_from_slice(if k % 2 == 0 { &x } else { &x2 });
+    }
+    let mut ys = [0f32; 4];
+    bench("the same 4 interleaved, portable build", 31, 50_000, || {
+        fieldpilot::nn::lanes::forward_lanes_portable(black_box(&actor), black_box(&lanes), &mut ys);
+        black_box(&ys);
+    });
+    println!("  (AVX build in use: {})", fieldpilot::nn::lanes::avx_enabled());
 
     let mut agent = Td3::new(6, 1, Td3Config::default(), 0, "bench");
     let mut buf = ReplayBuffer::new(6, 1, 10_000);
@@ -104,6 +132,17 @@ fn main() {
     bench("TD3 update, batch 512, 6-dim state (2 critics, actor every 2nd)", 11, 50, || {
         black_box(agent.update(&buf));
     });
+    // Issue #16: the reference kernel (above: the default is now the fused one) beside the
+    // fused one, two rounds alternating; the odd actor doubles its batch (the horizontal net).
+    for round in 1..=2 {
+        for kernel in [fieldpilot::nn::Kernel::Reference, fieldpilot::nn::Kernel::Fused] {
+            let cfg = Td3Config { kernel, odd_actor: true, ..Td3Config::default() };
+            let mut agent = Td3::new(6, 1, cfg, 0, "bench");
+            bench(&format!("TD3 update, odd actor, {} kernel, round {round}", kernel.name()), 11, 50, || {
+                black_box(agent.update(&buf));
+            });
+        }
+    }
 
     let open = world.without_cylinders();
     bench("trial: 3 × SE(3) crossing, no cylinders", 11, 3, || {

@@ -58,6 +58,10 @@ pub(crate) struct TrainArgs {
     /// Adam learning rate (the paper: 1e-3).
     #[arg(long)]
     learning_rate: Option<f32>,
+    /// Training kernel: `fused` (fast, fused multiply-add) or `reference` (the original
+    /// loops, which retrain the shipped policies bit for bit; see docs/model.md).
+    #[arg(long, default_value = "fused", value_parser = ["fused", "reference"])]
+    kernel: String,
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -86,6 +90,7 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
     if let Some(v) = a.learning_rate {
         cfg.td3.learning_rate = v;
     }
+    cfg.td3.kernel = fieldpilot::nn::Kernel::from_name(&a.kernel).context("--kernel")?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let start = Instant::now();
     let every = a.print_every;
@@ -160,6 +165,7 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
         ("random-steps", a.random_steps.map(|v| v.to_string())),
         ("exploration-noise", a.exploration_noise.map(|v| v.to_string())),
         ("learning-rate", a.learning_rate.map(|v| v.to_string())),
+        ("kernel", Some(a.kernel.clone())),
     ] {
         if let Some(v) = v {
             command.push_str(&format!(" --{flag} {v}"));

@@ -75,7 +75,8 @@ impl ApfDrlController {
         let s_rad = horizontal_state_from(e.e_rad, out.velocity_rad, e_d.z, v.z, tilt_h, rate_h);
         let s_tan = horizontal_state_from(e.e_tan, out.velocity_tan, e_d.z, v.z, tilt_t, rate_t);
         let m = self.cascade.attitude().model().params().body.mass_kg;
-        let f_h = (e.h * self.cascade.horizontal(&s_rad) + e.t * self.cascade.horizontal(&s_tan)) * (m * C_T);
+        let (mu_rad, mu_tan) = self.cascade.horizontal_pair(&s_rad, &s_tan);
+        let f_h = (e.h * mu_rad + e.t * mu_tan) * (m * C_T);
         let f = Vec3::new(f_h.x, f_h.y, self.cascade.vertical_force(e_d.z, v.z));
         self.last = Some(out);
         self.cascade.wrench_for_force(s, &f, target.yaw_rad)

@@ -197,11 +197,8 @@ impl DrlAttitude {
         let r = *s.attitude.to_rotation_matrix().matrix();
         let states = angular_states(&r, r_d, &s.body_rate_radps);
         let j = self.model.inertia();
-        let torque = Vec3::new(
-            j.x * C_R * eval(&self.angular, &states[0]),
-            j.y * C_R * eval(&self.angular, &states[1]),
-            j.z * C_R * eval(&self.angular, &states[2]),
-        );
+        let mu = self.angular.eval_n([&states[0], &states[1], &states[2]]).map(f64::from);
+        let torque = Vec3::new(j.x * C_R * mu[0], j.y * C_R * mu[1], j.z * C_R * mu[2]);
         // c_φ c_θ = z_b^z; below 0.2 (tilt > 78°) the division would explode: hold it there.
         let thrust = f_z.max(0.0) / r[(2, 2)].max(0.2);
         Wrench { thrust_n: thrust, torque_nm: torque }
@@ -297,9 +294,8 @@ impl DrlCascade {
             HorizontalFrame::Axes => (Vec3::x(), Vec3::y()),
             HorizontalFrame::Isotropic => radial_tangential(&e),
         };
-        let f1 = m * C_T * eval(&self.horizontal, &horizontal_state(s, &e, &v, &u1));
-        let f2 = m * C_T * eval(&self.horizontal, &horizontal_state(s, &e, &v, &u2));
-        let fh = u1 * f1 + u2 * f2;
+        let mu = self.horizontal_pair(&horizontal_state(s, &e, &v, &u1), &horizontal_state(s, &e, &v, &u2));
+        let fh = u1 * (m * C_T * mu.0) + u2 * (m * C_T * mu.1);
         Vec3::new(fh.x, fh.y, vertical_force(&self.vertical, &self.attitude.model, e.z, v.z))
     }
 
@@ -319,6 +315,12 @@ impl DrlCascade {
     /// μ_h(s) (the horizontal network).
     pub fn horizontal(&self, state: &[f32; 6]) -> f64 {
         eval(&self.horizontal, state)
+    }
+
+    /// μ_h of two states in one interleaved pass, bitwise the two [`Self::horizontal`]s.
+    pub fn horizontal_pair(&self, a: &[f32; 6], b: &[f32; 6]) -> (f64, f64) {
+        let [x, y] = self.horizontal.eval_n([a, b]);
+        (f64::from(x), f64::from(y))
     }
 
     /// `f^z` of Eq. (13) for a vertical error and velocity (N).

@@ -50,6 +50,14 @@ pub struct TrainingRecord {
     pub final_return: f64,
     /// fieldpilot version that trained it.
     pub fieldpilot_version: String,
+    /// The training kernel ([`super::Kernel::name`]); files from before it was recorded
+    /// were all trained with `"reference"`.
+    #[serde(default = "reference_kernel")]
+    pub kernel: String,
+}
+
+fn reference_kernel() -> String {
+    super::Kernel::Reference.name().into()
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -13,6 +13,8 @@
 //! order, so results are bitwise repeatable on one machine.
 
 mod file;
+pub mod fused;
+pub mod lanes;
 
 pub use file::{PolicyFile, PolicyFileError, TrainingRecord};
 
@@ -34,7 +36,30 @@ pub struct Policy {
 impl Policy {
     /// μ(s) for a single-output policy.
     pub fn eval1(&self, x: &[f32]) -> f32 {
-        eval_single(&self.net, self.odd, x)
+        let [y] = self.eval_n([x]);
+        y
+    }
+
+    /// μ(s) for `K` states of a single-output policy in one interleaved pass
+    /// ([`lanes`]); each result is bitwise [`Self::eval1`] of its state.
+    pub fn eval_n<const K: usize>(&self, xs: [&[f32]; K]) -> [f32; K] {
+        let lanes_needed = if self.odd { 2 * K } else { K };
+        let n_in = self.net.inputs();
+        if !lanes::fits(&self.net) || lanes_needed > lanes::MAX_LANES || xs.iter().any(|x| x.len() != n_in) {
+            return xs.map(|x| eval_single(&self.net, self.odd, x));
+        }
+        let mut buf = [[0f32; lanes::MAX_IN]; lanes::MAX_LANES];
+        for (k, x) in xs.iter().enumerate() {
+            buf[k][..n_in].copy_from_slice(x);
+            if self.odd {
+                for (d, v) in buf[K + k][..n_in].iter_mut().zip(x.iter()) {
+                    *d = -v;
+                }
+            }
+        }
+        let mut ys = [0f32; lanes::MAX_LANES];
+        lanes::forward_lanes(&self.net, &buf[..lanes_needed], &mut ys);
+        std::array::from_fn(|k| if self.odd { 0.5 * (ys[k] - ys[K + k]) } else { ys[k] })
     }
 
     /// Input width.
@@ -114,7 +139,8 @@ fn dense_one(l: &Layer, x: &[f32], out: &mut [f32], last: bool, output: OutputAc
 }
 
 /// `(net(x) − net(−x)) / 2` when `odd`, else `net(x)`, for a single-output network
-/// (inputs up to 16 wide on the stack).
+/// (inputs up to 16 wide on the stack), one evaluation after the other through
+/// [`Mlp::forward_one`]: the reference that [`Policy::eval_n`] is tested against.
 pub fn eval_single(net: &Mlp, odd: bool, x: &[f32]) -> f32 {
     let mut y = [0f32];
     net.forward_one(x, &mut y);
@@ -129,6 +155,37 @@ pub fn eval_single(net: &Mlp, odd: bool, x: &[f32]) -> f32 {
     let mut y2 = [0f32];
     net.forward_one(&neg[..n], &mut y2);
     0.5 * (y[0] - y2[0])
+}
+
+/// Which kernel computes the batched training passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// The original one-sample-at-a-time loops ([`Mlp::forward`], [`Mlp::backward`]):
+    /// retrains the shipped policies bit for bit.
+    Reference,
+    /// [`fused`]: register-blocked, fused multiply-add, several times faster; its own fixed
+    /// summation order, so the same seed gives other (equally valid) networks.
+    #[default]
+    Fused,
+}
+
+impl Kernel {
+    /// The name used on the command line and in policy files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Reference => "reference",
+            Self::Fused => "fused",
+        }
+    }
+
+    /// Parses [`Self::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "reference" => Some(Self::Reference),
+            "fused" => Some(Self::Fused),
+            _ => None,
+        }
+    }
 }
 
 /// A ReLU MLP.
@@ -295,6 +352,32 @@ impl Mlp {
                 let xin = &src[s * l.inputs..(s + 1) * l.inputs];
                 dense_one(l, xin, &mut dst[s * l.outputs..(s + 1) * l.outputs], k == last, self.output);
             }
+        }
+    }
+
+    /// [`Self::forward`] with the chosen kernel ([`Kernel::Fused`] where the shape allows).
+    pub fn forward_with(&self, kernel: Kernel, x: &[f32], batch: usize, cache: &mut Cache) {
+        if kernel == Kernel::Fused && fused::supports(self) {
+            fused::forward(self, x, batch, cache, false);
+        } else {
+            self.forward(x, batch, cache);
+        }
+    }
+
+    /// [`Self::backward`] with the chosen kernel. The fused kernel leaves
+    /// `cache.input_grad()` empty unless `want_input_grad`; the reference always fills it.
+    pub fn backward_with(
+        &self,
+        kernel: Kernel,
+        dy: &[f32],
+        cache: &mut Cache,
+        grads: Option<&mut Grads>,
+        want_input_grad: bool,
+    ) {
+        if kernel == Kernel::Fused && fused::supports(self) {
+            fused::backward(self, dy, cache, grads, want_input_grad, false);
+        } else {
+            self.backward(dy, cache, grads);
         }
     }
 

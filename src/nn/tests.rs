@@ -169,6 +169,7 @@ fn saved_and_loaded_weights_give_bit_identical_outputs() {
         random_steps: 0,
         final_return: 0.0,
         fieldpilot_version: "x".into(),
+        kernel: "fused".into(),
     };
     let names = (0..5).map(|i| format!("x{i}")).collect();
     let pol = Policy { net: m.clone(), odd: true };
@@ -197,4 +198,95 @@ fn odd_policies_are_odd_and_zero_at_zero() {
     let nx = [-0.3f32, 1.2, -0.7];
     assert_eq!(p.eval1(&x), -p.eval1(&nx));
     assert!(p.eval1(&x).abs() < 1.0);
+}
+
+/// The interleaved inference path (`lanes`) against the one-at-a-time reference,
+/// bitwise: every lane count, odd and plain policies, tanh and linear outputs, the shipped
+/// input widths and the widest, inputs across the ReLU kinks, with the AVX build and the
+/// portable one.
+#[test]
+fn interleaved_inference_is_bitwise_the_one_at_a_time_path() {
+    let mut r = component_rng(7, "lanes-test");
+    for (n_in, out, odd) in [
+        (2, OutputActivation::Tanh, true),
+        (6, OutputActivation::Tanh, true),
+        (2, OutputActivation::Tanh, false),
+        (16, OutputActivation::Linear, false),
+        (7, OutputActivation::Linear, true),
+    ] {
+        let net = Mlp::new(&[n_in, 32, 32, 1], out, &mut r);
+        assert!(lanes::fits(&net));
+        let p = Policy { net, odd };
+        for trial in 0..40 {
+            let scale = [1e-3, 0.3, 3.0, 30.0][trial % 4];
+            let xs: Vec<Vec<f32>> =
+                (0..6).map(|_| (0..n_in).map(|_| (uniform(&mut r, -1.0, 1.0) * scale) as f32).collect()).collect();
+            let want: Vec<u32> = xs.iter().map(|x| eval_single(&p.net, p.odd, x).to_bits()).collect();
+            let got1 = p.eval_n([&xs[0]]).map(f32::to_bits);
+            let got3 = p.eval_n([&xs[0], &xs[1], &xs[2]]).map(f32::to_bits);
+            let got6 = p.eval_n([&xs[0], &xs[1], &xs[2], &xs[3], &xs[4], &xs[5]]).map(f32::to_bits);
+            assert_eq!(got1[..], want[..1]);
+            assert_eq!(got3[..], want[..3]);
+            assert_eq!(got6[..], want[..6]);
+            // The portable build gives the same bits as whatever build the CPU runs.
+            let mut buf = [[0f32; lanes::MAX_IN]; 5];
+            for (b, x) in buf.iter_mut().zip(&xs) {
+                b[..n_in].copy_from_slice(x);
+            }
+            let (mut a, mut b) = ([0f32; 5], [0f32; 5]);
+            lanes::forward_lanes(&p.net, &buf, &mut a);
+            lanes::forward_lanes_portable(&p.net, &buf, &mut b);
+            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+            let mut one = [0f32];
+            p.net.forward_one(&xs[4], &mut one);
+            assert_eq!(a[4].to_bits(), one[0].to_bits());
+        }
+    }
+    // Shapes the fast path does not take fall back to the reference.
+    let wide = Policy { net: Mlp::new(&[3, 64, 1], OutputActivation::Tanh, &mut r), odd: true };
+    assert!(!lanes::fits(&wide.net));
+    let x = [0.1f32, -0.2, 0.3];
+    assert_eq!(wide.eval_n([&x, &x])[1].to_bits(), eval_single(&wide.net, true, &x).to_bits());
+}
+
+/// The fused training kernel computes the reference's quantities (to rounding: its own
+/// summation order and fused multiply-adds), the same bits in its AVX2+FMA and portable
+/// builds, odd batch sizes included, and leaves the input gradient out unless asked.
+#[test]
+fn fused_kernel_matches_the_reference_and_is_the_same_in_every_build() {
+    let mut r = component_rng(11, "fused-test");
+    for (n_in, out, batch) in [(7, OutputActivation::Linear, 37), (6, OutputActivation::Tanh, 64), (2, OutputActivation::Tanh, 1)] {
+        let net = Mlp::new(&[n_in, 32, 32, 1], out, &mut r);
+        assert!(fused::supports(&net));
+        let x: Vec<f32> = (0..batch * n_in).map(|_| uniform(&mut r, -2.0, 2.0) as f32).collect();
+        let dy: Vec<f32> = (0..batch).map(|_| uniform(&mut r, -1.0, 1.0) as f32).collect();
+        let (mut cr, mut cf, mut cp) = (Cache::default(), Cache::default(), Cache::default());
+        net.forward(&x, batch, &mut cr);
+        fused::forward(&net, &x, batch, &mut cf, false);
+        fused::forward(&net, &x, batch, &mut cp, true);
+        let close = |a: f32, b: f32, what: &str| {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + a.abs().max(b.abs())), "{what}: {a} vs {b}");
+        };
+        for (a, b) in cr.output().iter().zip(cf.output()) {
+            close(*a, *b, "output");
+        }
+        assert_eq!(cf.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>(), cp.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        let (mut gr, mut gf, mut gp) = (net.zero_grads(), net.zero_grads(), net.zero_grads());
+        net.backward(&dy, &mut cr, Some(&mut gr));
+        fused::backward(&net, &dy, &mut cf, Some(&mut gf), true, false);
+        fused::backward(&net, &dy, &mut cp, Some(&mut gp), true, true);
+        for ((lr, lf), lp) in gr.layers.iter().zip(&gf.layers).zip(&gp.layers) {
+            for (a, b) in lr.0.iter().zip(&lf.0).chain(lr.1.iter().zip(&lf.1)) {
+                close(*a, *b, "parameter gradient");
+            }
+            assert_eq!(lf, lp, "AVX2+FMA and portable builds differ");
+        }
+        for (a, b) in cr.input_grad().iter().zip(cf.input_grad()) {
+            close(*a, *b, "input gradient");
+        }
+        assert_eq!(cf.input_grad().len(), batch * n_in);
+        assert_eq!(cf.input_grad(), cp.input_grad());
+        fused::backward(&net, &dy, &mut cf, None, false, false);
+        assert!(cf.input_grad().is_empty());
+    }
 }

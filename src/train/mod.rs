@@ -154,6 +154,7 @@ impl Trained {
             random_steps: t.random_steps,
             final_return,
             fieldpilot_version: env!("CARGO_PKG_VERSION").into(),
+            kernel: t.kernel.name().into(),
         };
         PolicyFile::new(self.kind.name(), input_names(self.kind.name()), &self.actor, rec)
     }

@@ -1,7 +1,7 @@
 //! TD3 (Fujimoto et al. 2018) as the paper uses it (§3.3, Eq. 7–9, Table 1): twin
 //! critics, target networks, target-policy smoothing, delayed actor updates.
 
-use crate::nn::{Adam, Cache, Grads, Mlp, OutputActivation, Policy};
+use crate::nn::{Adam, Cache, Grads, Kernel, Mlp, OutputActivation, Policy};
 use crate::rng::{ComponentRng, component_rng, standard_normal};
 use rand_core::Rng;
 
@@ -39,6 +39,9 @@ pub struct Td3Config {
     /// Train the actor as an odd function, μ(s) = (net(s) − net(−s)) / 2 (see
     /// [`crate::nn::Policy`]); for problems whose mirror image negates state and action.
     pub odd_actor: bool,
+    /// The kernel of the batched passes ([`Kernel::Fused`] by default; the shipped policies
+    /// were trained with [`Kernel::Reference`]).
+    pub kernel: Kernel,
 }
 
 impl Default for Td3Config {
@@ -56,6 +59,7 @@ impl Default for Td3Config {
             random_steps: 0,
             hidden: vec![32, 32],
             odd_actor: false,
+            kernel: Kernel::default(),
         }
     }
 }
@@ -218,17 +222,17 @@ impl Td3 {
 
     /// Batched actor output into `b.out` (n × action_dim); for an odd actor the network
     /// runs on [s; −s] and `out = (y₊ − y₋) / 2`. Leaves `b.cache` ready for the backward pass.
-    fn actor_forward(net: &Mlp, odd: bool, s: &[f32], n: usize, b: &mut ActorBufs) {
+    fn actor_forward(net: &Mlp, kernel: Kernel, odd: bool, s: &[f32], n: usize, b: &mut ActorBufs) {
         b.out.clear();
         if !odd {
-            net.forward(s, n, &mut b.cache);
+            net.forward_with(kernel, s, n, &mut b.cache);
             b.out.extend_from_slice(b.cache.output());
             return;
         }
         b.input.clear();
         b.input.extend_from_slice(s);
         b.input.extend(s.iter().map(|v| -v));
-        net.forward(&b.input, 2 * n, &mut b.cache);
+        net.forward_with(kernel, &b.input, 2 * n, &mut b.cache);
         let y = b.cache.output();
         let ad = y.len() / (2 * n);
         for k in 0..n * ad {
@@ -287,7 +291,8 @@ impl Td3 {
         }
         // Eq. (7): target action with clipped Gaussian smoothing noise.
         let odd = self.cfg.odd_actor;
-        Self::actor_forward(&self.actor_target, odd, &self.bs2, n, &mut self.actor_bufs);
+        let kernel = self.cfg.kernel;
+        Self::actor_forward(&self.actor_target, kernel, odd, &self.bs2, n, &mut self.actor_bufs);
         let mut a2: Vec<f32> = self.actor_bufs.out.clone();
         for v in &mut a2 {
             let eps = (self.cfg.policy_noise * standard_normal(&mut self.rng) as f32)
@@ -295,8 +300,8 @@ impl Td3 {
             *v = (*v + eps).clamp(-1.0, 1.0);
         }
         Self::concat(&mut self.x, &self.bs2, &a2, sd, ad, n);
-        self.critic_targets[0].forward(&self.x, n, &mut self.cache_q[0]);
-        self.critic_targets[1].forward(&self.x, n, &mut self.cache_q[1]);
+        self.critic_targets[0].forward_with(kernel, &self.x, n, &mut self.cache_q[0]);
+        self.critic_targets[1].forward_with(kernel, &self.x, n, &mut self.cache_q[1]);
         self.y.clear();
         for k in 0..n {
             let (q1, q2) = (self.cache_q[0].output()[k], self.cache_q[1].output()[k]);
@@ -306,7 +311,7 @@ impl Td3 {
         Self::concat(&mut self.x, &self.bs, &self.ba, sd, ad, n);
         let mut loss = 0.0;
         for c in 0..2 {
-            self.critics[c].forward(&self.x, n, &mut self.cache_q[c]);
+            self.critics[c].forward_with(kernel, &self.x, n, &mut self.cache_q[c]);
             self.dq.clear();
             for k in 0..n {
                 let d = self.cache_q[c].output()[k] - self.y[k];
@@ -314,19 +319,19 @@ impl Td3 {
                 self.dq.push(2.0 * d / n as f32);
             }
             self.grads_q[c].clear();
-            self.critics[c].backward(&self.dq, &mut self.cache_q[c], Some(&mut self.grads_q[c]));
+            self.critics[c].backward_with(kernel, &self.dq, &mut self.cache_q[c], Some(&mut self.grads_q[c]), false);
             self.critic_opts[c].step(&mut self.critics[c], &self.grads_q[c]);
         }
         self.updates += 1;
         // Eq. (9): delayed actor update, ascending Q₁(s, μ(s)).
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
-            Self::actor_forward(&self.actor, odd, &self.bs, n, &mut self.actor_bufs);
+            Self::actor_forward(&self.actor, kernel, odd, &self.bs, n, &mut self.actor_bufs);
             let a_pi = self.actor_bufs.out.clone();
             Self::concat(&mut self.x, &self.bs, &a_pi, sd, ad, n);
-            self.critics[0].forward(&self.x, n, &mut self.cache_q[0]);
+            self.critics[0].forward_with(kernel, &self.x, n, &mut self.cache_q[0]);
             self.dq.clear();
             self.dq.resize(n, -1.0 / n as f32);
-            self.critics[0].backward(&self.dq, &mut self.cache_q[0], None);
+            self.critics[0].backward_with(kernel, &self.dq, &mut self.cache_q[0], None, true);
             self.da.clear();
             let gx = self.cache_q[0].input_grad();
             for k in 0..n {
@@ -340,7 +345,7 @@ impl Td3 {
                 self.da.extend(half.iter().map(|g| -g));
             }
             self.grads_a.clear();
-            self.actor.backward(&self.da, &mut self.actor_bufs.cache, Some(&mut self.grads_a));
+            self.actor.backward_with(kernel, &self.da, &mut self.actor_bufs.cache, Some(&mut self.grads_a), false);
             self.actor_opt.step(&mut self.actor, &self.grads_a);
             let tau = self.cfg.tau;
             self.actor_target.soft_update(&self.actor, tau);
