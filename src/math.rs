@@ -126,3 +126,14 @@ mod tests {
         }
     }
 }
+
+/// Whether the point `(dx, dy)` from a centre is certainly farther than `reach` from it:
+/// `dx² + dy² > (reach (1 + 10⁻⁹))²`. A cheap test before `hypot` (a libm call, the
+/// largest single cost of a trial before issue #16): the margin is far above the few ulps
+/// by which the two can disagree, so a caller that skips on `true` and computes exactly
+/// otherwise takes the same decisions bit for bit. NaN or infinite inputs give `false`.
+#[inline]
+pub fn surely_beyond(dx: f64, dy: f64, reach: f64) -> bool {
+    let r = reach * (1.0 + 1e-9);
+    dx * dx + dy * dy > r * r
+}

@@ -1,6 +1,6 @@
 //! Ideal proximity: the closest point of each obstacle within the sensing range d.
 
-use crate::math::Vec3;
+use crate::math::{Vec3, surely_beyond};
 use crate::world::World;
 
 /// Which obstacle a reading is about.
@@ -65,7 +65,7 @@ pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f
     out.clear();
     let floor = world.room.floor_m;
     for (i, c) in world.cylinders.iter().enumerate() {
-        if p.z > floor + c.height_m || p.z < floor {
+        if p.z > floor + c.height_m || p.z < floor || surely_beyond(p.x - c.x_m, p.y - c.y_m, c.radius_m + range_m) {
             continue;
         }
         let r = reading(ObstacleId::Cylinder(i), p, c.x_m, c.y_m, c.radius_m);
@@ -74,6 +74,9 @@ pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f
         }
     }
     for o in others {
+        if surely_beyond(p.x - o.position_m.x, p.y - o.position_m.y, o.radius_m + range_m) {
+            continue;
+        }
         let r = reading(ObstacleId::Vehicle(o.index), p, o.position_m.x, o.position_m.y, o.radius_m);
         if r.horizontal_distance_m <= range_m {
             out.push(r);

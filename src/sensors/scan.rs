@@ -119,6 +119,44 @@ fn sector_range(dist: f64, radius: f64, delta: f64) -> Option<f64> {
     Some(dist * delta.cos() - (radius * radius - s * s).sqrt())
 }
 
+/// One obstacle as the scan sees it.
+struct Circle {
+    dist: f64,
+    bearing: f64,
+    radius: f64,
+    /// Unit vector to its centre.
+    ux: f64,
+    uy: f64,
+    /// A sector whose centre direction has a cosine with `(ux, uy)` below this misses the
+    /// circle for certain (−∞: no sector can be ruled out).
+    cos_bound: f64,
+}
+
+impl Circle {
+    fn new(dx: f64, dy: f64, radius: f64, half: f64) -> Self {
+        let dist = dx.hypot(dy);
+        let bearing = dy.atan2(dx);
+        let (ux, uy) = if dist > 0.0 { (dx / dist, dy / dist) } else { (1.0, 0.0) };
+        // A sector misses when its nearest edge is more than the circle's angular
+        // half-width asin(r / d) off the centre direction (sector_range's `s >= radius`),
+        // i.e. when the angle between the sector centre and the circle centre exceeds
+        // half + asin(r/d). 1e-6 rad and 1e-12 of margin keep the bound conservative, so
+        // the exact test below decides every case it could, bit for bit as before.
+        let cos_bound = if dist > radius && dist.is_finite() {
+            let theta = half + (radius / dist).asin() + 1e-6;
+            if theta < std::f64::consts::PI { theta.cos() - 1e-12 } else { f64::NEG_INFINITY }
+        } else {
+            f64::NEG_INFINITY
+        };
+        Self { dist, bearing, radius, ux, uy, cos_bound }
+    }
+
+    #[inline]
+    fn surely_misses(&self, cos_centre: f64, sin_centre: f64) -> bool {
+        self.ux * cos_centre + self.uy * sin_centre < self.cos_bound
+    }
+}
+
 /// Scans from `p` with heading `yaw_rad` (world, counter-clockwise from +x).
 /// `rng` is drawn from only when noise or dropout is on.
 ///
@@ -136,29 +174,40 @@ pub fn scan(
         panic!("{e}");
     }
     let floor = world.room.floor_m;
-    // (distance to centre, centre bearing in world, radius) of every obstacle at this height.
-    let mut circles: Vec<(f64, f64, f64)> = Vec::with_capacity(world.cylinders.len() + others.len());
+    let half = cfg.increment_deg.to_radians() * 0.5;
+    // Every obstacle at this height: (distance to centre, centre bearing in world, radius)
+    // for the exact range, and a cheap bound for skipping the sectors it surely misses.
+    let mut circles: Vec<Circle> = Vec::with_capacity(world.cylinders.len() + others.len());
     for c in &world.cylinders {
         if p.z >= floor && p.z <= floor + c.height_m {
-            let (dx, dy) = (c.x_m - p.x, c.y_m - p.y);
-            circles.push((dx.hypot(dy), dy.atan2(dx), c.radius_m));
+            circles.push(Circle::new(c.x_m - p.x, c.y_m - p.y, c.radius_m, half));
         }
     }
     for o in others {
-        let (dx, dy) = (o.position_m.x - p.x, o.position_m.y - p.y);
-        circles.push((dx.hypot(dy), dy.atan2(dx), o.radius_m));
+        circles.push(Circle::new(o.position_m.x - p.x, o.position_m.y - p.y, o.radius_m, half));
     }
-    let half = cfg.increment_deg.to_radians() * 0.5;
     let min_cm = (cfg.min_distance_m * 100.0 + 1e-6).floor() as u16;
     let max_cm = (cfg.max_distance_m * 100.0 + 1e-6).floor() as u16;
     let mut distances_cm = [OBSTACLE_DISTANCE_UNKNOWN; 72];
+    // cos/sin of each sector's centre by angle addition from two sin_cos calls (error a few
+    // 1e-16 per step, far inside the bound's 1e-12 margin).
+    let a0 = yaw_rad - cfg.angle_offset_deg.to_radians();
+    let (s0, c0) = a0.sin_cos();
+    let (si, ci) = cfg.increment_deg.to_radians().sin_cos();
+    let (mut cj, mut sj) = (1.0f64, 0.0f64); // cos/sin of j × increment
     for (j, slot) in distances_cm.iter_mut().enumerate().take(cfg.sectors) {
         // Clockwise from the heading in the sensor's convention = decreasing world angle.
         let centre = yaw_rad - (cfg.angle_offset_deg + j as f64 * cfg.increment_deg).to_radians();
+        // centre = a0 − jθ: cos = c0 cj + s0 sj, sin = s0 cj − c0 sj.
+        let (cc, sc) = (c0 * cj + s0 * sj, s0 * cj - c0 * sj);
+        (cj, sj) = (cj * ci - sj * si, sj * ci + cj * si);
         let mut best = f64::INFINITY;
-        for &(dist, bearing, radius) in &circles {
-            let delta = (wrap_pi(bearing - centre).abs() - half).max(0.0);
-            if let Some(r) = sector_range(dist, radius, delta) {
+        for c in &circles {
+            if c.surely_misses(cc, sc) {
+                continue;
+            }
+            let delta = (wrap_pi(c.bearing - centre).abs() - half).max(0.0);
+            if let Some(r) = sector_range(c.dist, c.radius, delta) {
                 best = best.min(r);
             }
         }
@@ -266,5 +315,74 @@ mod tests {
         assert!(cfg.validate().is_ok());
         assert!(ScanConfig { sectors: 73, ..ScanConfig::default() }.validate().is_err());
         assert!(ScanConfig { dropout_probability: f64::NAN, ..ScanConfig::default() }.validate().is_err());
+    }
+
+    /// The scan as it was before the sector bound (issue #16): every sector against every
+    /// circle with wrap_pi, sin and cos. The fast scan must give the same bytes and draw the
+    /// same random numbers.
+    fn scan_reference(world: &World, p: &Vec3, yaw: f64, others: &[Vehicle2d], cfg: &ScanConfig, rng: &mut ComponentRng) -> [u16; 72] {
+        let floor = world.room.floor_m;
+        let mut circles = Vec::new();
+        for c in &world.cylinders {
+            if p.z >= floor && p.z <= floor + c.height_m {
+                let (dx, dy) = (c.x_m - p.x, c.y_m - p.y);
+                circles.push((dx.hypot(dy), dy.atan2(dx), c.radius_m));
+            }
+        }
+        for o in others {
+            let (dx, dy) = (o.position_m.x - p.x, o.position_m.y - p.y);
+            circles.push((dx.hypot(dy), dy.atan2(dx), o.radius_m));
+        }
+        let half = cfg.increment_deg.to_radians() * 0.5;
+        let min_cm = (cfg.min_distance_m * 100.0 + 1e-6).floor() as u16;
+        let max_cm = (cfg.max_distance_m * 100.0 + 1e-6).floor() as u16;
+        let mut d = [OBSTACLE_DISTANCE_UNKNOWN; 72];
+        for (j, slot) in d.iter_mut().enumerate().take(cfg.sectors) {
+            let centre = yaw - (cfg.angle_offset_deg + j as f64 * cfg.increment_deg).to_radians();
+            let mut best = f64::INFINITY;
+            for &(dist, bearing, radius) in &circles {
+                let delta = (wrap_pi(bearing - centre).abs() - half).max(0.0);
+                if let Some(r) = sector_range(dist, radius, delta) {
+                    best = best.min(r);
+                }
+            }
+            if best.is_finite() && cfg.noise_std_m > 0.0 {
+                best = (best + cfg.noise_std_m * standard_normal(rng)).max(0.0);
+            }
+            *slot = if best > cfg.max_distance_m {
+                max_cm.saturating_add(1)
+            } else {
+                ((best.max(cfg.min_distance_m) * 100.0 + 1e-6).floor() as u16).clamp(min_cm, max_cm)
+            };
+            if cfg.dropout_probability > 0.0 && bernoulli(rng, cfg.dropout_probability) {
+                *slot = OBSTACLE_DISTANCE_UNKNOWN;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn the_sector_bound_changes_no_reading_and_no_random_draw() {
+        let mut r = component_rng(3, "scan-bound");
+        let world = crate::world::scenario::crossing(&crate::world::scenario::CrossingParams::paper(0.7, 15), 4).unwrap();
+        let configs = [
+            ScanConfig::default(),
+            ScanConfig { noise_std_m: 0.02, dropout_probability: 0.05, ..ScanConfig::default() },
+            ScanConfig { sectors: 36, increment_deg: 10.0, angle_offset_deg: -3.0, max_distance_m: 6.0, ..ScanConfig::default() },
+        ];
+        let mut compared = 0;
+        for k in 0..400 {
+            let p = Vec3::new(crate::rng::uniform(&mut r, -8.0, 8.0), crate::rng::uniform(&mut r, -8.0, 8.0), 2.5);
+            let yaw = crate::rng::uniform(&mut r, -10.0, 10.0);
+            let others = [Vehicle2d { index: 1, position_m: p + Vec3::new(0.3, -0.1 * (k % 7) as f64, 0.0), radius_m: 0.06 }];
+            let cfg = &configs[k as usize % configs.len()];
+            let (mut ra, mut rb) = (component_rng(k, "n"), component_rng(k, "n"));
+            let fast = scan(&world, &p, yaw, &others, cfg, &mut ra).distances_cm;
+            let slow = scan_reference(&world, &p, yaw, &others, cfg, &mut rb);
+            assert_eq!(fast, slow, "position {p:?}, yaw {yaw}");
+            assert_eq!(rand_core::Rng::next_u64(&mut ra), rand_core::Rng::next_u64(&mut rb), "random streams diverged");
+            compared += 1;
+        }
+        assert_eq!(compared, 400);
     }
 }

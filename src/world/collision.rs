@@ -2,7 +2,7 @@
 //! and the other vehicles.
 
 use super::{Cylinder, World};
-use crate::math::Vec3;
+use crate::math::{Vec3, surely_beyond};
 
 /// What a vehicle hit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,6 +63,11 @@ pub fn collision_of(
         return Some(Hit::Ceiling);
     }
     for (i, c) in world.cylinders.iter().enumerate() {
+        // Horizontally out of reach: no hit whatever the height (the distance is at least
+        // the horizontal clearance).
+        if surely_beyond(p.x - c.x_m, p.y - c.y_m, c.radius_m + radius_m) {
+            continue;
+        }
         if distance_to_cylinder(p, c, world.room.floor_m) <= radius_m {
             return Some(Hit::Cylinder(i));
         }
