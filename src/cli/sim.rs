@@ -198,7 +198,7 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         .await
     })?;
     println!(
-        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} ({} failed); {} setpoints rejected, {} commands refused, {} unknown commands answered, {} lockstep timeouts, {} lockstep re-sends",
+        "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} frames in {} datagrams ({} datagrams failed); {} setpoints rejected, {} commands refused, {} unknown commands answered, {} lockstep timeouts, {} lockstep re-sends",
         summary.sim_s,
         summary.wall_s,
         summary.sim_s / summary.wall_s.max(1e-9),
@@ -211,6 +211,7 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.rx.unsigned,
         summary.rx.bad_signatures,
         summary.tx_frames,
+        summary.tx_datagrams,
         summary.tx_errors,
         summary.sitl.rejected_setpoints,
         summary.sitl.refused_commands,

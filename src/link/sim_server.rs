@@ -133,6 +133,8 @@ pub struct RunSummary {
     pub rx: RxStats,
     /// Frames sent.
     pub tx_frames: u64,
+    /// Datagrams sent (several frames each, up to [`MAX_DATAGRAM`] bytes).
+    pub tx_datagrams: u64,
     /// Sends that failed (socket buffer full, unreachable).
     pub tx_errors: u64,
     /// Lockstep ticks taken after the timeout instead of on a setpoint.
@@ -173,7 +175,20 @@ struct Link {
     peer: SocketAddr,
     seq: u8,
     signing: Option<frame::Signing>,
+    /// Frames of the current burst not yet sent (see [`MAX_DATAGRAM`]).
+    pending: Vec<u8>,
+    /// Frames in `pending`.
+    pending_frames: u64,
 }
+
+/// The most bytes of whole MAVLink frames the simulator puts in one UDP datagram: the
+/// frames one tick (or one answer) produces for a link go out together instead of one
+/// datagram each (issue #16: 44 datagrams per 50 Hz tick before). 1200 bytes stays below
+/// any Ethernet or loopback path's MTU with room for IP/UDP headers, so nothing is
+/// fragmented; a frame is never split. Every MAVLink parser reads a datagram as a byte
+/// stream and takes all the frames in it (pymavlink, MAVSDK and MAVProxy are run against
+/// the sim in the test command).
+pub const MAX_DATAGRAM: usize = 1200;
 
 impl Link {
     /// This link's next sequence number.
@@ -201,6 +216,8 @@ async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
                 peer: SocketAddr::new(cfg.remote_ip, remote),
                 seq: 0,
                 signing,
+                pending: Vec::with_capacity(MAX_DATAGRAM),
+                pending_frames: 0,
             });
         }
     }
@@ -392,24 +409,48 @@ fn send_all(
             Some(sg) => sg.encode(header, &o.msg),
             None => frame::encode_v2(header, &o.msg),
         };
-        transmit(l, o.link, &bytes, summary, tlog, t_us)?;
+        if l.pending.len() + bytes.len() > MAX_DATAGRAM {
+            flush(l, summary);
+        }
+        l.pending.extend_from_slice(&bytes);
+        l.pending_frames += 1;
+        tlog.write(o.link, t_us, &bytes)?;
+    }
+    for l in links.iter_mut() {
+        flush(l, summary);
     }
     Ok(())
 }
 
+/// Sends the frames waiting on `l` as one datagram (counted).
+fn flush(l: &mut Link, summary: &mut RunSummary) {
+    if l.pending.is_empty() {
+        return;
+    }
+    match l.socket.try_send_to(&l.pending, l.peer) {
+        Ok(_) => {
+            summary.tx_frames += l.pending_frames;
+            summary.tx_datagrams += 1;
+        }
+        Err(_) => summary.tx_errors += 1,
+    }
+    l.pending.clear();
+    l.pending_frames = 0;
+}
+
 /// Sends one encoded frame on `l` (link `k`; counted) and records it in that link's tlog.
 fn transmit(
-    l: &Link,
+    l: &mut Link,
     k: usize,
     bytes: &[u8],
     summary: &mut RunSummary,
     tlog: &mut Tlogs,
     t_us: u64,
 ) -> std::io::Result<()> {
-    match l.socket.try_send_to(bytes, l.peer) {
-        Ok(_) => summary.tx_frames += 1,
-        Err(_) => summary.tx_errors += 1,
-    }
+    flush(l, summary);
+    l.pending.extend_from_slice(bytes);
+    l.pending_frames = 1;
+    flush(l, summary);
     tlog.write(k, t_us, bytes)
 }
 
