@@ -99,6 +99,8 @@ impl Quadrotor {
     /// - Ṙ = R ω̂, as q̇ = ½ q ⊗ (0, ω)
     /// - J ω̇ = −ω × Jω + τ   (the gyroscopic term is −ω × Jω)
     /// - T_m Ω̇ = Ω_ss − Ω    (Ω frozen at Ω_ss when T_m = 0)
+    // Inlined into the four RK4 stages: 190 → 130 ns per step (issue #16), same bits.
+    #[inline(always)]
     fn derivative(
         &self,
         p: &Vec3,
