@@ -83,6 +83,17 @@ pub fn yaw_rotation(yaw: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vec3::z_axis(), yaw)
 }
 
+/// Whether the point `(dx, dy)` from a centre is certainly farther than `reach` from it:
+/// `dx² + dy² > (reach (1 + 10⁻⁹))²`. A cheap test before `hypot` (a libm call, the
+/// largest single cost of a trial before issue #16): the margin is far above the few ulps
+/// by which the two can disagree, so a caller that skips on `true` and computes exactly
+/// otherwise takes the same decisions bit for bit. NaN or infinite inputs give `false`.
+#[inline]
+pub fn surely_beyond(dx: f64, dy: f64, reach: f64) -> bool {
+    let r = reach * (1.0 + 1e-9);
+    dx * dx + dy * dy > r * r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -125,15 +136,4 @@ mod tests {
             assert!(((a - w) / std::f64::consts::TAU).round() * std::f64::consts::TAU - (a - w) < 1e-9);
         }
     }
-}
-
-/// Whether the point `(dx, dy)` from a centre is certainly farther than `reach` from it:
-/// `dx² + dy² > (reach (1 + 10⁻⁹))²`. A cheap test before `hypot` (a libm call, the
-/// largest single cost of a trial before issue #16): the margin is far above the few ulps
-/// by which the two can disagree, so a caller that skips on `true` and computes exactly
-/// otherwise takes the same decisions bit for bit. NaN or infinite inputs give `false`.
-#[inline]
-pub fn surely_beyond(dx: f64, dy: f64, reach: f64) -> bool {
-    let r = reach * (1.0 + 1e-9);
-    dx * dx + dy * dy > r * r
 }

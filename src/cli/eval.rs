@@ -56,6 +56,10 @@ struct TablesArgs {
     /// run only the missing ones (same options and seed required).
     #[arg(long, requires = "out")]
     resume: bool,
+    /// Directory with angular.toml, vertical.toml, horizontal.toml to fly instead of the
+    /// shipped policies (e.g. networks trained without the odd symmetry).
+    #[arg(long)]
+    policies: Option<PathBuf>,
     #[command(flatten)]
     apf: ApfArgs,
 }
@@ -134,7 +138,10 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
     use fieldpilot::eval::experiment::{Experiment, summarize, to_csv, to_jsonl};
     use fieldpilot::eval::tables::{Table, TableController, cells, markdown};
     let model = Quadrotor::new(VehicleParams::cf2x());
-    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let cascade = match &a.policies {
+        Some(d) => fieldpilot::control::DrlCascade::new(model.clone(), fieldpilot::control::DrlPolicies::from_dir(d)?),
+        None => fieldpilot::control::DrlCascade::shipped(model.clone()),
+    };
     let base = a.apf.params(&cascade)?;
     let envs = a
         .envs
@@ -239,10 +246,11 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
         if let Some(dir) = &a.out {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
             let cmd = format!(
-                "fieldpilot eval --table {} --trials {} --seed {}{}",
+                "fieldpilot eval --table {} --trials {} --seed {}{}{}",
                 if matches!(table, Table::Extras | Table::Beyond) { name } else { &name[5..] },
                 a.trials,
                 a.seed,
+                a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
                 if a.envs.is_empty() && a.controllers.is_empty() {
                     ""
                 } else {

@@ -62,6 +62,10 @@ pub(crate) struct TrainArgs {
     /// loops, which retrain the shipped policies bit for bit; see docs/model.md).
     #[arg(long, default_value = "fused", value_parser = ["fused", "reference"])]
     kernel: String,
+    /// Train the angular and horizontal actors as plain networks, the paper's form, instead
+    /// of odd-symmetric ones (μ(0) = 0 is then not built in; issue #15's symmetry experiment).
+    #[arg(long)]
+    no_symmetry: bool,
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -91,6 +95,7 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
         cfg.td3.learning_rate = v;
     }
     cfg.td3.kernel = fieldpilot::nn::Kernel::from_name(&a.kernel).context("--kernel")?;
+    cfg.symmetric_actors = !a.no_symmetry;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let start = Instant::now();
     let every = a.print_every;
@@ -170,6 +175,9 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
         if let Some(v) = v {
             command.push_str(&format!(" --{flag} {v}"));
         }
+    }
+    if a.no_symmetry {
+        command.push_str(" --no-symmetry");
     }
     let mut csv = String::from("controller,episode,return,final_abs_error,critic_loss,total_steps\n");
     let mut panels = Vec::new();

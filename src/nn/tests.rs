@@ -255,7 +255,9 @@ fn interleaved_inference_is_bitwise_the_one_at_a_time_path() {
 #[test]
 fn fused_kernel_matches_the_reference_and_is_the_same_in_every_build() {
     let mut r = component_rng(11, "fused-test");
-    for (n_in, out, batch) in [(7, OutputActivation::Linear, 37), (6, OutputActivation::Tanh, 64), (2, OutputActivation::Tanh, 1)] {
+    for (n_in, out, batch) in
+        [(7, OutputActivation::Linear, 37), (6, OutputActivation::Tanh, 64), (2, OutputActivation::Tanh, 1)]
+    {
         let net = Mlp::new(&[n_in, 32, 32, 1], out, &mut r);
         assert!(fused::supports(&net));
         let x: Vec<f32> = (0..batch * n_in).map(|_| uniform(&mut r, -2.0, 2.0) as f32).collect();
@@ -270,7 +272,10 @@ fn fused_kernel_matches_the_reference_and_is_the_same_in_every_build() {
         for (a, b) in cr.output().iter().zip(cf.output()) {
             close(*a, *b, "output");
         }
-        assert_eq!(cf.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>(), cp.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            cf.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            cp.output().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         let (mut gr, mut gf, mut gp) = (net.zero_grads(), net.zero_grads(), net.zero_grads());
         net.backward(&dy, &mut cr, Some(&mut gr));
         fused::backward(&net, &dy, &mut cf, Some(&mut gf), true, false);

@@ -320,7 +320,14 @@ mod tests {
     /// The scan as it was before the sector bound (issue #16): every sector against every
     /// circle with wrap_pi, sin and cos. The fast scan must give the same bytes and draw the
     /// same random numbers.
-    fn scan_reference(world: &World, p: &Vec3, yaw: f64, others: &[Vehicle2d], cfg: &ScanConfig, rng: &mut ComponentRng) -> [u16; 72] {
+    fn scan_reference(
+        world: &World,
+        p: &Vec3,
+        yaw: f64,
+        others: &[Vehicle2d],
+        cfg: &ScanConfig,
+        rng: &mut ComponentRng,
+    ) -> [u16; 72] {
         let floor = world.room.floor_m;
         let mut circles = Vec::new();
         for c in &world.cylinders {
@@ -364,17 +371,25 @@ mod tests {
     #[test]
     fn the_sector_bound_changes_no_reading_and_no_random_draw() {
         let mut r = component_rng(3, "scan-bound");
-        let world = crate::world::scenario::crossing(&crate::world::scenario::CrossingParams::paper(0.7, 15), 4).unwrap();
+        let world =
+            crate::world::scenario::crossing(&crate::world::scenario::CrossingParams::paper(0.7, 15), 4).unwrap();
         let configs = [
             ScanConfig::default(),
             ScanConfig { noise_std_m: 0.02, dropout_probability: 0.05, ..ScanConfig::default() },
-            ScanConfig { sectors: 36, increment_deg: 10.0, angle_offset_deg: -3.0, max_distance_m: 6.0, ..ScanConfig::default() },
+            ScanConfig {
+                sectors: 36,
+                increment_deg: 10.0,
+                angle_offset_deg: -3.0,
+                max_distance_m: 6.0,
+                ..ScanConfig::default()
+            },
         ];
         let mut compared = 0;
         for k in 0..400 {
             let p = Vec3::new(crate::rng::uniform(&mut r, -8.0, 8.0), crate::rng::uniform(&mut r, -8.0, 8.0), 2.5);
             let yaw = crate::rng::uniform(&mut r, -10.0, 10.0);
-            let others = [Vehicle2d { index: 1, position_m: p + Vec3::new(0.3, -0.1 * (k % 7) as f64, 0.0), radius_m: 0.06 }];
+            let others =
+                [Vehicle2d { index: 1, position_m: p + Vec3::new(0.3, -0.1 * (k % 7) as f64, 0.0), radius_m: 0.06 }];
             let cfg = &configs[k as usize % configs.len()];
             let (mut ra, mut rb) = (component_rng(k, "n"), component_rng(k, "n"));
             let fast = scan(&world, &p, yaw, &others, cfg, &mut ra).distances_cm;
