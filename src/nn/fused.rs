@@ -8,7 +8,7 @@
 //! own, each product-and-add as one `f32::mul_add` (a single rounding):
 //!
 //! - forward: `a = b`, then `a = fma(x_i, W_i, a)` for inputs `i = 0, 1, …`; the
-//!   output layer's dot product in eight interleaved partial sums ([`dot32`]);
+//!   output layer's dot product in eight interleaved partial sums (`dot32`);
 //! - weight gradient: for each block of 64 samples, `Σ_s fma` over its samples in order
 //!   from zero, added to the caller's accumulator block after block; bias gradient: plain
 //!   sums in the same blocks;
