@@ -263,17 +263,11 @@ fn backward_fma(net: &Mlp, dy: &[f32], cache: &mut Cache, grads: Option<&mut Gra
     backward_body(net, dy, cache, grads, want);
 }
 
-/// Whether the AVX2+FMA build is used (unless `FIELDPILOT_NO_AVX` is set).
+/// Whether the AVX2+FMA build is used on this machine (std caches the CPU check).
 pub fn fma_enabled() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::sync::OnceLock;
-        static ON: OnceLock<bool> = OnceLock::new();
-        *ON.get_or_init(|| {
-            std::is_x86_feature_detected!("avx2")
-                && std::is_x86_feature_detected!("fma")
-                && std::env::var_os("FIELDPILOT_NO_AVX").is_none()
-        })
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

@@ -97,8 +97,7 @@ fn forward_lanes_avx(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
     forward_lanes_body(net, xs, ys);
 }
 
-/// Which build runs: the AVX one where the CPU has it (checked once, cached by std),
-/// unless `FIELDPILOT_NO_AVX` is set (to compare the two).
+/// Which build runs: the AVX one where the CPU has it (std caches the CPU check).
 #[allow(unsafe_code)]
 pub fn forward_lanes(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
     debug_assert!(fits(net) && xs.len() <= MAX_LANES && ys.len() >= xs.len());
@@ -116,9 +115,7 @@ pub fn forward_lanes(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
 pub fn avx_enabled() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::sync::OnceLock;
-        static ON: OnceLock<bool> = OnceLock::new();
-        *ON.get_or_init(|| std::is_x86_feature_detected!("avx") && std::env::var_os("FIELDPILOT_NO_AVX").is_none())
+        std::is_x86_feature_detected!("avx")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
