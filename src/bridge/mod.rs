@@ -295,11 +295,6 @@ impl Bridge {
         self.estimate.as_ref().map(|e| e.boot_ms)
     }
 
-    /// The autopilot's clock (`time_boot_ms` of its newest state message), if heard.
-    pub fn autopilot_time_ms(&self) -> Option<u32> {
-        self.autopilot_ms()
-    }
-
     /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
     /// after appending what to send (setpoints are answered at once, on the state's time).
     pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {

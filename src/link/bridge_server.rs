@@ -170,42 +170,6 @@ impl Tlog {
 
 /// Period of the bridge's [`Bridge::tick`] (s).
 const TICK: Duration = Duration::from_millis(50);
-
-/// When the bridge's [`Bridge::tick`] is due: every [`TICK`] of wall time, and also every
-/// [`TICK`] of the autopilot's own clock (the `time_boot_ms` of its state messages). In
-/// lockstep faster than real time the second rule is the one that fires, so the tick's
-/// work (take-over retries, mission download, staleness, status) keeps its period in
-/// flight time instead of waiting 50 ms of wall time — 4 s of flight at 85x (issue #16).
-/// Ticking more often than the wall period is harmless: everything a tick does is rate
-/// limited by its own clock.
-#[derive(Debug, Clone)]
-struct Ticker {
-    next_wall: Instant,
-    last_autopilot_ms: Option<u32>,
-}
-
-impl Ticker {
-    fn new(now: Instant) -> Self {
-        Self { next_wall: now, last_autopilot_ms: None }
-    }
-
-    /// Whether a tick is due at wall time `now` with the autopilot's clock at `autopilot_ms`.
-    fn due(&self, now: Instant, autopilot_ms: Option<u32>) -> bool {
-        now >= self.next_wall
-            || matches!((self.last_autopilot_ms, autopilot_ms), (Some(a), Some(b))
-                if b.wrapping_sub(a) >= TICK.as_millis() as u32 && b.wrapping_sub(a) < u32::MAX / 2)
-    }
-
-    fn ticked(&mut self, now: Instant, autopilot_ms: Option<u32>) {
-        self.next_wall = now + TICK;
-        self.last_autopilot_ms = autopilot_ms.or(self.last_autopilot_ms);
-    }
-
-    /// The wall deadline of the next tick.
-    fn wall_deadline(&self) -> Instant {
-        self.next_wall
-    }
-}
 /// First and longest wait before a closed or refused stream link is opened again.
 const REOPEN_FIRST: Duration = Duration::from_millis(500);
 const REOPEN_MAX: Duration = Duration::from_secs(8);
@@ -258,7 +222,7 @@ async fn run_bridge_udp(
     let mut out: Vec<Msg> = Vec::new();
     let mut held = Held::default();
     let mut seq: u8 = 0;
-    let mut ticker = Ticker::new(Instant::now());
+    let mut next_tick = Instant::now();
     let send = |sock: &UdpSocket,
                 peer: Option<SocketAddr>,
                 out: &mut Vec<Msg>,
@@ -283,12 +247,12 @@ async fn run_bridge_udp(
     };
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
-        if ticker.due(now, bridge.autopilot_time_ms()) {
+        if now >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
             send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
-            ticker.ticked(now, bridge.autopilot_time_ms());
+            next_tick = now + TICK;
         }
-        let r = tokio::time::timeout_at(ticker.wall_deadline().into(), sock.recv_from(&mut buf)).await;
+        let r = tokio::time::timeout_at(next_tick.into(), sock.recv_from(&mut buf)).await;
         let Ok(Ok((n, from))) = r else { continue };
         frames.clear();
         summary.rx.add(&frame::decode(&buf[..n], &mut frames));
@@ -374,7 +338,7 @@ async fn run_bridge_stream(
     let mut out: Vec<Msg> = Vec::new();
     let mut held = Held::default();
     let mut seq: u8 = 0;
-    let mut ticker = Ticker::new(Instant::now());
+    let mut next_tick = Instant::now();
     let mut stream: Option<Stream> = None;
     let mut reopen_at = Instant::now();
     let mut backoff = REOPEN_FIRST;
@@ -403,11 +367,11 @@ async fn run_bridge_stream(
                 }
             }
         }
-        if ticker.due(Instant::now(), bridge.autopilot_time_ms()) {
+        if Instant::now() >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
-            ticker.ticked(Instant::now(), bridge.autopilot_time_ms());
+            next_tick = Instant::now() + TICK;
         } else if let Some(s) = stream.as_mut() {
-            match tokio::time::timeout_at(ticker.wall_deadline().into(), s.rx.recv()).await {
+            match tokio::time::timeout_at(next_tick.into(), s.rx.recv()).await {
                 Ok(Some((h, msg))) => {
                     summary.rx.frames += 1;
                     tlog.record_msg(h, &msg);
@@ -425,7 +389,7 @@ async fn run_bridge_stream(
                 Err(_) => {}
             }
         } else {
-            tokio::time::sleep_until(ticker.wall_deadline().min(reopen_at).max(Instant::now()).into()).await;
+            tokio::time::sleep_until(next_tick.min(reopen_at).max(Instant::now()).into()).await;
         }
         send_stream(
             stream.as_ref(),
@@ -495,27 +459,5 @@ mod tests {
         assert!(parse_endpoint("tcpin://nowhere").is_err());
         assert!(parse_endpoint("udpin://nowhere").is_err());
         assert!(parse_endpoint("14540").is_err());
-    }
-}
-
-#[cfg(test)]
-mod ticker_tests {
-    use super::*;
-
-    #[test]
-    fn the_tick_follows_the_wall_clock_and_the_autopilot_clock() {
-        let t0 = Instant::now();
-        let mut k = Ticker::new(t0);
-        assert!(k.due(t0, None), "the first tick is due at once");
-        k.ticked(t0, Some(1_000));
-        assert!(!k.due(t0, Some(1_049)), "49 ms of flight and no wall time: not yet");
-        assert!(k.due(t0, Some(1_050)), "50 ms of flight: due although no wall time passed (lockstep)");
-        assert!(k.due(t0 + TICK, Some(1_000)), "50 ms of wall time: due although the autopilot is paused");
-        assert!(!k.due(t0, Some(900)), "a clock that went back (reboot) does not fire it");
-        k.ticked(t0, None);
-        assert!(!k.due(t0, Some(1_049)), "no state since: the last autopilot time is kept");
-        k.ticked(t0, Some(u32::MAX - 10));
-        assert!(!k.due(t0, Some(30)), "41 ms across the wrap of time_boot_ms");
-        assert!(k.due(t0, Some(40)), "51 ms across the wrap");
     }
 }

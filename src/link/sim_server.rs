@@ -185,9 +185,8 @@ struct Link {
 /// frames one tick (or one answer) produces for a link go out together instead of one
 /// datagram each (issue #16: 44 datagrams per 50 Hz tick before). 1200 bytes stays below
 /// any Ethernet or loopback path's MTU with room for IP/UDP headers, so nothing is
-/// fragmented; a frame is never split. Every MAVLink parser reads a datagram as a byte
-/// stream and takes all the frames in it (pymavlink, MAVSDK and MAVProxy are run against
-/// the sim in the test command).
+/// fragmented; a frame is never split. pymavlink, MAVSDK and MAVProxy, which the test
+/// command runs against the sim, take every frame of such a datagram.
 pub const MAX_DATAGRAM: usize = 1200;
 
 impl Link {

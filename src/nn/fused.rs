@@ -19,7 +19,7 @@
 //! portable build computes each `mul_add` in software, exactly but slowly; there
 //! `fieldpilot train --kernel reference` is the faster choice.
 
-use super::lanes::{H, MAX_IN, fits};
+use super::lanes::{H, fits};
 use super::{Cache, Grads, Mlp, OutputActivation};
 
 #[inline(always)]
@@ -277,7 +277,7 @@ pub fn fma_enabled() -> bool {
 
 /// Whether [`forward`] and [`backward`] take `net` (else the caller uses the reference).
 pub fn supports(net: &Mlp) -> bool {
-    fits(net) && net.layers[0].inputs <= MAX_IN
+    fits(net)
 }
 
 /// The fused forward pass over `batch` inputs, leaving what [`backward`] needs in `cache`

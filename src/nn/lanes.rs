@@ -84,11 +84,6 @@ fn forward_lanes_body(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
     }
 }
 
-/// The portable build (SSE2 on x86-64).
-fn forward_lanes_base(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    forward_lanes_body(net, xs, ys);
-}
-
 /// The same code compiled for AVX (8 lanes per register instead of 4). AVX, not AVX2 or
 /// FMA: the body has no fused multiply-add to offer, and contracting would change bits.
 #[cfg(target_arch = "x86_64")]
@@ -108,7 +103,7 @@ pub fn forward_lanes(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
         unsafe { forward_lanes_avx(net, xs, ys) };
         return;
     }
-    forward_lanes_base(net, xs, ys);
+    forward_lanes_portable(net, xs, ys);
 }
 
 /// Whether the AVX build is used on this machine.
@@ -123,7 +118,8 @@ pub fn avx_enabled() -> bool {
     }
 }
 
-/// The portable build, whatever the CPU (for tests and benchmarks).
+/// The portable build (SSE2 on x86-64), whatever the CPU; also what tests and benchmarks
+/// compare the AVX build with.
 pub fn forward_lanes_portable(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    forward_lanes_base(net, xs, ys);
+    forward_lanes_body(net, xs, ys);
 }

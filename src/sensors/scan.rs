@@ -119,6 +119,24 @@ fn sector_range(dist: f64, radius: f64, delta: f64) -> Option<f64> {
     Some(dist * delta.cos() - (radius * radius - s * s).sqrt())
 }
 
+/// A sector's reading in cm from its nearest range `best` (m, ∞ when nothing is in it):
+/// range noise when on and something is in range, max + 1 beyond range, then dropout.
+fn encode_sector(mut best: f64, cfg: &ScanConfig, min_cm: u16, max_cm: u16, rng: &mut ComponentRng) -> u16 {
+    if best.is_finite() && cfg.noise_std_m > 0.0 {
+        best = (best + cfg.noise_std_m * standard_normal(rng)).max(0.0);
+    }
+    let mut slot = if best > cfg.max_distance_m {
+        max_cm.saturating_add(1)
+    } else {
+        // The 1e-6 cm guard keeps exact centimetres (1.0 m = 100 cm) from flooring to 99.
+        ((best.max(cfg.min_distance_m) * 100.0 + 1e-6).floor() as u16).clamp(min_cm, max_cm)
+    };
+    if cfg.dropout_probability > 0.0 && bernoulli(rng, cfg.dropout_probability) {
+        slot = OBSTACLE_DISTANCE_UNKNOWN;
+    }
+    slot
+}
+
 /// One obstacle as the scan sees it.
 struct Circle {
     dist: f64,
@@ -211,18 +229,7 @@ pub fn scan(
                 best = best.min(r);
             }
         }
-        if best.is_finite() && cfg.noise_std_m > 0.0 {
-            best = (best + cfg.noise_std_m * standard_normal(rng)).max(0.0);
-        }
-        *slot = if best > cfg.max_distance_m {
-            max_cm.saturating_add(1)
-        } else {
-            // The 1e-6 cm guard keeps exact centimetres (1.0 m = 100 cm) from flooring to 99.
-            ((best.max(cfg.min_distance_m) * 100.0 + 1e-6).floor() as u16).clamp(min_cm, max_cm)
-        };
-        if cfg.dropout_probability > 0.0 && bernoulli(rng, cfg.dropout_probability) {
-            *slot = OBSTACLE_DISTANCE_UNKNOWN;
-        }
+        *slot = encode_sector(best, cfg, min_cm, max_cm, rng);
     }
     Scan {
         distances_cm,
@@ -353,17 +360,8 @@ mod tests {
                     best = best.min(r);
                 }
             }
-            if best.is_finite() && cfg.noise_std_m > 0.0 {
-                best = (best + cfg.noise_std_m * standard_normal(rng)).max(0.0);
-            }
-            *slot = if best > cfg.max_distance_m {
-                max_cm.saturating_add(1)
-            } else {
-                ((best.max(cfg.min_distance_m) * 100.0 + 1e-6).floor() as u16).clamp(min_cm, max_cm)
-            };
-            if cfg.dropout_probability > 0.0 && bernoulli(rng, cfg.dropout_probability) {
-                *slot = OBSTACLE_DISTANCE_UNKNOWN;
-            }
+            // The encoding is shared: what is compared is the geometry.
+            *slot = encode_sector(best, cfg, min_cm, max_cm, rng);
         }
         d
     }
