@@ -14,71 +14,22 @@
 //! report) are held back for two simulated seconds once the hand-back starts.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+mod common;
+
+use common::upload_over_gcs_link as upload;
 use fieldpilot::bridge::{Bridge, BridgeConfig, State};
 use fieldpilot::link::loopback::{Direction, Loopback, LoopbackConfig};
-use fieldpilot::mission::{MissionItem, parse_plan};
+use fieldpilot::mission::parse_plan;
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
 use fieldpilot::sitl::{Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::Px4Mode;
 use fieldpilot::wire::dialect::std_msgs as m;
-use fieldpilot::wire::frame::Frame;
 use fieldpilot::world::World;
-use mavlink::{MavHeader, MavlinkVersion};
 
 /// Simulated seconds per second of the bridge's clock (the wall clock of `--speed 10`).
 const SPEED: f64 = 10.0;
-
-fn frame(system_id: u8, component_id: u8, msg: Msg) -> Frame {
-    let header = MavHeader { system_id: u32::from(system_id), component_id, sequence: 0 };
-    Frame { header, version: MavlinkVersion::V2, msg, signed: false }
-}
-
-/// Uploads `items` over the sim's GCS link (link 1) the way a ground station does.
-fn upload(sitl: &mut Sitl, items: &[MissionItem]) {
-    let mut out = Vec::new();
-    let count = m::MISSION_COUNT_DATA {
-        count: items.len() as u16,
-        target_system: 1,
-        target_component: 1,
-        mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    };
-    sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_COUNT(count))), &mut out);
-    for _ in 0..=items.len() {
-        let Some(seq) = out.iter().find_map(|o| match &o.msg {
-            Msg::Std(m::MavMessage::MISSION_REQUEST_INT(r)) => Some(r.seq),
-            _ => None,
-        }) else {
-            break;
-        };
-        out.clear();
-        let it = items[usize::from(seq)];
-        let item = m::MISSION_ITEM_INT_DATA {
-            param1: it.params[0],
-            param2: it.params[1],
-            param3: it.params[2],
-            param4: it.params[3],
-            x: it.x,
-            y: it.y,
-            z: it.z,
-            seq,
-            command: num_traits::FromPrimitive::from_u16(it.command).unwrap(),
-            target_system: 1,
-            target_component: 1,
-            frame: num_traits::FromPrimitive::from_u8(it.frame).unwrap(),
-            current: u8::from(seq == 0),
-            autocontinue: u8::from(it.autocontinue),
-            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        };
-        sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_ITEM_INT(item))), &mut out);
-    }
-    let accepted = out.iter().any(|o| {
-        matches!(&o.msg, Msg::Std(m::MavMessage::MISSION_ACK(a)) if a.mavtype == m::MavMissionResult::MAV_MISSION_ACCEPTED)
-    });
-    assert!(accepted, "the sim accepted the mission");
-}
 
 /// What goes between bridge and sim: a seeded loss on everything, plus the faults of the race.
 struct Faults {

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 import fpmav  # first: MAVLink 2 + ardupilotmega before pymavlink is imported
 import pytest
@@ -22,6 +23,21 @@ DENSE = os.path.join(fpmav.ROOT, "missions", "dense_forest.plan")
 
 def world_of(plan):
     return os.path.join(fpmav.ROOT, "missions", "worlds", os.path.basename(plan).replace(".plan", ".toml"))
+
+
+def fly_keeping_tlog_on_failure(name, args):
+    """run_mission with a tlog of the sim's links, kept under target/test-failures/ (and named
+    in the output) only when the mission fails: the faulted runs differ from run to run, and a
+    rare failure is only worth something with its log."""
+    keep = os.path.join(fpmav.ROOT, "target", "test-failures")
+    os.makedirs(keep, exist_ok=True)
+    tlog = os.path.join(keep, f"{name}-{os.getpid()}-{int(time.time())}.tlog")
+    rc = run_mission.main(args + ["--tlog", tlog])
+    if rc == 0:
+        os.remove(tlog)
+    else:
+        print(f"test_missions: the sim's tlog of the failed run kept at {tlog}")
+    return rc
 
 
 def test_there_are_missions():
@@ -68,8 +84,8 @@ def test_every_mission_succeeds_under_five_percent_loss(plan):
     # state or setpoint costs a lockstep re-send; lost obstacle readings are bridged by the
     # obstacle hold; lost mission requests are repeated; lost MISSION_ITEM_REACHED is made
     # up by the autopilot's MISSION_CURRENT.
-    assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05",
-                             "--proxy-arg=--seed=3"]) == 0
+    assert fly_keeping_tlog_on_failure("loss-" + os.path.basename(plan), [
+        plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05", "--proxy-arg=--seed=3"]) == 0
 
 
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
@@ -81,7 +97,7 @@ def test_every_mission_survives_loss_duplication_reordering_and_delay_at_once(pl
     # tests/regress_17_handback_race.rs).
     args = [plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05", "--proxy-arg=--dup=0.05",
             "--proxy-arg=--reorder=0.05", "--proxy-arg=--delay-ms=2", "--proxy-arg=--seed=2"]
-    assert run_mission.main(args) == 0
+    assert fly_keeping_tlog_on_failure("faults-" + os.path.basename(plan), args) == 0
 
 
 def test_a_mission_succeeds_while_the_gcs_port_is_flooded():

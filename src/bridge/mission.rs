@@ -242,11 +242,28 @@ impl MissionClient {
     }
 
     /// Starts a download (MISSION_START, or the autopilot entering its mission mode).
+    ///
+    /// Idempotent, as MAVLink asks of commands that a lossy link or a sender's retry (its ACK
+    /// lost) can deliver twice: while a download is under way a repeat changes nothing, and a
+    /// mission being flown is flown on while the list is fetched again — if the list is the
+    /// same the flight goes on at its own current item (see `on_item`). A repeat used to drop
+    /// the flight and resume at the autopilot's MISSION_CURRENT, which lags the bridge's
+    /// (MISSION_SET_CURRENT has no answer): the vehicle turned back to the item just reached.
     pub(super) fn start_download(&mut self, c: &Commander, now_s: f64, out: &mut Vec<Msg>) {
+        if self.download.is_some() {
+            return;
+        }
+        self.restart_download(c, now_s, out);
+    }
+
+    /// A download from the start, whatever was under way.
+    fn restart_download(&mut self, c: &Commander, now_s: f64, out: &mut Vec<Msg>) {
         self.download = Some(Download { count: None, items: Vec::new(), progress_s: now_s, retries: 0 });
-        self.run = None;
-        self.handback = None;
-        self.land_pending = None;
+        if !self.flying() {
+            self.run = None;
+            self.handback = None;
+            self.land_pending = None;
+        }
         out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, "fieldpilot: downloading the mission"));
         out.push(c.request_message(ids::HOME_POSITION));
         out.push(Self::request_list(c));
@@ -289,6 +306,14 @@ impl MissionClient {
             mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
             opaque_id: 0,
         })));
+        if let Some(r) = self.run.as_ref().filter(|r| r.phase != Phase::Done && same_items(&r.items, &items)) {
+            // The mission being flown, fetched again (a repeated MISSION_START): flown on.
+            out.extend(statustext(
+                m::MavSeverity::MAV_SEVERITY_INFO,
+                &format!("fieldpilot: mission unchanged, flying on at item {}", r.current),
+            ));
+            return;
+        }
         out.extend(statustext(
             m::MavSeverity::MAV_SEVERITY_INFO,
             &format!("fieldpilot: flying {} mission items with avoidance", items.len()),
@@ -312,7 +337,7 @@ impl MissionClient {
                 m::MavSeverity::MAV_SEVERITY_WARNING,
                 "fieldpilot: mission download timed out, starting over",
             ));
-            self.start_download(c, now_s, out);
+            self.restart_download(c, now_s, out);
         } else {
             out.push(match d.count.map(|_| d.items.len() as u16) {
                 Some(seq) => Self::request_item(c, seq),
@@ -634,4 +659,19 @@ impl MissionClient {
         }
         true
     }
+}
+
+/// The same mission: every field equal, floats bit for bit (PX4 missions carry NaN params,
+/// which `==` never finds equal).
+fn same_items(a: &[MissionItem], b: &[MissionItem]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.command == y.command
+                && x.frame == y.frame
+                && x.x == y.x
+                && x.y == y.y
+                && x.z.to_bits() == y.z.to_bits()
+                && x.autocontinue == y.autocontinue
+                && x.params.iter().zip(&y.params).all(|(p, q)| p.to_bits() == q.to_bits())
+        })
 }
