@@ -43,6 +43,8 @@ struct FakeCopter {
     /// Attitude (FRD → NED) and the commanded one, with its thrust and time.
     q: UnitQuaternion<f64>,
     sp: Option<(UnitQuaternion<f64>, f64, f64)>,
+    /// The position target (NED position, velocity feed-forward) and its time.
+    pos_sp: Option<(Vector3<f64>, Vector3<f64>, f64)>,
     takeoff_alt: Option<f64>,
     /// Streams asked for: message id → interval (s), and when each was last sent.
     streams: BTreeMap<u32, (f64, f64)>,
@@ -70,6 +72,7 @@ impl FakeCopter {
             v: Vector3::zeros(),
             q: UnitQuaternion::identity(),
             sp: None,
+            pos_sp: None,
             takeoff_alt: None,
             streams: BTreeMap::new(),
             mission: Vec::new(),
@@ -181,6 +184,22 @@ impl FakeCopter {
                 ));
                 self.takeoff_alt = None;
                 self.sp = Some((q, f64::from(s.thrust), self.t_s));
+                self.pos_sp = None;
+            }
+            Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(s))
+                if s.target_system == 1
+                    && self.mode == GUIDED
+                    && s.coordinate_frame == m::MavFrame::MAV_FRAME_LOCAL_NED =>
+            {
+                use m::PositionTargetTypemask as T;
+                let v = if s.type_mask.contains(T::POSITION_TARGET_TYPEMASK_VX_IGNORE) {
+                    Vector3::zeros()
+                } else {
+                    Vector3::new(f64::from(s.vx), f64::from(s.vy), f64::from(s.vz))
+                };
+                self.takeoff_alt = None;
+                self.sp = None;
+                self.pos_sp = Some((Vector3::new(f64::from(s.x), f64::from(s.y), f64::from(s.z)), v, self.t_s));
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(_)) => {
                 out.push(Msg::Std(m::MavMessage::MISSION_COUNT(m::MISSION_COUNT_DATA {
@@ -219,6 +238,25 @@ impl FakeCopter {
                     self.takeoff_alt = None;
                 }
                 (Vector3::new(-self.v.x / 0.4, -self.v.y / 0.4, (vz - self.v.z) / 0.3), UnitQuaternion::identity())
+            }
+            // ArduCopter's position controller (AC_PosControl), reduced: velocity = PSC_POSXY_P
+            // (1 /s) × the position error + the feed-forward, acceleration = 2 /s × the
+            // velocity error, the tilt that gives it reached through the same attitude lag.
+            GUIDED if self.pos_sp.is_some() => {
+                let (p_sp, v_ff, _) = self.pos_sp.unwrap_or_default();
+                let v_sp = (p_sp - self.p) + v_ff;
+                let mut a = (v_sp - self.v) * 2.0;
+                let h = a.xy().norm();
+                if h > 5.0 {
+                    a.x *= 5.0 / h;
+                    a.y *= 5.0 / h;
+                }
+                let f = a - g;
+                let z_cmd = nalgebra::Unit::new_normalize(-f);
+                let q_cmd = UnitQuaternion::rotation_between_axis(&nalgebra::Vector3::z_axis(), &z_cmd)
+                    .unwrap_or_else(UnitQuaternion::identity);
+                let body_z = self.q * Vector3::new(0.0, 0.0, -f.norm());
+                (body_z + g, q_cmd)
             }
             GUIDED => match self.sp {
                 Some((q_cmd, thrust, t)) if self.t_s - t <= f64::from(self.guid_timeout_s) => {
@@ -728,4 +766,54 @@ fn regress_14_10_actuators_are_refused_on_ardupilot_with_a_whole_reason() {
     let texts = l.texts();
     let refusal = texts.lines().find(|t| t.contains("actuators")).unwrap_or_default().to_string();
     assert!(refusal.len() > 50 && refusal.contains("ArduPilot"), "the reason, whole (> 50 characters): {texts}");
+}
+
+#[test]
+fn regress_14_6_position_output_the_autopilot_tracks_the_model_the_cascade_flies_and_holds_the_goal() {
+    // The attitude output on an airframe whose attitude lags: the fake's 0.1 s, the position
+    // output on the same airframe: the autopilot's position loop tracks the CF2X model.
+    let goal = Vector3::new(6.0, 0.0, -2.5);
+    let mut c = cfg();
+    c.output = Output::Position;
+    let mut ap = FakeCopter::new(GUIDED, true);
+    ap.guid_options = 0.0; // thrust semantics do not matter to a position target
+    let mut l = Loop::new(ap, c);
+    goal_ned(&mut l.b, goal.x, goal.y, goal.z);
+    let mut hold_max: f64 = 0.0;
+    let mut speed_max: f64 = 0.0;
+    while l.ap.t_s < 20.0 {
+        l.run_until(l.ap.t_s + 0.1);
+        speed_max = speed_max.max(l.ap.v.norm());
+        if l.ap.t_s > 14.0 {
+            hold_max = hold_max.max((l.ap.p - goal).norm());
+        }
+    }
+    let targets: Vec<&m::SET_POSITION_TARGET_LOCAL_NED_DATA> = l
+        .sent
+        .iter()
+        .filter_map(|(_, msg)| match msg {
+            Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)) => Some(s),
+            _ => None,
+        })
+        .collect();
+    assert!(targets.len() > 500, "{} position targets: {}", targets.len(), l.texts());
+    assert_eq!(l.setpoints(), 0, "no attitude setpoint");
+    use m::PositionTargetTypemask as T;
+    for s in &targets {
+        assert_eq!(s.coordinate_frame, m::MavFrame::MAV_FRAME_LOCAL_NED);
+        assert!(
+            s.type_mask.contains(T::POSITION_TARGET_TYPEMASK_AX_IGNORE | T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        );
+        assert!(!s.type_mask.intersects(T::POSITION_TARGET_TYPEMASK_X_IGNORE | T::POSITION_TARGET_TYPEMASK_VX_IGNORE));
+    }
+    // The last target is the goal the model holds (NED, as sent).
+    let last = targets.last().unwrap();
+    let at = (Vector3::new(f64::from(last.x), f64::from(last.y), f64::from(last.z)) - goal).norm();
+    println!(
+        "position output: hold max {hold_max:.3} m, speed max {speed_max:.2} m/s, last target {at:.3} m from the goal"
+    );
+    assert!(at < 0.05, "the model holds the goal: {at:.3} m");
+    assert!(hold_max < 0.05, "the vehicle holds the goal to {hold_max:.3} m");
+    assert!(speed_max > 0.5 && speed_max < 1.5, "the model's cruise (ṽ = 1.5): {speed_max:.2} m/s");
+    assert_eq!(l.b.stats().reference_resyncs, 0, "the autopilot kept up with the model");
 }

@@ -200,10 +200,11 @@ def set_param(m, name, value, ptype=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, targe
 
 
 def command(m, cmd, *params, target=(1, 1), timeout=3.0):
-    """COMMAND_LONG, returns the COMMAND_ACK result (retries like MAVSDK: 3 times)."""
+    """COMMAND_LONG, returns the COMMAND_ACK result (retries like MAVSDK: 3 times, each with
+    `confirmation` one higher, as the command protocol asks)."""
     p = list(params) + [math.nan] * (7 - len(params))
-    for _ in range(3):
-        m.mav.command_long_send(target[0], target[1], cmd, 0, *p)
+    for confirmation in range(3):
+        m.mav.command_long_send(target[0], target[1], cmd, confirmation, *p)
         ack = wait(m, "COMMAND_ACK", timeout=timeout / 3, cond=lambda a: a.command == cmd)
         if ack is not None:
             return ack.result

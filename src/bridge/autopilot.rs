@@ -201,7 +201,7 @@ impl Facts {
                 }
                 Some(_) => None,
             },
-            Output::Attitude => None,
+            Output::Attitude | Output::Position => None,
         }
     }
 }

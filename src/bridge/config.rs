@@ -17,6 +17,11 @@ pub enum Output {
     /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1 — `fieldpilot
     /// sim` only (refused, with the reason, on any other autopilot).
     Actuators,
+    /// SET_POSITION_TARGET_LOCAL_NED (position and yaw): where the cascade, flown on the
+    /// bridge's vehicle model from the measured state, is `preview_s` ahead — for airframes
+    /// other than the CF2X the networks were trained on, whose own position controller then
+    /// chases it (PX4 OFFBOARD, ArduCopter GUIDED; issue #14).
+    Position,
 }
 
 /// Where obstacles come from.
@@ -77,6 +82,9 @@ pub struct BridgeConfig {
     pub stall_hold_t_s: f64,
     /// Output kind.
     pub output: Output,
+    /// `Output::Position`: how far the vehicle may be from the model the cascade flies before
+    /// the model starts again from the vehicle's state (m). Default 0.5.
+    pub reference_resync_m: f64,
     /// Obstacle source.
     pub obstacles: ObstacleSource,
     /// Data older than this is stale (s). Default 0.5 (PX4's and ArduPilot's proximity timeout).
@@ -133,6 +141,7 @@ impl BridgeConfig {
             take_over_missions: false,
             peer_radius_m: 0.0,
             obstacle_hold_s: 0.1,
+            reference_resync_m: 0.5,
         }
     }
 
@@ -171,6 +180,12 @@ impl BridgeConfig {
             return Err(ConfigError(format!(
                 "bridge.tilt_rate_radps must be finite: >= 0, or negative for the autopilot's default (got {})",
                 self.tilt_rate_radps
+            )));
+        }
+        if !(self.reference_resync_m.is_finite() && (0.05..=10.0).contains(&self.reference_resync_m)) {
+            return Err(ConfigError(format!(
+                "bridge.reference_resync_m must be within 0.05..10 m (got {})",
+                self.reference_resync_m
             )));
         }
         if !(self.obstacle_hold_s.is_finite() && (0.0..=self.stale_s).contains(&self.obstacle_hold_s)) {

@@ -27,6 +27,7 @@ mod offboard;
 pub mod params;
 pub mod profile;
 mod progress;
+mod reference;
 
 pub use autopilot::Blocker;
 pub use config::{BRIDGE_COMPID, BridgeConfig, ObstacleSource, Output};
@@ -86,6 +87,8 @@ pub struct BridgeStats {
     pub repeated: u64,
     /// Obstacle readings dropped because more than [`MAX_OBSTACLES`] were waiting or placed.
     pub obstacles_dropped: u64,
+    /// `Output::Position`: times the model started again from the vehicle's state.
+    pub reference_resyncs: u64,
 }
 
 /// One vehicle's bridge.
@@ -136,6 +139,8 @@ pub struct Bridge {
     outbox: Vec<Msg>,
     /// Progress towards the goal (no-progress detection).
     progress: progress::Progress,
+    /// `Output::Position`: the model the cascade flies.
+    reference: reference::Reference,
 }
 
 impl Bridge {
@@ -146,6 +151,7 @@ impl Bridge {
     pub fn try_new(cfg: BridgeConfig, model: Quadrotor) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.apf)?;
+        let reference = reference::Reference::new(model.clone());
         let cmd = Commander { target_system: cfg.target_system, profile: cfg.autopilot.unwrap_or(Profile::Px4) };
         let facts = Facts::new(cfg.autopilot);
         Ok(Self {
@@ -176,6 +182,7 @@ impl Bridge {
             no_proximity_since_s: None,
             no_proximity_said: false,
             progress: progress::Progress::default(),
+            reference,
             last_attitude: None,
             outbox: Vec::new(),
         })
@@ -209,7 +216,11 @@ impl Bridge {
 
     /// Counters.
     pub fn stats(&self) -> BridgeStats {
-        BridgeStats { obstacles_dropped: self.obstacles.dropped, ..self.stats }
+        BridgeStats {
+            obstacles_dropped: self.obstacles.dropped,
+            reference_resyncs: self.reference.resyncs,
+            ..self.stats
+        }
     }
 
     /// The last state estimate (local ENU about the autopilot's home).
@@ -236,6 +247,7 @@ impl Bridge {
     fn ctrl_reset(&mut self) {
         let obstacles = std::mem::take(&mut self.obstacles.readings);
         self.ctrl.reset();
+        self.reference.reset();
         self.obstacles.readings = obstacles;
     }
 
@@ -772,6 +784,18 @@ impl Bridge {
                 sp.map(|(msg, q)| {
                     self.last_attitude = Some((e.boot_ms, q));
                     msg
+                })
+            }
+            Output::Position => {
+                if !self.in_offboard() {
+                    // Not flying it yet: the model starts where the vehicle is when it does.
+                    self.reference.reset();
+                }
+                let resync = self.cfg.reference_resync_m;
+                let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
+                let r = self.reference.step(ctrl, &e.state, readings, &target, dt, resync);
+                r.and_then(|s| {
+                    offboard::position_target(&s.position_m, &s.velocity_mps, yaw, e.boot_ms, self.cfg.target_system)
                 })
             }
             Output::Actuators => {

@@ -176,6 +176,46 @@ pub(super) fn apf_status(
     }))
 }
 
+/// SET_POSITION_TARGET_LOCAL_NED for position `p_enu` and velocity `v_enu` (the local frame
+/// of the autopilot's LOCAL_POSITION_NED; the velocity a feed-forward, as PX4's and
+/// ArduCopter's position controllers take it) and heading `yaw_enu`: acceleration and yaw
+/// rate ignored, stamped with the state's time; `None` when a value is not finite.
+pub(super) fn position_target(
+    p_enu: &Vec3,
+    v_enu: &Vec3,
+    yaw_enu: f64,
+    boot_ms: u32,
+    target_system: u8,
+) -> Option<Msg> {
+    let (p, v) = (enu_to_ned(p_enu), enu_to_ned(v_enu));
+    let yaw = crate::frames::yaw_enu_to_ned(yaw_enu);
+    if !(p.iter().chain(v.iter()).all(|x| x.is_finite()) && yaw.is_finite()) {
+        return None;
+    }
+    use m::PositionTargetTypemask as T;
+    Some(Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(m::SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: boot_ms,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: yaw as f32,
+        yaw_rate: 0.0,
+        type_mask: T::POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | T::POSITION_TARGET_TYPEMASK_AY_IGNORE
+            | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        target_system,
+        target_component: 1,
+        coordinate_frame: m::MavFrame::MAV_FRAME_LOCAL_NED,
+    })))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -78,7 +78,7 @@ impl Param {
     }
 }
 
-const OUTPUTS: &[&str] = &["attitude", "actuators"];
+const OUTPUTS: &[&str] = &["attitude", "actuators", "position"];
 const SENSORS: &[&str] = &["closest", "scan"];
 const AUTOPILOTS: &[&str] = &["auto", "px4", "ardupilot"];
 
@@ -111,7 +111,8 @@ pub const PARAMS: &[Param] = &[
     Param { name: "FP_HESSIAN", toml: ("apf", "hessian"), kind: Kind::Bool, unit: "", help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan", get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)), set: |c, v| { c.apf.target_velocity = if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference } }, },
     real!("FP_VORTEX", ("apf", "vortex_gain"), "", apf.vortex_gain, "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off"),
     real!("FP_GNRON_RAD", ("apf", "gnron_radius_m"), "m", apf.gnron_radius_m, "beyond the paper: damp the repulsion within this distance of the goal; 0 = off"),
-    Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT)", get: |c| f64::from(u8::from(c.output == Output::Actuators)), set: |c, v| c.output = if v >= 0.5 { Output::Actuators } else { Output::Attitude }, },
+    Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT), 2 position (SET_POSITION_TARGET_LOCAL_NED: the autopilot tracks a CF2X model the cascade flies)", get: |c| match c.output { Output::Attitude => 0.0, Output::Actuators => 1.0, Output::Position => 2.0 }, set: |c, v| c.output = match v.round() as u8 { 1 => Output::Actuators, 2 => Output::Position, _ => Output::Attitude }, },
+    Param { name: "FP_REF_RESYNC", toml: ("bridge", "reference_resync_m"), kind: Kind::Real, unit: "m", help: "output position: the model the cascade flies starts again from the vehicle when they are this far apart", get: |c| c.reference_resync_m, set: |c, v| c.reference_resync_m = v, },
     real!("FP_STALE_S", ("bridge", "stale_s"), "s", stale_s, "state or proximity older than this is stale and the vehicle is told to Hold; 0.5 = PX4's and ArduPilot's proximity timeout"),
     real!("FP_HB_TIMEOUT", ("bridge", "heartbeat_timeout_s"), "s", heartbeat_timeout_s, "no autopilot heartbeat for this long: stop commanding; 3 = MAVSDK's"),
     real!("FP_MAX_TILT", ("bridge", "max_tilt_rad"), "rad", max_tilt_rad, "largest commanded tilt; 0.6"),

@@ -17,6 +17,9 @@ pub(crate) enum OutputArg {
     Attitude,
     /// FIELDPILOT_MOTOR_SETPOINT: per-motor commands, the whole cascade in the bridge.
     Actuators,
+    /// SET_POSITION_TARGET_LOCAL_NED: the cascade flies a CF2X model, the autopilot's
+    /// position controller tracks it — for airframes other than the CF2X.
+    Position,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,6 +129,7 @@ pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<Bri
     c.output = match o.output {
         OutputArg::Attitude => Output::Attitude,
         OutputArg::Actuators => Output::Actuators,
+        OutputArg::Position => Output::Position,
     };
     c.obstacles = match o.sensor {
         SensorArg::Closest => ObstacleSource::Closest3d,
@@ -199,8 +203,13 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
             .await
         })
         .with_context(|| format!("cannot open the autopilot link {}", a.autopilot))?;
+    let resyncs = if a.opts.output == OutputArg::Position {
+        format!(", {} model restarts", summary.bridge.reference_resyncs)
+    } else {
+        String::new()
+    };
     println!(
-        "fieldpilot bridge: {:?}; {} setpoints sent ({} withheld), {} holds; rx {} frames ({} rejected), tx {}",
+        "fieldpilot bridge: {:?}; {} setpoints sent ({} withheld), {} holds{resyncs}; rx {} frames ({} rejected), tx {}",
         summary.state.unwrap_or(fieldpilot::bridge::State::Idle),
         summary.bridge.setpoints,
         summary.bridge.withheld,

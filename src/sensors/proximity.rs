@@ -57,6 +57,34 @@ fn reading(id: ObstacleId, p: &Vec3, cx: f64, cy: f64, radius: f64) -> Proximity
     ProximityReading { id, closest_point_m: on_surface, horizontal_distance_m: r - radius, surface_radius_m: radius }
 }
 
+/// Reading `r`, taken by a vehicle at `from`, as a vehicle at `to` nearby would take it: an
+/// obstacle of known surface radius (a cylinder, another vehicle) as the circle it is; one
+/// of unknown shape (a closest point only) as the plane through its closest point facing
+/// `from` — no farther than any convex obstacle with that closest point, so the distance is
+/// never overstated. A reading taken from inside the obstacle (distance 0) has no direction
+/// and is kept as it is. Used where the controller flies a model a little apart from the
+/// vehicle (`fieldpilot bridge --output position`).
+pub fn seen_from(r: &ProximityReading, from: &Vec3, to: &Vec3) -> ProximityReading {
+    let (dx, dy) = (from.x - r.closest_point_m.x, from.y - r.closest_point_m.y);
+    let d = dx.hypot(dy);
+    if r.horizontal_distance_m <= 0.0 || d <= 0.0 {
+        return *r;
+    }
+    let (ux, uy) = (dx / d, dy / d);
+    if r.surface_radius_m.is_finite() {
+        let (cx, cy) = (r.closest_point_m.x - ux * r.surface_radius_m, r.closest_point_m.y - uy * r.surface_radius_m);
+        return reading(r.id, to, cx, cy, r.surface_radius_m);
+    }
+    let along = (to.x - r.closest_point_m.x) * ux + (to.y - r.closest_point_m.y) * uy;
+    let dist = along.max(0.0);
+    ProximityReading {
+        id: r.id,
+        closest_point_m: Vec3::new(to.x - ux * dist, to.y - uy * dist, to.z),
+        horizontal_distance_m: dist,
+        surface_radius_m: r.surface_radius_m,
+    }
+}
+
 /// Readings for the vehicle at `p`: every cylinder (whose height span covers `p.z`) and
 /// every other vehicle whose closest point is within `range_m` horizontally, cylinders
 /// first then vehicles, each in world order. Clears `out` first, so a caller can reuse the
@@ -88,6 +116,28 @@ pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f
 mod tests {
     use super::*;
     use crate::world::Cylinder;
+
+    #[test]
+    fn a_reading_seen_from_nearby_is_the_same_circle_or_a_plane_never_farther() {
+        let w = World::new("t", vec![], vec![Cylinder { x_m: 0.0, y_m: 0.0, radius_m: 0.3, height_m: 5.0 }]);
+        let from = Vec3::new(1.0, 0.2, 1.5);
+        let mut here = Vec::new();
+        ideal_proximity(&w, &from, &[], 3.0, &mut here);
+        for to in [Vec3::new(1.2, -0.3, 1.6), Vec3::new(0.6, 0.5, 1.5), Vec3::new(-0.8, 0.6, 1.5)] {
+            let mut there = Vec::new();
+            ideal_proximity(&w, &to, &[], 3.0, &mut there);
+            let circle = seen_from(&here[0], &from, &to);
+            assert!((circle.horizontal_distance_m - there[0].horizontal_distance_m).abs() < 1e-12);
+            assert!((circle.closest_point_m - there[0].closest_point_m).norm() < 1e-12);
+            let unknown = ProximityReading { surface_radius_m: f64::INFINITY, ..here[0] };
+            let plane = seen_from(&unknown, &from, &to);
+            assert!(plane.horizontal_distance_m <= there[0].horizontal_distance_m + 1e-12);
+            assert!(plane.horizontal_distance_m >= 0.0 && plane.closest_point_m.z == to.z);
+        }
+        // From where it was taken: unchanged.
+        let same = seen_from(&here[0], &from, &from);
+        assert!((same.horizontal_distance_m - here[0].horizontal_distance_m).abs() < 1e-12);
+    }
 
     #[test]
     fn closest_points_and_range() {

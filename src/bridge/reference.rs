@@ -1,0 +1,142 @@
+//! The `--output position` path: the DRL cascade flies a model of the vehicle it was trained
+//! on (the CF2X), and the autopilot's position controller tracks that model's position and
+//! velocity.
+//!
+//! The shipped networks were trained on the CF2X, whose attitude follows its angular
+//! networks within tens of milliseconds. Sent as attitude setpoints to another airframe
+//! (PX4 SIH's 1 kg quad, ArduCopter's SITL quad) they meet a slower attitude loop, and the
+//! position loop they close limit-cycles: on PX4 SIH the goal was held only to 0.33–0.38 m
+//! while the attitude command swung ±34° between setpoints (issue #14). Here the whole
+//! cascade — the APF target, the horizontal, vertical and angular networks — flies the model
+//! exactly as it was trained to, one control period per autopilot state, and the autopilot
+//! flies its own airframe along the model's path (position, with the model's velocity as the
+//! feed-forward): at the model's speed, around the obstacles the APF chose, holding the goal
+//! the model holds. The model starts from the vehicle's measured state when the bridge takes
+//! over and starts again from it whenever the two part by more than `resync_m` (the
+//! autopilot could not follow, or something else moved the vehicle). The obstacle readings
+//! are the vehicle's own (its distances, not the model's).
+//!
+//! Pure and deterministic.
+
+use crate::control::{ApfDrlController, Controller, PositionTarget};
+use crate::sensors::{ProximityReading, seen_from};
+use crate::vehicle::{Quadrotor, RigidBodyState};
+
+/// Physics steps per control period (1 kHz at the 50 Hz control rate, as the bundled
+/// simulator and the paper integrate).
+const SUBSTEPS: usize = 20;
+
+/// The reference the autopilot tracks.
+#[derive(Debug, Clone)]
+pub(super) struct Reference {
+    /// The vehicle the cascade was trained on.
+    model: Quadrotor,
+    model_state: Option<RigidBodyState>,
+    readings: Vec<ProximityReading>,
+    /// Times the model started again from the vehicle's state.
+    pub(super) resyncs: u64,
+}
+
+impl Reference {
+    pub(super) fn new(model: Quadrotor) -> Self {
+        Self { model, model_state: None, readings: Vec::new(), resyncs: 0 }
+    }
+
+    /// Forgets the model: the next step starts it from the vehicle.
+    pub(super) fn reset(&mut self) {
+        self.model_state = None;
+    }
+
+    /// One control period of `dt_s`: the model starts from `here` if it has not started or
+    /// is more than `resync_m` away, then the cascade (`ctrl`, chasing `target`, the vehicle's
+    /// `readings` seen from the model) flies it for the period. Returns the model's new state, or `None` (and forgets it) if it left the
+    /// finite numbers.
+    pub(super) fn step(
+        &mut self,
+        ctrl: &mut ApfDrlController,
+        here: &RigidBodyState,
+        readings: &[ProximityReading],
+        target: &PositionTarget,
+        dt_s: f64,
+        resync_m: f64,
+    ) -> Option<&RigidBodyState> {
+        let apart = self.model_state.as_ref().is_none_or(|s| (s.position_m - here.position_m).norm() > resync_m);
+        if apart {
+            if self.model_state.is_some() {
+                self.resyncs += 1;
+            }
+            let mut s = *here;
+            // The autopilot does not report rotor speeds: hovering ones.
+            s.rotor_rpm = [self.model.params().hover_rpm(); 4];
+            self.model_state = Some(s);
+        }
+        let mut s = self.model_state.take()?;
+        self.readings.clear();
+        self.readings.extend(readings.iter().map(|r| seen_from(r, &here.position_m, &s.position_m)));
+        ctrl.sense(&self.readings);
+        let (_, w) = ctrl.attitude_target(&s, target, dt_s);
+        let rpm = ctrl.cascade().attitude().motor_command(&w).steady_state_rpm(self.model.params()).ok()?;
+        let h = dt_s / SUBSTEPS as f64;
+        for _ in 0..SUBSTEPS {
+            s = self.model.step(&s, &rpm, h);
+        }
+        if !s.is_finite() {
+            return None;
+        }
+        self.model_state = Some(s);
+        self.model_state.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::DrlCascade;
+    use crate::control::apf::ApfParams;
+    use crate::math::Vec3;
+    use crate::vehicle::VehicleParams;
+
+    fn ctrl() -> (ApfDrlController, Quadrotor) {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), ApfParams::default()).unwrap();
+        (k, model)
+    }
+
+    #[test]
+    fn the_model_flies_to_the_goal_and_holds_it_while_the_vehicle_follows() {
+        let (mut k, model) = ctrl();
+        let goal = Vec3::new(3.0, 0.0, 2.5);
+        let target = PositionTarget::hold(goal, 0.0);
+        let mut r = Reference::new(model.clone());
+        // A vehicle that follows the reference exactly, 0.1 s late.
+        let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
+        let mut trail = std::collections::VecDeque::new();
+        let mut speed_max: f64 = 0.0;
+        for _ in 0..500 {
+            let s = *r.step(&mut k, &here, &[], &target, 0.02, 0.5).unwrap();
+            speed_max = speed_max.max(s.velocity_mps.norm());
+            trail.push_back(s);
+            if trail.len() > 5 {
+                here = trail.pop_front().unwrap();
+            }
+        }
+        let s = trail.back().unwrap();
+        assert!((s.position_m - goal).norm() < 0.05, "{:?}", s.position_m);
+        // The cascade's cruise with the paper's ṽ = 1.5 is v̄ · 0.59 / 1.5 ≈ 0.8 m/s (docs/experiments.md).
+        assert!(speed_max > 0.5 && speed_max < 1.5, "{speed_max}");
+        assert_eq!(r.resyncs, 0);
+    }
+
+    #[test]
+    fn a_vehicle_that_does_not_follow_restarts_the_model_from_where_it_is() {
+        let (mut k, model) = ctrl();
+        let target = PositionTarget::hold(Vec3::new(5.0, 0.0, 2.5), 0.0);
+        let mut r = Reference::new(model.clone());
+        let stuck = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
+        for _ in 0..200 {
+            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5).unwrap();
+            assert!((s.position_m - stuck.position_m).norm() < 0.6);
+        }
+        assert!(r.resyncs > 0);
+    }
+}
