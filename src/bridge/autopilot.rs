@@ -142,12 +142,16 @@ impl Facts {
         out: &mut Vec<Msg>,
     ) {
         let Some(p) = self.profile else { return };
-        self.guid_timeout_want_s = if output == Output::Attitude { setpoint_timeout_s } else { 0.0 };
+        // ArduCopter holds an attitude target, and moves a position target on with its
+        // velocity, for GUID_TIMEOUT after the last one (`mode_guided.cpp`
+        // `angle_control_run`, `posvelaccel_control_run`).
+        let held = matches!(output, Output::Attitude | Output::Position);
+        self.guid_timeout_want_s = if held { setpoint_timeout_s } else { 0.0 };
         if self.last_ask_s.is_some_and(|t| now_s - t < ASK_AGAIN_S) {
             return;
         }
         let mut asked = false;
-        if p == Profile::ArduPilot && setpoint_timeout_s > 0.0 && output == Output::Attitude {
+        if p == Profile::ArduPilot && setpoint_timeout_s > 0.0 && held {
             match self.guid_timeout_s {
                 None => {
                     out.push(c.read_param("GUID_TIMEOUT"));
@@ -178,6 +182,11 @@ impl Facts {
         }
     }
 
+    /// GUID_TIMEOUT is wanted shorter and is not known to be yet.
+    fn guid_timeout_short_of_wanted(&self) -> bool {
+        self.guid_timeout_want_s > 0.0 && self.guid_timeout_s.is_none_or(|t| t > self.guid_timeout_want_s + 1e-3)
+    }
+
     /// Why the bridge may not command with `output`, or `None` when it may.
     pub(super) fn blocker(&self, output: Output) -> Option<Blocker> {
         let Some(p) = self.profile else {
@@ -193,14 +202,12 @@ impl Facts {
                 None => Some(Blocker::Asking("GUID_OPTIONS")),
                 Some(v) if v & GUID_OPTIONS_THRUST == 0 => Some(Blocker::GuidOptions(v)),
                 // Not before a dead bridge's last setpoint is bounded as configured.
-                Some(_)
-                    if self.guid_timeout_want_s > 0.0
-                        && self.guid_timeout_s.is_none_or(|t| t > self.guid_timeout_want_s + 1e-3) =>
-                {
-                    Some(Blocker::Asking("GUID_TIMEOUT"))
-                }
+                Some(_) if self.guid_timeout_short_of_wanted() => Some(Blocker::Asking("GUID_TIMEOUT")),
                 Some(_) => None,
             },
+            Output::Position if p == Profile::ArduPilot && self.guid_timeout_short_of_wanted() => {
+                Some(Blocker::Asking("GUID_TIMEOUT"))
+            }
             Output::Attitude | Output::Position => None,
         }
     }
@@ -246,5 +253,25 @@ mod tests {
         let mut u = Facts::new(None);
         assert!(!u.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_GENERIC));
         assert!(u.blocker(Output::Attitude).unwrap().is_final());
+    }
+
+    #[test]
+    fn position_output_on_ardupilot_needs_no_guid_options_but_a_short_guid_timeout() {
+        let mut f = Facts::new(Some(Profile::ArduPilot));
+        let c = Commander { target_system: 1, profile: Profile::ArduPilot };
+        let mut out = Vec::new();
+        f.ask(&c, Output::Position, 0.5, 0.0, &mut out);
+        let asked: Vec<String> = out
+            .iter()
+            .filter_map(|m| match m {
+                Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) => r.param_id.to_str().ok().map(str::to_owned),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(asked, ["GUID_TIMEOUT", "MOT_THST_HOVER"], "GUID_OPTIONS is not asked");
+        assert_eq!(f.blocker(Output::Position), Some(Blocker::Asking("GUID_TIMEOUT")));
+        f.on_param(&param("GUID_TIMEOUT", 0.5, m::MavParamType::MAV_PARAM_TYPE_REAL32));
+        assert_eq!(f.blocker(Output::Position), None);
+        assert_eq!(Facts::new(Some(Profile::Px4)).blocker(Output::Position), None);
     }
 }
