@@ -167,6 +167,8 @@ fn eval_writes_the_tables_and_every_trial_and_rejects_bad_options() {
         (vec!["eval", "--env", "0.7"], "--env 0.7"),
         (vec!["eval", "--lambda=-1"], "lambda"),
         (vec!["eval", "--v-tilde", "fast"], "--v-tilde fast"),
+        (vec!["eval", "--scan-noise", "0.02"], "--scan-noise needs --sensor scan"),
+        (vec!["eval", "--sensor", "scan", "--scan-noise", "nan"], "--scan-noise NaN"),
     ] {
         let o = fieldpilot(&args);
         assert_eq!(o.status.code(), Some(1), "{args:?}");
@@ -176,6 +178,28 @@ fn eval_writes_the_tables_and_every_trial_and_rejects_bad_options() {
             String::from_utf8_lossy(&o.stderr)
         );
     }
+}
+
+#[test]
+fn every_table_flies_the_scan_when_asked_and_says_so() {
+    let d = scratch_dir("eval-scan");
+    let out = d.join("out");
+    let run = |sensor: &[&str]| {
+        let mut args = vec!["eval", "--table", "4", "--trials", "4", "--controller", "1", "--threads", "1"];
+        args.extend_from_slice(sensor);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let o = fieldpilot(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (String::from_utf8(o.stdout).unwrap(), std::fs::read_to_string(out.join("table4_trials.jsonl")).unwrap())
+    };
+    let (ideal_md, ideal) = run(&[]);
+    let (scan_md, scan) = run(&["--sensor", "scan", "--scan-noise", "0.02"]);
+    assert!(!ideal_md.contains("Sensor: scan"), "{ideal_md}");
+    assert!(scan_md.starts_with("Sensor: scan 2 cm (`--sensor scan --scan-noise 0.02`)"), "{scan_md}");
+    let made = std::fs::read_to_string(out.join("table4.md")).unwrap();
+    assert!(made.contains("--sensor scan --scan-noise 0.02`"), "{made}");
+    // The same worlds, flown with another sensor: other trajectories.
+    assert_ne!(ideal, scan);
 }
 
 #[test]

@@ -60,8 +60,23 @@ struct TablesArgs {
     /// shipped policies (e.g. networks trained without the odd symmetry).
     #[arg(long)]
     policies: Option<PathBuf>,
+    /// What the APF controllers sense in Tables 2-6: the paper's ideal closest points, or the
+    /// 72 × 5° scan clustered into obstacles (`extras` and `beyond` choose their own).
+    #[arg(long, value_enum, default_value_t = EvalSensor::Ideal)]
+    sensor: EvalSensor,
+    /// With `--sensor scan`: the scan's range noise, standard deviation (m).
+    #[arg(long, default_value_t = 0.0, value_name = "M")]
+    scan_noise: f64,
     #[command(flatten)]
     apf: ApfArgs,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum EvalSensor {
+    /// The closest point of every obstacle within the sensing range (the paper's).
+    Ideal,
+    /// The 72-sector scan (OBSTACLE_DISTANCE's), clustered.
+    Scan,
 }
 
 #[derive(Args, Debug)]
@@ -169,9 +184,24 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
             tables.push(t);
         }
     }
+    let sensor = match a.sensor {
+        EvalSensor::Ideal if a.scan_noise != 0.0 => anyhow::bail!("--scan-noise needs --sensor scan"),
+        EvalSensor::Ideal => None,
+        EvalSensor::Scan if !(a.scan_noise.is_finite() && (0.0..=1.0).contains(&a.scan_noise)) => {
+            anyhow::bail!("--scan-noise {}: expected 0..1 m", a.scan_noise)
+        }
+        EvalSensor::Scan => Some(fieldpilot::eval::experiment::SensorChoice::Scan { noise_std_m: a.scan_noise }),
+    };
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     for table in tables {
-        let e = Experiment { cells: cells(table, &base, &envs, &variants), trials: a.trials, seed: a.seed, threads };
+        let mut cells = cells(table, &base, &envs, &variants);
+        let own_sensors = matches!(table, Table::Extras | Table::Beyond);
+        if let (Some(s), false) = (&sensor, own_sensors) {
+            for c in &mut cells {
+                c.sensor = *s;
+            }
+        }
+        let e = Experiment { cells, trials: a.trials, seed: a.seed, threads };
         let total = e.cells.len() * e.trials;
         let start = std::time::Instant::now();
         let name = table.name();
@@ -239,18 +269,30 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 "fieldpilot eval {name}: {failed} trial(s) panicked; they are in the JSON lines with their message"
             );
         }
-        let md = markdown(table, &e, &records);
+        let mut md = markdown(table, &e, &records);
+        if let (Some(s), false) = (&sensor, own_sensors) {
+            let said = format!(
+                "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
+                fieldpilot::eval::tables::sensor_label(s),
+                a.scan_noise
+            );
+            md.insert_str(0, &said);
+        }
         let elapsed = start.elapsed().as_secs_f64();
         print!("{md}");
         println!("\n{total} trials in {elapsed:.1} s on {threads} thread(s)\n");
         if let Some(dir) = &a.out {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
             let cmd = format!(
-                "fieldpilot eval --table {} --trials {} --seed {}{}{}",
+                "fieldpilot eval --table {} --trials {} --seed {}{}{}{}",
                 if matches!(table, Table::Extras | Table::Beyond) { name } else { &name[5..] },
                 a.trials,
                 a.seed,
                 a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
+                match (&sensor, own_sensors) {
+                    (Some(_), false) => format!(" --sensor scan --scan-noise {}", a.scan_noise),
+                    _ => String::new(),
+                },
                 if a.envs.is_empty() && a.controllers.is_empty() {
                     ""
                 } else {
