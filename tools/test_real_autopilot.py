@@ -43,9 +43,9 @@ PX4 = os.environ.get("FP_PX4_SITL")
 # The cylinder on every path: 2 m north, just east of the line, radius 0.15 m (metres, NED).
 CYLINDER = (2.0, 0.05, 0.15)
 ALT = 2.5
-# What the bridge sends: `position` (the autopilot's position controller tracks the CF2X model
-# the cascade flies; issue #14's goal hold) unless FP_BRIDGE_OUTPUT says `attitude`.
-OUTPUT = os.environ.get("FP_BRIDGE_OUTPUT", "position")
+# What the bridge sends: `attitude` unless FP_BRIDGE_OUTPUT says `position` (the autopilot's
+# position controller tracks the CF2X model the cascade flies; measured: no better on either SITL).
+OUTPUT = os.environ.get("FP_BRIDGE_OUTPUT", "attitude")
 
 
 def wait(conn, types, timeout, pred=lambda m: True):
@@ -398,8 +398,10 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
     # the bridge must reach the goal as closely as that Hold wanders and hold it with a mean
     # error at most twice the Hold's (its wander is heavy-tailed: maxima of two 10 s windows
     # differ by 2x).
-    reachable = own_max < 0.1 and own_z_max < 0.1
-    bound = 0.1 if reachable else 1.5 * max(own_max, own_z_max)
+    # Horizontally: the vertical of a vehicle just stopped in BRAKE still settles (0.4-0.5 m
+    # over the window on ArduCopter SITL), which says nothing of what its Hold can do.
+    reachable = own_max < 0.1
+    bound = 0.1 if reachable else 1.5 * own_max
     # The goal mirrored through the cylinder's axis: the cylinder is half-way on the path.
     start = ap.pos
     goal = (2 * CYLINDER[0] - start[0], 2 * CYLINDER[1] - start[1], -ALT)
@@ -427,9 +429,9 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
                own_hold_vertical_max_m=own_z_max,
                clearance_m=closest, cruise_mps=r["speed_max_mps"], step_median_deg=r["step_median_deg"],
                step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], tilt_max_deg=r["tilt_max_deg"])
-        if reachable:
-            assert max(eh) < 0.1 and max(ez) < 0.1, f"the goal not held to < 0.1 m: {max(eh):.3f} m, {max(ez):.3f} m"
-        else:
+        assert max(ez) < 0.1, f"the goal's altitude not held to < 0.1 m: {max(ez):.3f} m"
+        if max(eh) >= 0.1:
+            assert not reachable, f"the goal not held to < 0.1 m: {max(eh):.3f} m"
             print(f"\n{ap.name}: the autopilot's own Hold wanders {own_max:.3f} m: the 0.1 m target is out of reach")
             mean = sum(eh) / len(eh)
             assert mean < 2 * own_mean, f"hold mean {mean:.3f} m, the autopilot's own {own_mean:.3f} m"

@@ -762,48 +762,7 @@ impl Bridge {
         self.ctrl.sense(&self.obstacles.readings);
         let target = PositionTarget::hold(goal, yaw);
         let dt = self.state_dt_s;
-        let sp = match self.cfg.output {
-            Output::Attitude => {
-                let (r_d, w) = self.ctrl.attitude_target(&e.state, &target, dt);
-                let limits = offboard::Limits {
-                    max_tilt_rad: self.cfg.max_tilt_rad,
-                    tilt_rate_radps: self.cfg.tilt_rate_radps_for(self.cmd.profile),
-                    hover_thrust: self.facts.hover_thrust,
-                };
-                let prev = self.last_attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
-                let sp = offboard::attitude_target(
-                    &r_d,
-                    &w,
-                    &self.model,
-                    &limits,
-                    prev,
-                    dt,
-                    e.boot_ms,
-                    self.cfg.target_system,
-                );
-                sp.map(|(msg, q)| {
-                    self.last_attitude = Some((e.boot_ms, q));
-                    msg
-                })
-            }
-            Output::Position => {
-                if !self.in_offboard() {
-                    // Not flying it yet: the model starts where the vehicle is when it does.
-                    self.reference.reset();
-                }
-                let resync = self.cfg.reference_resync_m;
-                let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
-                let r = self.reference.step(ctrl, &e.state, readings, &target, dt, resync);
-                r.and_then(|s| {
-                    offboard::position_target(&s.position_m, &s.velocity_mps, yaw, e.boot_ms, self.cfg.target_system)
-                })
-            }
-            Output::Actuators => {
-                let (_, w) = self.ctrl.attitude_target(&e.state, &target, dt);
-                let cmd = self.ctrl.cascade().attitude().motor_command(&w);
-                offboard::motor_setpoint(cmd, &self.model, e.boot_ms, self.cfg.target_system)
-            }
-        };
+        let sp = self.setpoint(&e, &target, dt);
         let Some(sp) = sp else {
             self.stats.withheld += 1;
             self.set_state(State::Holding, out);

@@ -4,6 +4,9 @@
 //! with the state's time_boot_ms so a lockstep simulator advances once per answer; and
 //! FIELDPILOT_APF_STATUS, what the APF is doing. A value that is not finite is never sent.
 
+use super::config::Output;
+use super::inputs::Estimate;
+use crate::control::PositionTarget;
 use crate::control::apf::{ApfOutput, ApfParams, ApfVariant};
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned};
 use crate::math::Vec3;
@@ -214,6 +217,46 @@ pub(super) fn position_target(
         target_component: 1,
         coordinate_frame: m::MavFrame::MAV_FRAME_LOCAL_NED,
     })))
+}
+
+impl super::Bridge {
+    /// The setpoint `self.cfg.output` asks for, for state `e` chasing `target` over one
+    /// control period of `dt_s` (`None` when anything is not finite).
+    pub(super) fn setpoint(&mut self, e: &Estimate, target: &PositionTarget, dt: f64) -> Option<Msg> {
+        match self.cfg.output {
+            Output::Attitude => {
+                let (r_d, w) = self.ctrl.attitude_target(&e.state, target, dt);
+                let limits = Limits {
+                    max_tilt_rad: self.cfg.max_tilt_rad,
+                    tilt_rate_radps: self.cfg.tilt_rate_radps_for(self.cmd.profile),
+                    hover_thrust: self.facts.hover_thrust,
+                };
+                let prev = self.last_attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
+                let sp = attitude_target(&r_d, &w, &self.model, &limits, prev, dt, e.boot_ms, self.cfg.target_system);
+                sp.map(|(msg, q)| {
+                    self.last_attitude = Some((e.boot_ms, q));
+                    msg
+                })
+            }
+            Output::Position => {
+                if !self.in_offboard() {
+                    // Not flying it yet: the model starts where the vehicle is when it does.
+                    self.reference.reset();
+                }
+                let resync = self.cfg.reference_resync_m;
+                let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
+                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync);
+                r.and_then(|s| {
+                    position_target(&s.position_m, &s.velocity_mps, target.yaw_rad, e.boot_ms, self.cfg.target_system)
+                })
+            }
+            Output::Actuators => {
+                let (_, w) = self.ctrl.attitude_target(&e.state, target, dt);
+                let cmd = self.ctrl.cascade().attitude().motor_command(&w);
+                motor_setpoint(cmd, &self.model, e.boot_ms, self.cfg.target_system)
+            }
+        }
+    }
 }
 
 #[cfg(test)]
