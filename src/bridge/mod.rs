@@ -124,6 +124,11 @@ pub struct Bridge {
     mission: MissionClient,
     /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
     took_over: bool,
+    /// When the bridge last asked for OFFBOARD, and when the autopilot ACCEPTED that: the
+    /// take-over known before a 1 Hz HEARTBEAT shows it (PX4 SIH: a ground station switching
+    /// to Hold within that second was taken for "not yet", and the bridge took the vehicle back).
+    offboard_asked_s: Option<f64>,
+    offboard_acked_s: Option<f64>,
     /// What the bridge has learned of the autopilot (conventions, hover thrust, settings).
     facts: Facts,
     /// The reason last given for not commanding, so it is said once.
@@ -177,6 +182,8 @@ impl Bridge {
             streams_todo: Vec::new(),
             mission: MissionClient::new(),
             took_over: false,
+            offboard_asked_s: None,
+            offboard_acked_s: None,
             facts,
             blocked: None,
             no_proximity_since_s: None,
@@ -390,6 +397,19 @@ impl Bridge {
                 if ack_for_us(a) && self.mission.handback_ack(a.command, a.result, out) => {}
             Msg::Std(m::MavMessage::COMMAND_ACK(a))
                 if ack_for_us(a)
+                    && a.command == m::MavCmd::MAV_CMD_DO_SET_MODE
+                    && a.result == m::MavResult::MAV_RESULT_ACCEPTED
+                    && self.offboard_asked_s.take().is_some_and(|t| now_s - t < 2.0)
+                    && matches!(self.state, State::Waiting | State::Flying | State::Reached) =>
+            {
+                self.took_over = true;
+                self.offboard_acked_s = Some(now_s);
+                if let Some(cm) = self.cmd.profile.custom_mode(FlightMode::Offboard) {
+                    self.vehicle.mode = self.cmd.profile.mode_of(cm);
+                }
+            }
+            Msg::Std(m::MavMessage::COMMAND_ACK(a))
+                if ack_for_us(a)
                     && a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
                     && !self.streams_todo.is_empty() =>
             {
@@ -481,9 +501,14 @@ impl Bridge {
         }
         self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
         self.say_setpoint_timeout(out);
+        // A heartbeat built just before the switch can come just after its ACK.
+        let just_acked = self.offboard_acked_s.is_some_and(|t| now_s - t < 0.2);
         let v = &mut self.vehicle;
         v.heartbeat_rx_s = Some(now_s);
-        v.mode = self.cmd.profile.mode_of(h.custom_mode);
+        let seen = self.cmd.profile.mode_of(h.custom_mode);
+        if !(just_acked && seen.kind != FlightMode::Offboard) {
+            v.mode = seen;
+        }
         v.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
         v.failsafe = h.system_status == m::MavState::MAV_STATE_CRITICAL;
         self.mission.on_landed(&self.vehicle, out);
@@ -780,6 +805,7 @@ impl Bridge {
             // Take over: PX4 enters OFFBOARD only with a fresh setpoint, which just went out.
             if now_s - self.last_mode_request_s > 0.5 {
                 self.last_mode_request_s = now_s;
+                self.offboard_asked_s = Some(now_s);
                 out.extend(self.cmd.set_mode(FlightMode::Offboard));
             }
             return;

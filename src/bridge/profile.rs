@@ -162,6 +162,15 @@ impl Profile {
         }
     }
 
+    /// The HEARTBEAT `custom_mode` that shows `mode` as DO_SET_MODE asks for it.
+    pub fn custom_mode(self, mode: FlightMode) -> Option<u32> {
+        let p = self.set_mode_params(mode)?;
+        Some(match self {
+            Self::Px4 => (p[1] as u32) << 16 | (p[2] as u32) << 24,
+            Self::ArduPilot => p[1] as u32,
+        })
+    }
+
     /// DO_SET_MODE's seven parameters for `mode`, or `None` when this autopilot has no such
     /// mode to ask for (ArduCopter has no take-off mode: it takes off in GUIDED).
     pub fn set_mode_params(self, mode: FlightMode) -> Option<[f32; 7]> {

@@ -231,6 +231,61 @@ fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle
 }
 
 #[test]
+fn the_accepted_offboard_request_is_the_take_over_before_a_heartbeat_shows_it() {
+    // PX4 SIH, issue #14's yield flight: the ground station chose Hold less than a heartbeat
+    // period after PX4 accepted OFFBOARD; the bridge, which had seen no OFFBOARD heartbeat,
+    // asked for OFFBOARD again and took the vehicle back.
+    let ack = |b: &Bridge| {
+        Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
+            command: m::MavCmd::MAV_CMD_DO_SET_MODE,
+            result: m::MavResult::MAV_RESULT_ACCEPTED,
+            progress: 0,
+            result_param2: 0,
+            target_system: b.config().source_system,
+            target_component: b.config().component_id,
+        }))
+    };
+    for stale_first in [false, true] {
+        let mut b = bridge(Output::Position);
+        let mut out = Vec::new();
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&hb(4, true), 1, 1, 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        b.handle(&odometry(20, -2.5), 1, 1, 0.0, &mut out);
+        assert_eq!(mode_request(&out), Some((6.0, 0.0)), "asks for OFFBOARD");
+        b.handle(&ack(&b), 1, 1, 0.01, &mut out);
+        if stale_first {
+            // Built before the switch, received after the ACK: not a preemption.
+            b.handle(&hb(4, true), 1, 1, 0.05, &mut out);
+            assert_ne!(b.state(), State::Preempted);
+        }
+        // A second of states before any heartbeat shows OFFBOARD: taken over, nothing asked again.
+        for k in 0..45u32 {
+            out.clear();
+            let t = 0.06 + f64::from(k) * 0.02;
+            b.handle(&scan_msg(), 1, 1, t, &mut out);
+            b.handle(&odometry(60 + 20 * k, -2.5), 1, 1, t, &mut out);
+            assert_eq!(mode_request(&out), None, "the ACK said OFFBOARD");
+        }
+        if stale_first {
+            b.handle(&hb(6, true), 1, 1, 1.1, &mut out);
+        }
+        // The ground station's Hold.
+        out.clear();
+        b.handle(&hb(4, true), 1, 1, 1.5, &mut out);
+        assert_eq!(b.state(), State::Preempted, "stale first: {stale_first}");
+        for k in 0..100u32 {
+            out.clear();
+            let t = 1.5 + f64::from(k) * 0.02;
+            b.handle(&scan_msg(), 1, 1, t, &mut out);
+            b.handle(&odometry(1600 + 20 * k, -2.5), 1, 1, t, &mut out);
+            b.tick(t, &mut out);
+            assert_eq!(mode_request(&out), None, "never takes the vehicle back");
+        }
+    }
+}
+
+#[test]
 fn regress_7_a_huge_but_finite_state_hung_the_attitude_solver() {
     // Found by the long fuzz run: nalgebra's from_matrix never returned on the
     // non-finite attitude this state produced.
