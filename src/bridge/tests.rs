@@ -195,6 +195,21 @@ fn regress_proximity_silent_in_lockstep_at_10x_holds_after_half_a_second_of_flig
     assert!((1500..=1540).contains(&held), "Hold at {held} ms of flight, the sensor silent since 1000 ms");
 }
 
+/// Two seconds of states from `t0_s` (autopilot time from `ms0`): a preempted bridge sends no
+/// setpoint and asks for no mode.
+fn stays_off(b: &mut Bridge, t0_s: f64, ms0: u32) {
+    let mut out = Vec::new();
+    for k in 0..100u32 {
+        out.clear();
+        let t = t0_s + f64::from(k) * 0.02;
+        b.handle(&scan_msg(), 1, 1, t, &mut out);
+        b.handle(&odometry(ms0 + 20 * k, -2.5), 1, 1, t, &mut out);
+        b.tick(t, &mut out);
+        assert_eq!(setpoint_stamp(&out), None, "no setpoints while preempted");
+        assert_eq!(mode_request(&out), None, "no mode requests while preempted");
+    }
+}
+
 #[test]
 fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle_back() {
     let mut b = bridge(Output::Attitude);
@@ -211,15 +226,7 @@ fn a_mode_chosen_by_someone_else_preempts_and_the_bridge_never_takes_the_vehicle
     assert!(out.iter().any(
         |m| matches!(m, Msg::Std(m::MavMessage::STATUSTEXT(t)) if t.text.to_str().unwrap_or("").contains("preempted"))
     ));
-    for k in 0..100u32 {
-        out.clear();
-        let t = 0.1 + f64::from(k) * 0.02;
-        b.handle(&scan_msg(), 1, 1, t, &mut out);
-        b.handle(&odometry(40 + 20 * k, -2.5), 1, 1, t, &mut out);
-        b.tick(t, &mut out);
-        assert_eq!(setpoint_stamp(&out), None, "no setpoints while preempted");
-        assert_eq!(mode_request(&out), None, "no mode requests while preempted");
-    }
+    stays_off(&mut b, 0.1, 40);
     // A new goal is a new take-over (with the tick's proximity before its state: a reading
     // is as old as the state after it).
     b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
@@ -274,14 +281,7 @@ fn the_accepted_offboard_request_is_the_take_over_before_a_heartbeat_shows_it() 
         out.clear();
         b.handle(&hb(4, true), 1, 1, 1.5, &mut out);
         assert_eq!(b.state(), State::Preempted, "stale first: {stale_first}");
-        for k in 0..100u32 {
-            out.clear();
-            let t = 1.5 + f64::from(k) * 0.02;
-            b.handle(&scan_msg(), 1, 1, t, &mut out);
-            b.handle(&odometry(1600 + 20 * k, -2.5), 1, 1, t, &mut out);
-            b.tick(t, &mut out);
-            assert_eq!(mode_request(&out), None, "never takes the vehicle back");
-        }
+        stays_off(&mut b, 1.5, 1600);
     }
 }
 
