@@ -18,29 +18,10 @@
 
 mod common;
 
-use common::upload_over_gcs_link;
-use fieldpilot::bridge::{Bridge, BridgeConfig};
-use fieldpilot::link::loopback::{Direction, Loopback, LoopbackConfig};
-use fieldpilot::mission::parse_plan;
-use fieldpilot::sitl::{Sitl, SitlConfig};
-use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use common::{forest_crossing_in_the_air, mission_start};
+use fieldpilot::link::loopback::Direction;
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
-use fieldpilot::world::World;
-
-const START: m::COMMAND_LONG_DATA = m::COMMAND_LONG_DATA {
-    param1: 0.0,
-    param2: 0.0,
-    param3: 0.0,
-    param4: 0.0,
-    param5: 0.0,
-    param6: 0.0,
-    param7: 0.0,
-    command: m::MavCmd::MAV_CMD_MISSION_START,
-    target_system: 1,
-    target_component: 196,
-    confirmation: 0,
-};
 
 #[derive(Debug, Default)]
 struct Seen {
@@ -57,15 +38,7 @@ struct Seen {
 /// Flies `missions/forest_crossing.plan` (take-off, a waypoint, land) from the air; with
 /// `repeat`, MISSION_START comes again `repeat_after_s` after the first item is reached.
 fn fly(repeat: bool, repeat_after_s: f64) -> (Seen, bool) {
-    let world = World::from_file(std::path::Path::new("missions/worlds/forest_crossing.toml")).unwrap().only_vehicle(0);
-    let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
-    cfg.start_on_ground = false;
-    let mut sitl = Sitl::try_new(cfg).unwrap();
-    let plan = parse_plan(&std::fs::read_to_string("missions/forest_crossing.plan").unwrap()).unwrap();
-    upload_over_gcs_link(&mut sitl, &plan.items);
-    let bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
-    let cfg = LoopbackConfig { bridge_clock_per_sim_s: 0.1, bridge_tick_every: 25, resend_tries: 3 };
-    let mut lb = Loopback::new(sitl, vec![bridge], cfg);
+    let mut lb = forest_crossing_in_the_air(0.1);
     let mut seen = Seen::default();
     let pass = |d: Direction, msg: &Msg, t: f64, seen: &mut Seen| {
         if !matches!(d, Direction::ToSim(_)) {
@@ -87,7 +60,7 @@ fn fly(repeat: bool, repeat_after_s: f64) -> (Seen, bool) {
         }
         true
     };
-    let start = Msg::Std(m::MavMessage::COMMAND_LONG(START));
+    let start = mission_start();
     lb.to_bridge(0, &start, (245, 190), &mut |d, msg, t| pass(d, msg, t, &mut seen));
     let mut repeated_at = None;
     let mut landed = false;

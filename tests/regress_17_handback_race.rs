@@ -16,17 +16,13 @@
 
 mod common;
 
-use common::upload_over_gcs_link as upload;
-use fieldpilot::bridge::{Bridge, BridgeConfig, State};
-use fieldpilot::link::loopback::{Direction, Loopback, LoopbackConfig};
-use fieldpilot::mission::parse_plan;
+use common::{forest_crossing_in_the_air, mission_start};
+use fieldpilot::bridge::State;
+use fieldpilot::link::loopback::Direction;
 use fieldpilot::rng::{ComponentRng, bernoulli, component_rng};
-use fieldpilot::sitl::{Sitl, SitlConfig};
-use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::Px4Mode;
 use fieldpilot::wire::dialect::std_msgs as m;
-use fieldpilot::world::World;
 
 /// Simulated seconds per second of the bridge's clock (the wall clock of `--speed 10`).
 const SPEED: f64 = 10.0;
@@ -95,13 +91,6 @@ struct Run {
 
 /// Flies `missions/forest_crossing.plan` (take-off, one waypoint, land) started in the air.
 fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blackout_s: f64) -> Run {
-    let world = World::from_file(std::path::Path::new("missions/worlds/forest_crossing.toml")).unwrap().only_vehicle(0);
-    let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
-    cfg.start_on_ground = false;
-    let mut sitl = Sitl::try_new(cfg).unwrap();
-    let plan = parse_plan(&std::fs::read_to_string("missions/forest_crossing.plan").unwrap()).unwrap();
-    upload(&mut sitl, &plan.items);
-    let bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
     let mut faults = Faults {
         rng: component_rng(seed, "test/regress-17"),
         loss: 0.05,
@@ -111,26 +100,12 @@ fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blac
         blackout_s,
         failsafe_seen: false,
     };
-    let start = m::COMMAND_LONG_DATA {
-        param1: 0.0,
-        param2: 0.0,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: m::MavCmd::MAV_CMD_MISSION_START,
-        target_system: 1,
-        target_component: 196,
-        confirmation: 0,
-    };
-    let cfg = LoopbackConfig { bridge_clock_per_sim_s: 1.0 / SPEED, bridge_tick_every: 25, resend_tries: 3 };
-    let mut lb = Loopback::new(sitl, vec![bridge], cfg);
+    let mut lb = forest_crossing_in_the_air(1.0 / SPEED);
     let mut pass = |d: Direction, msg: &Msg, t: f64| match d {
         Direction::ToSim(_) => faults.passes_to_sim(msg, t),
         Direction::ToBridge(_) => faults.passes_to_bridge(msg, t),
     };
-    lb.to_bridge(0, &Msg::Std(m::MavMessage::COMMAND_LONG(start)), (245, 190), &mut pass);
+    lb.to_bridge(0, &mission_start(), (245, 190), &mut pass);
     let mut landed_and_disarmed_s = None;
     // The bridge's 20 Hz wall-clock tick: 0.05 s of its clock is 0.5 s simulated at 10x,
     // i.e. every 25th control period (bridge_tick_every above).

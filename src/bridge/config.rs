@@ -17,10 +17,10 @@ pub enum Output {
     /// FIELDPILOT_MOTOR_SETPOINT: the whole cascade runs here, per-motor 0..1 — `fieldpilot
     /// sim` only (refused, with the reason, on any other autopilot).
     Actuators,
-    /// SET_POSITION_TARGET_LOCAL_NED (position and yaw): where the cascade, flown on the
-    /// bridge's vehicle model from the measured state, is `preview_s` ahead — for airframes
-    /// other than the CF2X the networks were trained on, whose own position controller then
-    /// chases it (PX4 OFFBOARD, ArduCopter GUIDED; issue #14).
+    /// SET_POSITION_TARGET_LOCAL_NED (position, velocity, yaw): the cascade flies a model of
+    /// the CF2X the networks were trained on and the autopilot's position controller tracks
+    /// the model — for other airframes (PX4 OFFBOARD, ArduCopter GUIDED; issue #14;
+    /// `reference.rs`).
     Position,
 }
 

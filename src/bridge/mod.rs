@@ -305,6 +305,8 @@ impl Bridge {
     fn hold(&mut self, now_s: f64, out: &mut Vec<Msg>) {
         if self.vehicle.mode.kind != FlightMode::Hold && now_s - self.last_mode_request_s > 0.5 {
             self.last_mode_request_s = now_s;
+            // The ACK that comes is Hold's, not a take-over's.
+            self.offboard_asked_s = None;
             self.stats.holds += 1;
             out.extend(self.cmd.set_mode(FlightMode::Hold));
         }
@@ -399,9 +401,10 @@ impl Bridge {
                 if ack_for_us(a)
                     && a.command == m::MavCmd::MAV_CMD_DO_SET_MODE
                     && a.result == m::MavResult::MAV_RESULT_ACCEPTED
-                    && self.offboard_asked_s.take().is_some_and(|t| now_s - t < 2.0)
+                    && self.offboard_asked_s.is_some_and(|t| now_s - t < 2.0)
                     && matches!(self.state, State::Waiting | State::Flying | State::Reached) =>
             {
+                self.offboard_asked_s = None;
                 self.took_over = true;
                 self.offboard_acked_s = Some(now_s);
                 if let Some(cm) = self.cmd.profile.custom_mode(FlightMode::Offboard) {

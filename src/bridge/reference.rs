@@ -13,8 +13,8 @@
 //! feed-forward): at the model's speed, around the obstacles the APF chose, holding the goal
 //! the model holds. The model starts from the vehicle's measured state when the bridge takes
 //! over and starts again from it whenever the two part by more than `resync_m` (the
-//! autopilot could not follow, or something else moved the vehicle). The obstacle readings
-//! are the vehicle's own (its distances, not the model's).
+//! autopilot could not follow, or something else moved the vehicle). The vehicle's obstacle
+//! readings are seen from the model's position (`sensors::seen_from`).
 //!
 //! Pure and deterministic.
 
@@ -49,8 +49,8 @@ impl Reference {
 
     /// One control period of `dt_s`: the model starts from `here` if it has not started or
     /// is more than `resync_m` away, then the cascade (`ctrl`, chasing `target`, the vehicle's
-    /// `readings` seen from the model) flies it for the period. Returns the model's new state, or `None` (and forgets it) if it left the
-    /// finite numbers.
+    /// `readings` seen from the model) flies it for the period. Returns the model's new
+    /// state, or `None` (and forgets it) if it left the finite numbers.
     pub(super) fn step(
         &mut self,
         ctrl: &mut ApfDrlController,

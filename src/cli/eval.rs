@@ -195,10 +195,11 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     for table in tables {
         let mut cells = cells(table, &base, &envs, &variants);
-        let own_sensors = matches!(table, Table::Extras | Table::Beyond);
-        if let (Some(s), false) = (&sensor, own_sensors) {
+        // `extras` and `beyond` choose their own sensors.
+        let sensor = sensor.filter(|_| !matches!(table, Table::Extras | Table::Beyond));
+        if let Some(s) = sensor {
             for c in &mut cells {
-                c.sensor = *s;
+                c.sensor = s;
             }
         }
         let e = Experiment { cells, trials: a.trials, seed: a.seed, threads };
@@ -270,7 +271,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
             );
         }
         let mut md = markdown(table, &e, &records);
-        if let (Some(s), false) = (&sensor, own_sensors) {
+        if let Some(s) = &sensor {
             let said = format!(
                 "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
                 fieldpilot::eval::tables::sensor_label(s),
@@ -289,10 +290,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 a.trials,
                 a.seed,
                 a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
-                match (&sensor, own_sensors) {
-                    (Some(_), false) => format!(" --sensor scan --scan-noise {}", a.scan_noise),
-                    _ => String::new(),
-                },
+                sensor.map(|_| format!(" --sensor scan --scan-noise {}", a.scan_noise)).unwrap_or_default(),
                 if a.envs.is_empty() && a.controllers.is_empty() {
                     ""
                 } else {

@@ -422,6 +422,38 @@ impl From<&m::MISSION_ITEM_INT_DATA> for MissionItem {
     }
 }
 
+impl MissionItem {
+    /// This item as MISSION_ITEM_INT number `seq` of list `mission_type`, addressed to
+    /// `target` (system, component). A command or frame id the dialect cannot name is sent as
+    /// NAV_WAYPOINT / GLOBAL_RELATIVE_ALT (a parsed item never holds one).
+    pub fn to_item_int(
+        &self,
+        seq: u16,
+        target: (u8, u8),
+        current: bool,
+        mission_type: m::MavMissionType,
+    ) -> m::MISSION_ITEM_INT_DATA {
+        use num_traits::FromPrimitive;
+        m::MISSION_ITEM_INT_DATA {
+            param1: self.params[0],
+            param2: self.params[1],
+            param3: self.params[2],
+            param4: self.params[3],
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            seq,
+            command: m::MavCmd::from_u16(self.command).unwrap_or(m::MavCmd::MAV_CMD_NAV_WAYPOINT),
+            target_system: target.0,
+            target_component: target.1,
+            frame: m::MavFrame::from_u8(self.frame).unwrap_or(m::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT),
+            current: u8::from(current),
+            autocontinue: u8::from(self.autocontinue),
+            mission_type,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -363,46 +363,28 @@ impl MissionStore {
             out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, ty, 0, peer));
             return;
         };
-        let command = m::MavCmd::from_u16(it.command).unwrap_or(m::MavCmd::MAV_CMD_NAV_WAYPOINT);
-        let frame = m::MavFrame::from_u8(it.frame).unwrap_or(m::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
-        let current = u8::from(ty == m::MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current);
-        let autocontinue = u8::from(it.autocontinue);
+        let current = ty == m::MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current;
+        let d = it.to_item_int(seq, peer, current, ty);
         if int {
-            out.push(Msg::Std(m::MavMessage::MISSION_ITEM_INT(m::MISSION_ITEM_INT_DATA {
-                param1: it.params[0],
-                param2: it.params[1],
-                param3: it.params[2],
-                param4: it.params[3],
-                x: it.x,
-                y: it.y,
-                z: it.z,
-                seq,
-                command,
-                target_system: peer.0,
-                target_component: peer.1,
-                frame,
-                current,
-                autocontinue,
-                mission_type: ty,
-            })));
+            out.push(Msg::Std(m::MavMessage::MISSION_ITEM_INT(d)));
         } else {
             let global = mission::frame::is_global(it.frame);
             let deg = |v: i32| if global { (f64::from(v) * 1e-7) as f32 } else { v as f32 };
             out.push(Msg::Std(m::MavMessage::MISSION_ITEM(m::MISSION_ITEM_DATA {
-                param1: it.params[0],
-                param2: it.params[1],
-                param3: it.params[2],
-                param4: it.params[3],
-                x: deg(it.x),
-                y: deg(it.y),
-                z: it.z,
+                param1: d.param1,
+                param2: d.param2,
+                param3: d.param3,
+                param4: d.param4,
+                x: deg(d.x),
+                y: deg(d.y),
+                z: d.z,
                 seq,
-                command,
-                target_system: peer.0,
-                target_component: peer.1,
-                frame,
-                current,
-                autocontinue,
+                command: d.command,
+                target_system: d.target_system,
+                target_component: d.target_component,
+                frame: d.frame,
+                current: d.current,
+                autocontinue: d.autocontinue,
                 mission_type: ty,
             })));
         }

@@ -4,11 +4,15 @@
 
 pub mod gcs;
 
-use fieldpilot::mission::MissionItem;
-use fieldpilot::sitl::Sitl;
+use fieldpilot::bridge::{Bridge, BridgeConfig};
+use fieldpilot::link::loopback::{Loopback, LoopbackConfig};
+use fieldpilot::mission::{MissionItem, parse_plan};
+use fieldpilot::sitl::{Sitl, SitlConfig};
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
 use fieldpilot::wire::frame::Frame;
+use fieldpilot::world::World;
 use mavlink::{MavHeader, MavlinkVersion};
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -60,6 +64,38 @@ pub fn frame(system_id: u8, component_id: u8, msg: Msg) -> Frame {
     Frame { header, version: MavlinkVersion::V2, msg, signed: false }
 }
 
+/// `missions/forest_crossing.plan` (take-off, a waypoint, land) uploaded to a sim whose
+/// vehicle starts in the air, and one bridge, wired in-process; the bridge's clock runs at
+/// `bridge_clock_per_sim_s` of simulated time, it ticks every 25th control period.
+pub fn forest_crossing_in_the_air(bridge_clock_per_sim_s: f64) -> Loopback {
+    let world = World::from_file(std::path::Path::new("missions/worlds/forest_crossing.toml")).unwrap().only_vehicle(0);
+    let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
+    cfg.start_on_ground = false;
+    let mut sitl = Sitl::try_new(cfg).unwrap();
+    let plan = parse_plan(&std::fs::read_to_string("missions/forest_crossing.plan").unwrap()).unwrap();
+    upload_over_gcs_link(&mut sitl, &plan.items);
+    let bridge = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let cfg = LoopbackConfig { bridge_clock_per_sim_s, bridge_tick_every: 25, resend_tries: 3 };
+    Loopback::new(sitl, vec![bridge], cfg)
+}
+
+/// MAV_CMD_MISSION_START addressed to the bridge of vehicle 1, as a ground station sends it.
+pub fn mission_start() -> Msg {
+    Msg::Std(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: m::MavCmd::MAV_CMD_MISSION_START,
+        target_system: 1,
+        target_component: 196,
+        confirmation: 0,
+    }))
+}
+
 /// Uploads `items` over the sim's GCS link (link 1) the way a ground station does.
 pub fn upload_over_gcs_link(sitl: &mut Sitl, items: &[MissionItem]) {
     let mut out = Vec::new();
@@ -80,23 +116,7 @@ pub fn upload_over_gcs_link(sitl: &mut Sitl, items: &[MissionItem]) {
         };
         out.clear();
         let it = items[usize::from(seq)];
-        let item = m::MISSION_ITEM_INT_DATA {
-            param1: it.params[0],
-            param2: it.params[1],
-            param3: it.params[2],
-            param4: it.params[3],
-            x: it.x,
-            y: it.y,
-            z: it.z,
-            seq,
-            command: num_traits::FromPrimitive::from_u16(it.command).unwrap(),
-            target_system: 1,
-            target_component: 1,
-            frame: num_traits::FromPrimitive::from_u8(it.frame).unwrap(),
-            current: u8::from(seq == 0),
-            autocontinue: u8::from(it.autocontinue),
-            mission_type: m::MavMissionType::MAV_MISSION_TYPE_MISSION,
-        };
+        let item = it.to_item_int(seq, (1, 1), seq == 0, m::MavMissionType::MAV_MISSION_TYPE_MISSION);
         sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_ITEM_INT(item))), &mut out);
     }
     let accepted = out.iter().any(|o| {
