@@ -43,10 +43,11 @@ PX4 = os.environ.get("FP_PX4_SITL")
 # The cylinder on every path: 2 m north, just east of the line, radius 0.15 m (metres, NED).
 CYLINDER = (2.0, 0.05, 0.15)
 ALT = 2.5
-# What the bridge sends (FP_BRIDGE_OUTPUT overrides): per autopilot, what flew it best here —
-# ArduCopter `attitude` (goto held to 0.03-0.04 m mean; the position output sat 0.15 m off);
-# PX4 SIH `position` (the same hold, bounded by SIH's noise either way, but a killed bridge
-# leaves no saturated attitude setpoint in force: with attitude, 2 of 3 kills lost 1.9-4.8 m).
+# What the bridge sends (FP_BRIDGE_OUTPUT overrides): `position` on both, what flew them best
+# here. ArduCopter: with the model's offset trimmed out (FP_REF_TRIM_T) the goal is held to
+# 0.04 m max, where the attitude output's wobble reached 0.09-0.19 m. PX4 SIH: the same hold
+# either way, bounded by SIH's noise, but a killed bridge leaves no saturated attitude
+# setpoint in force (with attitude, 2 of 3 kills lost 1.9-4.8 m).
 OUTPUT = os.environ.get("FP_BRIDGE_OUTPUT")
 
 
@@ -64,7 +65,7 @@ class Autopilot:
 
     name = ""
     guided = hold = auto = 0
-    output = "attitude"
+    output = "position"
     sensor_rate_hz = 50
     home_item = True
 
@@ -221,7 +222,6 @@ class ArduCopter(Autopilot):
 
 class Px4Sih(Autopilot):
     name = "PX4 SIH"
-    output = "position"
     sensor_rate_hz = 20  # the payload link's 4000 B/s
     home_item = False
     # PX4 custom_mode: main mode << 16 | sub mode << 24.
@@ -349,7 +349,13 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
     ap.pump(10.0)  # the estimator settles (a take-off right after its origin is set can reset yaw)
     ap.upload(items)
     ap.pump(1.0)
-    c = Companion(ap, ap.tmp, "mission", "--take-over-missions")
+    # A 0.25 m reach radius, as a mission for a real vehicle has one (ArduCopter's WPNAV_RADIUS
+    # and PX4's NAV_ACC_RAD default to 2 m; ArduCopter drops a waypoint's param2, so the
+    # bridge's FP_REACH_RAD, the paper's 0.1 m, is the radius there): the first waypoint is
+    # 0.9 m from the cylinder, and the paper's controller comes to rest 0.13 m short of it, at
+    # its APF's equilibrium (measured on ArduCopter with the position output, which holds the
+    # vehicle still; the attitude output's wobble had crossed 0.1 m by chance).
+    c = Companion(ap, ap.tmp, "mission", "--take-over-missions", "--param", "FP_REACH_RAD=0.25")
     try:
         t0 = time.time()
         closest = float("inf")

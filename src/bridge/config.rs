@@ -85,6 +85,10 @@ pub struct BridgeConfig {
     /// `Output::Position`: how far the vehicle may be from the model the cascade flies before
     /// the model starts again from the vehicle's state (m). Default 0.5.
     pub reference_resync_m: f64,
+    /// `Output::Position`: the time constant (s) of the trim that takes out a steady offset
+    /// between the model and the vehicle holding it (an autopilot's position loop settles
+    /// off its target by its velocity estimate's bias over its gain); 0 = no trim. Default 2.
+    pub reference_trim_s: f64,
     /// Obstacle source.
     pub obstacles: ObstacleSource,
     /// Data older than this is stale (s). Default 0.5 (PX4's and ArduPilot's proximity timeout).
@@ -142,6 +146,7 @@ impl BridgeConfig {
             peer_radius_m: 0.0,
             obstacle_hold_s: 0.1,
             reference_resync_m: 0.5,
+            reference_trim_s: 2.0,
         }
     }
 
@@ -186,6 +191,14 @@ impl BridgeConfig {
             return Err(ConfigError(format!(
                 "bridge.reference_resync_m must be within 0.05..10 m (got {})",
                 self.reference_resync_m
+            )));
+        }
+        if !(self.reference_trim_s == 0.0
+            || (self.reference_trim_s.is_finite() && (0.2..=60.0).contains(&self.reference_trim_s)))
+        {
+            return Err(ConfigError(format!(
+                "bridge.reference_trim_s must be 0 (off) or within 0.2..60 s (got {})",
+                self.reference_trim_s
             )));
         }
         if !(self.obstacle_hold_s.is_finite() && (0.0..=self.stale_s).contains(&self.obstacle_hold_s)) {

@@ -243,9 +243,9 @@ impl super::Bridge {
                     // Not flying it yet: the model starts where the vehicle is when it does.
                     self.reference.reset();
                 }
-                let resync = self.cfg.reference_resync_m;
+                let (resync, trim) = (self.cfg.reference_resync_m, self.cfg.reference_trim_s);
                 let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
-                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync);
+                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync, trim);
                 r.and_then(|s| {
                     position_target(&s.position_m, &s.velocity_mps, target.yaw_rad, e.boot_ms, self.cfg.target_system)
                 })

@@ -16,15 +16,36 @@
 //! autopilot could not follow, or something else moved the vehicle). The vehicle's obstacle
 //! readings are seen from the model's position (`sensors::seen_from`).
 //!
+//! An autopilot's position loop holds a still target off by a steady amount: the bias of its
+//! velocity estimate over its position gain (ArduCopter SITL, P = 1/s: LOCAL_POSITION_NED
+//! reported 0.03–0.1 m/s while the vehicle stood still, and it held 0.03–0.15 m off the
+//! model). A slow trim, integrated only while the model is nearly still (so the lag of a
+//! manoeuvre is never learnt as an offset), moves the sent target by that amount: the
+//! vehicle holds where the model is. It is bounded (`TRIM_MAX_M`) and forgotten with the model.
+//!
 //! Pure and deterministic.
 
 use crate::control::{ApfDrlController, Controller, PositionTarget};
+use crate::math::Vec3;
 use crate::sensors::{ProximityReading, seen_from};
 use crate::vehicle::{Quadrotor, RigidBodyState};
 
 /// Physics steps per control period (1 kHz at the 50 Hz control rate, as the bundled
 /// simulator and the paper integrate).
 const SUBSTEPS: usize = 20;
+
+/// The trim learns only while the model is slower than this (m/s).
+const TRIM_BELOW_MPS: f64 = 0.25;
+
+/// The largest trim (m): a steady offset, not a path.
+const TRIM_MAX_M: f64 = 0.25;
+
+/// What the autopilot is sent: the model's position moved by the trim, and its velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Setpoint {
+    pub(super) position_m: Vec3,
+    pub(super) velocity_mps: Vec3,
+}
 
 /// The reference the autopilot tracks.
 #[derive(Debug, Clone)]
@@ -33,24 +54,35 @@ pub(super) struct Reference {
     model: Quadrotor,
     model_state: Option<RigidBodyState>,
     readings: Vec<ProximityReading>,
+    /// Added to the model's position in the setpoint (m).
+    trim: Vec3,
     /// Times the model started again from the vehicle's state.
     pub(super) resyncs: u64,
 }
 
 impl Reference {
     pub(super) fn new(model: Quadrotor) -> Self {
-        Self { model, model_state: None, readings: Vec::new(), resyncs: 0 }
+        Self { model, model_state: None, readings: Vec::new(), trim: Vec3::zeros(), resyncs: 0 }
     }
 
     /// Forgets the model: the next step starts it from the vehicle.
     pub(super) fn reset(&mut self) {
         self.model_state = None;
+        self.trim = Vec3::zeros();
+    }
+
+    /// The trim now added to the model's position (m).
+    #[cfg(test)]
+    pub(super) fn trim(&self) -> Vec3 {
+        self.trim
     }
 
     /// One control period of `dt_s`: the model starts from `here` if it has not started or
     /// is more than `resync_m` away, then the cascade (`ctrl`, chasing `target`, the vehicle's
-    /// `readings` seen from the model) flies it for the period. Returns the model's new
-    /// state, or `None` (and forgets it) if it left the finite numbers.
+    /// `readings` seen from the model) flies it for the period; the trim (time constant
+    /// `trim_s`, 0 = none) learns the vehicle's offset from the still model. Returns the
+    /// setpoint, or `None` (and forgets the model) if it left the finite numbers.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
         ctrl: &mut ApfDrlController,
@@ -59,12 +91,14 @@ impl Reference {
         target: &PositionTarget,
         dt_s: f64,
         resync_m: f64,
-    ) -> Option<&RigidBodyState> {
+        trim_s: f64,
+    ) -> Option<Setpoint> {
         let apart = self.model_state.as_ref().is_none_or(|s| (s.position_m - here.position_m).norm() > resync_m);
         if apart {
             if self.model_state.is_some() {
                 self.resyncs += 1;
             }
+            self.trim = Vec3::zeros();
             let mut s = *here;
             // The autopilot does not report rotor speeds: hovering ones.
             s.rotor_rpm = [self.model.params().hover_rpm(); 4];
@@ -81,10 +115,17 @@ impl Reference {
             s = self.model.step(&s, &rpm, h);
         }
         if !s.is_finite() {
+            self.trim = Vec3::zeros();
             return None;
         }
+        if trim_s > 0.0 && s.velocity_mps.norm() < TRIM_BELOW_MPS {
+            let learnt = self.trim + (s.position_m - here.position_m) * (dt_s / trim_s);
+            if learnt.iter().all(|x| x.is_finite()) {
+                self.trim = learnt.cap_magnitude(TRIM_MAX_M);
+            }
+        }
         self.model_state = Some(s);
-        self.model_state.as_ref()
+        Some(Setpoint { position_m: s.position_m + self.trim, velocity_mps: s.velocity_mps })
     }
 }
 
@@ -113,9 +154,9 @@ mod tests {
         let mut trail = std::collections::VecDeque::new();
         let mut speed_max: f64 = 0.0;
         for _ in 0..500 {
-            let s = *r.step(&mut k, &here, &[], &target, 0.02, 0.5).unwrap();
+            let s = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 0.0).unwrap();
             speed_max = speed_max.max(s.velocity_mps.norm());
-            trail.push_back(s);
+            trail.push_back(RigidBodyState { position_m: s.position_m, velocity_mps: s.velocity_mps, ..here });
             if trail.len() > 5 {
                 here = trail.pop_front().unwrap();
             }
@@ -127,6 +168,46 @@ mod tests {
         assert_eq!(r.resyncs, 0);
     }
 
+    /// A vehicle whose position loop settles `bias` off what it is sent (first order, 0.3 s),
+    /// flown to `goal` for `steps` periods with trim `trim_s`; the vehicle's last position
+    /// and the largest trim seen while the model was still moving fast.
+    fn biased_follower(bias: Vec3, trim_s: f64, steps: usize) -> (Vec3, f64, Reference) {
+        let (mut k, model) = ctrl();
+        let target = PositionTarget::hold(Vec3::new(3.0, 0.0, 2.5), 0.0);
+        let mut r = Reference::new(model);
+        let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
+        let mut trim_in_flight: f64 = 0.0;
+        for _ in 0..steps {
+            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, trim_s).unwrap();
+            if sp.velocity_mps.norm() > TRIM_BELOW_MPS {
+                trim_in_flight = trim_in_flight.max(r.trim().norm());
+            }
+            let p = here.position_m + (sp.position_m - bias - here.position_m) * (0.02 / 0.3);
+            here = RigidBodyState { velocity_mps: (p - here.position_m) / 0.02, position_m: p, ..here };
+        }
+        (here.position_m, trim_in_flight, r)
+    }
+
+    #[test]
+    fn the_trim_takes_out_the_steady_offset_of_the_autopilots_position_loop() {
+        let goal = Vec3::new(3.0, 0.0, 2.5);
+        let bias = Vec3::new(0.0, 0.12, -0.03);
+        // Without it the vehicle holds the goal `bias` off (the model holds the goal itself).
+        let (off, _, _) = biased_follower(bias, 0.0, 1500);
+        assert!(((off - goal) + bias).norm() < 0.02, "{off:?}");
+        let (held, in_flight, r) = biased_follower(bias, 2.0, 1500);
+        assert!((held - goal).norm() < 0.02, "{held:?}");
+        assert!((r.trim() - bias).norm() < 0.02, "{:?}", r.trim());
+        // Nothing is learnt from the lag while the model moves fast (it starts from rest:
+        // what was learnt before take-off speed is a few millimetres).
+        assert!(in_flight < 0.01, "{in_flight}");
+        assert_eq!(r.resyncs, 0);
+        // A larger offset is taken out only up to the bound.
+        let (_, _, r) = biased_follower(Vec3::new(0.0, 0.35, 0.0), 2.0, 1500);
+        assert_eq!(r.resyncs, 0);
+        assert!((r.trim().norm() - TRIM_MAX_M).abs() < 1e-9, "{:?}", r.trim());
+    }
+
     #[test]
     fn a_vehicle_that_does_not_follow_restarts_the_model_from_where_it_is() {
         let (mut k, model) = ctrl();
@@ -134,7 +215,7 @@ mod tests {
         let mut r = Reference::new(model.clone());
         let stuck = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
         for _ in 0..200 {
-            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5).unwrap();
+            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5, 2.0).unwrap();
             assert!((s.position_m - stuck.position_m).norm() < 0.6);
         }
         assert!(r.resyncs > 0);
