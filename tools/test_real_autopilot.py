@@ -14,12 +14,15 @@ proximity companion `tools/proximity.py` (component 158) publishing a virtual cy
 
 1. a mission from the ground: take-off, 3 waypoints around the cylinder, land (the bridge
    takes the mission over when the ground station switches to AUTO, and flies it to the end);
-2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m;
+2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m where the autopilot's
+   own Hold holds its own setpoint that well (ArduCopter SITL), else no worse than that Hold
+   (PX4 SIH, whose simulated GPS makes its Hold wander 0.3-0.7 m);
 3. a ground-station mode change in flight: the bridge yields and does not take back;
 4. the bridge killed (SIGKILL) in fast flight: the autopilot ends level and holding within its
    own timeout (ArduCopter GUID_TIMEOUT 3 s; PX4 COM_OF_LOSS_T 1 s).
 
-Each flight prints one line of numbers (times, errors, the tilt command's step-to-step
+FP_BRIDGE_OUTPUT (attitude, position) and FP_BRIDGE_ARGS (more bridge options) change what the
+bridge is run with. Each flight prints one line of numbers (times, errors, the tilt command's step-to-step
 change from the bridge's tlog), which the README's "On PX4 / On ArduPilot" sections quote.
 """
 import math
@@ -49,6 +52,8 @@ ALT = 2.5
 # either way, bounded by SIH's noise, but a killed bridge leaves no saturated attitude
 # setpoint in force (with attitude, 2 of 3 kills lost 1.9-4.8 m).
 OUTPUT = os.environ.get("FP_BRIDGE_OUTPUT")
+# More bridge options for every flight, e.g. FP_BRIDGE_ARGS="--param FP_REF_TRIM_T=0".
+EXTRA_ARGS = os.environ.get("FP_BRIDGE_ARGS", "").split()
 
 
 def wait(conn, types, timeout, pred=lambda m: True):
@@ -68,6 +73,11 @@ class Autopilot:
     output = "position"
     sensor_rate_hz = 50
     home_item = True
+    # Slower than this is hovering (m/s, horizontal).
+    still_mps = 0.1
+    # What the bridge needs to fly a mission's waypoints to their 0.25 m radius: nothing where
+    # the autopilot keeps a waypoint's param2.
+    mission_args = ()
 
     def __init__(self, tmp):
         self.tmp = tmp
@@ -79,6 +89,7 @@ class Autopilot:
         self.mode = None
         self.armed = False
         self.landed_state = None
+        self.target = None
 
     def pump(self, dt):
         """Reads the ground-station link for `dt` seconds, keeping the latest state."""
@@ -95,6 +106,9 @@ class Autopilot:
                 elif k == "HEARTBEAT" and m.get_srcComponent() == 1:
                     self.mode = m.custom_mode
                     self.armed = bool(m.base_mode & 128)
+                elif k == "POSITION_TARGET_LOCAL_NED":
+                    t = (m.x, m.y, m.z)
+                    self.target = t if all(math.isfinite(x) for x in t) else None
                 elif k == "EXTENDED_SYS_STATE":
                     self.landed_state = m.landed_state
                 elif k == "STATUSTEXT":
@@ -134,7 +148,8 @@ class Autopilot:
             r = wait(g, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], 5)
             assert r is not None, f"{self.name} did not request the mission"
             it = items[r.seq]
-            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, 0, 0, 0, it[2], it[3], it[4], 0)
+            radius = it[5] if len(it) > 5 else 0  # param2, the acceptance radius (m)
+            g.mav.mission_item_int_send(1, 1, r.seq, it[0], it[1], 0, 1, 0, radius, 0, 0, it[2], it[3], it[4], 0)
         ack = wait(g, ["MISSION_ACK"], 5)
         assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
 
@@ -171,6 +186,9 @@ class ArduCopter(Autopilot):
     # BRAKE, not LOITER, for the ground station's "hold": SITL's throttle stick rests low, and
     # LOITER reads it as a descent.
     guided, hold, auto = 4, 17, 3
+    # ArduCopter drops a waypoint's param2 (it flies WPNAV_RADIUS; AP_Mission.cpp stores only
+    # the delay for copters), so the bridge sees 0 and would use FP_REACH_RAD, the paper's 0.1 m.
+    mission_args = ("--param", "FP_REACH_RAD=0.25")
 
     def start(self):
         self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
@@ -224,6 +242,9 @@ class Px4Sih(Autopilot):
     name = "PX4 SIH"
     sensor_rate_hz = 20  # the payload link's 4000 B/s
     home_item = False
+    # SIH's GPS velocity noise is 0.06-0.16 m/s per axis (`sensor_gps_sim`): its Hold's
+    # estimate crosses 0.1 m/s for 20 s at a time.
+    still_mps = 0.25
     # PX4 custom_mode: main mode << 16 | sub mode << 24.
     guided = 6 << 16
     hold = (4 << 16) | (3 << 24)
@@ -297,7 +318,7 @@ class Companion:
         self.log = os.path.join(tmp, f"{name}.bridge.log")
         self.bridge = subprocess.Popen(
             [fieldpilot_binary(), "bridge", "--autopilot", f"udpin://127.0.0.1:{ap.bridge_port}", "--sysid", "1",
-             "--proximity-compid", "158", "--tlog", self.tlog, "--output", OUTPUT or ap.output, *bridge_args],
+             "--proximity-compid", "158", "--tlog", self.tlog, "--output", OUTPUT or ap.output, *bridge_args, *EXTRA_ARGS],
             stdout=open(self.log, "w"), stderr=subprocess.STDOUT)
 
     def stop(self, sig=signal.SIGINT):
@@ -344,18 +365,19 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
 
     rel = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT... as MISSION_ITEM_INT frame 3 (relative alt)
     home = (0, 16, *ll(0, 0), amsl)
-    items = [home, (rel, 22, *ll(0, 0), ALT), (rel, 16, *ll(1.2, -0.6), ALT), (rel, 16, *ll(2.8, -0.6), ALT),
-             (rel, 16, *ll(4.0, 0.0), ALT), (rel, 21, *ll(4.0, 0.0), 0.0)]
+    wp = 0.25
+    items = [home, (rel, 22, *ll(0, 0), ALT), (rel, 16, *ll(1.2, -0.6), ALT, wp), (rel, 16, *ll(2.8, -0.6), ALT, wp),
+             (rel, 16, *ll(4.0, 0.0), ALT, wp), (rel, 21, *ll(4.0, 0.0), 0.0)]
     ap.pump(10.0)  # the estimator settles (a take-off right after its origin is set can reset yaw)
     ap.upload(items)
     ap.pump(1.0)
-    # A 0.25 m reach radius, as a mission for a real vehicle has one (ArduCopter's WPNAV_RADIUS
-    # and PX4's NAV_ACC_RAD default to 2 m; ArduCopter drops a waypoint's param2, so the
-    # bridge's FP_REACH_RAD, the paper's 0.1 m, is the radius there): the first waypoint is
-    # 0.9 m from the cylinder, and the paper's controller comes to rest 0.13 m short of it, at
-    # its APF's equilibrium (measured on ArduCopter with the position output, which holds the
-    # vehicle still; the attitude output's wobble had crossed 0.1 m by chance).
-    c = Companion(ap, ap.tmp, "mission", "--take-over-missions", "--param", "FP_REACH_RAD=0.25")
+    # The waypoints have a 0.25 m acceptance radius, as a mission for a real vehicle has one
+    # (ArduCopter's WPNAV_RADIUS and PX4's NAV_ACC_RAD default to 2 m; param2 = 0 is the
+    # paper's 0.1 m in the bridge): the first waypoint is 0.9 m from the cylinder, and the
+    # paper's controller comes to rest 0.13 m short of it, at its APF's equilibrium (measured on
+    # ArduCopter with the position output, which holds the vehicle still; the attitude output's
+    # wobble had crossed 0.1 m by chance). The land item keeps the bridge's 0.1 m.
+    c = Companion(ap, ap.tmp, "mission", "--take-over-missions", *ap.mission_args)
     try:
         t0 = time.time()
         closest = float("inf")
@@ -391,18 +413,27 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
     if not ap.armed or -ap.pos[2] < 1.0:
         ap.arm_and_takeoff()
     ap.set_mode(ap.hold)
-    ap.until(lambda: ap.speed() < 0.1, 20, "hovering")
+    ap.until(lambda: ap.speed() < ap.still_mps, 20, "hovering")
     # The autopilot's own position hold over as many samples as the bridge's is measured
     # below: the bound the airframe's estimator and sensors allow (PX4 SIH's GPS carries
     # 0.2 m of white noise, `sensor_gps_sim`; its own Hold wanders 0.3-0.6 m here).
+    # Each sample's error is to the Hold's own setpoint where the autopilot reports one
+    # (POSITION_TARGET_LOCAL_NED: PX4), as the bridge's is to its goal; otherwise to the
+    # samples' mean (ArduCopter's BRAKE reports none).
+    ap.stream(85, 10)
+    ap.target = None
+    ap.pump(0.5)
     own = []
     while len(own) < 101:
         ap.pump(0.1)
-        own.append(ap.pos)
-    c = [sum(p[i] for p in own) / len(own) for i in range(3)]
-    own_eh = [math.hypot(p[0] - c[0], p[1] - c[1]) for p in own]
+        own.append((ap.pos, ap.target))
+    mean = [sum(p[i] for p, _ in own) / len(own) for i in range(3)]
+    own_to = "setpoint" if all(t for _, t in own) else "mean"
+    own = [(p, t or mean) for p, t in own]
+    own_eh = [math.hypot(p[0] - c[0], p[1] - c[1]) for p, c in own]
     own_max, own_mean = max(own_eh), sum(own_eh) / len(own_eh)
-    own_z_max = max(abs(p[2] - c[2]) for p in own)
+    own_ez = [abs(p[2] - c[2]) for p, c in own]
+    own_z_max, own_z_mean = max(own_ez), sum(own_ez) / len(own_ez)
     # Issue #14's target is 0.1 m. Where the autopilot's own Hold cannot do that (PX4 SIH:
     # 0.30-0.66 m max, 0.17-0.25 m mean over 15 s, measured side by side with both outputs)
     # the bridge must reach the goal as closely as that Hold wanders and hold it with a mean
@@ -436,11 +467,17 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
         r = fptlog.report(c.tlog, goal)
         report(f"{ap.name} goto", path_m=math.dist(start, goal), reach_s=reached, hold_max_m=max(eh),
                hold_mean_m=sum(eh) / len(eh), hold_vertical_max_m=max(ez), own_hold_max_m=own_max, own_hold_mean_m=own_mean,
-               own_hold_vertical_max_m=own_z_max,
+               hold_vertical_mean_m=sum(ez) / len(ez), own_hold_vertical_max_m=own_z_max,
+               own_hold_vertical_mean_m=own_z_mean, own_hold_to=own_to,
                clearance_m=closest, cruise_mps=r["speed_max_mps"], step_median_deg=r["step_median_deg"],
                step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], tilt_max_deg=r["tilt_max_deg"])
-        bound_z = max(0.1, 1.5 * own_z_max)
-        assert max(ez) < bound_z, f"the goal's altitude not held to < {bound_z:.3f} m: {max(ez):.3f} m"
+        # Vertically the same rule: 0.1 m where the autopilot's own Hold keeps within it, else
+        # a mean at most twice the Hold's (PX4 SIH's GPS altitude carries 0.5 m of white noise;
+        # its Hold's vertical maximum over 10 s windows measured 0.11-0.36 m).
+        if max(ez) >= 0.1:
+            assert own_z_max >= 0.1, f"the goal's altitude not held to < 0.1 m: {max(ez):.3f} m"
+            mean_z = sum(ez) / len(ez)
+            assert mean_z < 2 * max(own_z_mean, 0.01), f"vertical hold mean {mean_z:.3f} m, the autopilot's own {own_z_mean:.3f} m"
         if max(eh) >= 0.1:
             assert not reachable, f"the goal not held to < 0.1 m: {max(eh):.3f} m"
             print(f"\n{ap.name}: the autopilot's own Hold wanders {own_max:.3f} m: the 0.1 m target is out of reach")
@@ -452,7 +489,19 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
     ap.until(lambda: ap.mode == ap.hold or ap.mode == 17, 5, "the bridge's clean stop (Hold / BRAKE)")
 
 
+def holding_before_the_bridge(ap):
+    """The vehicle in the autopilot's own hold, seen in a heartbeat, before a bridge starts: a
+    test that failed leaves its bridge's last mode in the ground station's view until the next
+    heartbeat, and the next test would read it as its own bridge flying."""
+    if not ap.armed or -ap.pos[2] < 1.0:
+        ap.arm_and_takeoff()
+    ap.set_mode(ap.hold)
+    ap.mode = None
+    ap.until(lambda: ap.mode == ap.hold, 5, "the autopilot's hold before the bridge starts")
+
+
 def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):
+    holding_before_the_bridge(ap)
     start = ap.pos
     goal = (start[0] - 4.0, start[1], -ALT)
     c = Companion(ap, ap.tmp, "yield", "--goto", ",".join(f"{x:.3f}" for x in goal))
@@ -473,6 +522,7 @@ def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):
 
 
 def test_4_a_killed_bridge_leaves_the_vehicle_level_and_holding(ap):
+    holding_before_the_bridge(ap)
     start = ap.pos
     goal = (start[0] + 8.0, start[1], -ALT)
     c = Companion(ap, ap.tmp, "kill", "--goto", ",".join(f"{x:.3f}" for x in goal))

@@ -14,20 +14,25 @@
 //! the model holds. The model starts from the vehicle's measured state when the bridge takes
 //! over and starts again from it whenever the two part by more than `resync_m` (the
 //! autopilot could not follow, or something else moved the vehicle). The vehicle's obstacle
-//! readings are seen from the model's position (`sensors::seen_from`).
+//! readings are seen from the model's position (`sensors::seen_from`), each nearer by how far
+//! the vehicle is from the model (`sensors::nearer_by`): the vehicle follows the model within
+//! that distance, so the clearance the model keeps is the vehicle's less at most that much (on
+//! PX4 SIH, whose estimate wanders 0.3 m, the vehicle passed a cylinder the model had cleared).
 //!
 //! An autopilot's position loop holds a still target off by a steady amount: the bias of its
 //! velocity estimate over its position gain (ArduCopter SITL, P = 1/s: LOCAL_POSITION_NED
 //! reported 0.03–0.1 m/s while the vehicle stood still, and it held 0.03–0.15 m off the
-//! model). A slow trim, integrated only while the model is nearly still (so the lag of a
-//! manoeuvre is never learnt as an offset), moves the sent target by that amount: the
-//! vehicle holds where the model is. It is bounded (`TRIM_MAX_M`) and forgotten with the model.
+//! model). A slow trim moves the sent target by that amount, so that the vehicle holds where
+//! the model is. It learns only once the model has been nearly still for a while and the
+//! vehicle is nearly still too: the lag of a manoeuvre, and the overshoot of an autopilot
+//! catching up with a model that stopped (ArduCopter: 0.4 m after a stop from 0.7 m/s), are
+//! not an offset. It is bounded (`TRIM_MAX_M`) and forgotten with the model.
 //!
 //! Pure and deterministic.
 
 use crate::control::{ApfDrlController, Controller, PositionTarget};
 use crate::math::Vec3;
-use crate::sensors::{ProximityReading, seen_from};
+use crate::sensors::{ProximityReading, nearer_by, seen_from};
 use crate::vehicle::{Quadrotor, RigidBodyState};
 
 /// Physics steps per control period (1 kHz at the 50 Hz control rate, as the bundled
@@ -36,6 +41,12 @@ const SUBSTEPS: usize = 20;
 
 /// The trim learns only while the model is slower than this (m/s).
 const TRIM_BELOW_MPS: f64 = 0.25;
+
+/// ... for at least this long (s) ...
+const TRIM_AFTER_S: f64 = 1.5;
+
+/// ... and while the vehicle is slower than this (m/s; above the velocity bias it corrects).
+const TRIM_VEHICLE_BELOW_MPS: f64 = 0.15;
 
 /// The largest trim (m): a steady offset, not a path.
 const TRIM_MAX_M: f64 = 0.25;
@@ -56,19 +67,22 @@ pub(super) struct Reference {
     readings: Vec<ProximityReading>,
     /// Added to the model's position in the setpoint (m).
     trim: Vec3,
+    /// How long the model has been slower than `TRIM_BELOW_MPS` (s).
+    still_s: f64,
     /// Times the model started again from the vehicle's state.
     pub(super) resyncs: u64,
 }
 
 impl Reference {
     pub(super) fn new(model: Quadrotor) -> Self {
-        Self { model, model_state: None, readings: Vec::new(), trim: Vec3::zeros(), resyncs: 0 }
+        Self { model, model_state: None, readings: Vec::new(), trim: Vec3::zeros(), still_s: 0.0, resyncs: 0 }
     }
 
     /// Forgets the model: the next step starts it from the vehicle.
     pub(super) fn reset(&mut self) {
         self.model_state = None;
         self.trim = Vec3::zeros();
+        self.still_s = 0.0;
     }
 
     /// The trim now added to the model's position (m).
@@ -99,6 +113,7 @@ impl Reference {
                 self.resyncs += 1;
             }
             self.trim = Vec3::zeros();
+            self.still_s = 0.0;
             let mut s = *here;
             // The autopilot does not report rotor speeds: hovering ones.
             s.rotor_rpm = [self.model.params().hover_rpm(); 4];
@@ -106,7 +121,11 @@ impl Reference {
         }
         let mut s = self.model_state.take()?;
         self.readings.clear();
-        self.readings.extend(readings.iter().map(|r| seen_from(r, &here.position_m, &s.position_m)));
+        // The vehicle is within `lag` of the model: the model keeps that much more clearance.
+        let lag = (s.position_m - here.position_m).xy().norm().min(resync_m);
+        self.readings.extend(
+            readings.iter().map(|r| nearer_by(&seen_from(r, &here.position_m, &s.position_m), &s.position_m, lag)),
+        );
         ctrl.sense(&self.readings);
         let (_, w) = ctrl.attitude_target(&s, target, dt_s);
         let rpm = ctrl.cascade().attitude().motor_command(&w).steady_state_rpm(self.model.params()).ok()?;
@@ -118,7 +137,8 @@ impl Reference {
             self.trim = Vec3::zeros();
             return None;
         }
-        if trim_s > 0.0 && s.velocity_mps.norm() < TRIM_BELOW_MPS {
+        self.still_s = if s.velocity_mps.norm() < TRIM_BELOW_MPS { self.still_s + dt_s } else { 0.0 };
+        if trim_s > 0.0 && self.still_s >= TRIM_AFTER_S && here.velocity_mps.norm() < TRIM_VEHICLE_BELOW_MPS {
             let learnt = self.trim + (s.position_m - here.position_m) * (dt_s / trim_s);
             if learnt.iter().all(|x| x.is_finite()) {
                 self.trim = learnt.cap_magnitude(TRIM_MAX_M);
@@ -206,6 +226,30 @@ mod tests {
         let (_, _, r) = biased_follower(Vec3::new(0.0, 0.35, 0.0), 2.0, 1500);
         assert_eq!(r.resyncs, 0);
         assert!((r.trim().norm() - TRIM_MAX_M).abs() < 1e-9, "{:?}", r.trim());
+    }
+
+    #[test]
+    fn the_trim_learns_nothing_while_the_vehicle_catches_up_with_a_model_that_stopped() {
+        let (mut k, model) = ctrl();
+        let goal = Vec3::new(3.0, 0.0, 2.5);
+        let target = PositionTarget::hold(goal, 0.0);
+        let mut r = Reference::new(model);
+        // A vehicle 0.4 s behind what it is sent, without any offset: still moving at the
+        // model's speed for 0.4 s after the model stopped.
+        let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
+        let mut sent = std::collections::VecDeque::new();
+        let mut trim_max: f64 = 0.0;
+        for _ in 0..1500 {
+            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 2.0).unwrap();
+            sent.push_back(sp);
+            if sent.len() > 20 {
+                let old = sent.pop_front().unwrap();
+                here = RigidBodyState { position_m: old.position_m, velocity_mps: old.velocity_mps, ..here };
+            }
+            trim_max = trim_max.max(r.trim().norm());
+        }
+        assert!(trim_max < 0.01, "{trim_max}");
+        assert!((here.position_m - goal).norm() < 0.05, "{:?}", here.position_m);
     }
 
     #[test]

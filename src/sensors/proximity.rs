@@ -85,6 +85,29 @@ pub fn seen_from(r: &ProximityReading, from: &Vec3, to: &Vec3) -> ProximityReadi
     }
 }
 
+/// `r` (a reading taken at `at`) as if the obstacle were `by_m` nearer: its surface moved
+/// towards `at` by `by_m` (a circle's radius grows by it). For a controller flying a model
+/// that the vehicle follows within `by_m`: whatever clearance the model keeps, the vehicle
+/// keeps less by at most that much. A reading already at distance 0 is kept as it is.
+pub fn nearer_by(r: &ProximityReading, at: &Vec3, by_m: f64) -> ProximityReading {
+    let d = r.horizontal_distance_m;
+    if d <= 0.0 || by_m <= 0.0 {
+        return *r;
+    }
+    let dist = (d - by_m).max(0.0);
+    let k = dist / d;
+    ProximityReading {
+        id: r.id,
+        closest_point_m: Vec3::new(
+            at.x + (r.closest_point_m.x - at.x) * k,
+            at.y + (r.closest_point_m.y - at.y) * k,
+            r.closest_point_m.z,
+        ),
+        horizontal_distance_m: dist,
+        surface_radius_m: r.surface_radius_m + (d - dist),
+    }
+}
+
 /// Readings for the vehicle at `p`: every cylinder (whose height span covers `p.z`) and
 /// every other vehicle whose closest point is within `range_m` horizontally, cylinders
 /// first then vehicles, each in world order. Clears `out` first, so a caller can reuse the
@@ -137,6 +160,23 @@ mod tests {
         // From where it was taken: unchanged.
         let same = seen_from(&here[0], &from, &from);
         assert!((same.horizontal_distance_m - here[0].horizontal_distance_m).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_reading_made_nearer_is_the_inflated_circle() {
+        let w = World::new("t", vec![], vec![Cylinder { x_m: 0.0, y_m: 0.0, radius_m: 0.3, height_m: 5.0 }]);
+        let inflated = World::new("t", vec![], vec![Cylinder { x_m: 0.0, y_m: 0.0, radius_m: 0.5, height_m: 5.0 }]);
+        let at = Vec3::new(1.0, 0.2, 1.5);
+        let (mut r, mut big) = (Vec::new(), Vec::new());
+        ideal_proximity(&w, &at, &[], 3.0, &mut r);
+        ideal_proximity(&inflated, &at, &[], 3.0, &mut big);
+        let n = nearer_by(&r[0], &at, 0.2);
+        assert!((n.horizontal_distance_m - big[0].horizontal_distance_m).abs() < 1e-12);
+        assert!((n.closest_point_m - big[0].closest_point_m).norm() < 1e-12);
+        assert!((n.surface_radius_m - 0.5).abs() < 1e-12);
+        // Never nearer than touching; nothing for nothing.
+        assert_eq!(nearer_by(&r[0], &at, 5.0).horizontal_distance_m, 0.0);
+        assert_eq!(nearer_by(&r[0], &at, 0.0), r[0]);
     }
 
     #[test]
