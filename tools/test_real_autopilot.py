@@ -386,24 +386,33 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
         ap.set_mode(ap.auto)
         end = time.time() + 240
         flew = False
+        # Where the vehicle was when the bridge last had it (heartbeats come at 1 Hz, so up to a
+        # second late): the landing after the hand-back is the autopilot's own. Armed: PX4
+        # shows OFFBOARD again once it has disarmed after its own Land.
+        handed_at = None
         while time.time() < end:
             ap.pump(0.2)
             if ap.pos and -ap.pos[2] > 1.0:
                 flew = True
                 closest = min(closest, horizontal_to_cylinder(ap.pos))
+            if flew and ap.armed and ap.mode == ap.guided:
+                handed_at = ap.pos
             if flew and not ap.armed:
                 break
         took = time.time() - t0
         assert flew and not ap.armed, f"the mission did not end landed and disarmed: {ap.texts[-10:]}"
         # HOME_POSITION's x, y: where home is in the local frame (PX4's origin is not home).
-        # The autopilot lands by itself after the hand-back: PX4 SIH's Land drifted 0.4–0.5 m
-        # on the way down from where the bridge left it within 0.1 m (measured), ArduCopter's
-        # less than 0.2 m.
+        # The autopilot lands by itself after the hand-back, so the bridge is judged by where it
+        # handed the vehicle over (within the reach radius, plus the estimate's wander); the
+        # touchdown is reported (PX4 SIH's own Land drifted up to 1.1 m on the way down from
+        # 2.5 m, ArduCopter's 0.1-0.2 m).
+        assert handed_at is not None, "the bridge never had the vehicle"
+        handed_off = math.hypot(handed_at[0] - h.x - 4.0, handed_at[1] - h.y)
         landed_off = math.hypot(ap.pos[0] - h.x - 4.0, ap.pos[1] - h.y)
-        assert landed_off < 0.75, f"landed at {ap.pos}, home at {h.x, h.y}"
+        assert handed_off < 0.75, f"handed over at {handed_at}, home at {h.x, h.y}"
         assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
         r = fptlog.report(c.tlog)
-        report(f"{ap.name} mission", seconds=took, clearance_m=closest, landed_off_m=landed_off,
+        report(f"{ap.name} mission", seconds=took, clearance_m=closest, handed_over_off_m=handed_off, landed_off_m=landed_off,
                step_p95_deg=r["step_p95_deg"], step_max_deg=r["step_max_deg"], speed_max=r["speed_max_mps"])
     finally:
         c.stop()
