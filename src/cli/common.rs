@@ -186,6 +186,12 @@ pub(crate) struct FieldpilotArgs {
     /// Rule 3: how long an escape lasts (s).
     #[arg(long)]
     pub(crate) fp_escape_t: Option<f64>,
+    /// Rule 5: the braking deceleration assumed (m/s²; 0 = off).
+    #[arg(long)]
+    pub(crate) fp_brake: Option<f64>,
+    /// Rule 5: the push-back per m/s of closing speed over the stoppable one (s).
+    #[arg(long)]
+    pub(crate) fp_brake_gain: Option<f64>,
 }
 
 impl FieldpilotArgs {
@@ -197,7 +203,9 @@ impl FieldpilotArgs {
             || self.fp_side.is_some()
             || self.fp_stall_t.is_some()
             || self.fp_escape_push.is_some()
-            || self.fp_escape_t.is_some();
+            || self.fp_escape_t.is_some()
+            || self.fp_brake.is_some()
+            || self.fp_brake_gain.is_some();
         any.then(|| fieldpilot::control::fieldpilot::FieldpilotParams {
             half_width_m: self.fp_half_width.unwrap_or(d.half_width_m),
             corridor: !self.fp_no_corridor,
@@ -205,6 +213,8 @@ impl FieldpilotArgs {
             stall_time_s: self.fp_stall_t.unwrap_or(d.stall_time_s),
             escape_push_m: self.fp_escape_push.unwrap_or(d.escape_push_m),
             escape_time_s: self.fp_escape_t.unwrap_or(d.escape_time_s),
+            brake_accel_mps2: self.fp_brake.unwrap_or(d.brake_accel_mps2),
+            brake_gain_s: self.fp_brake_gain.unwrap_or(d.brake_gain_s),
             ..d
         })
     }

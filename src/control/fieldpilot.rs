@@ -24,6 +24,10 @@
 //!    `stall_progress_m` for `stall_time_s`, the target is pushed `escape_push_m` to the
 //!    freer side (less repulsion) for `escape_time_s`, ramped in and out; a second stall in a
 //!    row escapes to the other side.
+//! 4. **Safety and smoothness** — see [`FieldpilotParams::keep_clear_m`] and the rates.
+//! 5. **Brake** — closing on any reading faster than √(2 a (d − keep_clear)) pushes the target
+//!    away from it by `brake_gain_s` per m/s of excess, at most d_c in all: a vehicle freed
+//!    from the push-back no longer reaches the speed v̄ allows on its way into a cylinder.
 //!
 //! Ideas measured and not kept are listed in the README with their numbers.
 
@@ -89,6 +93,13 @@ pub struct FieldpilotParams {
     /// Rule 3: within this distance of the target no escape starts (m): near the goal the
     /// vehicle is slow because it arrives.
     pub near_goal_m: f64,
+    /// Rule 5: the deceleration the vehicle is assumed to brake at (m/s²; 0 = off): closing
+    /// on an obstacle faster than it could stop before `keep_clear_m` pushes the target back.
+    /// A speed envelope more than a braking model: 0.25 gives √(0.5 d) — 0.71 m/s towards a
+    /// surface 1 m away, 0.39 m/s at 0.3 m (measured best of 0.1–3, docs/fieldpilot.md).
+    pub brake_accel_mps2: f64,
+    /// Rule 5: the push-back per m/s of closing speed over the stoppable one (s).
+    pub brake_gain_s: f64,
 }
 
 impl Default for FieldpilotParams {
@@ -106,6 +117,8 @@ impl Default for FieldpilotParams {
             escape_time_s: 2.0,
             escape_push_m: 0.6,
             near_goal_m: 0.5,
+            brake_accel_mps2: 0.25,
+            brake_gain_s: 1.5,
             shaping_rate_mps: 1.0,
             slow_mps: 0.8,
             fast_mps: 1.5,
@@ -133,6 +146,8 @@ impl FieldpilotParams {
             ("escape_time_s", self.escape_time_s),
             ("escape_push_m", self.escape_push_m),
             ("near_goal_m", self.near_goal_m),
+            ("brake_accel_mps2", self.brake_accel_mps2),
+            ("brake_gain_s", self.brake_gain_s),
             ("shaping_rate_mps", self.shaping_rate_mps),
             ("slow_mps", self.slow_mps),
             ("fast_mps", self.fast_mps),
@@ -225,6 +240,32 @@ pub struct ShapeInfo {
     pub blocking: usize,
     /// An escape is in force.
     pub escaping: bool,
+}
+
+/// Rule 5: for every obstacle the vehicle closes on faster than it could stop before
+/// `keep_clear_m` (v² = 2 a d at `brake_accel_mps2`), a push of the target away from it,
+/// `brake_gain_s` per m/s of excess; at most d_c in all. Zero when the rule is off.
+fn brake(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], fp: &FieldpilotParams, clip_m: f64) -> Vec3 {
+    let mut out = Vec3::zeros();
+    if fp.brake_accel_mps2 <= 0.0 {
+        return out;
+    }
+    for r in obstacles {
+        let toward = Vec3::new(r.closest_point_m.x - p.x, r.closest_point_m.y - p.y, 0.0);
+        let n = toward.norm();
+        if n <= 0.0 {
+            continue;
+        }
+        let u = toward / n;
+        let closing = v.dot(&u);
+        let room = (r.horizontal_distance_m - fp.keep_clear_m).max(0.0);
+        let stoppable = (2.0 * fp.brake_accel_mps2 * room).sqrt();
+        if closing > stoppable {
+            out -= u * (fp.brake_gain_s * (closing - stoppable));
+        }
+    }
+    let m = out.norm();
+    if m > clip_m { out * (clip_m / m) } else { out }
 }
 
 impl Shaper {
@@ -375,7 +416,8 @@ impl Shaper {
         let step = extra - self.extra;
         let max_step = fp.shaping_rate_mps * dt;
         self.extra += if step.norm() > max_step { step * (max_step / step.norm()) } else { step };
-        (raw + self.extra, rate, ShapeInfo { blocking, escaping: self.escape.is_some() })
+        let brake = brake(p, v, obstacles, &fp, a.clip_m());
+        (raw + self.extra + brake, rate, ShapeInfo { blocking, escaping: self.escape.is_some() })
     }
 
     /// Tracks the best distance to the target; returns the time without progress.
@@ -553,6 +595,26 @@ mod tests {
         }
         assert!(FieldpilotParams { blend_m: 0.0, ..fp }.validate().is_err());
         assert!(FieldpilotParams { stall_time_s: f64::NAN, ..fp }.validate().is_err());
+    }
+
+    #[test]
+    fn rule5_closing_faster_than_the_envelope_pushes_the_target_back_and_nothing_else_does() {
+        let fp = FieldpilotParams::default();
+        let w = world(&[(1.0, 0.0, 0.3)]);
+        let p = Vec3::new(0.0, 0.0, 1.0);
+        let obs = sense(&w, &p);
+        // 0.7 m from the surface: the envelope is √(2 · 0.25 · (0.7 − 0.15)) ≈ 0.524 m/s.
+        let envelope = (2.0 * fp.brake_accel_mps2 * (0.7 - fp.keep_clear_m)).sqrt();
+        let towards = brake(&p, &Vec3::new(0.7, 0.0, 0.0), &obs, &fp, 0.5);
+        assert!((towards - Vec3::new(-fp.brake_gain_s * (0.7 - envelope), 0.0, 0.0)).norm() < 1e-12, "{towards:?}");
+        // Slower than the envelope, moving away or past: nothing.
+        assert_eq!(brake(&p, &Vec3::new(0.5, 0.0, 0.0), &obs, &fp, 0.5), Vec3::zeros());
+        assert_eq!(brake(&p, &Vec3::new(-2.0, 0.0, 0.0), &obs, &fp, 0.5), Vec3::zeros());
+        assert_eq!(brake(&p, &Vec3::new(0.0, 2.0, 0.0), &obs, &fp, 0.5), Vec3::zeros());
+        // At most d_c, and off when the rule is.
+        assert!((brake(&p, &Vec3::new(3.0, 0.0, 0.0), &obs, &fp, 0.5).norm() - 0.5).abs() < 1e-12);
+        let off = FieldpilotParams { brake_accel_mps2: 0.0, ..fp };
+        assert_eq!(brake(&p, &Vec3::new(3.0, 0.0, 0.0), &obs, &off, 0.5), Vec3::zeros());
     }
 
     #[test]
