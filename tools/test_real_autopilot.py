@@ -15,8 +15,8 @@ proximity companion `tools/proximity.py` (component 158) publishing a virtual cy
 1. a mission from the ground: take-off, 3 waypoints around the cylinder, land (the bridge
    takes the mission over when the ground station switches to AUTO, and flies it to the end);
 2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m where the autopilot's
-   own Hold holds its own setpoint that well (ArduCopter SITL), else no worse than that Hold
-   (PX4 SIH, whose simulated GPS makes its Hold wander 0.3-0.7 m);
+   own Hold stays within 0.1 m (ArduCopter SITL), else with a mean error at most twice that
+   Hold's (PX4 SIH, whose simulated GPS makes its Hold wander 0.3-0.7 m);
 3. a ground-station mode change in flight: the bridge yields and does not take back;
 4. the bridge killed (SIGKILL) in fast flight: the autopilot ends level and holding within its
    own timeout (ArduCopter GUID_TIMEOUT 3 s; PX4 COM_OF_LOSS_T 1 s).
