@@ -15,7 +15,7 @@
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, ApfVariant};
-use fieldpilot::eval::experiment::{Experiment, run, to_jsonl};
+use fieldpilot::eval::experiment::{Experiment, cell_config, run, to_jsonl};
 use fieldpilot::eval::tables::{Table, TableController, cells};
 use fieldpilot::link::loopback::{Loopback, LoopbackConfig, pass_all};
 use fieldpilot::math::Vec3;
@@ -94,7 +94,8 @@ fn golden_fly_default_run_in_process() {
 }
 
 /// Table 2's (0.7, 12) cell of controller 1, 20 trials of master seed 1: every record as
-/// `fieldpilot eval --out` writes it to JSON lines.
+/// `fieldpilot eval --out` writes it to JSON lines, less each line's `config` (a hash of the
+/// parameters' Debug text, which moves whenever a parameter is added, not with the arithmetic).
 #[test]
 fn golden_table2_cell() {
     const GOLDEN: u64 = 0x9c7d1c102ced2e2a;
@@ -105,8 +106,10 @@ fn golden_table2_cell() {
     let e = Experiment { cells, trials: 20, seed: 1, threads: 2 };
     let records = run(&model, &cascade, &e, &|_, _| {});
     let jsonl = to_jsonl(&e, &records);
+    let config = format!(",\"config\":\"{}\"", cell_config(&e.cells[0]));
+    assert_eq!(jsonl.matches(&config).count(), 20, "every line carries its cell's config");
     let mut h = Fnv::new();
-    h.bytes(jsonl.as_bytes());
+    h.bytes(jsonl.replace(&config, "").as_bytes());
     println!("golden_table2_cell: {} records, digest {:#018x}", records.len(), h.0);
     assert_eq!(records.len(), 20);
     assert_eq!(h.0, GOLDEN, "the Table 2 cell changed (see this file's header before re-minting)");

@@ -53,7 +53,8 @@ struct TablesArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue an interrupted run: keep the trials already in <out>/<table>_trials.jsonl and
-    /// run only the missing ones (same options and seed required).
+    /// run only the missing ones (same options and seed required: trials of a cell this run does
+    /// not have, or flown with other options, make it refuse with the reason).
     #[arg(long, requires = "out")]
     resume: bool,
     /// Directory with angular.toml, vertical.toml, horizontal.toml to fly instead of the
@@ -217,6 +218,16 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 let done = if a.resume && path.exists() {
                     let text =
                         std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+                    // Never mix trials of other options into this run, and never drop them
+                    // when the file is rewritten below: refuse instead.
+                    let foreign = fieldpilot::eval::experiment::foreign_cells(&e, &text);
+                    if !foreign.is_empty() {
+                        anyhow::bail!(
+                            "cannot resume {}: {}; run with the options that wrote it, or write to another --out",
+                            path.display(),
+                            foreign.join("; ")
+                        );
+                    }
                     let (done, bad) = fieldpilot::eval::experiment::read_jsonl(&e, &text);
                     eprintln!(
                         "fieldpilot eval {name}: resuming, {} trials done, {bad} unreadable line(s) skipped",

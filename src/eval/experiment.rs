@@ -338,6 +338,9 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
             let v: serde_json::Value = serde_json::from_str(line).ok()?;
             let label = v.get("cell")?.as_str()?;
             let cell = e.cells.iter().position(|c| c.label == label)?;
+            if v.get("config").and_then(serde_json::Value::as_str).is_some_and(|k| k != cell_config(&e.cells[cell])) {
+                return None;
+            }
             let trial = usize::try_from(v.get("trial")?.as_u64()?).ok()?;
             let world_seed = v.get("world_seed")?.as_u64()?;
             let error = v.get("error").and_then(|x| x.as_str()).map(str::to_string);
@@ -372,6 +375,48 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
         }
     }
     (out, bad)
+}
+
+/// What a cell's trials depend on besides the seed, as 16 hex digits: its scenario, method (every
+/// APF and fieldpilot parameter), sensor and step limit. Written into every JSON line, so that
+/// `--resume` never mixes trials flown with other options under the same label.
+pub fn cell_config(c: &Cell) -> String {
+    let text = format!("{:?}|{:?}|{:?}|{}", c.scenario, c.method, c.sensor, c.max_steps);
+    format!("{:016x}", crate::rng::derive_seed(0, &text))
+}
+
+/// The cells named in a JSON-lines file that this experiment would not resume: a label it has
+/// no cell for, or one whose recorded `config` ([`cell_config`]) differs (flown with other
+/// options). Each is given once, with the reason. Lines without a `config` (files written
+/// before it) are taken as matching; lines that do not parse are not looked at here.
+pub fn foreign_cells(e: &Experiment, text: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Some(label) = v.get("cell").and_then(serde_json::Value::as_str) else { continue };
+        let why = match e.cells.iter().find(|c| c.label == label) {
+            None => format!("cell \"{label}\" is not in this run"),
+            Some(c) => match v.get("config").and_then(serde_json::Value::as_str) {
+                Some(k) if k != cell_config(c) => format!("cell \"{label}\" was flown with other options"),
+                _ if !seed_matches(e, c, &v) => format!("cell \"{label}\" was flown with another --seed"),
+                _ => continue,
+            },
+        };
+        if !out.contains(&why) {
+            out.push(why);
+        }
+    }
+    out
+}
+
+/// The world seed the line records is the one this experiment's master seed gives its trial.
+fn seed_matches(e: &Experiment, c: &Cell, v: &serde_json::Value) -> bool {
+    let (Some(trial), Some(seed)) =
+        (v.get("trial").and_then(serde_json::Value::as_u64), v.get("world_seed").and_then(serde_json::Value::as_u64))
+    else {
+        return true;
+    };
+    seed == derive_seed(e.seed, &format!("{}/trial/{trial}", c.scenario.tag()))
 }
 
 fn trial_in_range(e: &Experiment, r: &TrialRecord) -> bool {
@@ -540,8 +585,9 @@ pub fn to_jsonl_line(e: &Experiment, r: &TrialRecord) -> String {
     let err =
         r.error.as_ref().map_or(String::new(), |m| format!(",\"error\":{}", serde_json::Value::String(m.clone())));
     format!(
-        "{{\"cell\":{},\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]{err}}}",
+        "{{\"cell\":{},\"config\":\"{}\",\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]{err}}}",
         serde_json::Value::String(c.label.clone()),
+        cell_config(c),
         c.scenario.label(),
         r.trial,
         r.world_seed,
@@ -587,5 +633,34 @@ mod tests {
             run_resumable(&model, &cascade, &e, done, &|r| new.lock().unwrap().push((r.cell, r.trial)), &|_, _| {});
         assert_eq!(new.lock().unwrap().len(), 2, "only the missing trials ran");
         assert_eq!(to_jsonl(&e, &resumed), text, "the same records as an uninterrupted run");
+        assert!(foreign_cells(&e, &text).is_empty());
+    }
+
+    #[test]
+    fn trials_flown_with_other_options_or_other_cells_are_never_resumed_into_a_run() {
+        let apf = crate::control::apf::ApfParams::default();
+        let e = Experiment { cells: cells(Table::Crossing, &apf, &[(0.9, 9)], &[]), trials: 2, seed: 3, threads: 1 };
+        let seed0 = derive_seed(3, &format!("{}/trial/0", e.cells[0].scenario.tag()));
+        let rec = |cell| TrialRecord { cell, trial: 0, world_seed: seed0, vehicles: Vec::new(), error: None };
+        let line = to_jsonl_line(&e, &rec(0));
+        // The same cell with the scan (the label is the same: `--sensor` is per run).
+        let mut scan = e.clone();
+        scan.cells[0].sensor = SensorChoice::Scan { noise_std_m: 0.0 };
+        assert_eq!(scan.cells[0].label, e.cells[0].label);
+        assert_ne!(cell_config(&scan.cells[0]), cell_config(&e.cells[0]));
+        assert_eq!(foreign_cells(&scan, &line).len(), 1, "{:?}", foreign_cells(&scan, &line));
+        assert_eq!(read_jsonl(&scan, &line).0.len(), 0);
+        // Another APF parameter, another cell; a file from before `config` matches by label.
+        let mut other = e.clone();
+        other.cells[0].method = Method::Apf(crate::control::apf::ApfParams { lambda: 0.2, ..apf });
+        assert!(foreign_cells(&other, &line)[0].contains("other options"));
+        let missing = Experiment { cells: e.cells[1..].to_vec(), ..e.clone() };
+        assert!(foreign_cells(&missing, &line)[0].contains("not in this run"));
+        let reseeded = Experiment { seed: 4, ..e.clone() };
+        assert!(foreign_cells(&reseeded, &line)[0].contains("another --seed"));
+        let old = line.replacen(&format!(",\"config\":\"{}\"", cell_config(&e.cells[0])), "", 1);
+        assert!(!old.contains("config"));
+        assert!(foreign_cells(&e, &old).is_empty());
+        assert_eq!(read_jsonl(&e, &old).0.len(), 1);
     }
 }
