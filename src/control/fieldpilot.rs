@@ -4,7 +4,7 @@
 //! vehicle's position and its target; the shipped DRL cascade chases the pushed target as
 //! in the paper.
 //!
-//! Three rules, each switchable for the ablation in `docs/eval/`:
+//! Five rules, the switchable ones measured one by one in `docs/fieldpilot.md`:
 //!
 //! 1. **Corridor** — an obstacle pushes the target back (the part of F_i along h, Eq. 21's
 //!    F_repᵀh > 0) only if it is in the corridor the vehicle needs on its straight way to
