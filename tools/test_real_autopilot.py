@@ -418,10 +418,19 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
         c.stop()
 
 
-def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
+def holding_before_the_bridge(ap):
+    """The vehicle in the autopilot's own hold, seen in a heartbeat, before a bridge starts: a
+    test that failed leaves its bridge's last mode in the ground station's view until the next
+    heartbeat, and the next test would read it as its own bridge flying."""
     if not ap.armed or -ap.pos[2] < 1.0:
         ap.arm_and_takeoff()
     ap.set_mode(ap.hold)
+    ap.mode = None
+    ap.until(lambda: ap.mode == ap.hold, 5, "the autopilot's hold before the bridge starts")
+
+
+def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
+    holding_before_the_bridge(ap)
     ap.until(lambda: ap.speed() < ap.still_mps, 20, "hovering")
     # The autopilot's own position hold over as many samples as the bridge's is measured
     # below: the bound the airframe's estimator and sensors allow (PX4 SIH's GPS carries
@@ -496,17 +505,6 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
     finally:
         c.stop()
     ap.until(lambda: ap.mode == ap.hold or ap.mode == 17, 5, "the bridge's clean stop (Hold / BRAKE)")
-
-
-def holding_before_the_bridge(ap):
-    """The vehicle in the autopilot's own hold, seen in a heartbeat, before a bridge starts: a
-    test that failed leaves its bridge's last mode in the ground station's view until the next
-    heartbeat, and the next test would read it as its own bridge flying."""
-    if not ap.armed or -ap.pos[2] < 1.0:
-        ap.arm_and_takeoff()
-    ap.set_mode(ap.hold)
-    ap.mode = None
-    ap.until(lambda: ap.mode == ap.hold, 5, "the autopilot's hold before the bridge starts")
 
 
 def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):

@@ -81,6 +81,10 @@ impl Reference {
     /// Forgets the model: the next step starts it from the vehicle.
     pub(super) fn reset(&mut self) {
         self.model_state = None;
+        self.forget_trim();
+    }
+
+    fn forget_trim(&mut self) {
         self.trim = Vec3::zeros();
         self.still_s = 0.0;
     }
@@ -112,8 +116,7 @@ impl Reference {
             if self.model_state.is_some() {
                 self.resyncs += 1;
             }
-            self.trim = Vec3::zeros();
-            self.still_s = 0.0;
+            self.forget_trim();
             let mut s = *here;
             // The autopilot does not report rotor speeds: hovering ones.
             s.rotor_rpm = [self.model.params().hover_rpm(); 4];
@@ -134,7 +137,7 @@ impl Reference {
             s = self.model.step(&s, &rpm, h);
         }
         if !s.is_finite() {
-            self.trim = Vec3::zeros();
+            self.forget_trim();
             return None;
         }
         self.still_s = if s.velocity_mps.norm() < TRIM_BELOW_MPS { self.still_s + dt_s } else { 0.0 };

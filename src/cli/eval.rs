@@ -220,15 +220,15 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                         std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
                     // Never mix trials of other options into this run, and never drop them
                     // when the file is rewritten below: refuse instead.
-                    let foreign = fieldpilot::eval::experiment::foreign_cells(&e, &text);
-                    if !foreign.is_empty() {
+                    let read = fieldpilot::eval::experiment::read_jsonl(&e, &text);
+                    if !read.foreign.is_empty() {
                         anyhow::bail!(
                             "cannot resume {}: {}; run with the options that wrote it, or write to another --out",
                             path.display(),
-                            foreign.join("; ")
+                            read.foreign.join("; ")
                         );
                     }
-                    let (done, bad) = fieldpilot::eval::experiment::read_jsonl(&e, &text);
+                    let (done, bad) = (read.records, read.unreadable);
                     eprintln!(
                         "fieldpilot eval {name}: resuming, {} trials done, {bad} unreadable line(s) skipped",
                         done.len()

@@ -242,6 +242,14 @@ pub struct ShapeInfo {
     pub escaping: bool,
 }
 
+/// The horizontal unit vector from `p` towards a reading's closest point (`None` when they
+/// coincide: the vehicle is on the surface).
+fn towards(p: &Vec3, r: &ProximityReading) -> Option<Vec3> {
+    let toward = Vec3::new(r.closest_point_m.x - p.x, r.closest_point_m.y - p.y, 0.0);
+    let n = toward.norm();
+    (n > 0.0).then(|| toward / n)
+}
+
 /// Rule 5: for every obstacle the vehicle closes on faster than it could stop before
 /// `keep_clear_m` (v² = 2 a d at `brake_accel_mps2`), a push of the target away from it,
 /// `brake_gain_s` per m/s of excess; at most d_c in all. Zero when the rule is off.
@@ -251,12 +259,7 @@ fn brake(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], fp: &FieldpilotPara
         return out;
     }
     for r in obstacles {
-        let toward = Vec3::new(r.closest_point_m.x - p.x, r.closest_point_m.y - p.y, 0.0);
-        let n = toward.norm();
-        if n <= 0.0 {
-            continue;
-        }
-        let u = toward / n;
+        let Some(u) = towards(p, r) else { continue };
         let closing = v.dot(&u);
         let room = (r.horizontal_distance_m - fp.keep_clear_m).max(0.0);
         let stoppable = (2.0 * fp.brake_accel_mps2 * room).sqrt();
@@ -396,12 +399,7 @@ impl Shaper {
             if d >= fp.keep_clear_m + fp.clear_band_m {
                 continue;
             }
-            let toward = Vec3::new(r.closest_point_m.x - p.x, r.closest_point_m.y - p.y, 0.0);
-            let n = toward.norm();
-            if n <= 0.0 {
-                continue;
-            }
-            let u = toward / n;
+            let Some(u) = towards(p, r) else { continue };
             let push = wanted.dot(&u);
             if push > 0.0 {
                 let keep = ((d - fp.keep_clear_m) / fp.clear_band_m).clamp(0.0, 1.0);

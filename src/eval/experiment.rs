@@ -326,21 +326,51 @@ fn parse_hit(s: &str) -> Option<crate::world::Hit> {
     }
 }
 
+/// What [`read_jsonl`] found in a file.
+#[derive(Debug, Clone, Default)]
+pub struct JsonlRead {
+    /// The records this experiment resumes.
+    pub records: Vec<TrialRecord>,
+    /// Lines that do not parse, repeat a trial or lie beyond the trial count (an interrupted
+    /// write leaves at most one partial last line).
+    pub unreadable: usize,
+    /// Lines this experiment would not resume, each reason once: a cell it has no cell for,
+    /// one whose recorded `config` ([`cell_config`]) differs (other options), or another
+    /// master seed. Lines without a `config` (files from before it) match by label.
+    pub foreign: Vec<String>,
+}
+
 /// Reads the records of a JSON-lines file written by [`to_jsonl_line`] for experiment `e`
-/// (cells matched by label). Lines that do not parse or name unknown cells are skipped and
-/// counted (an interrupted write leaves at most one partial last line).
-pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
-    let mut out = Vec::new();
-    let mut bad = 0;
+/// (cells matched by label, then by config and world seed).
+pub fn read_jsonl(e: &Experiment, text: &str) -> JsonlRead {
+    let configs: Vec<String> = e.cells.iter().map(cell_config).collect();
+    let mut out = JsonlRead::default();
     let mut seen = std::collections::BTreeSet::new();
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let parsed = (|| -> Option<TrialRecord> {
-            let v: serde_json::Value = serde_json::from_str(line).ok()?;
-            let label = v.get("cell")?.as_str()?;
-            let cell = e.cells.iter().position(|c| c.label == label)?;
-            if v.get("config").and_then(serde_json::Value::as_str).is_some_and(|k| k != cell_config(&e.cells[cell])) {
-                return None;
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            out.unreadable += 1;
+            continue;
+        };
+        let label = v.get("cell").and_then(serde_json::Value::as_str).unwrap_or_default();
+        let cell = e.cells.iter().position(|c| c.label == label);
+        let why = match cell {
+            None => Some(format!("cell \"{label}\" is not in this run")),
+            Some(c) if v.get("config").and_then(serde_json::Value::as_str).is_some_and(|k| k != configs[c]) => {
+                Some(format!("cell \"{label}\" was flown with other options"))
             }
+            Some(c) if !seed_matches(e, &e.cells[c], &v) => {
+                Some(format!("cell \"{label}\" was flown with another --seed"))
+            }
+            Some(_) => None,
+        };
+        if let Some(why) = why {
+            if !out.foreign.contains(&why) {
+                out.foreign.push(why);
+            }
+            continue;
+        }
+        let parsed = (|| -> Option<TrialRecord> {
+            let cell = cell?;
             let trial = usize::try_from(v.get("trial")?.as_u64()?).ok()?;
             let world_seed = v.get("world_seed")?.as_u64()?;
             let error = v.get("error").and_then(|x| x.as_str()).map(str::to_string);
@@ -370,11 +400,11 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
             Some(TrialRecord { cell, trial, world_seed, vehicles, error })
         })();
         match parsed {
-            Some(r) if trial_in_range(e, &r) && seen.insert((r.cell, r.trial)) => out.push(r),
-            _ => bad += 1,
+            Some(r) if trial_in_range(e, &r) && seen.insert((r.cell, r.trial)) => out.records.push(r),
+            _ => out.unreadable += 1,
         }
     }
-    (out, bad)
+    out
 }
 
 /// What a cell's trials depend on besides the seed, as 16 hex digits: its scenario, method (every
@@ -383,30 +413,6 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> (Vec<TrialRecord>, usize) {
 pub fn cell_config(c: &Cell) -> String {
     let text = format!("{:?}|{:?}|{:?}|{}", c.scenario, c.method, c.sensor, c.max_steps);
     format!("{:016x}", crate::rng::derive_seed(0, &text))
-}
-
-/// The cells named in a JSON-lines file that this experiment would not resume: a label it has
-/// no cell for, or one whose recorded `config` ([`cell_config`]) differs (flown with other
-/// options). Each is given once, with the reason. Lines without a `config` (files written
-/// before it) are taken as matching; lines that do not parse are not looked at here.
-pub fn foreign_cells(e: &Experiment, text: &str) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
-        let Some(label) = v.get("cell").and_then(serde_json::Value::as_str) else { continue };
-        let why = match e.cells.iter().find(|c| c.label == label) {
-            None => format!("cell \"{label}\" is not in this run"),
-            Some(c) => match v.get("config").and_then(serde_json::Value::as_str) {
-                Some(k) if k != cell_config(c) => format!("cell \"{label}\" was flown with other options"),
-                _ if !seed_matches(e, c, &v) => format!("cell \"{label}\" was flown with another --seed"),
-                _ => continue,
-            },
-        };
-        if !out.contains(&why) {
-            out.push(why);
-        }
-    }
-    out
 }
 
 /// The world seed the line records is the one this experiment's master seed gives its trial.
@@ -613,7 +619,7 @@ mod tests {
         let e = Experiment { cells: c, trials: 2, seed: 3, threads: 2 };
         let all = run(&model, &cascade, &e, &|_, _| {});
         let text = to_jsonl(&e, &all);
-        let (back, bad) = read_jsonl(&e, &text);
+        let JsonlRead { records: back, unreadable: bad, .. } = read_jsonl(&e, &text);
         assert_eq!(bad, 0);
         for (a, b) in all.iter().zip(&back) {
             assert_eq!((a.cell, a.trial, a.world_seed), (b.cell, b.trial, b.world_seed));
@@ -626,14 +632,14 @@ mod tests {
         // Interrupted after 4 of 6 trials, with a torn last line: resuming runs only the rest.
         let mut partial: String = text.lines().take(4).map(|l| format!("{l}\n")).collect();
         partial.push_str("{\"cell\":\"(0.9, 9) c");
-        let (done, bad) = read_jsonl(&e, &partial);
+        let JsonlRead { records: done, unreadable: bad, .. } = read_jsonl(&e, &partial);
         assert_eq!((done.len(), bad), (4, 1));
         let new = std::sync::Mutex::new(Vec::new());
         let resumed =
             run_resumable(&model, &cascade, &e, done, &|r| new.lock().unwrap().push((r.cell, r.trial)), &|_, _| {});
         assert_eq!(new.lock().unwrap().len(), 2, "only the missing trials ran");
         assert_eq!(to_jsonl(&e, &resumed), text, "the same records as an uninterrupted run");
-        assert!(foreign_cells(&e, &text).is_empty());
+        assert!(read_jsonl(&e, &text).foreign.is_empty());
     }
 
     #[test]
@@ -648,19 +654,19 @@ mod tests {
         scan.cells[0].sensor = SensorChoice::Scan { noise_std_m: 0.0 };
         assert_eq!(scan.cells[0].label, e.cells[0].label);
         assert_ne!(cell_config(&scan.cells[0]), cell_config(&e.cells[0]));
-        assert_eq!(foreign_cells(&scan, &line).len(), 1, "{:?}", foreign_cells(&scan, &line));
-        assert_eq!(read_jsonl(&scan, &line).0.len(), 0);
+        let r = read_jsonl(&scan, &line);
+        assert_eq!((r.foreign.len(), r.records.len(), r.unreadable), (1, 0, 0), "{r:?}");
         // Another APF parameter, another cell; a file from before `config` matches by label.
         let mut other = e.clone();
         other.cells[0].method = Method::Apf(crate::control::apf::ApfParams { lambda: 0.2, ..apf });
-        assert!(foreign_cells(&other, &line)[0].contains("other options"));
+        assert!(read_jsonl(&other, &line).foreign[0].contains("other options"));
         let missing = Experiment { cells: e.cells[1..].to_vec(), ..e.clone() };
-        assert!(foreign_cells(&missing, &line)[0].contains("not in this run"));
+        assert!(read_jsonl(&missing, &line).foreign[0].contains("not in this run"));
         let reseeded = Experiment { seed: 4, ..e.clone() };
-        assert!(foreign_cells(&reseeded, &line)[0].contains("another --seed"));
+        assert!(read_jsonl(&reseeded, &line).foreign[0].contains("another --seed"));
         let old = line.replacen(&format!(",\"config\":\"{}\"", cell_config(&e.cells[0])), "", 1);
         assert!(!old.contains("config"));
-        assert!(foreign_cells(&e, &old).is_empty());
-        assert_eq!(read_jsonl(&e, &old).0.len(), 1);
+        assert!(read_jsonl(&e, &old).foreign.is_empty());
+        assert_eq!(read_jsonl(&e, &old).records.len(), 1);
     }
 }
