@@ -5,20 +5,29 @@
 
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, ApfVariant};
+use fieldpilot::control::fieldpilot::FieldpilotParams;
 use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly, records_of};
 use fieldpilot::sim::{Outcome, SimConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 
 const WORLD_SEED: u64 = 1434932655048627015;
+/// Trial 10 of the same run: without rule 6 (the bound) vehicle 0 comes within 0.12 m of
+/// cylinder 7, Eq. (23)'s repulsion pushes its target 5 m away, and it hits cylinder 13 on
+/// the other side of the gap at 1.9 m/s.
+const REBOUND_SEED: u64 = 3357280363461350603;
 
 fn outcomes(params: ApfParams) -> Vec<(Outcome, f64)> {
+    outcomes_in(WORLD_SEED, params)
+}
+
+fn outcomes_in(seed: u64, params: ApfParams) -> Vec<(Outcome, f64)> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
     let scenario = Scenario::Crossing { d_min_m: 0.7, n: 15 };
-    let world = scenario.world(WORLD_SEED).expect("the world generates");
+    let world = scenario.world(seed).expect("the world generates");
     let cell =
         Cell { label: "t".into(), scenario, method: Method::Apf(params), sensor: SensorChoice::Ideal, max_steps: 3000 };
-    let r = fly(&model, &cascade, &cell, &world, WORLD_SEED).expect("APF needs no path");
+    let r = fly(&model, &cascade, &cell, &world, seed).expect("APF needs no path");
     records_of(&world, &r, SimConfig::default().control_dt()).iter().map(|v| (v.outcome, v.final_speed_mps)).collect()
 }
 
@@ -30,6 +39,25 @@ fn controller_1_stalls_all_three_vehicles_and_fieldpilots_method_gets_them_throu
         assert!(*speed < 0.05, "controller 1, vehicle {k} stands still ({speed} m/s)");
     }
     let ours = outcomes(ApfParams::fieldpilot());
+    for (k, (o, _)) in ours.iter().enumerate() {
+        assert!(o.is_success(), "fieldpilot, vehicle {k}: {o:?}");
+    }
+}
+
+#[test]
+fn rule_6_the_bound_stops_a_rebound_across_a_gap() {
+    let unbounded = ApfParams {
+        fieldpilot: ApfParams::fieldpilot().fieldpilot.map(|fp| FieldpilotParams {
+            bound_share: 0.0,
+            target_speed_max_mps: 0.0,
+            brake_max_share: 1.0,
+            ..fp
+        }),
+        ..ApfParams::fieldpilot()
+    };
+    let before = outcomes_in(REBOUND_SEED, unbounded);
+    assert!(matches!(before[0].0, Outcome::Collided { .. }), "without the bound vehicle 0 rebounds: {:?}", before[0]);
+    let ours = outcomes_in(REBOUND_SEED, ApfParams::fieldpilot());
     for (k, (o, _)) in ours.iter().enumerate() {
         assert!(o.is_success(), "fieldpilot, vehicle {k}: {o:?}");
     }

@@ -192,6 +192,15 @@ pub(crate) struct FieldpilotArgs {
     /// Rule 5: the push-back per m/s of closing speed over the stoppable one (s).
     #[arg(long)]
     pub(crate) fp_brake_gain: Option<f64>,
+    /// Rule 5: the brake's push at most this share of d_c.
+    #[arg(long)]
+    pub(crate) fp_brake_max: Option<f64>,
+    /// Rule 6: the shaped force at most this share of d_c long (0 = unbounded, the paper's).
+    #[arg(long)]
+    pub(crate) fp_bound: Option<f64>,
+    /// Rule 6: the target velocity (Eq. 22) at most this fast (m/s; 0 = unbounded).
+    #[arg(long)]
+    pub(crate) fp_vtar_max: Option<f64>,
 }
 
 impl FieldpilotArgs {
@@ -205,7 +214,10 @@ impl FieldpilotArgs {
             || self.fp_escape_push.is_some()
             || self.fp_escape_t.is_some()
             || self.fp_brake.is_some()
-            || self.fp_brake_gain.is_some();
+            || self.fp_brake_gain.is_some()
+            || self.fp_brake_max.is_some()
+            || self.fp_bound.is_some()
+            || self.fp_vtar_max.is_some();
         any.then(|| fieldpilot::control::fieldpilot::FieldpilotParams {
             half_width_m: self.fp_half_width.unwrap_or(d.half_width_m),
             corridor: !self.fp_no_corridor,
@@ -215,6 +227,9 @@ impl FieldpilotArgs {
             escape_time_s: self.fp_escape_t.unwrap_or(d.escape_time_s),
             brake_accel_mps2: self.fp_brake.unwrap_or(d.brake_accel_mps2),
             brake_gain_s: self.fp_brake_gain.unwrap_or(d.brake_gain_s),
+            brake_max_share: self.fp_brake_max.unwrap_or(d.brake_max_share),
+            bound_share: self.fp_bound.unwrap_or(d.bound_share),
+            target_speed_max_mps: self.fp_vtar_max.unwrap_or(d.target_speed_max_mps),
             ..d
         })
     }

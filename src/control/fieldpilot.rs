@@ -26,8 +26,17 @@
 //!    row escapes to the other side.
 //! 4. **Safety and smoothness** — see [`FieldpilotParams::keep_clear_m`] and the rates.
 //! 5. **Brake** — closing on any reading faster than √(2 a (d − keep_clear)) pushes the target
-//!    away from it by `brake_gain_s` per m/s of excess, at most d_c in all: a vehicle freed
-//!    from the push-back no longer reaches the speed v̄ allows on its way into a cylinder.
+//!    away from it by `brake_gain_s` per m/s of excess, at most `brake_max_share` × d_c in
+//!    all: a vehicle freed from the push-back no longer reaches the speed v̄ allows on its
+//!    way into a cylinder.
+//! 6. **Bound** — the force of rules 1–4 (Eq. 23's sum, shaped) is at most `bound_share` × d_c
+//!    long and the target velocity (Eq. 22) at most `target_speed_max_mps`; the brake is added
+//!    after the bound. Eq. (23) grows as 1/d² and its rate as 1/d³: a vehicle 0.1–0.3 m from
+//!    one cylinder had its target pushed up to 5 m and a target velocity of 10–80 m/s, and was
+//!    flung across the gap into the next cylinder at 1–2.8 m/s — every one of the 21 collisions
+//!    of 200 dense-forest trials was such a rebound (docs/fieldpilot.md). With the bound at d_c
+//!    the pushed radial error e_rad of Eq. (21) never goes below 0: the repulsion stops the
+//!    vehicle and turns it aside, the brake alone backs it away.
 //!
 //! Ideas measured and not kept are listed in the README with their numbers.
 
@@ -100,6 +109,13 @@ pub struct FieldpilotParams {
     pub brake_accel_mps2: f64,
     /// Rule 5: the push-back per m/s of closing speed over the stoppable one (s).
     pub brake_gain_s: f64,
+    /// Rule 5: the brake's push is at most this share of d_c (its length, m, over d_c).
+    pub brake_max_share: f64,
+    /// Rule 6: the force of rules 1–4 is at most this share of d_c long (0 = unbounded, as in
+    /// the paper).
+    pub bound_share: f64,
+    /// Rule 6: the target velocity v_tar (Eq. 22) is at most this fast (m/s; 0 = unbounded).
+    pub target_speed_max_mps: f64,
 }
 
 impl Default for FieldpilotParams {
@@ -119,6 +135,9 @@ impl Default for FieldpilotParams {
             near_goal_m: 0.5,
             brake_accel_mps2: 0.25,
             brake_gain_s: 1.5,
+            brake_max_share: 4.0,
+            bound_share: 1.0,
+            target_speed_max_mps: 0.6,
             shaping_rate_mps: 1.0,
             slow_mps: 0.8,
             fast_mps: 1.5,
@@ -148,6 +167,9 @@ impl FieldpilotParams {
             ("near_goal_m", self.near_goal_m),
             ("brake_accel_mps2", self.brake_accel_mps2),
             ("brake_gain_s", self.brake_gain_s),
+            ("brake_max_share", self.brake_max_share),
+            ("bound_share", self.bound_share),
+            ("target_speed_max_mps", self.target_speed_max_mps),
             ("shaping_rate_mps", self.shaping_rate_mps),
             ("slow_mps", self.slow_mps),
             ("fast_mps", self.fast_mps),
@@ -252,8 +274,8 @@ fn towards(p: &Vec3, r: &ProximityReading) -> Option<Vec3> {
 
 /// Rule 5: for every obstacle the vehicle closes on faster than it could stop before
 /// `keep_clear_m` (v² = 2 a d at `brake_accel_mps2`), a push of the target away from it,
-/// `brake_gain_s` per m/s of excess; at most d_c in all. Zero when the rule is off.
-fn brake(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], fp: &FieldpilotParams, clip_m: f64) -> Vec3 {
+/// `brake_gain_s` per m/s of excess; at most `max_m` in all. Zero when the rule is off.
+fn brake(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], fp: &FieldpilotParams, max_m: f64) -> Vec3 {
     let mut out = Vec3::zeros();
     if fp.brake_accel_mps2 <= 0.0 {
         return out;
@@ -267,8 +289,13 @@ fn brake(p: &Vec3, v: &Vec3, obstacles: &[ProximityReading], fp: &FieldpilotPara
             out -= u * (fp.brake_gain_s * (closing - stoppable));
         }
     }
-    let m = out.norm();
-    if m > clip_m { out * (clip_m / m) } else { out }
+    bounded(out, max_m)
+}
+
+/// `x` shortened to at most `max` long (`max` = 0: unbounded).
+fn bounded(x: Vec3, max: f64) -> Vec3 {
+    let n = x.norm();
+    if max > 0.0 && n > max { x * (max / n) } else { x }
 }
 
 impl Shaper {
@@ -414,8 +441,9 @@ impl Shaper {
         let step = extra - self.extra;
         let max_step = fp.shaping_rate_mps * dt;
         self.extra += if step.norm() > max_step { step * (max_step / step.norm()) } else { step };
-        let brake = brake(p, v, obstacles, &fp, a.clip_m());
-        (raw + self.extra + brake, rate, ShapeInfo { blocking, escaping: self.escape.is_some() })
+        let brake = brake(p, v, obstacles, &fp, fp.brake_max_share * a.clip_m());
+        let f = bounded(raw + self.extra, fp.bound_share * a.clip_m()) + brake;
+        (f, bounded(rate, fp.target_speed_max_mps), ShapeInfo { blocking, escaping: self.escape.is_some() })
     }
 
     /// Tracks the best distance to the target; returns the time without progress.
@@ -458,6 +486,11 @@ mod tests {
         f
     }
 
+    /// The defaults without rule 6 (the tests of rules 1–4 compare with Eq. 23's own force).
+    fn unbounded() -> FieldpilotParams {
+        FieldpilotParams { bound_share: 0.0, target_speed_max_mps: 0.0, ..Default::default() }
+    }
+
     // The target is 8 m along +x; h = e_d/|e_d| points back along −x.
     const TARGET_X: f64 = 8.0;
 
@@ -495,9 +528,13 @@ mod tests {
         let (obs, a) = (sense(&w, &p), ApfParams::default());
         let (h, _) = radial_tangential(&e_d(&p));
         let paper = repulsive_force(&p, &obs, &a);
-        let only_rule1 = FieldpilotParams { side_gain: 0.0, stall_time_s: 0.0, ..Default::default() };
+        let only_rule1 = FieldpilotParams { side_gain: 0.0, stall_time_s: 0.0, ..unbounded() };
         let f = settled(&mut Shaper::new(only_rule1), &p, &e_d(&p), &obs, &a);
         assert!((f.dot(&h) - paper.dot(&h)).abs() < 1e-9, "{} vs {}", f.dot(&h), paper.dot(&h));
+        // With rule 6 the push-back is d_c: e^rad of Eq. (21) is 0, the vehicle stays off.
+        let bounded = FieldpilotParams { side_gain: 0.0, stall_time_s: 0.0, ..Default::default() };
+        let f = settled(&mut Shaper::new(bounded), &p, &e_d(&p), &obs, &a);
+        assert!(paper.dot(&h) > 2.0 * a.clip_m && (f.dot(&h) - a.clip_m).abs() < 1e-9, "{}", f.dot(&h));
     }
 
     #[test]
@@ -566,7 +603,7 @@ mod tests {
 
     #[test]
     fn the_blocking_weight_fades_continuously_and_the_shaping_moves_the_target_at_a_bounded_rate() {
-        let fp = FieldpilotParams::default();
+        let fp = unbounded();
         let p = Vec3::new(0.0, 0.0, 2.5);
         let ahead = Vec3::x();
         let mut last = 1.0;
@@ -618,7 +655,7 @@ mod tests {
     #[test]
     fn the_shaping_never_pushes_the_target_towards_an_obstacle_within_keep_clear() {
         let a = ApfParams::default();
-        let fp = FieldpilotParams::default();
+        let fp = unbounded();
         // Stalled with a cylinder 0.1 m to the side the escape would take.
         let p = Vec3::new(0.0, 0.0, 2.5);
         let (_, t) = radial_tangential(&e_d(&p));
@@ -631,5 +668,44 @@ mod tests {
             let extra = f - raw;
             assert!(extra.dot(&t) <= 1e-9, "towards the close cylinder: {}", extra.dot(&t));
         }
+    }
+
+    #[test]
+    fn rule6_bounds_the_push_and_the_target_velocity_near_a_surface_and_changes_nothing_far_off() {
+        let a = ApfParams::default();
+        let fp = FieldpilotParams { stall_time_s: 0.0, side_gain: 0.0, brake_accel_mps2: 0.0, ..Default::default() };
+        let w = world(&[(0.0, 1.12, 1.0)]);
+        // 0.12 m from the surface, moving towards it at 1 m/s; the target far along +x.
+        let p = Vec3::new(0.0, 0.0, 2.5);
+        let v = Vec3::new(0.0, 1.0, 0.0);
+        let obs = sense(&w, &p);
+        let paper = repulsive_force(&p, &obs, &a);
+        assert!(paper.norm() > 20.0 * a.clip_m, "Eq. (23) at 0.12 m: {}", paper.norm());
+        let (f, v_tar, _) = Shaper::new(fp).force(&p, &v, &e_d(&p), &obs, &a, 0.02);
+        let (f0, v_tar0, _) = Shaper::new(FieldpilotParams { bound_share: 0.0, target_speed_max_mps: 0.0, ..fp })
+            .force(&p, &v, &e_d(&p), &obs, &a, 0.02);
+        assert!((f.norm() - fp.bound_share * a.clip_m).abs() < 1e-12, "|F| = {}", f.norm());
+        assert!((f.normalize() - f0.normalize()).norm() < 1e-12, "the direction is kept");
+        assert!(
+            v_tar0.norm() > 10.0 && (v_tar.norm() - fp.target_speed_max_mps).abs() < 1e-12,
+            "{v_tar0:?} -> {v_tar:?}"
+        );
+        // The brake comes on top of the bound: closing at 1 m/s it backs the vehicle away.
+        let braking = FieldpilotParams { brake_accel_mps2: 0.25, ..fp };
+        let (fb, _, _) = Shaper::new(braking).force(&p, &v, &e_d(&p), &obs, &a, 0.02);
+        assert!(fb.y < -fp.bound_share * a.clip_m, "brake beyond the bound: {fb:?}");
+        // 1.5 m off the surface the force is far below d_c: the bound changes nothing.
+        let far = Vec3::new(0.0, -1.38, 2.5);
+        let obs = sense(&w, &far);
+        let (f, r, _) = Shaper::new(fp).force(&far, &v, &e_d(&far), &obs, &a, 0.02);
+        let (f0, r0, _) = Shaper::new(FieldpilotParams { bound_share: 0.0, target_speed_max_mps: 0.0, ..fp }).force(
+            &far,
+            &v,
+            &e_d(&far),
+            &obs,
+            &a,
+            0.02,
+        );
+        assert!(f.norm() > 0.0 && f == f0 && r == r0);
     }
 }
