@@ -68,6 +68,9 @@ impl Scenario {
 }
 
 /// How the vehicles are steered.
+// One per table cell, copied a handful of times per trial: the APF variant's size (its
+// parameters, 248 bytes) costs nothing worth a box and the `Copy` it would take away.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Method {
     /// APF + DRL (the paper's controllers 1–3 and the beyond-the-paper switches).
