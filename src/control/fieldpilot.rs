@@ -29,14 +29,16 @@
 //!    away from it by `brake_gain_s` per m/s of excess, at most `brake_max_share` × d_c in
 //!    all: a vehicle freed from the push-back no longer reaches the speed v̄ allows on its
 //!    way into a cylinder.
-//! 6. **Bound** — the force of rules 1–4 (Eq. 23's sum, shaped) is at most `bound_share` × d_c
-//!    long and the target velocity (Eq. 22) at most `target_speed_max_mps`; the brake is added
-//!    after the bound. Eq. (23) grows as 1/d² and its rate as 1/d³: a vehicle 0.1–0.3 m from
-//!    one cylinder had its target pushed up to 5 m and a target velocity of 10–80 m/s, and was
-//!    flung across the gap into the next cylinder at 1–2.8 m/s — every one of the 21 collisions
-//!    of 200 dense-forest trials was such a rebound (docs/fieldpilot.md). With the bound at d_c
-//!    the pushed radial error e_rad of Eq. (21) never goes below 0: the repulsion stops the
-//!    vehicle and turns it aside, the brake alone backs it away.
+//! 6. **Bound** — each obstacle's F_i (Eq. 23) is at most `bound_share` × d_c long (its rate
+//!    scaled with it), and the target velocity (Eq. 22) at most `target_speed_max_mps`.
+//!    Eq. (23) grows as 1/d² and its rate as 1/d³: a vehicle 0.1–0.3 m from one cylinder had
+//!    its target pushed up to 5 m and a target velocity of 10–80 m/s, and was flung across the
+//!    gap into the next cylinder at 1–2.8 m/s — every one of the 21 collisions of 200
+//!    dense-forest trials was such a rebound (docs/fieldpilot.md). Bounded at d_c, one obstacle
+//!    alone never makes Eq. (21)'s e_rad negative: it stops the vehicle and the other rules
+//!    turn it aside; only the brake (rule 5, outside the bound) backs it away. Bounding the sum
+//!    instead of each F_i was measured too: it scales the side push and the escape down with
+//!    the repulsion and parks the vehicle at e_rad = 0 in front of gaps.
 //!
 //! Ideas measured and not kept are listed in the README with their numbers.
 
@@ -60,7 +62,8 @@ pub trait Repulsion {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FieldpilotParams {
     /// Half-width of the corridor the vehicle needs (m): collision radius 0.06 m of the
-    /// Crazyflie plus a 0.14 m margin. A gap narrower than twice this still holds it off.
+    /// Crazyflie plus a 0.14 m margin. A gap narrower than twice this still pushes it back
+    /// (as far as rule 6 lets each obstacle push).
     pub half_width_m: f64,
     /// Width of the band outside the corridor over which an obstacle's push-back fades (m).
     pub blend_m: f64,
@@ -111,8 +114,8 @@ pub struct FieldpilotParams {
     pub brake_gain_s: f64,
     /// Rule 5: the brake's push is at most this share of d_c (its length, m, over d_c).
     pub brake_max_share: f64,
-    /// Rule 6: the force of rules 1–4 is at most this share of d_c long (0 = unbounded, as in
-    /// the paper).
+    /// Rule 6: each obstacle's F_i (Eq. 23) is at most this share of d_c long (0 = unbounded,
+    /// as in the paper).
     pub bound_share: f64,
     /// Rule 6: the target velocity v_tar (Eq. 22) is at most this fast (m/s; 0 = unbounded).
     pub target_speed_max_mps: f64,
@@ -356,6 +359,11 @@ impl Shaper {
             if fi == Vec3::zeros() {
                 continue;
             }
+            // Rule 6: F_i at most bound_share × d_c, its rate scaled alike.
+            let n = fi.norm();
+            let bound = fp.bound_share * a.clip_m();
+            let scale = if bound > 0.0 && n > bound { bound / n } else { 1.0 };
+            let fi = fi * scale;
             lateral += fi.dot(&t);
             raw += fi;
             let circle = circle_of(p, r);
@@ -367,7 +375,7 @@ impl Shaper {
                 0.0
             };
             let back = fi.dot(&h).max(0.0);
-            let ri = a.rate_of(p, v, r);
+            let ri = a.rate_of(p, v, r) * scale;
             if fp.corridor {
                 f += fi - h * (back * (1.0 - b));
                 pass_back += back * (1.0 - b);
@@ -442,8 +450,11 @@ impl Shaper {
         let max_step = fp.shaping_rate_mps * dt;
         self.extra += if step.norm() > max_step { step * (max_step / step.norm()) } else { step };
         let brake = brake(p, v, obstacles, &fp, fp.brake_max_share * a.clip_m());
-        let f = bounded(raw + self.extra, fp.bound_share * a.clip_m()) + brake;
-        (f, bounded(rate, fp.target_speed_max_mps), ShapeInfo { blocking, escaping: self.escape.is_some() })
+        (
+            raw + self.extra + brake,
+            bounded(rate, fp.target_speed_max_mps),
+            ShapeInfo { blocking, escaping: self.escape.is_some() },
+        )
     }
 
     /// Tracks the best distance to the target; returns the time without progress.
@@ -531,10 +542,14 @@ mod tests {
         let only_rule1 = FieldpilotParams { side_gain: 0.0, stall_time_s: 0.0, ..unbounded() };
         let f = settled(&mut Shaper::new(only_rule1), &p, &e_d(&p), &obs, &a);
         assert!((f.dot(&h) - paper.dot(&h)).abs() < 1e-9, "{} vs {}", f.dot(&h), paper.dot(&h));
-        // With rule 6 the push-back is d_c: e^rad of Eq. (21) is 0, the vehicle stays off.
+        // With rule 6 each cylinder pushes back with its F_i shortened to d_c: the sum of the
+        // two bounded pushes' parts along h, no more (here below d_c: 0.22 m from both
+        // surfaces the vehicle is no longer held off this gap, only slowed).
         let bounded = FieldpilotParams { side_gain: 0.0, stall_time_s: 0.0, ..Default::default() };
         let f = settled(&mut Shaper::new(bounded), &p, &e_d(&p), &obs, &a);
-        assert!(paper.dot(&h) > 2.0 * a.clip_m && (f.dot(&h) - a.clip_m).abs() < 1e-9, "{}", f.dot(&h));
+        let expect: f64 = obs.iter().map(|r| a.force_of(&p, r).normalize().dot(&h) * a.clip_m).sum();
+        assert!(paper.dot(&h) > 2.0 * a.clip_m && (f.dot(&h) - expect).abs() < 1e-9, "{} vs {expect}", f.dot(&h));
+        assert!(f.y.abs() < 1e-9, "still centred ({})", f.y);
     }
 
     #[test]
