@@ -133,7 +133,7 @@ impl Default for FieldpilotParams {
             side_max_m: 0.5,
             stall_time_s: 2.0,
             stall_progress_m: 0.2,
-            escape_time_s: 2.0,
+            escape_time_s: 4.0,
             escape_push_m: 0.6,
             near_goal_m: 0.5,
             brake_accel_mps2: 0.25,
@@ -555,7 +555,8 @@ mod tests {
     #[test]
     fn rule2_a_cylinder_dead_ahead_is_passed_on_a_chosen_side_with_a_bounded_push() {
         let a = ApfParams::default();
-        let fp = FieldpilotParams::default();
+        // Rule 2 alone: no escape (rule 3) while the force settles.
+        let fp = FieldpilotParams { stall_time_s: 0.0, ..Default::default() };
         let p = Vec3::new(0.0, 0.0, 2.5);
         let (_, t) = radial_tangential(&e_d(&p));
         // Dead ahead: no evidence either way, the default side (+T).
