@@ -12,7 +12,7 @@ use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 
 const WORLD_SEED: u64 = 1434932655048627015;
 /// Trial 10 of the same run: with the method as it was before rule 6 (the bound; escapes of
-/// 2 s, not 4) vehicle 0 comes within 0.12 m of
+/// 2 s, not 4; a sideways gain of 0.5, not 1) vehicle 0 comes within 0.12 m of
 /// cylinder 7, Eq. (23)'s repulsion pushes its target 5 m away, and it hits cylinder 13 on
 /// the other side of the gap at 1.9 m/s.
 const REBOUND_SEED: u64 = 3357280363461350603;
@@ -53,6 +53,7 @@ fn rule_6_the_bound_stops_a_rebound_across_a_gap() {
             target_speed_max_mps: 0.0,
             brake_max_share: 1.0,
             escape_time_s: 2.0,
+            side_gain: 0.5,
             ..fp
         }),
         ..ApfParams::fieldpilot()

@@ -14,10 +14,9 @@ import pytest
 import run_mission
 from pymavlink import mavutil
 
-# dense_forest.plan is the paper's controller 1 failing (it stalls, issue #15): flown by its own
-# tests below, with fieldpilot's method and with the default.
-MISSIONS = sorted(p for p in glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan"))
-                  if os.path.basename(p) != "dense_forest.plan")
+# Every mission is flown with the bridge's default controller, fieldpilot's method (issue #15);
+# dense_forest.plan is the forest in which the paper's controller 1 stalls (tested below too).
+MISSIONS = sorted(glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")))
 DENSE = os.path.join(fpmav.ROOT, "missions", "dense_forest.plan")
 
 
@@ -41,7 +40,8 @@ def fly_keeping_tlog_on_failure(name, args):
 
 
 def test_there_are_missions():
-    assert {os.path.basename(m) for m in MISSIONS} >= {"forest_crossing.plan", "corridor.plan", "trap_escape.plan"}
+    assert {os.path.basename(m) for m in MISSIONS} >= {"forest_crossing.plan", "corridor.plan", "trap_escape.plan",
+                                                       "dense_forest.plan"}
 
 
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
@@ -49,18 +49,21 @@ def test_every_mission_succeeds_without_collision(plan):
     assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "90"]) == 0
 
 
-def test_the_densest_forest_is_flown_to_its_landing_by_fieldpilots_method():
+def test_the_paper_controller_stalls_in_the_densest_forest_that_the_default_flies():
     # A (0.7, 15) forest in which the paper's controller 1 parks all three vehicles in front of
-    # gaps; lockstep, no faults (under combined faults the method collided in 1 of 10 runs:
-    # docs/fieldpilot.md, why it is not the default yet).
-    assert run_mission.main([DENSE, "--world", world_of(DENSE), "--timeout", "90",
-                             "--bridge-arg=--controller", "--bridge-arg=fieldpilot"]) == 0
+    # gaps: the mission is flown to its landing by the default (every-mission tests above), and
+    # not by controller 1 (the stall test below). Here: the same world in-process, both.
+    for controller, summary in (("apf1", "0/3 reached"), ("fieldpilot", "3/3 reached")):
+        out = subprocess.run([fpmav.fieldpilot_binary(), "run", "--world", world_of(DENSE), "--controller", controller,
+                              "--settle", "0"], capture_output=True, text=True, timeout=120).stdout
+        assert summary in out, (controller, out)
 
 
 def test_a_stall_is_said_and_after_fp_stall_hold_t_the_bridge_hands_back_in_hold(capsys):
-    # The default (the paper's controller 1) stalls in the same forest: the bridge says so after
-    # FP_STALL_T (2 s) and, FP_STALL_HOLD_T later (10 s here), hands the vehicle back in Hold.
+    # The paper's controller 1 stalls in the densest forest: the bridge says so after FP_STALL_T
+    # (2 s) and, FP_STALL_HOLD_T later (10 s here), hands the vehicle back in Hold.
     rc = run_mission.main([DENSE, "--world", world_of(DENSE), "--timeout", "12",
+                           "--bridge-arg=--controller", "--bridge-arg=1",
                            "--bridge-arg=--param", "--bridge-arg=FP_STALL_HOLD_T=10"])
     out = capsys.readouterr().out
     assert rc == 1, "controller 1 does not get through"

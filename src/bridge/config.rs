@@ -70,8 +70,9 @@ pub struct BridgeConfig {
     /// default) may keep it when the bridge falls silent (s): set on the autopilot when its
     /// own is longer; 0 = leave the autopilot's alone. 0.5 = `stale_s`, PX4's COM_OF_LOSS_T is 1.
     pub setpoint_timeout_s: f64,
-    /// APF parameters and variant: the paper's controller 1 by default; fieldpilot's method
-    /// (issue #15) with `FP_VARIANT` 4 — not the default yet: it collides more often (docs/fieldpilot.md).
+    /// APF parameters and variant: fieldpilot's method (issue #15, `FP_VARIANT` 4) by default —
+    /// it neither stalls in front of gaps nor collides as often as the paper's controller 1
+    /// (docs/fieldpilot.md); the paper's controllers are `FP_VARIANT` 1, 2, 3.
     pub apf: ApfParams,
     /// No progress towards the goal for this long (s of the autopilot's time) is a stall:
     /// said in a STATUSTEXT and in FIELDPILOT_APF_STATUS, and fieldpilot's method escapes.
@@ -132,7 +133,7 @@ impl BridgeConfig {
             no_proximity_ok: false,
             tilt_rate_radps: -1.0,
             setpoint_timeout_s: 0.5,
-            apf: ApfParams::default(),
+            apf: ApfParams::fieldpilot(),
             stall_t_s: 2.0,
             stall_hold_t_s: 60.0,
             output: Output::Attitude,

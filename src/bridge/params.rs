@@ -105,7 +105,7 @@ pub const PARAMS: &[Param] = &[
     real!("FP_CLIP", ("apf", "clip_m"), "m", apf.clip_m, "clipping bound d_c of the radial error, Eq. (19)/(21); the paper's 0.5"),
     real!("FP_V_BAR", ("apf", "v_bar_mps"), "m/s", apf.v_bar_mps, "v-bar, the test-time velocity bound of Eq. (18); the paper's 2"),
     real!("FP_V_TILDE", ("apf", "v_tilde_mps"), "m/s", apf.v_tilde_mps, "v-tilde of Eq. (18), the networks' natural velocity; the paper's 1.5"),
-    Param { name: "FP_VARIANT", toml: ("apf", "variant"), kind: Kind::Choice { names: &["1", "2", "3", "fieldpilot"], first: 1 }, unit: "", help: "the controller: the paper's 1 full, 2 no radial cancellation, 3 no velocity terms; 4 fieldpilot's method (1 with the force shaped against stalls)", get: |c| match c.apf.variant { _ if c.apf.fieldpilot.is_some() => 4.0, ApfVariant::Full => 1.0, ApfVariant::NoRadialCancellation => 2.0, ApfVariant::NoVelocity => 3.0, }, set: |c, v| { c.apf.variant = match v as u8 { 2 => ApfVariant::NoRadialCancellation, 3 => ApfVariant::NoVelocity, _ => ApfVariant::Full, }; c.apf.fieldpilot = (v as u8 == 4).then(|| FieldpilotParams { stall_time_s: c.stall_t_s, ..c.apf.fieldpilot.unwrap_or_default() }) }, },
+    Param { name: "FP_VARIANT", toml: ("apf", "variant"), kind: Kind::Choice { names: &["1", "2", "3", "fieldpilot"], first: 1 }, unit: "", help: "the controller: the paper's 1 full, 2 no radial cancellation, 3 no velocity terms; 4 fieldpilot's method, the default (1 with the force shaped against stalls and rebounds)", get: |c| match c.apf.variant { _ if c.apf.fieldpilot.is_some() => 4.0, ApfVariant::Full => 1.0, ApfVariant::NoRadialCancellation => 2.0, ApfVariant::NoVelocity => 3.0, }, set: |c, v| { c.apf.variant = match v as u8 { 2 => ApfVariant::NoRadialCancellation, 3 => ApfVariant::NoVelocity, _ => ApfVariant::Full, }; c.apf.fieldpilot = (v as u8 == 4).then(|| FieldpilotParams { stall_time_s: c.stall_t_s, ..c.apf.fieldpilot.unwrap_or_default() }) }, },
     Param { name: "FP_STALL_T", toml: ("bridge", "stall_t_s"), kind: Kind::Real, unit: "s", help: "no progress towards the goal for this long is a stall: said, and fieldpilot's method escapes to the freer side; 0 = not watched; 2", get: |c| c.stall_t_s, set: |c, v| { c.stall_t_s = v; if let Some(fp) = c.apf.fieldpilot.as_mut() { fp.stall_time_s = v } } },
     real!("FP_STALL_HOLD_T", ("bridge", "stall_hold_t_s"), "s", stall_hold_t_s, "a stall this long hands the vehicle back in Hold and says why; 0 = never; 60"),
     Param { name: "FP_HESSIAN", toml: ("apf", "hessian"), kind: Kind::Bool, unit: "", help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan", get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)), set: |c, v| { c.apf.target_velocity = if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference } }, },
@@ -325,9 +325,12 @@ mod tests {
         }
         assert_eq!(get(&set(&c, "FP_CLIP", 0.7).unwrap(), "FP_CLIP"), Some(0.7));
         assert!(set(&c, "FP_LAMBDA", -1.0).unwrap_err().contains("lambda"));
-        // fieldpilot's method is 4; the paper's 1..3 (1 the default) switch its shaping off.
-        assert_eq!(get(&c, "FP_VARIANT"), Some(1.0));
-        let ours = set(&c, "FP_VARIANT", 4.0).unwrap();
+        // fieldpilot's method is 4 (the default); the paper's 1..3 switch its shaping off.
+        assert_eq!(get(&c, "FP_VARIANT"), Some(4.0));
+        assert!(c.apf.fieldpilot.is_some());
+        let paper = set(&c, "FP_VARIANT", 1.0).unwrap();
+        assert!(paper.apf.fieldpilot.is_none());
+        let ours = set(&paper, "FP_VARIANT", 4.0).unwrap();
         assert!(ours.apf.fieldpilot.is_some());
         let paper = set(&ours, "FP_VARIANT", 1.0).unwrap();
         assert!(paper.apf.fieldpilot.is_none());

@@ -43,9 +43,10 @@ pub(crate) enum SensorArg {
 /// Options shared by `bridge` and `fly`.
 #[derive(Args, Debug)]
 pub(crate) struct BridgeOpts {
-    /// The controller: the paper's variant 1 (the default), 2 or 3, or `fieldpilot`
-    /// (fieldpilot's method: no stalls in front of gaps, more collisions; docs/fieldpilot.md).
-    #[arg(long, alias = "variant", default_value = "1")]
+    /// The controller: `fieldpilot` (fieldpilot's method, the default: the paper's controller 1
+    /// with its force shaped so that it neither stalls in front of gaps nor rebounds into
+    /// cylinders; docs/fieldpilot.md), or the paper's variants 1, 2, 3.
+    #[arg(long, alias = "variant", default_value = "fieldpilot")]
     pub(crate) controller: String,
     /// What to send.
     #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]

@@ -129,7 +129,7 @@ impl Default for FieldpilotParams {
             corridor: true,
             lookahead_s: 1.0,
             pass_back_share: 0.5,
-            side_gain: 0.5,
+            side_gain: 1.0,
             side_max_m: 0.5,
             stall_time_s: 2.0,
             stall_progress_m: 0.2,
