@@ -1,6 +1,7 @@
-//! The bridge over a TCP autopilot link (rust-mavlink's `tcpout:` connection): a fake
-//! autopilot on an ephemeral TCP port streams heartbeat, proximity and odometry; the bridge
-//! answers with an attitude setpoint stamped with the odometry's time. Every wait is bounded.
+//! The bridge's links to a fake autopilot. Over TCP (rust-mavlink's `tcpout:` connection): a
+//! fake autopilot on an ephemeral TCP port streams heartbeat, proximity and odometry; the
+//! bridge answers with an attitude setpoint stamped with the odometry's time. Over udpout: the
+//! first frames are not lost. Every wait is bounded.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
@@ -166,4 +167,32 @@ fn cpu_time_s() -> Option<f64> {
     let f: Vec<&str> = rest.split_whitespace().collect();
     let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
     Some(ticks / 100.0)
+}
+
+/// Over udpout the bridge's very first frames reach the autopilot: the first datagram holds
+/// sequence 0, its heartbeat. Before, a freshly bound socket's write readiness was unknown to
+/// the reactor, `try_send_to` said WouldBlock, and the first tick's frames (sequence 0 on) were
+/// dropped: the autopilot heard of the bridge only at its next heartbeat, 1 s later (and `fly`
+/// waited that second at every start, a third of a `fly --patrol` run's wall time).
+#[test]
+fn over_udpout_the_first_frame_the_bridge_sends_is_its_first_heartbeat() {
+    let ap = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    ap.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let to = ap.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let bridge = std::thread::spawn(move || {
+        let b = Bridge::try_new(BridgeConfig::new(1), Quadrotor::new(VehicleParams::cf2x())).unwrap();
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        rt.block_on(run_bridge(b, LinkOptions::new(Endpoint::Out(to), 1, 196), stop2, |_| {})).unwrap()
+    });
+    let mut buf = [0u8; 2048];
+    let n = ap.recv(&mut buf).expect("a datagram from the bridge within 5 s");
+    stop.store(true, Ordering::Relaxed);
+    let mut frames = Vec::new();
+    decode(&buf[..n], &mut frames);
+    let first = frames.first().expect("a MAVLink frame");
+    assert_eq!(first.header.sequence, 0, "frames before it were lost");
+    assert!(matches!(first.msg, Msg::Std(m::MavMessage::HEARTBEAT(_))), "{:?}", first.msg);
+    bridge.join().unwrap();
 }

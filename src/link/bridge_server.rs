@@ -214,6 +214,10 @@ async fn run_bridge_udp(
 ) -> std::io::Result<BridgeSummary> {
     let mut peer = out_to;
     let sock = UdpSocket::bind(bind).await?;
+    // The reactor learns a new socket's write readiness only when polled: until then
+    // `try_send_to` says WouldBlock, and the first tick's heartbeat and requests were
+    // dropped, so an autopilot on udpout heard the bridge only at its next heartbeat, 1 s on.
+    sock.writable().await?;
     on_link(&format!("local {}", sock.local_addr()?));
     let start = Instant::now();
     let mut summary = BridgeSummary::default();

@@ -209,6 +209,9 @@ async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
             [(false, onboard_local, cfg.onboard_remote.saturating_add(k)), (true, gcs_local, cfg.gcs_remote)]
         {
             let socket = UdpSocket::bind(SocketAddr::new(cfg.bind_ip, local)).await?;
+            // Write readiness known before the first `try_send_to` (as in the bridge's
+            // `run_bridge_udp`): the first telemetry is not dropped as WouldBlock.
+            socket.writable().await?;
             let signing = cfg.gcs_signing_key.filter(|_| gcs).map(|key| frame::Signing::new(key, i as u8));
             links.push(Link {
                 socket: Arc::new(socket),
