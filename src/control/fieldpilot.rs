@@ -103,7 +103,10 @@ pub struct FieldpilotParams {
     /// See `keep_clear_m` (m).
     pub clear_band_m: f64,
     /// Rule 3: within this distance of the target no escape starts (m): near the goal the
-    /// vehicle is slow because it arrives.
+    /// vehicle is slow because it arrives. Once it has been this close, no escape starts
+    /// until the target changes: a vehicle holding its goal is not stalled when its position
+    /// estimate wanders further out (PX4 SIH's GPS noise did, and a 4 s escape took it 1.7 m
+    /// off its goal).
     pub near_goal_m: f64,
     /// Rule 5: the deceleration the vehicle is assumed to brake at (m/s²; 0 = off): closing
     /// on an obstacle faster than it could stop before `keep_clear_m` pushes the target back.
@@ -256,6 +259,8 @@ pub struct Shaper {
     extra: Vec3,
     /// Escapes started since the reset (for status and the tables).
     pub escapes: u32,
+    /// The vehicle has been within `near_goal_m` of this target (no more escapes for it).
+    arrived: bool,
 }
 
 /// What the shaping decided on one step (for status messages and plots).
@@ -316,6 +321,7 @@ impl Shaper {
             extra: Vec3::zeros(),
             last_blocked_s: f64::NEG_INFINITY,
             escapes: 0,
+            arrived: false,
         }
     }
 
@@ -403,6 +409,7 @@ impl Shaper {
             f += t * (self.side * (fp.side_gain * side_push).min(fp.side_max_m));
         }
         let stalled_s = self.progress(goal_m);
+        self.arrived |= goal_m <= fp.near_goal_m;
         if let Some(esc) = self.escape {
             let age = self.time_s - esc.start_s;
             if age >= fp.escape_time_s {
@@ -414,7 +421,7 @@ impl Shaper {
                 let k = (age / ramp).min(1.0).min((fp.escape_time_s - age) / ramp).max(0.0);
                 f += esc.direction * (fp.escape_push_m * k);
             }
-        } else if fp.stall_time_s > 0.0 && stalled_s >= fp.stall_time_s && goal_m > fp.near_goal_m {
+        } else if fp.stall_time_s > 0.0 && stalled_s >= fp.stall_time_s && !self.arrived {
             // To the side with less repulsion (`lateral` > 0: obstacles push towards +T, they
             // are on the −T side); the other way if the last escape did not help.
             let freer = if lateral >= 0.0 { 1.0 } else { -1.0 };
@@ -723,5 +730,32 @@ mod tests {
             0.02,
         );
         assert!(f.norm() > 0.0 && f == f0 && r == r0);
+    }
+
+    #[test]
+    fn rule3_no_escape_once_the_vehicle_has_been_near_its_goal_until_the_goal_changes() {
+        let a = ApfParams::default();
+        let fp = FieldpilotParams::default();
+        // A cylinder beside the way; the vehicle first 0.3 m from its target, then held still
+        // 0.8 m from it (an estimate that wandered): no progress, but it has arrived.
+        let w = world(&[(TARGET_X - 0.8, 0.6, 0.3)]);
+        let near = Vec3::new(TARGET_X - 0.3, 0.0, 2.5);
+        let out = Vec3::new(TARGET_X - 0.8, 0.0, 2.5);
+        let mut s = Shaper::new(fp);
+        s.force(&near, &Vec3::zeros(), &e_d(&near), &sense(&w, &near), &a, 0.02);
+        let steps = (3.0 * fp.stall_time_s / 0.02) as usize;
+        for k in 0..steps {
+            assert!(!s.force(&out, &Vec3::zeros(), &e_d(&out), &sense(&w, &out), &a, 0.02).2.escaping, "step {k}");
+        }
+        // The same wait without having arrived (a fresh target): it escapes.
+        let mut fresh = Shaper::new(fp);
+        let escaped =
+            (0..steps).any(|_| fresh.force(&out, &Vec3::zeros(), &e_d(&out), &sense(&w, &out), &a, 0.02).2.escaping);
+        assert!(escaped, "0.8 m out without having arrived is a stall");
+        // A new target (reset) forgets the arrival.
+        s.reset();
+        let escaped =
+            (0..steps).any(|_| s.force(&out, &Vec3::zeros(), &e_d(&out), &sense(&w, &out), &a, 0.02).2.escaping);
+        assert!(escaped);
     }
 }
