@@ -204,21 +204,12 @@ pub(crate) struct FieldpilotArgs {
 }
 
 impl FieldpilotArgs {
-    /// The parameters, or `None` when no option is given (the method's defaults).
-    pub(crate) fn params(&self) -> Option<fieldpilot::control::fieldpilot::FieldpilotParams> {
+    /// The parameters: the method's defaults with the options given. Only
+    /// `--controller fieldpilot` flies with them (`TableController::params` drops them for the
+    /// paper's controllers).
+    pub(crate) fn params(&self) -> fieldpilot::control::fieldpilot::FieldpilotParams {
         let d = fieldpilot::control::fieldpilot::FieldpilotParams::default();
-        let any = self.fp_half_width.is_some()
-            || self.fp_no_corridor
-            || self.fp_side.is_some()
-            || self.fp_stall_t.is_some()
-            || self.fp_escape_push.is_some()
-            || self.fp_escape_t.is_some()
-            || self.fp_brake.is_some()
-            || self.fp_brake_gain.is_some()
-            || self.fp_brake_max.is_some()
-            || self.fp_bound.is_some()
-            || self.fp_vtar_max.is_some();
-        any.then(|| fieldpilot::control::fieldpilot::FieldpilotParams {
+        fieldpilot::control::fieldpilot::FieldpilotParams {
             half_width_m: self.fp_half_width.unwrap_or(d.half_width_m),
             corridor: !self.fp_no_corridor,
             side_gain: self.fp_side.unwrap_or(d.side_gain),
@@ -231,7 +222,7 @@ impl FieldpilotArgs {
             bound_share: self.fp_bound.unwrap_or(d.bound_share),
             target_speed_max_mps: self.fp_vtar_max.unwrap_or(d.target_speed_max_mps),
             ..d
-        })
+        }
     }
 }
 
@@ -261,7 +252,7 @@ impl ApfArgs {
             gnron_radius_m: self.gnron_radius,
             vortex_gain: self.vortex,
             // Only `--controller fieldpilot` flies with it (the paper's controllers drop it).
-            fieldpilot: self.fp.params(),
+            fieldpilot: Some(self.fp.params()),
             ..ApfParams::default()
         };
         p.validate()?;

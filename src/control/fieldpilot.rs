@@ -4,7 +4,7 @@
 //! vehicle's position and its target; the shipped DRL cascade chases the pushed target as
 //! in the paper.
 //!
-//! Five rules, the switchable ones measured one by one in `docs/fieldpilot.md`:
+//! Six rules, the switchable ones measured one by one in `docs/fieldpilot.md`:
 //!
 //! 1. **Corridor** — an obstacle pushes the target back (the part of F_i along h, Eq. 21's
 //!    F_repᵀh > 0) only if it is in the corridor the vehicle needs on its straight way to
@@ -40,7 +40,7 @@
 //!    instead of each F_i was measured too: it scales the side push and the escape down with
 //!    the repulsion and parks the vehicle at e_rad = 0 in front of gaps.
 //!
-//! Ideas measured and not kept are listed in the README with their numbers.
+//! Ideas measured and not kept are listed in `docs/fieldpilot.md` with their numbers.
 
 use crate::control::drl::radial_tangential;
 use crate::error::ConfigError;
@@ -105,8 +105,7 @@ pub struct FieldpilotParams {
     /// Rule 3: within this distance of the target no escape starts (m): near the goal the
     /// vehicle is slow because it arrives. Once it has been this close, no escape starts
     /// until the target changes: a vehicle holding its goal is not stalled when its position
-    /// estimate wanders further out (PX4 SIH's GPS noise did, and a 4 s escape took it 1.7 m
-    /// off its goal).
+    /// estimate wanders further out (as PX4 SIH's does with its simulated GPS noise).
     pub near_goal_m: f64,
     /// Rule 5: the deceleration the vehicle is assumed to brake at (m/s²; 0 = off): closing
     /// on an obstacle faster than it could stop before `keep_clear_m` pushes the target back.
@@ -360,14 +359,14 @@ impl Shaper {
         let mut pass_back = 0.0;
         // Repulsion on either side of the way (for the escape's freer side).
         let mut lateral = 0.0;
+        // Rule 6: each F_i at most this long, its rate scaled alike.
+        let bound = fp.bound_share * a.clip_m();
         for r in obstacles {
             let fi = a.force_of(p, r);
             if fi == Vec3::zeros() {
                 continue;
             }
-            // Rule 6: F_i at most bound_share × d_c, its rate scaled alike.
             let n = fi.norm();
-            let bound = fp.bound_share * a.clip_m();
             let scale = if bound > 0.0 && n > bound { bound / n } else { 1.0 };
             let fi = fi * scale;
             lateral += fi.dot(&t);

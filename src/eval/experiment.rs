@@ -277,7 +277,7 @@ pub fn run_resumable(
     let threads = e.threads.max(1);
     let run_job = |&(cell, trial): &(usize, usize)| -> TrialRecord {
         let c = &e.cells[cell];
-        let world_seed = derive_seed(e.seed, &format!("{}/trial/{trial}", c.scenario.tag()));
+        let world_seed = trial_world_seed(e.seed, &c.scenario, trial);
         let flown = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match c.scenario.world(world_seed) {
             Ok(world) => match fly(model, cascade, c, &world, world_seed) {
                 Some(r) => records_of(&world, &r, SimConfig::default().control_dt()),
@@ -415,7 +415,7 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> JsonlRead {
 /// `--resume` never mixes trials flown with other options under the same label.
 pub fn cell_config(c: &Cell) -> String {
     let text = format!("{:?}|{:?}|{:?}|{}", c.scenario, c.method, c.sensor, c.max_steps);
-    format!("{:016x}", crate::rng::derive_seed(0, &text))
+    format!("{:016x}", derive_seed(0, &text))
 }
 
 /// The world seed the line records is the one this experiment's master seed gives its trial.
@@ -425,7 +425,13 @@ fn seed_matches(e: &Experiment, c: &Cell, v: &serde_json::Value) -> bool {
     else {
         return true;
     };
-    seed == derive_seed(e.seed, &format!("{}/trial/{trial}", c.scenario.tag()))
+    usize::try_from(trial).is_ok_and(|t| seed == trial_world_seed(e.seed, &c.scenario, t))
+}
+
+/// The world of trial `trial` of `scenario` under master seed `master`: the same for every cell
+/// that shares the scenario (module doc).
+pub fn trial_world_seed(master: u64, scenario: &Scenario, trial: usize) -> u64 {
+    derive_seed(master, &format!("{}/trial/{trial}", scenario.tag()))
 }
 
 fn trial_in_range(e: &Experiment, r: &TrialRecord) -> bool {
@@ -649,7 +655,7 @@ mod tests {
     fn trials_flown_with_other_options_or_other_cells_are_never_resumed_into_a_run() {
         let apf = crate::control::apf::ApfParams::default();
         let e = Experiment { cells: cells(Table::Crossing, &apf, &[(0.9, 9)], &[]), trials: 2, seed: 3, threads: 1 };
-        let seed0 = derive_seed(3, &format!("{}/trial/0", e.cells[0].scenario.tag()));
+        let seed0 = trial_world_seed(3, &e.cells[0].scenario, 0);
         let rec = |cell| TrialRecord { cell, trial: 0, world_seed: seed0, vehicles: Vec::new(), error: None };
         let line = to_jsonl_line(&e, &rec(0));
         // The same cell with the scan (the label is the same: `--sensor` is per run).
