@@ -25,6 +25,15 @@ use std::time::{Duration, Instant};
 
 /// The ground station's system and component (a QGC-like GCS).
 const MONITOR: (u8, u8) = (254, 190);
+/// The GCS-link streams the monitor stops: every one faster than 1 Hz by default.
+const UNREAD_GCS_STREAMS: [u32; 6] = [
+    ids::ATTITUDE,
+    ids::ATTITUDE_QUATERNION,
+    ids::LOCAL_POSITION_NED,
+    ids::GLOBAL_POSITION_INT,
+    ids::GPS_RAW_INT,
+    ids::VFR_HUD,
+];
 /// Distance to a goal that counts as reached (m; the paper's 0.1).
 const REACH_M: f64 = 0.1;
 
@@ -199,10 +208,16 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
     let gcs: Vec<SocketAddr> =
         (0..n).map(|i| link_of(&bound, (i + 1) as u8, LinkKind::Gcs)).collect::<Result<_, _>>()?;
     let header = MavHeader { system_id: u32::from(MONITOR.0), component_id: MONITOR.1, sequence: 0 };
-    // Ground truth at 50 Hz on every GCS link.
+    // Ground truth at 50 Hz on every GCS link, and none of the GCS streams the monitor does
+    // not read (the sim built, checksummed and sent them 50 times a second per vehicle for
+    // nothing: issue #16). The onboard links, the bridges' own, keep PX4's defaults.
     for (i, addr) in gcs.iter().enumerate() {
-        let req = set_message_interval(((i + 1) as u8, 1), ids::FIELDPILOT_GROUND_TRUTH, 20_000.0);
-        monitor.send_to(&encode_v2(header, &req), addr).await?;
+        let target = ((i + 1) as u8, 1);
+        let mut reqs = vec![set_message_interval(target, ids::FIELDPILOT_GROUND_TRUTH, 20_000.0)];
+        reqs.extend(UNREAD_GCS_STREAMS.iter().map(|id| set_message_interval(target, *id, -1.0)));
+        for req in &reqs {
+            monitor.send_to(&encode_v2(header, req), addr).await?;
+        }
     }
     let mut runs = vec![VehicleRun { min_clearance_m: f64::INFINITY, ..VehicleRun::default() }; n];
     let mut texts = crate::wire::messages::TextAssembler::default();

@@ -402,15 +402,17 @@ fn send_all(
     tlog: &mut Tlogs,
     t_us: u64,
 ) -> std::io::Result<()> {
+    let mut bytes = Vec::with_capacity(280);
     for o in out.drain(..) {
         let Some(l) = links.get_mut(o.link) else { continue };
         let seq = o.sequence.unwrap_or_else(|| l.next_seq());
         let header =
             mavlink::MavHeader { system_id: u32::from(o.system_id), component_id: o.component_id, sequence: seq };
-        let bytes = match &l.signing {
-            Some(sg) => sg.encode(header, &o.msg),
-            None => frame::encode_v2(header, &o.msg),
-        };
+        bytes.clear();
+        match &l.signing {
+            Some(sg) => bytes.extend_from_slice(&sg.encode(header, &o.msg)),
+            None => frame::encode_v2_into(header, &o.msg, &mut bytes),
+        }
         if l.pending.len() + bytes.len() > MAX_DATAGRAM {
             flush(l, summary);
         }

@@ -8,6 +8,7 @@
 //! end of the payload, then the message's CRC_EXTRA. v2 payloads may arrive with trailing
 //! zeros truncated; the parser pads them.
 
+use crate::wire::crc;
 use crate::wire::dialect::Msg;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
@@ -108,7 +109,7 @@ pub fn encode_unknown_command_ack(
         id[2],
     ];
     b.extend_from_slice(&payload[..len]);
-    let crc = mavlink_core::calculate_crc(&b[1..], Msg::extra_crc(COMMAND_ACK_ID));
+    let crc = crc::frame_crc(&b[1..], Msg::extra_crc(COMMAND_ACK_ID));
     b.extend_from_slice(&crc.to_le_bytes());
     match signing {
         Some(sg) => {
@@ -262,7 +263,7 @@ pub fn decode_link(
             continue;
         }
         let crc_rx = u16::from(rest[header_len + len]) | (u16::from(rest[header_len + len + 1]) << 8);
-        let crc = mavlink_core::calculate_crc(&rest[1..header_len + len], Msg::extra_crc(id));
+        let crc = crc::frame_crc(&rest[1..header_len + len], Msg::extra_crc(id));
         if crc != crc_rx {
             st.crc_errors += 1;
             i += 1;
@@ -326,10 +327,37 @@ pub fn target_component(m: &Msg) -> Option<u8> {
 
 /// Encodes `msg` as one MAVLink 2 frame (unsigned), trailing payload zeros truncated.
 pub fn encode_v2(header: MavHeader, msg: &Msg) -> Vec<u8> {
-    let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
-    raw.serialize_message(header, msg);
-    raw.raw_bytes().to_vec()
+    let mut out = Vec::new();
+    encode_v2_into(header, msg, &mut out);
+    out
 }
+
+/// [`encode_v2`] appended to `out`: the bytes `mavlink_core`'s `serialize_message`
+/// writes, with the checksum of [`crate::wire::crc`] and no buffer of its own (issue #16;
+/// a test compares the two encoders). A system id above 255 (MAVLink 2's 32-bit system
+/// id flag) goes through `mavlink_core` itself.
+pub fn encode_v2_into(header: MavHeader, msg: &Msg, out: &mut Vec<u8>) {
+    let Ok(sys) = u8::try_from(header.system_id) else {
+        let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
+        raw.serialize_message(header, msg);
+        out.extend_from_slice(raw.raw_bytes());
+        return;
+    };
+    let id = msg.message_id();
+    let idb = id.to_le_bytes();
+    let start = out.len();
+    out.extend_from_slice(&[STX_V2, 0, 0, 0, header.sequence, sys, header.component_id, idb[0], idb[1], idb[2]]);
+    let body = out.len();
+    out.resize(body + MAX_PAYLOAD_LEN, 0);
+    let len = msg.ser(MavlinkVersion::V2, &mut out[body..]);
+    out.truncate(body + len);
+    out[start + 1] = len as u8;
+    let crc = crc::frame_crc(&out[start + 1..], Msg::extra_crc(id));
+    out.extend_from_slice(&crc.to_le_bytes());
+}
+
+/// The longest MAVLink 2 payload.
+const MAX_PAYLOAD_LEN: usize = 255;
 
 #[cfg(test)]
 mod tests {
@@ -350,6 +378,44 @@ mod tests {
 
     fn hdr(seq: u8) -> MavHeader {
         MavHeader { system_id: 1, component_id: 1, sequence: seq }
+    }
+
+    proptest! {
+        // Issue #16: the encoder writes the bytes mavlink_core's serialize_message writes,
+        // for messages with and without trailing zeros, every kind the sim streams most.
+        #[test]
+        fn the_encoder_writes_what_mavlink_core_writes(
+            v in prop::array::uniform3(-50.0..50.0f32),
+            zeros in any::<bool>(),
+            seq: u8, sys in 0u32..300, comp: u8, t: u64,
+        ) {
+            use crate::wire::messages as wm;
+            let v = if zeros { [0.0; 3] } else { v };
+            let msgs = [
+                heartbeat(),
+                wm::odometry(t, v, [1.0, v[0], 0.0, v[2]], v, v),
+                wm::position_target_local_ned((1, 1), v, v[1]),
+                wm::set_message_interval((1, 1), 331, v[0]),
+                wm::statustext(std_msgs::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: no progress")[0].clone(),
+                Msg::Std(std_msgs::MavMessage::OBSTACLE_DISTANCE(std_msgs::OBSTACLE_DISTANCE_DATA {
+                    time_usec: t,
+                    distances: std::array::from_fn(|k| if zeros { 0 } else { (k as u16) * 7 }),
+                    increment: 5,
+                    min_distance: 10,
+                    max_distance: 400,
+                    ..Default::default()
+                })),
+            ];
+            let header = MavHeader { system_id: sys, component_id: comp, sequence: seq };
+            for m in &msgs {
+                let mut raw = mavlink_core::MAVLinkV2MessageRaw::new();
+                raw.serialize_message(header, m);
+                let mut out = vec![0xAA];
+                encode_v2_into(header, m, &mut out);
+                prop_assert_eq!(&out[1..], raw.raw_bytes());
+                prop_assert_eq!(encode_v2(header, m), raw.raw_bytes().to_vec());
+            }
+        }
     }
 
     #[test]
