@@ -121,6 +121,32 @@ fn main() {
     });
     println!("  (AVX build in use: {})", fieldpilot::nn::lanes::avx_enabled());
 
+    // The training kernel's two passes alone, for a critic (7 → 32 → 32 → 1) over a batch
+    // of 512: what the TD3 update is made of (issue #16).
+    let critic = Mlp::new(&[7, 32, 32, 1], OutputActivation::Linear, &mut component_rng(0, "bench-critic"));
+    let mut kr = component_rng(2, "bench-kernel");
+    let xb: Vec<f32> = (0..512 * 7).map(|_| fieldpilot::rng::uniform(&mut kr, -1.0, 1.0) as f32).collect();
+    let dy: Vec<f32> = (0..512).map(|_| fieldpilot::rng::uniform(&mut kr, -1.0, 1.0) as f32).collect();
+    let mut cache = fieldpilot::nn::Cache::default();
+    let mut grads = critic.zero_grads();
+    let fused = fieldpilot::nn::Kernel::Fused;
+    bench("fused forward, critic 7-32-32-1, batch 512", 31, 200, || {
+        critic.forward_with(fused, black_box(&xb), 512, &mut cache);
+        black_box(cache.output());
+    });
+    bench("fused backward (weights + input), same critic", 31, 200, || {
+        critic.backward_with(fused, black_box(&dy), &mut cache, Some(&mut grads), true);
+        black_box(&grads);
+    });
+    bench("fused backward (weights only), same critic", 31, 200, || {
+        critic.backward_with(fused, black_box(&dy), &mut cache, Some(&mut grads), false);
+        black_box(&grads);
+    });
+    bench("fused backward (input only), same critic", 31, 200, || {
+        critic.backward_with(fused, black_box(&dy), &mut cache, None, true);
+        black_box(&cache);
+    });
+
     let mut agent = Td3::new(6, 1, Td3Config::default(), 0, "bench");
     let mut buf = ReplayBuffer::new(6, 1, 10_000);
     let mut r = component_rng(1, "bench-buf");
@@ -199,7 +225,7 @@ fn main() {
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
     let c = cells(Table::Crossing, &fieldpilot::control::apf::ApfParams::default(), &[(0.7, 12)], &[]);
     let c1 = vec![c[0].clone()];
-    for threads in [1, 2] {
+    for threads in [1, 2].into_iter().filter(|t| selected(&format!("crossing trials, {t} thread(s)"))) {
         let e = Experiment { cells: c1.clone(), trials: 8, seed: 1, threads };
         let mut per_trial = Vec::new();
         for _ in 0..5 {
@@ -217,7 +243,9 @@ fn main() {
         );
     }
 
-    bridge_benches(&model, &world);
+    if selected("bridge control tick") || selected("OBSTACLE_DISTANCE bytes in") {
+        bridge_benches(&model, &world);
+    }
 }
 
 /// Per-call timings (ns) → (median, p99).

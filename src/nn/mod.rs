@@ -487,23 +487,23 @@ impl Adam {
         let c1 = 1.0 - self.beta1.powi(self.t);
         let c2 = 1.0 - self.beta2.powi(self.t);
         let (b1, b2, lr, eps) = (self.beta1, self.beta2, self.lr, self.eps);
-        for (k, l) in net.layers.iter_mut().enumerate() {
-            let (gw, gb) = &g.layers[k];
-            let (mw, mb) = &mut self.m.layers[k];
-            let (vw, vb) = &mut self.v.layers[k];
-            for (((p, gv), m), v) in
-                l.w.iter_mut()
-                    .chain(l.b.iter_mut())
-                    .zip(gw.iter().chain(gb))
-                    .zip(mw.iter_mut().chain(mb.iter_mut()))
-                    .zip(vw.iter_mut().chain(vb.iter_mut()))
-            {
+        // Weights and biases in two plain loops (one chained loop did not vectorise: 4 % of
+        // a training run, issue #16); the same operations on every parameter.
+        let step = |p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]| {
+            for (((p, gv), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                 *m = b1 * *m + (1.0 - b1) * gv;
                 *v = b2 * *v + (1.0 - b2) * gv * gv;
                 let mh = *m / c1;
                 let vh = *v / c2;
                 *p -= lr * mh / (vh.sqrt() + eps);
             }
+        };
+        for (k, l) in net.layers.iter_mut().enumerate() {
+            let (gw, gb) = &g.layers[k];
+            let (mw, mb) = &mut self.m.layers[k];
+            let (vw, vb) = &mut self.v.layers[k];
+            step(&mut l.w, gw, mw, vw);
+            step(&mut l.b, gb, mb, vb);
             l.sync();
         }
     }
