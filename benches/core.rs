@@ -69,6 +69,20 @@ fn main() {
         black_box(model.step(black_box(&s), black_box(&rpm), 0.002));
     });
 
+    // Issue #16: four vehicles per call, one per AVX lane, bitwise the step above; the
+    // time per call (divide by 4 for the time per vehicle) and the one-at-a-time path.
+    let lm = fieldpilot::vehicle::lanes::LaneModel::new(&model);
+    let mut s4 = [s; fieldpilot::vehicle::lanes::LANES];
+    for (l, st) in s4.iter_mut().enumerate() {
+        st.position_m.x += l as f64;
+    }
+    let rpm4 = [rpm; fieldpilot::vehicle::lanes::LANES];
+    for (label, portable) in [("AVX lanes", false), ("one at a time", true)] {
+        bench(&format!("RK4 physics step × 4 vehicles, {label}"), 31, 5_000, || {
+            black_box(fieldpilot::vehicle::lanes::step_lanes(&lm, black_box(&s4), black_box(&rpm4), 0.002, portable));
+        });
+    }
+
     let mut ctrl = Se3Controller::new(model.clone());
     let target = PositionTarget::hold(Vec3::new(5.0, -3.0, 2.5), 0.5);
     bench("SE(3) controller update + allocation", 31, 20_000, || {

@@ -12,6 +12,7 @@ pub use trial::{Outcome, Sensing, TrialLimits, TrialResult, VehicleResult, run_t
 use crate::error::ConfigError;
 use crate::math::Vec3;
 use crate::sensors::Vehicle2d;
+use crate::vehicle::lanes::{LANES, LaneModel, step_lanes};
 use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
 use crate::world::{Hit, World, collision_of};
 
@@ -150,6 +151,38 @@ pub struct Sim {
     vehicles: Vec<SimVehicle>,
     physics_steps: u64,
     touchdown_mps: Option<f64>,
+    /// Several flying vehicles per RK4 call (issue #16, bitwise the one-at-a-time steps):
+    /// when every vehicle flies the same model and the CPU has AVX.
+    lanes: Option<LaneModel>,
+}
+
+/// One RK4 step of every flying vehicle, [`LANES`] per call (padded with copies of the
+/// first, whose results are dropped).
+fn step_flying_in_lanes(lm: &LaneModel, vehicles: &mut [SimVehicle], dt: f64) {
+    let mut idx = [0usize; LANES];
+    let mut n = 0;
+    let run = |idx: &[usize], vehicles: &mut [SimVehicle]| {
+        let states = std::array::from_fn(|l| vehicles[idx[l.min(idx.len() - 1)]].state);
+        let rpm = std::array::from_fn(|l| vehicles[idx[l.min(idx.len() - 1)]].rpm_target);
+        let next = step_lanes(lm, &states, &rpm, dt, false);
+        for (l, &i) in idx.iter().enumerate() {
+            vehicles[i].state = next[l];
+        }
+    };
+    for i in 0..vehicles.len() {
+        if vehicles[i].status != VehicleStatus::Flying {
+            continue;
+        }
+        idx[n] = i;
+        n += 1;
+        if n == LANES {
+            run(&idx, vehicles);
+            n = 0;
+        }
+    }
+    if n > 0 {
+        run(&idx[..n], vehicles);
+    }
 }
 
 /// Largest tilt at which touching the floor counts as a landing (rad, ≈ 29°).
@@ -184,8 +217,12 @@ impl Sim {
                     rejected_commands: 0,
                 }
             })
-            .collect();
-        Self { config, world, vehicles, physics_steps: 0, touchdown_mps: None }
+            .collect::<Vec<SimVehicle>>();
+        let lanes = (vehicles.len() > 1
+            && crate::nn::lanes::avx_enabled()
+            && vehicles.iter().all(|v| v.model == vehicles[0].model))
+        .then(|| LaneModel::new(&vehicles[0].model));
+        Self { config, world, vehicles, physics_steps: 0, touchdown_mps: None, lanes }
     }
 
     /// Ground contact, off by default (the paper's experiments count any floor contact as a
@@ -261,8 +298,12 @@ impl Sim {
         let mut events = Vec::new();
         let floor = self.world.room.floor_m;
         for _ in 0..self.config.substeps() {
+            if let Some(lm) = &self.lanes {
+                step_flying_in_lanes(lm, &mut self.vehicles, dt);
+            }
             for v in self.vehicles.iter_mut() {
                 match v.status {
+                    VehicleStatus::Flying if self.lanes.is_some() => {}
                     VehicleStatus::Flying => v.state = v.model.step(&v.state, &v.rpm_target, dt),
                     VehicleStatus::Landed => {
                         let next = v.model.step(&v.state, &v.rpm_target, dt);
@@ -349,6 +390,37 @@ mod tests {
         assert!(SimConfig::try_new(50, 520).is_err());
         assert!(SimConfig::try_new(0, 500).is_err());
         assert_eq!(SimConfig::default().substeps(), 10);
+    }
+
+    #[test]
+    fn vehicles_stepped_in_lanes_fly_bitwise_as_if_alone() {
+        // GIVEN six vehicles of one model, one of which crashes into the floor early (so
+        // the lanes hold 4 + 1 flying vehicles, then 4 + 0 … with padding),
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let starts =
+            [[0.0, 0.0, 2.0], [3.0, 0.0, 2.5], [0.0, 3.0, 1.5], [3.0, 3.0, 3.0], [6.0, 0.0, 2.0], [6.0, 3.0, 0.1]];
+        let w = World::new("t", starts.iter().enumerate().map(|(i, p)| spec(&format!("v{i}"), *p)).collect(), vec![]);
+        let mut sim = Sim::new(w.clone(), &model, SimConfig::default());
+        let h = model.params().hover_rpm();
+        let cmds: Vec<MotorCommand> =
+            (0..6).map(|i| MotorCommand::Rpm([h * 1.01, h * 0.99, h * (1.0 + 0.002 * i as f64), h])).collect();
+        // WHEN it flies 2 s, and each vehicle is flown alone with the same commands,
+        for _ in 0..100 {
+            sim.step(&cmds);
+        }
+        // THEN every vehicle's state is bitwise its lone flight's (the lanes are
+        // an arithmetic-preserving batching, not an approximation).
+        for (i, v) in sim.vehicles().iter().enumerate() {
+            let alone = World::new("t", vec![w.vehicles[i].clone()], vec![]);
+            let mut one = Sim::new(alone, &model, SimConfig::default());
+            for _ in 0..100 {
+                one.step(&cmds[i..=i]);
+            }
+            assert_eq!(format!("{:?}", v.state()), format!("{:?}", one.vehicles()[0].state()), "vehicle {i}");
+            assert_eq!(v.status(), one.vehicles()[0].status(), "vehicle {i}");
+        }
+        assert!(matches!(sim.vehicles()[5].status(), VehicleStatus::Crashed { .. }), "the low one hit the floor");
+        assert!(sim.lanes.is_some() == crate::nn::lanes::avx_enabled());
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! The quadrotor: parameters from a vehicle file, the motor model (Eq. 4), the mixer
-//! (Eq. 5) and the rigid-body dynamics (Eq. 3).
+//! (Eq. 5) and the rigid-body dynamics (Eq. 3), stepped one vehicle at a time or four per
+//! call ([`lanes`]).
 
 mod dynamics;
+pub mod lanes;
 mod mixer;
 mod motor;
 mod params;

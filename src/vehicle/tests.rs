@@ -193,3 +193,49 @@ fn rk4_converges_with_the_physics_rate() {
     assert!(dp < 1e-5, "500 Hz vs 4 kHz: {dp} m");
     assert!(coarse.attitude.angle_to(&fine.attitude) < 1e-6);
 }
+
+/// A state from 16 numbers in [-1, 1]: anywhere in a room, any attitude, fast rates.
+fn arbitrary_state(u: &[f64; 16], hover: f64) -> RigidBodyState {
+    let q = nalgebra::Quaternion::new(u[6], u[7], u[8], u[9]);
+    let attitude = if q.norm() > 1e-3 { UnitQuaternion::from_quaternion(q) } else { UnitQuaternion::identity() };
+    RigidBodyState {
+        position_m: Vec3::new(10.0 * u[0], 10.0 * u[1], 2.0 + u[2]),
+        velocity_mps: Vec3::new(3.0 * u[3], 3.0 * u[4], 3.0 * u[5]),
+        attitude,
+        body_rate_radps: Vec3::new(20.0 * u[10], 20.0 * u[11], 20.0 * u[12]),
+        rotor_rpm: [hover * (1.0 + 0.3 * u[13]), hover * (1.0 + 0.3 * u[14]), hover * (1.0 + 0.3 * u[15]), hover],
+    }
+}
+
+proptest! {
+    // Issue #16: four vehicles per call give bitwise the one-at-a-time RK4 step of
+    // Eq. (3)-(5), with and without motor lag and body drag, over many steps.
+    #[test]
+    fn stepping_lanes_is_bitwise_stepping_one_at_a_time(
+        u in prop::collection::vec(prop::array::uniform16(-1.0..1.0f64), 4),
+        cmd in prop::collection::vec(prop::array::uniform4(0.0..1.0f64), 4),
+        tm in prop::sample::select(vec![0.0, 0.015, 0.05]),
+        drag in prop::sample::select(vec![[0.0; 3], [0.01, 0.02, 0.03]]),
+        steps in 1usize..40,
+    ) {
+        let mut p = VehicleParams::cf2x();
+        p.motor.time_constant_s = tm;
+        p.aero.linear_drag_n_per_mps = drag;
+        let model = Quadrotor::new(p);
+        let h = model.params().hover_rpm();
+        let lm = lanes::LaneModel::new(&model);
+        let mut one: [RigidBodyState; lanes::LANES] = std::array::from_fn(|l| arbitrary_state(&u[l], h));
+        let rpm: [[f64; 4]; lanes::LANES] = std::array::from_fn(|l| cmd[l].map(|c| h * (0.5 + c)));
+        let mut four = one;
+        for _ in 0..steps {
+            for (s, r) in one.iter_mut().zip(&rpm) {
+                *s = model.step(s, r, 0.002);
+            }
+            four = lanes::step_lanes(&lm, &four, &rpm, 0.002, false);
+        }
+        for l in 0..lanes::LANES {
+            // Debug formatting prints every f64 exactly: equal text is equal bits.
+            prop_assert_eq!(format!("{:?}", four[l]), format!("{:?}", one[l]), "lane {}", l);
+        }
+    }
+}
