@@ -14,7 +14,7 @@ use crate::math::Vec3;
 use crate::sensors::Vehicle2d;
 use crate::vehicle::lanes::{LANES, LaneModel, step_lanes};
 use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
-use crate::world::{Hit, World, collision_of};
+use crate::world::{Hit, World, collision_among, collision_of, near_cylinders};
 
 /// Control and physics rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -154,7 +154,16 @@ pub struct Sim {
     /// Several flying vehicles per RK4 call (issue #16, bitwise the one-at-a-time steps):
     /// when every vehicle flies the same model and the CPU has AVX.
     lanes: Option<LaneModel>,
+    /// Per vehicle, the cylinders within reach of where it was at the start of the step,
+    /// and that position (issue #16: the substeps' collision checks look at these only
+    /// while the vehicle stays within [`NEAR_MARGIN_M`] of it; the same hits bit for bit).
+    near: Vec<Vec<usize>>,
+    near_at: Vec<Vec3>,
 }
+
+/// How far (horizontally) a vehicle may move within one control step before its list of
+/// nearby cylinders is not used (m); a vehicle at 5 m/s moves 0.1 m in a 50 Hz step.
+const NEAR_MARGIN_M: f64 = 0.25;
 
 /// One RK4 step of every flying vehicle, [`LANES`] per call (padded with copies of the
 /// first, whose results are dropped).
@@ -222,7 +231,17 @@ impl Sim {
             && crate::nn::lanes::avx_enabled()
             && vehicles.iter().all(|v| v.model == vehicles[0].model))
         .then(|| LaneModel::new(&vehicles[0].model));
-        Self { config, world, vehicles, physics_steps: 0, touchdown_mps: None, lanes }
+        let n = vehicles.len();
+        Self {
+            config,
+            world,
+            vehicles,
+            physics_steps: 0,
+            touchdown_mps: None,
+            lanes,
+            near: vec![Vec::new(); n],
+            near_at: vec![Vec3::zeros(); n],
+        }
     }
 
     /// Ground contact, off by default (the paper's experiments count any floor contact as a
@@ -297,6 +316,11 @@ impl Sim {
         let dt = self.config.physics_dt();
         let mut events = Vec::new();
         let floor = self.world.room.floor_m;
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let p = v.state.position_m;
+            near_cylinders(&self.world, &p, v.model.params().body.collision_radius_m, NEAR_MARGIN_M, &mut self.near[i]);
+            self.near_at[i] = p;
+        }
         for _ in 0..self.config.substeps() {
             if let Some(lm) = &self.lanes {
                 step_flying_in_lanes(lm, &mut self.vehicles, dt);
@@ -336,7 +360,13 @@ impl Sim {
                     .enumerate()
                     .filter(|(j, _)| *j != i)
                     .map(|(j, o)| (j, o.state.position_m, o.model.params().body.collision_radius_m));
-                if let Some(hit) = collision_of(&self.world, &p, r, others) {
+                let moved = p - self.near_at[i];
+                let hit = if moved.x * moved.x + moved.y * moved.y < NEAR_MARGIN_M * NEAR_MARGIN_M {
+                    collision_among(&self.world, &p, r, self.near[i].iter().copied(), others)
+                } else {
+                    collision_of(&self.world, &p, r, others)
+                };
+                if let Some(hit) = hit {
                     let st = &self.vehicles[i].state;
                     let tilt = (st.attitude * Vec3::z()).z.clamp(-1.0, 1.0).acos();
                     let soft = self

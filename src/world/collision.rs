@@ -47,6 +47,21 @@ fn distance_to_cylinder(p: &Vec3, c: &Cylinder, floor: f64) -> f64 {
     radial.hypot(vertical)
 }
 
+/// Into `out`, the indices (ascending) of the cylinders that a sphere of radius `radius_m`
+/// could touch while its centre stays within `margin_m` horizontally of `p` (with another
+/// `margin_m` to spare): every other cylinder is farther than `radius + 2 margin` from `p`.
+pub fn near_cylinders(world: &World, p: &Vec3, radius_m: f64, margin_m: f64, out: &mut Vec<usize>) {
+    out.clear();
+    out.extend(
+        world
+            .cylinders
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !surely_beyond(p.x - c.x_m, p.y - c.y_m, c.radius_m + radius_m + 2.0 * margin_m))
+            .map(|(i, _)| i),
+    );
+}
+
 /// The first thing (in the order floor, ceiling, cylinders, vehicles) that the sphere of
 /// radius `radius_m` at `p` touches or overlaps, or `None`. `others` are the positions of
 /// the other vehicles with their indices and collision radii; a vehicle never hits itself.
@@ -56,13 +71,27 @@ pub fn collision_of(
     radius_m: f64,
     others: impl IntoIterator<Item = (usize, Vec3, f64)>,
 ) -> Option<Hit> {
+    collision_among(world, p, radius_m, 0..world.cylinders.len(), others)
+}
+
+/// [`collision_of`] checking only the cylinders `candidates` (indices, ascending): the same
+/// answer whenever every other cylinder is out of reach, as the simulator's per-step lists
+/// of nearby cylinders guarantee ([`near_cylinders`]).
+pub fn collision_among(
+    world: &World,
+    p: &Vec3,
+    radius_m: f64,
+    candidates: impl IntoIterator<Item = usize>,
+    others: impl IntoIterator<Item = (usize, Vec3, f64)>,
+) -> Option<Hit> {
     if p.z - radius_m <= world.room.floor_m {
         return Some(Hit::Floor);
     }
     if p.z + radius_m >= world.room.ceiling_m {
         return Some(Hit::Ceiling);
     }
-    for (i, c) in world.cylinders.iter().enumerate() {
+    for i in candidates {
+        let Some(c) = world.cylinders.get(i) else { continue };
         // Horizontally out of reach: no hit whatever the height (the distance is at least
         // the horizontal clearance).
         if surely_beyond(p.x - c.x_m, p.y - c.y_m, c.radius_m + radius_m) {
@@ -110,5 +139,25 @@ mod tests {
         let others = [(2usize, Vec3::new(3.1, 3.0, 2.0), 0.06)];
         assert_eq!(collision_of(&w, &Vec3::new(3.0, 3.0, 2.0), r, others), Some(Hit::Vehicle(2)));
         assert_eq!(collision_of(&w, &Vec3::new(3.0, 3.0, 2.0), r, [(2usize, Vec3::new(3.2, 3.0, 2.0), 0.06)]), None);
+    }
+
+    proptest::proptest! {
+        // Issue #16: checking only the cylinders near where the vehicle was gives the same
+        // hit as checking all of them, for any displacement under the margin.
+        #[test]
+        fn the_nearby_cylinders_give_the_same_hit_as_all_of_them(
+            cyl in proptest::collection::vec((-5.0..5.0f64, -5.0..5.0f64, 0.05..1.0f64, 0.5..4.0f64), 0..30),
+            p in (-5.0..5.0f64, -5.0..5.0f64, 0.2..3.5f64),
+            d in (-0.249..0.249f64, -0.249..0.249f64, -1.0..1.0f64),
+        ) {
+            let cylinders = cyl.iter().map(|&(x_m, y_m, radius_m, height_m)| Cylinder { x_m, y_m, radius_m, height_m }).collect();
+            let w = World::new("t", vec![], cylinders);
+            let (p0, r) = (Vec3::new(p.0, p.1, p.2), 0.06);
+            let mut near = Vec::new();
+            near_cylinders(&w, &p0, r, 0.25, &mut near);
+            let q = p0 + Vec3::new(d.0 * std::f64::consts::FRAC_1_SQRT_2, d.1 * std::f64::consts::FRAC_1_SQRT_2, d.2);
+            let none = std::iter::empty();
+            proptest::prop_assert_eq!(collision_among(&w, &q, r, near.iter().copied(), none.clone()), collision_of(&w, &q, r, none));
+        }
     }
 }

@@ -5,7 +5,7 @@
 mod collision;
 pub mod scenario;
 
-pub use collision::{Hit, collision_of, horizontal_clearance};
+pub use collision::{Hit, collision_among, collision_of, horizontal_clearance, near_cylinders};
 
 use crate::error::{DataError, check_finite, check_positive};
 use serde::{Deserialize, Serialize};
