@@ -13,7 +13,7 @@
 //! CPU and whether or not the AVX build below is taken (`nn::tests` check both).
 //!
 //! The hidden layers are computed two inputs at a time (64 accumulators: 8 AVX or 16 SSE
-//! registers); the output layer for all of them together.
+//! registers); the output layer for all of them together, one lane per input.
 
 use super::{Layer, Mlp, OutputActivation};
 
@@ -21,6 +21,8 @@ use super::{Layer, Mlp, OutputActivation};
 pub(super) const H: usize = 32;
 /// The most evaluations one call takes (the angular net's three axes at ±s is six).
 pub const MAX_LANES: usize = 12;
+/// [`MAX_LANES`] rounded up to whole AVX registers.
+const LANES_PAD: usize = 16;
 /// The widest input of the fast path.
 pub const MAX_IN: usize = 16;
 
@@ -55,25 +57,30 @@ fn hidden_pair(l: &Layer, x0: &[f32], x1: &[f32]) -> ([f32; H], [f32; H]) {
 fn forward_lanes_body(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
     let n = xs.len();
     let (l0, l1, l2) = (&net.layers[0], &net.layers[1], &net.layers[2]);
-    let mut h2 = [[0f32; H]; MAX_LANES];
+    // The second hidden layer's outputs unit-major (h2[i][lane]), so that the output layer
+    // below runs across the lanes in registers.
+    let mut h2 = [[0f32; LANES_PAD]; H];
     let mut k = 0;
     while k < n {
         // An odd count: the last input is paired with itself and the copy dropped.
         let j = if k + 1 < n { k + 1 } else { k };
         let (a, b) = hidden_pair(l0, &xs[k], &xs[j]);
         let (a, b) = hidden_pair(l1, &a, &b);
-        h2[k] = a;
-        if j != k {
-            h2[j] = b;
+        for i in 0..H {
+            h2[i][k] = a[i];
+            h2[i][j] = b[i];
         }
         k += 2;
     }
-    // Output layer: one 32-long chain per input, all of them interleaved.
+    // Output layer: one 32-long chain per input, all of them side by side in the lanes of
+    // `acc` (the padding lanes see zeros and are dropped). With the accumulators indexed
+    // by the run-time count they lived in memory, and each add waited for the store of the
+    // one before: 27 % of this kernel's perf samples sat on those stores (issue #16).
     let w: &[f32; H] = l2.w[..H].try_into().expect("output layer checked by fits()");
-    let mut acc = [l2.b[0]; MAX_LANES];
-    for i in 0..H {
-        for (a, h) in acc[..n].iter_mut().zip(&h2[..n]) {
-            *a += h[i] * w[i];
+    let mut acc = [l2.b[0]; LANES_PAD];
+    for (hi, wi) in h2.iter().zip(w) {
+        for (a, h) in acc.iter_mut().zip(hi) {
+            *a += h * wi;
         }
     }
     for (y, a) in ys.iter_mut().zip(&acc[..n]) {
