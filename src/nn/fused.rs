@@ -139,6 +139,20 @@ fn weight_grad(x: &[f32], g: &[f32], n: usize, n_in: usize, dw: &mut [f32], db: 
 /// ReLU before it) when `relu`.
 #[inline(always)]
 fn input_grad(g: &[f32], wt: &[f32], x: &[f32], n: usize, n_in: usize, relu: bool, gi: &mut [f32]) {
+    if n_in == H {
+        input_grad_fixed::<H>(g, wt, x, n, relu, gi);
+        return;
+    }
+    if n_in <= NARROW {
+        // Weights copied into rows padded with zeros to a fixed width; the padding lanes'
+        // sums are dropped.
+        let mut w = [0f32; H * NARROW];
+        for o in 0..H {
+            w[o * NARROW..o * NARROW + n_in].copy_from_slice(&wt[o * n_in..(o + 1) * n_in]);
+        }
+        input_grad_fixed_cols::<NARROW>(g, &w, x, n, n_in, relu, gi);
+        return;
+    }
     let mut s = 0;
     while s < n {
         let t = if s + 1 < n { s + 1 } else { s };
@@ -159,6 +173,61 @@ fn input_grad(g: &[f32], wt: &[f32], x: &[f32], n: usize, n_in: usize, relu: boo
             }
         }
         s += 2;
+    }
+}
+
+/// The widest input layer the padded path of [`input_grad`] takes.
+const NARROW: usize = 16;
+
+/// [`input_grad`] for a layer of exactly `W` inputs.
+#[inline(always)]
+fn input_grad_fixed<const W: usize>(g: &[f32], wt: &[f32], x: &[f32], n: usize, relu: bool, gi: &mut [f32]) {
+    input_grad_fixed_cols::<W>(g, wt, x, n, W, relu, gi);
+}
+
+/// [`input_grad`] over weight rows `W` wide (output-major, `W ≥ n_in`): the same sums in
+/// the same order as the general loop, with accumulators of a fixed length so that they
+/// stay in registers. With the layer's run-time width each fused multiply-add loaded and
+/// stored its accumulator (issue #16). Only the first `n_in` sums are kept.
+#[inline(always)]
+fn input_grad_fixed_cols<const W: usize>(
+    g: &[f32],
+    wt: &[f32],
+    x: &[f32],
+    n: usize,
+    n_in: usize,
+    relu: bool,
+    gi: &mut [f32],
+) {
+    let mut s = 0;
+    while s < n {
+        let t = if s + 1 < n { s + 1 } else { s };
+        let (mut a0, mut a1) = ([0f32; W], [0f32; W]);
+        let (g0, g1): (&[f32; H], &[f32; H]) = (
+            g[s * H..(s + 1) * H].try_into().expect("H-wide rows"),
+            g[t * H..(t + 1) * H].try_into().expect("H-wide rows"),
+        );
+        for o in 0..H {
+            let col: &[f32; W] = wt[o * W..(o + 1) * W].try_into().expect("W-wide rows");
+            let (v0, v1) = (g0[o], g1[o]);
+            for k in 0..W {
+                a0[k] = fma(v0, col[k], a0[k]);
+                a1[k] = fma(v1, col[k], a1[k]);
+            }
+        }
+        store_grad(&a0[..n_in], &x[s * n_in..(s + 1) * n_in], relu, &mut gi[s * n_in..(s + 1) * n_in]);
+        if t != s {
+            store_grad(&a1[..n_in], &x[t * n_in..(t + 1) * n_in], relu, &mut gi[t * n_in..(t + 1) * n_in]);
+        }
+        s += 2;
+    }
+}
+
+/// `out = a`, zero where the layer's input `x ≤ 0` when `relu` (the ReLU before it).
+#[inline(always)]
+fn store_grad(a: &[f32], x: &[f32], relu: bool, out: &mut [f32]) {
+    for ((d, v), xv) in out.iter_mut().zip(a).zip(x) {
+        *d = if relu && *xv <= 0.0 { 0.0 } else { *v };
     }
 }
 
