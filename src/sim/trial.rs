@@ -4,7 +4,7 @@
 
 use super::{Sim, SimConfig, VehicleStatus};
 use crate::control::{Controller, PositionTarget};
-use crate::math::Vec3;
+use crate::math::{Vec3, surely_beyond};
 use crate::rng::{ComponentRng, component_rng};
 use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
 use crate::sim::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
@@ -130,17 +130,28 @@ impl TrialResult {
 }
 
 fn clearance(sim: &Sim, i: usize) -> f64 {
+    clearance_below(sim, i, f64::INFINITY)
+}
+
+/// `bound.min(clearance(sim, i))`, skipping the square root of every cylinder that is
+/// surely farther than `bound` (issue #16: the trial's running minimum; the same value,
+/// as a minimum does not depend on the order it is taken in).
+fn clearance_below(sim: &Sim, i: usize, bound: f64) -> f64 {
     let v = &sim.vehicles()[i];
     let p = v.state().position_m;
     let r = v.model().params().body.collision_radius_m;
-    let cyl = sim.world().cylinders.iter().map(|c| horizontal_clearance(&p, c) - r);
-    let veh = sim
-        .vehicles()
-        .iter()
-        .enumerate()
-        .filter(|(j, _)| *j != i)
-        .map(|(_, o)| (o.state().position_m - p).norm() - r - o.model().params().body.collision_radius_m);
-    cyl.chain(veh).fold(f64::INFINITY, f64::min)
+    let mut m = bound;
+    for c in &sim.world().cylinders {
+        if !surely_beyond(p.x - c.x_m, p.y - c.y_m, m + c.radius_m + r) {
+            m = m.min(horizontal_clearance(&p, c) - r);
+        }
+    }
+    for (j, o) in sim.vehicles().iter().enumerate() {
+        if j != i {
+            m = m.min((o.state().position_m - p).norm() - r - o.model().params().body.collision_radius_m);
+        }
+    }
+    m
 }
 
 /// Flies `world` with `controllers[i]` steering vehicle i to its target until every
@@ -228,7 +239,7 @@ pub fn run_trial_sensed(
         for i in 0..n {
             let v = &sim.vehicles()[i];
             paths[i].push(v.state().position_m);
-            min_clear[i] = min_clear[i].min(clearance(&sim, i));
+            min_clear[i] = clearance_below(&sim, i, min_clear[i]);
             if outcome[i].is_some() || steps > limits.max_steps {
                 continue;
             }
