@@ -79,7 +79,13 @@ fn main() {
     let rpm4 = [rpm; fieldpilot::vehicle::lanes::LANES];
     for (label, portable) in [("AVX lanes", false), ("one at a time", true)] {
         bench(&format!("RK4 physics step × 4 vehicles, {label}"), 31, 5_000, || {
-            black_box(fieldpilot::vehicle::lanes::step_lanes(&lm, black_box(&s4), black_box(&rpm4), 0.002, portable));
+            black_box(fieldpilot::vehicle::lanes::step_lanes(
+                &lm,
+                black_box(&s4).each_ref(),
+                black_box(&rpm4).each_ref(),
+                0.002,
+                portable,
+            ));
         });
     }
 

@@ -171,9 +171,9 @@ fn step_flying_in_lanes(lm: &LaneModel, vehicles: &mut [SimVehicle], dt: f64) {
     let mut idx = [0usize; LANES];
     let mut n = 0;
     let run = |idx: &[usize], vehicles: &mut [SimVehicle]| {
-        let states = std::array::from_fn(|l| vehicles[idx[l.min(idx.len() - 1)]].state);
-        let rpm = std::array::from_fn(|l| vehicles[idx[l.min(idx.len() - 1)]].rpm_target);
-        let next = step_lanes(lm, &states, &rpm, dt, false);
+        let v = |l: usize| &vehicles[idx[l.min(idx.len() - 1)]];
+        let next =
+            step_lanes(lm, std::array::from_fn(|l| &v(l).state), std::array::from_fn(|l| &v(l).rpm_target), dt, false);
         for (l, &i) in idx.iter().enumerate() {
             vehicles[i].state = next[l];
         }

@@ -63,12 +63,12 @@ impl LaneModel {
 }
 
 /// [`Quadrotor::step`] of `states[l]` with `rpm_ss[l]` for every lane `l`, bitwise the same
-/// results. `portable` forces the one-at-a-time path (tests and benchmarks compare the two).
+/// results (the states are read where they are: no copy in). `portable` forces the one-at-a-time path (tests and benchmarks compare the two).
 #[allow(unsafe_code)]
 pub fn step_lanes(
     m: &LaneModel,
-    states: &[RigidBodyState; LANES],
-    rpm_ss: &[[f64; 4]; LANES],
+    states: [&RigidBodyState; LANES],
+    rpm_ss: [&[f64; 4]; LANES],
     dt: f64,
     portable: bool,
 ) -> [RigidBodyState; LANES] {
@@ -79,7 +79,7 @@ pub fn step_lanes(
         return unsafe { avx::step(m, states, rpm_ss, dt) };
     }
     let _ = portable;
-    std::array::from_fn(|l| m.model.step(&states[l], &rpm_ss[l], dt))
+    std::array::from_fn(|l| m.model.step(states[l], rpm_ss[l], dt))
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -314,8 +314,8 @@ mod avx {
     #[target_feature(enable = "avx")]
     pub(super) fn step(
         c: &LaneModel,
-        s: &[RigidBodyState; LANES],
-        rpm_ss: &[[f64; 4]; LANES],
+        s: [&RigidBodyState; LANES],
+        rpm_ss: [&[f64; 4]; LANES],
         dt: f64,
     ) -> [RigidBodyState; LANES] {
         macro_rules! gather {

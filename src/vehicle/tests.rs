@@ -231,7 +231,7 @@ proptest! {
             for (s, r) in one.iter_mut().zip(&rpm) {
                 *s = model.step(s, r, 0.002);
             }
-            four = lanes::step_lanes(&lm, &four, &rpm, 0.002, false);
+            four = lanes::step_lanes(&lm, four.each_ref(), rpm.each_ref(), 0.002, false);
         }
         for l in 0..lanes::LANES {
             // Debug formatting prints every f64 exactly: equal text is equal bits.
