@@ -228,7 +228,7 @@ impl Sim {
             })
             .collect::<Vec<SimVehicle>>();
         let lanes = (vehicles.len() > 1
-            && crate::nn::lanes::avx_enabled()
+            && crate::vehicle::lanes::avx_enabled()
             && vehicles.iter().all(|v| v.model == vehicles[0].model))
         .then(|| LaneModel::new(&vehicles[0].model));
         let n = vehicles.len();
@@ -450,7 +450,7 @@ mod tests {
             assert_eq!(v.status(), one.vehicles()[0].status(), "vehicle {i}");
         }
         assert!(matches!(sim.vehicles()[5].status(), VehicleStatus::Crashed { .. }), "the low one hit the floor");
-        assert!(sim.lanes.is_some() == crate::nn::lanes::avx_enabled());
+        assert!(sim.lanes.is_some() == crate::vehicle::lanes::avx_enabled());
     }
 
     #[test]

@@ -62,6 +62,18 @@ impl LaneModel {
     }
 }
 
+/// Whether the AVX build is used on this machine (std caches the CPU check).
+pub fn avx_enabled() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// [`Quadrotor::step`] of `states[l]` with `rpm_ss[l]` for every lane `l`, bitwise the same
 /// results (the states are read where they are: no copy in). `portable` forces the one-at-a-time path (tests and benchmarks compare the two).
 #[allow(unsafe_code)]
@@ -73,7 +85,7 @@ pub fn step_lanes(
     portable: bool,
 ) -> [RigidBodyState; LANES] {
     #[cfg(target_arch = "x86_64")]
-    if !portable && crate::nn::lanes::avx_enabled() {
+    if !portable && avx_enabled() {
         // SAFETY: the CPU supports AVX (checked at run time just above); the function is
         // otherwise ordinary safe code.
         return unsafe { avx::step(m, states, rpm_ss, dt) };
