@@ -22,9 +22,10 @@ fn selected(name: &str) -> bool {
     std::env::args().skip(1).find(|a| !a.starts_with('-')).is_none_or(|p| name.contains(&p))
 }
 
-fn bench(name: &str, batches: usize, per_batch: usize, mut f: impl FnMut()) {
+/// Runs a case and returns its median per call (ns), `None` when the name filter skipped it.
+fn bench(name: &str, batches: usize, per_batch: usize, mut f: impl FnMut()) -> Option<f64> {
     if !selected(name) {
-        return;
+        return None;
     }
     for _ in 0..per_batch.min(1000) {
         f();
@@ -54,6 +55,17 @@ fn bench(name: &str, batches: usize, per_batch: usize, mut f: impl FnMut()) {
         fmt(ns[0]),
         fmt(ns[batches - 1])
     );
+    Some(ns[batches / 2])
+}
+
+/// Prints issue #16's target for the case just run beside its median: `per` calls of the
+/// case per unit of the target (4 for a four-vehicle call), `at_most` the bound in ns per
+/// unit (`false`: a rate bound, units per second at least).
+fn report_target(median_ns: Option<f64>, per: f64, bound: f64, at_most: bool, what: &str) {
+    let Some(m) = median_ns else { return };
+    let (value, met) = if at_most { (m / per, m / per <= bound) } else { (1e9 * per / m, 1e9 * per / m >= bound) };
+    let unit = if at_most { "ns" } else { "/s" };
+    println!("  target {what}: {bound} {unit}; this run {value:.1} {unit}: {}", if met { "met" } else { "not met" });
 }
 
 fn main() {
@@ -65,9 +77,10 @@ fn main() {
     let mut s = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.0), 0.0, h);
     s.body_rate_radps = Vec3::new(0.3, -0.2, 0.1);
     let rpm = [h * 1.01, h * 0.99, h * 1.0, h * 1.02];
-    bench("RK4 physics step (Eq. 3-5)", 31, 20_000, || {
+    let m = bench("RK4 physics step (Eq. 3-5)", 31, 20_000, || {
         black_box(model.step(black_box(&s), black_box(&rpm), 0.002));
     });
+    report_target(m, 1.0, 80.0, true, "RK4 step per vehicle ≤");
 
     // Issue #16: four vehicles per call, one per AVX lane, bitwise the step above; the
     // time per call (divide by 4 for the time per vehicle) and the one-at-a-time path.
@@ -78,7 +91,7 @@ fn main() {
     }
     let rpm4 = [rpm; fieldpilot::vehicle::lanes::LANES];
     for (label, portable) in [("AVX lanes", false), ("one at a time", true)] {
-        bench(&format!("RK4 physics step × 4 vehicles, {label}"), 31, 5_000, || {
+        let m = bench(&format!("RK4 physics step × 4 vehicles, {label}"), 31, 5_000, || {
             black_box(fieldpilot::vehicle::lanes::step_lanes(
                 &lm,
                 black_box(&s4).each_ref(),
@@ -87,6 +100,7 @@ fn main() {
                 portable,
             ));
         });
+        report_target(m, 4.0, 80.0, true, "RK4 step per vehicle ≤");
     }
 
     let mut ctrl = Se3Controller::new(model.clone());
@@ -175,9 +189,10 @@ fn main() {
         let a = [fieldpilot::rng::uniform(&mut r, -1.0, 1.0) as f32];
         buf.push(&s, &a, 0.01, &s, false);
     }
-    bench("TD3 update, batch 512, 6-dim state (2 critics, actor every 2nd)", 11, 50, || {
+    let m = bench("TD3 update, batch 512, 6-dim state (2 critics, actor every 2nd)", 11, 50, || {
         black_box(agent.update(&buf));
     });
+    report_target(m, 1.0, 3600.0, false, "TD3 updates per second ≥");
     // Issue #16: the reference kernel (above: the default is now the fused one) beside the
     // fused one, two rounds alternating; the odd actor doubles its batch (the horizontal net).
     for round in 1..=2 {
@@ -228,11 +243,12 @@ fn main() {
             black_box(fp.update(black_box(&s_near), black_box(&target), 0.02));
         });
     }
-    bench("APF + DRL vehicle step incl. ideal proximity", 31, 20_000, || {
+    let m = bench("APF + DRL vehicle step incl. ideal proximity", 31, 20_000, || {
         ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
         apf.sense(&out);
         black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
     });
+    report_target(m, 1.0, 1000.0, true, "vehicle control step ≤");
     let sc = scan(&world, &near, 0.3, &[], &cfg, &mut rng);
     bench("scan clustering into obstacles", 31, 20_000, || {
         scan_obstacles(black_box(&sc), &near, 0.3, &ClusterParams::default(), 2.0, &mut out);
