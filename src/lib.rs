@@ -33,6 +33,7 @@
 
 pub mod bridge;
 pub mod control;
+pub mod cpu;
 pub mod error;
 pub mod eval;
 pub mod frames;

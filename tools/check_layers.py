@@ -5,7 +5,8 @@ over 800 lines. (A file may use the items of its own module's mod.rs, Rust's usu
 
 Layers, lowest first (a module may use only modules of lower layers and itself):
 
-    0  math, rng, error              units and Eq. (1)/(2)/(12), seeded randomness, errors
+    0  math, rng, error, cpu         units and Eq. (1)/(2)/(12), seeded randomness, errors,
+                                     the run-time CPU check of the vector kernels
     1  frames                        ENU/FLU <-> NED/FRD, the only place
     2  vehicle, world, nn            the airframe, the world, the networks
     3  sensors                       ideal proximity, the scan, clustering
@@ -24,7 +25,7 @@ import re
 import sys
 
 LAYERS = {
-    "math": 0, "rng": 0, "error": 0,
+    "math": 0, "rng": 0, "error": 0, "cpu": 0,
     "frames": 1,
     "vehicle": 2, "world": 2, "nn": 2,
     "sensors": 3,

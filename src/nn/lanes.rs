@@ -115,14 +115,7 @@ pub fn forward_lanes(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
 
 /// Whether the AVX build is used on this machine.
 pub fn avx_enabled() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::cpu::has_avx()
 }
 
 /// The portable build (SSE2 on x86-64), whatever the CPU; also what tests and benchmarks

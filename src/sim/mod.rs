@@ -227,10 +227,9 @@ impl Sim {
                 }
             })
             .collect::<Vec<SimVehicle>>();
-        let lanes = (vehicles.len() > 1
-            && crate::vehicle::lanes::avx_enabled()
-            && vehicles.iter().all(|v| v.model == vehicles[0].model))
-        .then(|| LaneModel::new(&vehicles[0].model));
+        let lanes =
+            (vehicles.len() > 1 && crate::cpu::has_avx() && vehicles.iter().all(|v| v.model == vehicles[0].model))
+                .then(|| LaneModel::new(&vehicles[0].model));
         let n = vehicles.len();
         Self {
             config,
@@ -424,8 +423,8 @@ mod tests {
 
     #[test]
     fn vehicles_stepped_in_lanes_fly_bitwise_as_if_alone() {
-        // GIVEN six vehicles of one model, one of which crashes into the floor early (so
-        // the lanes hold 4 + 1 flying vehicles, then 4 + 0 … with padding),
+        // GIVEN six vehicles of one model, one of which sinks into the floor (so the calls
+        // hold 4 + 2 flying vehicles, then 4 + 1 with padding once it has crashed),
         let model = Quadrotor::new(VehicleParams::cf2x());
         let starts =
             [[0.0, 0.0, 2.0], [3.0, 0.0, 2.5], [0.0, 3.0, 1.5], [3.0, 3.0, 3.0], [6.0, 0.0, 2.0], [6.0, 3.0, 0.1]];
@@ -450,7 +449,7 @@ mod tests {
             assert_eq!(v.status(), one.vehicles()[0].status(), "vehicle {i}");
         }
         assert!(matches!(sim.vehicles()[5].status(), VehicleStatus::Crashed { .. }), "the low one hit the floor");
-        assert!(sim.lanes.is_some() == crate::vehicle::lanes::avx_enabled());
+        assert!(sim.lanes.is_some() == crate::cpu::has_avx());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! [`LANES`] states of one model, one vehicle per lane of an AVX register.
 //!
 //! A trial flies three vehicles of one model; stepped one at a time, each step is a chain
-//! of scalar operations (36 of them divisions) that leaves most of the vector unit idle.
+//! of scalar operations (32 of them divisions) that leaves most of the vector unit idle.
 //! Here every quantity of Eq. (3)–(5) is a register holding it for four vehicles, and each
 //! lane performs exactly the operations of [`Quadrotor::step`] in the same order: the
 //! quaternion product, the rotation, the normalisation and the mixer's matrix–vector
@@ -62,18 +62,6 @@ impl LaneModel {
     }
 }
 
-/// Whether the AVX build is used on this machine (std caches the CPU check).
-pub fn avx_enabled() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// [`Quadrotor::step`] of `states[l]` with `rpm_ss[l]` for every lane `l`, bitwise the same
 /// results (the states are read where they are: no copy in). `portable` forces the one-at-a-time path (tests and benchmarks compare the two).
 #[allow(unsafe_code)]
@@ -85,7 +73,7 @@ pub fn step_lanes(
     portable: bool,
 ) -> [RigidBodyState; LANES] {
     #[cfg(target_arch = "x86_64")]
-    if !portable && avx_enabled() {
+    if !portable && crate::cpu::has_avx() {
         // SAFETY: the CPU supports AVX (checked at run time just above); the function is
         // otherwise ordinary safe code.
         return unsafe { avx::step(m, states, rpm_ss, dt) };
