@@ -19,7 +19,7 @@
 //! portable build computes each `mul_add` in software, exactly but slowly; there
 //! `fieldpilot train --kernel reference` is the faster choice.
 
-use super::lanes::{H, fits};
+use super::lanes::{H, MAX_IN, fits};
 use super::{Cache, Grads, Mlp, OutputActivation};
 
 #[inline(always)]
@@ -134,63 +134,31 @@ fn weight_grad(x: &[f32], g: &[f32], n: usize, n_in: usize, dw: &mut [f32], db: 
     }
 }
 
-/// `GI_s = Σ_o G_so Wᵀ_o` for a 32-output layer with `n_in ≤ 32` inputs (wt: output-major
-/// 32 × n_in), two samples at a time, then zeroed where the layer's input `x ≤ 0` (the
+/// `GI_s = Σ_o G_so Wᵀ_o` for a 32-output layer with 32 inputs or at most `MAX_IN` (wt:
+/// output-major 32 × n_in), two samples at a time, then zeroed where the layer's input `x ≤ 0` (the
 /// ReLU before it) when `relu`.
 #[inline(always)]
 fn input_grad(g: &[f32], wt: &[f32], x: &[f32], n: usize, n_in: usize, relu: bool, gi: &mut [f32]) {
     if n_in == H {
-        input_grad_fixed::<H>(g, wt, x, n, relu, gi);
+        input_grad_rows::<H>(g, wt, x, n, H, relu, gi);
         return;
     }
-    if n_in <= NARROW {
-        // Weights copied into rows padded with zeros to a fixed width; the padding lanes'
-        // sums are dropped.
-        let mut w = [0f32; H * NARROW];
-        for o in 0..H {
-            w[o * NARROW..o * NARROW + n_in].copy_from_slice(&wt[o * n_in..(o + 1) * n_in]);
-        }
-        input_grad_fixed_cols::<NARROW>(g, &w, x, n, n_in, relu, gi);
-        return;
+    // The input layer (`fits` bounds it by MAX_IN): weights copied into rows padded with
+    // zeros to a fixed width; the padding lanes' sums are dropped.
+    debug_assert!(n_in <= MAX_IN);
+    let mut w = [0f32; H * MAX_IN];
+    for o in 0..H {
+        w[o * MAX_IN..o * MAX_IN + n_in].copy_from_slice(&wt[o * n_in..(o + 1) * n_in]);
     }
-    let mut s = 0;
-    while s < n {
-        let t = if s + 1 < n { s + 1 } else { s };
-        let (mut a0, mut a1) = ([0f32; H], [0f32; H]);
-        for o in 0..H {
-            let col = &wt[o * n_in..(o + 1) * n_in];
-            let (v0, v1) = (g[s * H + o], g[t * H + o]);
-            for ((d0, d1), w) in a0.iter_mut().zip(a1.iter_mut()).zip(col) {
-                *d0 = fma(v0, *w, *d0);
-                *d1 = fma(v1, *w, *d1);
-            }
-        }
-        for (k, a) in [(s, &a0), (t, &a1)] {
-            let out = &mut gi[k * n_in..(k + 1) * n_in];
-            let xin = &x[k * n_in..(k + 1) * n_in];
-            for ((d, v), xv) in out.iter_mut().zip(a.iter()).zip(xin) {
-                *d = if relu && *xv <= 0.0 { 0.0 } else { *v };
-            }
-        }
-        s += 2;
-    }
+    input_grad_rows::<MAX_IN>(g, &w, x, n, n_in, relu, gi);
 }
 
-/// The widest input layer the padded path of [`input_grad`] takes.
-const NARROW: usize = 16;
-
-/// [`input_grad`] for a layer of exactly `W` inputs.
+/// [`input_grad`] over weight rows `W` wide (output-major, `W ≥ n_in`): `Σ_o` from zero
+/// over o = 0, 1, …, with accumulators of a fixed length so that they stay in registers
+/// (with the layer's run-time width each fused multiply-add loaded and stored its
+/// accumulator, issue #16). Only the first `n_in` sums are kept.
 #[inline(always)]
-fn input_grad_fixed<const W: usize>(g: &[f32], wt: &[f32], x: &[f32], n: usize, relu: bool, gi: &mut [f32]) {
-    input_grad_fixed_cols::<W>(g, wt, x, n, W, relu, gi);
-}
-
-/// [`input_grad`] over weight rows `W` wide (output-major, `W ≥ n_in`): the same sums in
-/// the same order as the general loop, with accumulators of a fixed length so that they
-/// stay in registers. With the layer's run-time width each fused multiply-add loaded and
-/// stored its accumulator (issue #16). Only the first `n_in` sums are kept.
-#[inline(always)]
-fn input_grad_fixed_cols<const W: usize>(
+fn input_grad_rows<const W: usize>(
     g: &[f32],
     wt: &[f32],
     x: &[f32],
@@ -334,14 +302,7 @@ fn backward_fma(net: &Mlp, dy: &[f32], cache: &mut Cache, grads: Option<&mut Gra
 
 /// Whether the AVX2+FMA build is used on this machine (std caches the CPU check).
 pub fn fma_enabled() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::cpu::has_avx2_fma()
 }
 
 /// Whether [`forward`] and [`backward`] take `net` (else the caller uses the reference).

@@ -92,6 +92,11 @@ impl Quadrotor {
         self.inertia
     }
 
+    /// Its reciprocals, as the dynamics multiply by them (`vehicle::lanes` uses the same).
+    pub(super) fn inv_inertia(&self) -> Vec3 {
+        self.inv_inertia
+    }
+
     /// Eq. (3) and (4): derivative of the state for steady-state rotor targets `rpm_ss`.
     ///
     /// - ṗ = v

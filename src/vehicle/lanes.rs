@@ -50,20 +50,18 @@ impl LaneModel {
             mass: p.body.mass_kg,
             g: p.body.gravity_mps2,
             inertia: [j.x, j.y, j.z],
-            // As Quadrotor::new computes them.
-            inv_inertia: [1.0 / j.x, 1.0 / j.y, 1.0 / j.z],
+            inv_inertia: {
+                let k = model.inv_inertia();
+                [k.x, k.y, k.z]
+            },
             tm: p.motor.time_constant_s,
         }
-    }
-
-    /// The model these constants are of.
-    pub fn model(&self) -> &Quadrotor {
-        &self.model
     }
 }
 
 /// [`Quadrotor::step`] of `states[l]` with `rpm_ss[l]` for every lane `l`, bitwise the same
-/// results (the states are read where they are: no copy in). `portable` forces the one-at-a-time path (tests and benchmarks compare the two).
+/// results (the states are read where they are: no copy in). `portable` forces the
+/// one-at-a-time path (tests and benchmarks compare the two).
 #[allow(unsafe_code)]
 pub fn step_lanes(
     m: &LaneModel,
@@ -93,6 +91,17 @@ mod avx {
     #[derive(Clone, Copy)]
     struct X(__m256d);
 
+    /// A lane-wise operation of two `X`, one instruction, rounded once per lane.
+    macro_rules! binary {
+        ($name:ident, $op:ident) => {
+            #[target_feature(enable = "avx")]
+            #[inline]
+            fn $name(self, o: X) -> X {
+                X($op(self.0, o.0))
+            }
+        };
+    }
+
     impl X {
         #[target_feature(enable = "avx")]
         #[inline]
@@ -116,26 +125,10 @@ mod avx {
                 _mm_cvtsd_f64(_mm_unpackhi_pd(hi, hi)),
             ]
         }
-        #[target_feature(enable = "avx")]
-        #[inline]
-        fn add(self, o: X) -> X {
-            X(_mm256_add_pd(self.0, o.0))
-        }
-        #[target_feature(enable = "avx")]
-        #[inline]
-        fn sub(self, o: X) -> X {
-            X(_mm256_sub_pd(self.0, o.0))
-        }
-        #[target_feature(enable = "avx")]
-        #[inline]
-        fn mul(self, o: X) -> X {
-            X(_mm256_mul_pd(self.0, o.0))
-        }
-        #[target_feature(enable = "avx")]
-        #[inline]
-        fn div(self, o: X) -> X {
-            X(_mm256_div_pd(self.0, o.0))
-        }
+        binary!(add, _mm256_add_pd);
+        binary!(sub, _mm256_sub_pd);
+        binary!(mul, _mm256_mul_pd);
+        binary!(div, _mm256_div_pd);
         #[target_feature(enable = "avx")]
         #[inline]
         fn muls(self, k: f64) -> X {

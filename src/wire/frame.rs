@@ -95,22 +95,11 @@ pub fn encode_unknown_command_ack(
     payload[8] = uc.header.system_id as u8;
     payload[9] = uc.header.component_id;
     let len = payload.iter().rposition(|b| *b != 0).map_or(1, |k| k + 1);
-    let id = COMMAND_ACK_ID.to_le_bytes();
-    let mut b = vec![
-        STX_V2,
-        len as u8,
-        u8::from(signing.is_some()),
-        0,
-        header.sequence,
-        header.system_id as u8,
-        header.component_id,
-        id[0],
-        id[1],
-        id[2],
-    ];
-    b.extend_from_slice(&payload[..len]);
-    let crc = crc::frame_crc(&b[1..], Msg::extra_crc(COMMAND_ACK_ID));
-    b.extend_from_slice(&crc.to_le_bytes());
+    let mut b = Vec::new();
+    push_v2(&mut b, header, header.system_id as u8, u8::from(signing.is_some()), COMMAND_ACK_ID, |buf| {
+        buf[..len].copy_from_slice(&payload[..len]);
+        len
+    });
     match signing {
         Some(sg) => {
             b.extend_from_slice(&[0u8; SIGNATURE_LEN]);
@@ -343,21 +332,31 @@ pub fn encode_v2_into(header: MavHeader, msg: &Msg, out: &mut Vec<u8>) {
         out.extend_from_slice(raw.raw_bytes());
         return;
     };
-    let id = msg.message_id();
+    push_v2(out, header, sys, 0, msg.message_id(), |buf| msg.ser(MavlinkVersion::V2, buf));
+}
+
+/// Appends one MAVLink 2 frame to `out`: the header, the payload that `write` puts into
+/// the buffer it is given (returning its length, trailing zeros already dropped), and the
+/// checksum over both. A signature, when `incompat` says one follows, is the caller's.
+fn push_v2(
+    out: &mut Vec<u8>,
+    header: MavHeader,
+    sys: u8,
+    incompat: u8,
+    id: u32,
+    write: impl FnOnce(&mut [u8]) -> usize,
+) {
     let idb = id.to_le_bytes();
     let start = out.len();
-    out.extend_from_slice(&[STX_V2, 0, 0, 0, header.sequence, sys, header.component_id, idb[0], idb[1], idb[2]]);
+    out.extend_from_slice(&[STX_V2, 0, incompat, 0, header.sequence, sys, header.component_id, idb[0], idb[1], idb[2]]);
     let body = out.len();
-    out.resize(body + MAX_PAYLOAD_LEN, 0);
-    let len = msg.ser(MavlinkVersion::V2, &mut out[body..]);
+    out.resize(body + mavlink_core::consts::MAX_PAYLOAD_LEN, 0);
+    let len = write(&mut out[body..]);
     out.truncate(body + len);
     out[start + 1] = len as u8;
     let crc = crc::frame_crc(&out[start + 1..], Msg::extra_crc(id));
     out.extend_from_slice(&crc.to_le_bytes());
 }
-
-/// The longest MAVLink 2 payload.
-const MAX_PAYLOAD_LEN: usize = 255;
 
 #[cfg(test)]
 mod tests {
