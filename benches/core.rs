@@ -144,13 +144,9 @@ fn main() {
     bench("odd actor, 2 states interleaved (4 evaluations)", 31, 50_000, || {
         black_box(odd.eval_n([black_box(&x[..]), black_box(&x2[..])]));
     });
-    let mut lanes = [[0f32; fieldpilot::nn::lanes::MAX_IN]; 4];
-    for (k, l) in lanes.iter_mut().enumerate() {
-        l[..6].copy_from_slice(if k % 2 == 0 { &x } else { &x2 });
-    }
     let mut ys = [0f32; 4];
     bench("the same 4 interleaved, portable build", 31, 50_000, || {
-        fieldpilot::nn::lanes::forward_lanes_portable(black_box(&actor), black_box(&lanes), &mut ys);
+        fieldpilot::nn::lanes::forward_lanes_portable(black_box(&actor), &[black_box(&x), black_box(&x2)], true, &mut ys);
         black_box(&ys);
     });
     println!("  (AVX build in use: {})", fieldpilot::nn::lanes::avx_enabled());

@@ -13,16 +13,17 @@
 //! CPU and whether or not the AVX build below is taken (`nn::tests` check both).
 //!
 //! The hidden layers are computed two inputs at a time (64 accumulators: 8 AVX or 16 SSE
-//! registers); the output layer for all of them together, one lane per input.
+//! registers), and the output layer's two chains of each pair side by side; the pairs'
+//! work is independent, so the CPU overlaps one pair's output chains with the next pair's
+//! hidden layers. An odd actor's `net(−s)` is paired with its `net(s)`.
 
 use super::{Layer, Mlp, OutputActivation};
 
 /// The hidden width of the fast path.
 pub(super) const H: usize = 32;
-/// The most evaluations one call takes (the angular net's three axes at ±s is six).
+/// The most evaluations [`super::Policy::eval_n`] interleaves in one call (the angular
+/// net's three axes at ±s is six).
 pub const MAX_LANES: usize = 12;
-/// [`MAX_LANES`] rounded up to whole AVX registers.
-const LANES_PAD: usize = 16;
 /// The widest input of the fast path.
 pub const MAX_IN: usize = 16;
 
@@ -52,32 +53,60 @@ fn hidden_pair(l: &Layer, x0: &[f32], x1: &[f32]) -> ([f32; H], [f32; H]) {
     (a0, a1)
 }
 
-/// The whole net for `xs.len()` inputs (each `inputs()` wide, at most [`MAX_LANES`]).
+/// Writes a pair's second hidden layer into lanes `la` and `lb` of the unit-major `h2`.
 #[inline(always)]
-fn forward_lanes_body(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    let n = xs.len();
-    let (l0, l1, l2) = (&net.layers[0], &net.layers[1], &net.layers[2]);
-    // The second hidden layer's outputs unit-major (h2[i][lane]), so that the output layer
-    // below runs across the lanes in registers.
-    let mut h2 = [[0f32; LANES_PAD]; H];
-    let mut k = 0;
-    while k < n {
-        // An odd count: the last input is paired with itself and the copy dropped.
-        let j = if k + 1 < n { k + 1 } else { k };
-        let (a, b) = hidden_pair(l0, &xs[k], &xs[j]);
-        let (a, b) = hidden_pair(l1, &a, &b);
-        for i in 0..H {
-            h2[i][k] = a[i];
-            h2[i][j] = b[i];
-        }
-        k += 2;
+fn store<const P: usize>(h2: &mut [[f32; P]; H], (a, b): ([f32; H], [f32; H]), la: usize, lb: usize) {
+    for i in 0..H {
+        h2[i][la] = a[i];
+        h2[i][lb] = b[i];
     }
+}
+
+/// The whole net for each input of `xs` (each `inputs()` wide), and when `mirrored` for
+/// its negation too: `ys[k] = net(xs[k])`, or `ys[2k] = net(xs[k])` and
+/// `ys[2k + 1] = net(−xs[k])`. At most eight evaluations take the 8-lane output layer.
+#[inline(always)]
+fn forward_lanes_body(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    let n = if mirrored { 2 * xs.len() } else { xs.len() };
+    if n <= 8 { forward_padded::<8>(net, xs, mirrored, ys) } else { forward_padded::<16>(net, xs, mirrored, ys) }
+}
+
+/// [`forward_lanes_body`] with the output layer `P` lanes wide (whole AVX registers).
+#[inline(always)]
+fn forward_padded<const P: usize>(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    let (l0, l1, l2) = (&net.layers[0], &net.layers[1], &net.layers[2]);
+    let n_in = l0.inputs;
+    // The second hidden layer's outputs unit-major (h2[i][lane]), so that the output layer
+    // below runs across the lanes in registers. `P` = 8 for the shipped calls: 1 KiB to
+    // clear, where 16 lanes' 2 KiB took glibc's `rep stosb` path (7 % of a control step).
+    let mut h2 = [[0f32; P]; H];
+    let mut neg = [0f32; MAX_IN];
+    let mut pairs = 0;
+    if mirrored {
+        for x in xs {
+            for (d, v) in neg[..n_in].iter_mut().zip(x.iter()) {
+                *d = -v;
+            }
+            let (a, b) = hidden_pair(l0, x, &neg[..n_in]);
+            store(&mut h2, hidden_pair(l1, &a, &b), pairs, pairs + 1);
+            pairs += 2;
+        }
+    } else {
+        for two in xs.chunks(2) {
+            // An odd count: the last input is paired with itself and the copy dropped.
+            let j = two.len() - 1;
+            let (a, b) = hidden_pair(l0, two[0], two[j]);
+            store(&mut h2, hidden_pair(l1, &a, &b), pairs, pairs + j);
+            pairs += 2;
+        }
+    }
+    let n = if mirrored { 2 * xs.len() } else { xs.len() };
     // Output layer: one 32-long chain per input, all of them side by side in the lanes of
     // `acc` (the padding lanes see zeros and are dropped). With the accumulators indexed
     // by the run-time count they lived in memory, and each add waited for the store of the
     // one before: 27 % of this kernel's perf samples sat on those stores (issue #16).
     let w: &[f32; H] = l2.w[..H].try_into().expect("output layer checked by fits()");
-    let mut acc = [l2.b[0]; LANES_PAD];
+    let mut acc = [l2.b[0]; P];
     for (hi, wi) in h2.iter().zip(w) {
         for (a, h) in acc.iter_mut().zip(hi) {
             *a += h * wi;
@@ -95,22 +124,28 @@ fn forward_lanes_body(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
 /// FMA: the body has no fused multiply-add to offer, and contracting would change bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-fn forward_lanes_avx(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    forward_lanes_body(net, xs, ys);
+fn forward_lanes_avx(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    forward_lanes_body(net, xs, mirrored, ys);
 }
 
 /// Which build runs: the AVX one where the CPU has it (std caches the CPU check).
 #[allow(unsafe_code)]
-pub fn forward_lanes(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    debug_assert!(fits(net) && xs.len() <= MAX_LANES && ys.len() >= xs.len());
+///
+/// `ys[k] = net(xs[k])`, or with `mirrored` `ys[2k] = net(xs[k])` and
+/// `ys[2k + 1] = net(−xs[k])` (an odd actor's two evaluations); every `xs[k]` is
+/// `net.inputs()` wide.
+pub fn forward_lanes(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    assert!(fits(net), "forward_lanes: the net does not have the n → 32 → 32 → 1 shape");
+    assert!(xs.iter().all(|x| x.len() == net.inputs()), "forward_lanes: an input of the wrong width");
+    assert!(ys.len() >= if mirrored { 2 * xs.len() } else { xs.len() }, "forward_lanes: output too short");
     #[cfg(target_arch = "x86_64")]
     if avx_enabled() {
         // SAFETY: the CPU supports AVX (checked at run time just above); the function
         // is otherwise ordinary safe code.
-        unsafe { forward_lanes_avx(net, xs, ys) };
+        unsafe { forward_lanes_avx(net, xs, mirrored, ys) };
         return;
     }
-    forward_lanes_portable(net, xs, ys);
+    forward_lanes_portable(net, xs, mirrored, ys);
 }
 
 /// Whether the AVX build is used on this machine.
@@ -120,6 +155,6 @@ pub fn avx_enabled() -> bool {
 
 /// The portable build (SSE2 on x86-64), whatever the CPU; also what tests and benchmarks
 /// compare the AVX build with.
-pub fn forward_lanes_portable(net: &Mlp, xs: &[[f32; MAX_IN]], ys: &mut [f32]) {
-    forward_lanes_body(net, xs, ys);
+pub fn forward_lanes_portable(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    forward_lanes_body(net, xs, mirrored, ys);
 }

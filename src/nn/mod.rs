@@ -41,25 +41,16 @@ impl Policy {
     }
 
     /// μ(s) for `K` states of a single-output policy in one interleaved pass
-    /// ([`lanes`]); each result is bitwise [`Self::eval1`] of its state.
+    /// ([`lanes`]); each result is bitwise [`eval_single`] of its state.
     pub fn eval_n<const K: usize>(&self, xs: [&[f32]; K]) -> [f32; K] {
         let lanes_needed = if self.odd { 2 * K } else { K };
         let n_in = self.net.inputs();
         if !lanes::fits(&self.net) || lanes_needed > lanes::MAX_LANES || xs.iter().any(|x| x.len() != n_in) {
             return xs.map(|x| eval_single(&self.net, self.odd, x));
         }
-        let mut buf = [[0f32; lanes::MAX_IN]; lanes::MAX_LANES];
-        for (k, x) in xs.iter().enumerate() {
-            buf[k][..n_in].copy_from_slice(x);
-            if self.odd {
-                for (d, v) in buf[K + k][..n_in].iter_mut().zip(x.iter()) {
-                    *d = -v;
-                }
-            }
-        }
         let mut ys = [0f32; lanes::MAX_LANES];
-        lanes::forward_lanes(&self.net, &buf[..lanes_needed], &mut ys);
-        std::array::from_fn(|k| if self.odd { 0.5 * (ys[k] - ys[K + k]) } else { ys[k] })
+        lanes::forward_lanes(&self.net, &xs, self.odd, &mut ys);
+        std::array::from_fn(|k| if self.odd { 0.5 * (ys[2 * k] - ys[2 * k + 1]) } else { ys[k] })
     }
 
     /// Input width.

@@ -229,14 +229,23 @@ fn interleaved_inference_is_bitwise_the_one_at_a_time_path() {
             assert_eq!(got3[..], want[..3]);
             assert_eq!(got6[..], want[..6]);
             // The portable build gives the same bits as whatever build the CPU runs.
-            let mut buf = [[0f32; lanes::MAX_IN]; 5];
-            for (b, x) in buf.iter_mut().zip(&xs) {
-                b[..n_in].copy_from_slice(x);
-            }
+            let five: Vec<&[f32]> = xs[..5].iter().map(Vec::as_slice).collect();
             let (mut a, mut b) = ([0f32; 5], [0f32; 5]);
-            lanes::forward_lanes(&p.net, &buf, &mut a);
-            lanes::forward_lanes_portable(&p.net, &buf, &mut b);
+            lanes::forward_lanes(&p.net, &five, false, &mut a);
+            lanes::forward_lanes_portable(&p.net, &five, false, &mut b);
             assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+            // Mirrored: net(x) and net(−x) side by side, in both builds.
+            let (mut m, mut mp) = ([0f32; 6], [0f32; 6]);
+            lanes::forward_lanes(&p.net, &five[..3], true, &mut m);
+            lanes::forward_lanes_portable(&p.net, &five[..3], true, &mut mp);
+            assert_eq!(m.map(f32::to_bits), mp.map(f32::to_bits));
+            for k in 0..3 {
+                let neg: Vec<f32> = xs[k].iter().map(|v| -v).collect();
+                let (mut y, mut yn) = ([0f32], [0f32]);
+                p.net.forward_one(&xs[k], &mut y);
+                p.net.forward_one(&neg, &mut yn);
+                assert_eq!((m[2 * k].to_bits(), m[2 * k + 1].to_bits()), (y[0].to_bits(), yn[0].to_bits()));
+            }
             let mut one = [0f32];
             p.net.forward_one(&xs[4], &mut one);
             assert_eq!(a[4].to_bits(), one[0].to_bits());

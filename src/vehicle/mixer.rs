@@ -23,6 +23,9 @@ pub struct Wrench {
 pub struct Mixer {
     matrix: Matrix4<f64>,
     inverse: Matrix4<f64>,
+    /// `inverse · [1, 0, 0, 0]ᵀ`: squared speeds per newton of pure thrust, computed once
+    /// (by the same product [`Self::allocate`] used to compute on every call).
+    thrust_col: Vector4<f64>,
 }
 
 impl Mixer {
@@ -52,7 +55,8 @@ impl Mixer {
         if !inverse.iter().all(|v| v.is_finite()) {
             return Err(ConfigError("motors: the mixer inverse is not finite".into()));
         }
-        Ok(Self { matrix, inverse })
+        let thrust_col = inverse * Vector4::new(1.0, 0.0, 0.0, 0.0);
+        Ok(Self { matrix, inverse, thrust_col })
     }
 
     /// The matrix M of Eq. (5) (rows f, τ^φ, τ^θ, τ^ψ; columns Ω₁²…Ω₄²).
@@ -90,25 +94,28 @@ impl Mixer {
         let (lo, hi) = (rpm_min * rpm_min, rpm_max * rpm_max);
         let col = |v: Vector4<f64>| self.inverse * v;
         // Squared speeds per newton of pure thrust (every entry > 0 for a real airframe).
-        let thrust_col = col(Vector4::new(1.0, 0.0, 0.0, 0.0));
+        let thrust_col = self.thrust_col;
         let (f_lo, f_hi) = thrust_range(&thrust_col, lo, hi);
         let f = w.thrust_n.clamp(f_lo, f_hi);
         let base = thrust_col * f;
         let rp = col(Vector4::new(0.0, w.torque_nm.x, w.torque_nm.y, 0.0));
-        // Largest torque scale for which some thrust shift fits (bisection on a monotone test).
-        let fits = |k: f64| shift_interval(&(base + rp * k), &thrust_col, lo, hi).is_some();
-        let k = if fits(1.0) {
-            1.0
-        } else {
-            let (mut a, mut b) = (0.0, 1.0);
-            for _ in 0..40 {
-                let m = 0.5 * (a + b);
-                if fits(m) { a = m } else { b = m }
+        // Largest torque scale for which some thrust shift fits (bisection on a monotone
+        // test); the full torque (k = 1, `rp · 1` is `rp`), the common case, is tested once.
+        let full = base + rp;
+        let (u, shift) = match shift_interval(&full, &thrust_col, lo, hi) {
+            Some(iv) => (full, Some(iv)),
+            None => {
+                let fits = |k: f64| shift_interval(&(base + rp * k), &thrust_col, lo, hi).is_some();
+                let (mut a, mut b) = (0.0, 1.0);
+                for _ in 0..40 {
+                    let m = 0.5 * (a + b);
+                    if fits(m) { a = m } else { b = m }
+                }
+                let u = base + rp * a;
+                (u, shift_interval(&u, &thrust_col, lo, hi))
             }
-            a
         };
-        let u = base + rp * k;
-        let with_rp = match shift_interval(&u, &thrust_col, lo, hi) {
+        let with_rp = match shift {
             Some((d0, d1)) => u + thrust_col * (0.0f64).clamp(d0, d1),
             None => u,
         };
