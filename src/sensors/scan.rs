@@ -196,13 +196,27 @@ pub fn scan(
     // Every obstacle at this height: (distance to centre, centre bearing in world, radius)
     // for the exact range, and a cheap bound for skipping the sectors it surely misses.
     let mut circles: Vec<Circle> = Vec::with_capacity(world.cylinders.len() + others.len());
+    // Without range noise, an obstacle whose nearest surface is beyond the maximum range
+    // (by 1 µm, far above the rounding of either side) cannot change any sector: its
+    // ranges all encode as "nothing in range", and noise is the one draw that depends on
+    // whether something is. Dropped before the trigonometry (issue #16: the scan of a
+    // 15-cylinder world with a 2 m sensor computed four libm calls for every cylinder).
+    let cull = cfg.noise_std_m == 0.0;
+    let beyond = |dx: f64, dy: f64, r: f64| {
+        let reach = cfg.max_distance_m + r + 1e-6;
+        cull && dx * dx + dy * dy > reach * reach
+    };
     for c in &world.cylinders {
-        if p.z >= floor && p.z <= floor + c.height_m {
-            circles.push(Circle::new(c.x_m - p.x, c.y_m - p.y, c.radius_m, half));
+        let (dx, dy) = (c.x_m - p.x, c.y_m - p.y);
+        if p.z >= floor && p.z <= floor + c.height_m && !beyond(dx, dy, c.radius_m) {
+            circles.push(Circle::new(dx, dy, c.radius_m, half));
         }
     }
     for o in others {
-        circles.push(Circle::new(o.position_m.x - p.x, o.position_m.y - p.y, o.radius_m, half));
+        let (dx, dy) = (o.position_m.x - p.x, o.position_m.y - p.y);
+        if !beyond(dx, dy, o.radius_m) {
+            circles.push(Circle::new(dx, dy, o.radius_m, half));
+        }
     }
     let min_cm = (cfg.min_distance_m * 100.0 + 1e-6).floor() as u16;
     let max_cm = (cfg.max_distance_m * 100.0 + 1e-6).floor() as u16;
@@ -324,8 +338,8 @@ mod tests {
         assert!(ScanConfig { dropout_probability: f64::NAN, ..ScanConfig::default() }.validate().is_err());
     }
 
-    /// The scan as it was before the sector bound (issue #16): every sector against every
-    /// circle with wrap_pi, sin and cos. The fast scan must give the same bytes and draw the
+    /// The scan as it was before the sector bound and the range cull (issue #16): every
+    /// sector against every circle with wrap_pi, sin and cos. The fast scan must give the same bytes and draw the
     /// same random numbers.
     fn scan_reference(
         world: &World,

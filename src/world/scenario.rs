@@ -97,7 +97,7 @@ pub fn forest(p: &ForestParams, seed: u64, tag: &str) -> Result<Vec<Cylinder>, G
                     radius_m: radius,
                     height_m: p.height_m,
                 };
-                if placed.iter().all(|o| surface_gap(&c, o) >= p.d_min_m) {
+                if placed.iter().all(|o| gap_at_least(&c, o, p.d_min_m)) {
                     found = Some(c);
                     break;
                 }
@@ -110,6 +110,27 @@ pub fn forest(p: &ForestParams, seed: u64, tag: &str) -> Result<Vec<Cylinder>, G
         return Ok(placed);
     }
     Err(err("rejection sampling gave up; lower N or d_min"))
+}
+
+/// `surface_gap(a, b) >= d_min`, decided without the `hypot` when the squared centre
+/// distance is clear of the threshold by 1 µm either way (the rounding of either side is
+/// below 1e-12 m at any distance a world holds), exactly as the full test otherwise: the
+/// forest's rejection sampling compares every candidate with every placed cylinder, and
+/// the `hypot`s were 4 % of a Table 2 run (issue #16).
+fn gap_at_least(a: &Cylinder, b: &Cylinder, d_min: f64) -> bool {
+    let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+    let need = d_min + a.radius_m + b.radius_m;
+    let d2 = dx * dx + dy * dy;
+    const MARGIN_M: f64 = 1e-6;
+    if d2.is_finite() && need.is_finite() {
+        if d2 > (need + MARGIN_M) * (need + MARGIN_M) {
+            return true;
+        }
+        if need > MARGIN_M && d2 < (need - MARGIN_M) * (need - MARGIN_M) {
+            return false;
+        }
+    }
+    surface_gap(a, b) >= d_min
 }
 
 /// Surface-to-surface horizontal gap of two cylinders (m), with portable arithmetic.
@@ -211,6 +232,27 @@ pub fn single_agent(seed: u64) -> Result<World, GenerationError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        // Issue #16: the forest's gap test without the hypot decides as the full test does,
+        // at random and at a hair's breadth (down to 1e-12 m) on either side of d_min.
+        #[test]
+        fn the_quick_gap_test_decides_as_the_full_one(
+            a in (-12.0..12.0f64, -12.0..12.0f64, 0.05..1.0f64),
+            rb in 0.05..1.0f64,
+            angle in 0.0..std::f64::consts::TAU,
+            d_min in 0.0..2.0f64,
+            off in proptest::sample::select(vec![0.0, 1e-12, -1e-12, 1e-9, -1e-9, 9e-7, -9e-7, 1.1e-6, -1.1e-6, 1e-3, -1e-3, 3.0]),
+            far in 0.0..20.0f64,
+        ) {
+            let ca = Cylinder { x_m: a.0, y_m: a.1, radius_m: a.2, height_m: 2.0 };
+            for dist in [d_min + a.2 + rb + off, far] {
+                let cb = Cylinder { x_m: a.0 + dist * angle.cos(), y_m: a.1 + dist * angle.sin(), radius_m: rb, height_m: 2.0 };
+                proptest::prop_assert_eq!(gap_at_least(&ca, &cb, d_min), surface_gap(&ca, &cb) >= d_min);
+                proptest::prop_assert_eq!(gap_at_least(&cb, &ca, d_min), surface_gap(&cb, &ca) >= d_min);
+            }
+        }
+    }
 
     fn check(cyl: &[Cylinder], p: &ForestParams) {
         assert_eq!(cyl.len(), p.count);
