@@ -261,9 +261,11 @@ impl Td3 {
 
     fn concat(x: &mut Vec<f32>, s: &[f32], a: &[f32], sd: usize, ad: usize, n: usize) {
         x.clear();
-        for k in 0..n {
-            x.extend_from_slice(&s[k * sd..(k + 1) * sd]);
-            x.extend_from_slice(&a[k * ad..(k + 1) * ad]);
+        x.resize(n * (sd + ad), 0.0);
+        for (k, row) in x.chunks_exact_mut(sd + ad).enumerate() {
+            let (xs, xa) = row.split_at_mut(sd);
+            copy_row(xs, &s[k * sd..(k + 1) * sd]);
+            copy_row(xa, &a[k * ad..(k + 1) * ad]);
         }
     }
 
@@ -277,16 +279,17 @@ impl Td3 {
         for _ in 0..n {
             self.idx.push((self.rng.next_u64() % buf.len() as u64) as usize);
         }
-        self.bs.clear();
-        self.ba.clear();
+        for (v, len) in [(&mut self.bs, sd), (&mut self.ba, ad), (&mut self.bs2, sd)] {
+            v.clear();
+            v.resize(n * len, 0.0);
+        }
         self.br.clear();
-        self.bs2.clear();
         self.bd.clear();
-        for &k in &self.idx {
-            self.bs.extend_from_slice(&buf.s[k * sd..(k + 1) * sd]);
-            self.ba.extend_from_slice(&buf.a[k * ad..(k + 1) * ad]);
+        for (j, &k) in self.idx.iter().enumerate() {
+            copy_row(&mut self.bs[j * sd..(j + 1) * sd], &buf.s[k * sd..(k + 1) * sd]);
+            copy_row(&mut self.ba[j * ad..(j + 1) * ad], &buf.a[k * ad..(k + 1) * ad]);
             self.br.push(buf.r[k]);
-            self.bs2.extend_from_slice(&buf.s2[k * sd..(k + 1) * sd]);
+            copy_row(&mut self.bs2[j * sd..(j + 1) * sd], &buf.s2[k * sd..(k + 1) * sd]);
             self.bd.push(buf.terminated[k]);
         }
         // Eq. (7): target action with clipped Gaussian smoothing noise.
@@ -355,6 +358,26 @@ impl Td3 {
         }
         loss
     }
+}
+
+/// `dst.copy_from_slice(src)` for the short rows of a mini-batch (a state, an action)
+/// without a call into libc: with the length unknown at compile time every row was a
+/// `memcpy` call of 4–28 bytes, thousands per update (11 % of a TD3 update's profile,
+/// issue #16). The widths the networks have are copied as fixed-size arrays.
+#[inline(always)]
+fn copy_row(dst: &mut [f32], src: &[f32]) {
+    macro_rules! fixed {
+        ($($n:literal)*) => {
+            match src.len() {
+                $($n => {
+                    let d: &mut [f32; $n] = dst.try_into().expect("row lengths agree");
+                    *d = src.try_into().expect("matched length");
+                })*
+                _ => dst.copy_from_slice(src),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8 9 10 11 12);
 }
 
 #[cfg(test)]
