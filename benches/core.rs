@@ -146,7 +146,12 @@ fn main() {
     });
     let mut ys = [0f32; 4];
     bench("the same 4 interleaved, portable build", 31, 50_000, || {
-        fieldpilot::nn::lanes::forward_lanes_portable(black_box(&actor), &[black_box(&x), black_box(&x2)], true, &mut ys);
+        fieldpilot::nn::lanes::forward_lanes_portable(
+            black_box(&actor),
+            &[black_box(&x), black_box(&x2)],
+            true,
+            &mut ys,
+        );
         black_box(&ys);
     });
     println!("  (AVX build in use: {})", fieldpilot::nn::lanes::avx_enabled());
