@@ -13,16 +13,15 @@
 //! CPU and whether or not the AVX build below is taken (`nn::tests` check both).
 //!
 //! The hidden layers are computed two inputs at a time (64 accumulators: 8 AVX or 16 SSE
-//! registers), and the output layer's two chains of each pair side by side; the pairs'
-//! work is independent, so the CPU overlaps one pair's output chains with the next pair's
-//! hidden layers. An odd actor's `net(−s)` is paired with its `net(s)`.
+//! registers); the output layer for all of them together, one lane per evaluation. An odd
+//! actor's `net(−s)` is computed beside its `net(s)`, the negation done here rather than
+//! in a copy of the input.
 
 use super::{Layer, Mlp, OutputActivation};
 
 /// The hidden width of the fast path.
 pub(super) const H: usize = 32;
-/// The most evaluations [`super::Policy::eval_n`] interleaves in one call (the angular
-/// net's three axes at ±s is six).
+/// The most evaluations one call takes (the angular net's three axes at ±s is six).
 pub const MAX_LANES: usize = 12;
 /// The widest input of the fast path.
 pub const MAX_IN: usize = 16;
@@ -67,13 +66,18 @@ fn store<const P: usize>(h2: &mut [[f32; P]; H], (a, b): ([f32; H], [f32; H]), l
 /// `ys[2k + 1] = net(−xs[k])`. At most eight evaluations take the 8-lane output layer.
 #[inline(always)]
 fn forward_lanes_body(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
-    let n = if mirrored { 2 * xs.len() } else { xs.len() };
-    if n <= 8 { forward_padded::<8>(net, xs, mirrored, ys) } else { forward_padded::<16>(net, xs, mirrored, ys) }
+    let n = lanes_of(xs, mirrored);
+    if n <= 8 { forward_padded::<8>(net, xs, mirrored, n, ys) } else { forward_padded::<16>(net, xs, mirrored, n, ys) }
+}
+
+/// Evaluations a call makes.
+fn lanes_of(xs: &[&[f32]], mirrored: bool) -> usize {
+    if mirrored { 2 * xs.len() } else { xs.len() }
 }
 
 /// [`forward_lanes_body`] with the output layer `P` lanes wide (whole AVX registers).
 #[inline(always)]
-fn forward_padded<const P: usize>(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+fn forward_padded<const P: usize>(net: &Mlp, xs: &[&[f32]], mirrored: bool, n: usize, ys: &mut [f32]) {
     let (l0, l1, l2) = (&net.layers[0], &net.layers[1], &net.layers[2]);
     let n_in = l0.inputs;
     // The second hidden layer's outputs unit-major (h2[i][lane]), so that the output layer
@@ -100,7 +104,6 @@ fn forward_padded<const P: usize>(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: 
             pairs += 2;
         }
     }
-    let n = if mirrored { 2 * xs.len() } else { xs.len() };
     // Output layer: one 32-long chain per input, all of them side by side in the lanes of
     // `acc` (the padding lanes see zeros and are dropped). With the accumulators indexed
     // by the run-time count they lived in memory, and each add waited for the store of the
@@ -128,16 +131,16 @@ fn forward_lanes_avx(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
     forward_lanes_body(net, xs, mirrored, ys);
 }
 
-/// Which build runs: the AVX one where the CPU has it (std caches the CPU check).
-#[allow(unsafe_code)]
-///
 /// `ys[k] = net(xs[k])`, or with `mirrored` `ys[2k] = net(xs[k])` and
-/// `ys[2k + 1] = net(−xs[k])` (an odd actor's two evaluations); every `xs[k]` is
-/// `net.inputs()` wide.
+/// `ys[2k + 1] = net(−xs[k])` (an odd actor's two evaluations), for a net that [`fits`],
+/// inputs `net.inputs()` wide and at most [`MAX_LANES`] evaluations. Which build runs: the
+/// AVX one where the CPU has it (std caches the CPU check).
+///
+/// # Panics
+/// When the call breaks one of those conditions or `ys` is too short.
+#[allow(unsafe_code)]
 pub fn forward_lanes(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
-    assert!(fits(net), "forward_lanes: the net does not have the n → 32 → 32 → 1 shape");
-    assert!(xs.iter().all(|x| x.len() == net.inputs()), "forward_lanes: an input of the wrong width");
-    assert!(ys.len() >= if mirrored { 2 * xs.len() } else { xs.len() }, "forward_lanes: output too short");
+    check_call(net, xs, mirrored, ys);
     #[cfg(target_arch = "x86_64")]
     if avx_enabled() {
         // SAFETY: the CPU supports AVX (checked at run time just above); the function
@@ -145,7 +148,7 @@ pub fn forward_lanes(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
         unsafe { forward_lanes_avx(net, xs, mirrored, ys) };
         return;
     }
-    forward_lanes_portable(net, xs, mirrored, ys);
+    forward_lanes_body(net, xs, mirrored, ys);
 }
 
 /// Whether the AVX build is used on this machine.
@@ -153,8 +156,19 @@ pub fn avx_enabled() -> bool {
     crate::cpu::has_avx()
 }
 
-/// The portable build (SSE2 on x86-64), whatever the CPU; also what tests and benchmarks
-/// compare the AVX build with.
+/// The portable build (SSE2 on x86-64) of [`forward_lanes`], whatever the CPU; also what
+/// tests and benchmarks compare the AVX build with.
+///
+/// # Panics
+/// As [`forward_lanes`].
 pub fn forward_lanes_portable(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &mut [f32]) {
+    check_call(net, xs, mirrored, ys);
     forward_lanes_body(net, xs, mirrored, ys);
+}
+
+fn check_call(net: &Mlp, xs: &[&[f32]], mirrored: bool, ys: &[f32]) {
+    let n = lanes_of(xs, mirrored);
+    assert!(fits(net), "forward_lanes: the net does not have the n → 32 → 32 → 1 shape");
+    assert!(xs.iter().all(|x| x.len() == net.inputs()), "forward_lanes: an input of the wrong width");
+    assert!(n <= MAX_LANES && ys.len() >= n, "forward_lanes: {n} evaluations, at most {MAX_LANES}, into {}", ys.len());
 }
