@@ -252,10 +252,17 @@ fn backward_body(net: &Mlp, dy: &[f32], cache: &mut Cache, grads: Option<&mut Gr
             db[0] += sb;
         }
         // dL/d(pre-activation of layer 1) = g3 · w2, through layer 1's ReLU.
+        // The product is taken in every lane and then selected (the same values as taking it
+        // only where the unit is active): written as a branch per element, the compiler kept
+        // the branches, scalar and mispredicted on the ReLU's random pattern: half of this
+        // function's perf samples (issue #16).
         let gb2 = &mut g2[..m * H];
         for ((out, &gv), xrow) in gb2.chunks_exact_mut(H).zip(gb3).zip(x2.chunks_exact(H)) {
-            for ((d, w), xv) in out.iter_mut().zip(w2).zip(xrow) {
-                *d = if *xv <= 0.0 { 0.0 } else { gv * w };
+            let out: &mut [f32; H] = out.try_into().expect("chunks_exact(H)");
+            let xrow: &[f32; H] = xrow.try_into().expect("chunks_exact(H)");
+            for o in 0..H {
+                let p = gv * w2[o];
+                out[o] = if xrow[o] <= 0.0 { 0.0 } else { p };
             }
         }
         // Layer 1 (32 → 32).
