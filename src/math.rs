@@ -94,9 +94,35 @@ pub fn surely_beyond(dx: f64, dy: f64, reach: f64) -> bool {
     dx * dx + dy * dy > r * r
 }
 
+/// The other side of [`surely_beyond`]: whether `(dx, dy)` is certainly nearer than
+/// `reach` (`dx² + dy² < (reach (1 − 10⁻⁹))²`), for callers that decide both ways before
+/// the exact test. NaN or infinite inputs give `false`.
+#[inline]
+pub fn surely_within(dx: f64, dy: f64, reach: f64) -> bool {
+    let r = reach * (1.0 - 1e-9);
+    r > 0.0 && dx * dx + dy * dy < r * r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        // The quick distance tests never contradict hypot, at random and a hair's breadth
+        // (down to 1e-12 relative) on either side of the reach.
+        #[test]
+        fn the_quick_distance_tests_agree_with_hypot(
+            angle in 0.0..std::f64::consts::TAU,
+            reach in 1e-3..50.0f64,
+            rel in proptest::sample::select(vec![0.0, 1e-12, -1e-12, 1e-10, -1e-10, 2e-9, -2e-9, 1e-3, -1e-3, 0.5, -0.5]),
+        ) {
+            let d = reach * (1.0 + rel);
+            let (dx, dy) = (d * angle.cos(), d * angle.sin());
+            let h = dx.hypot(dy);
+            if surely_beyond(dx, dy, reach) { proptest::prop_assert!(h > reach, "{h} {reach}"); }
+            if surely_within(dx, dy, reach) { proptest::prop_assert!(h < reach, "{h} {reach}"); }
+        }
+    }
 
     #[test]
     fn eq1_matches_nalgebra_zyx_composition() {

@@ -82,7 +82,8 @@ fn forward_padded<const P: usize>(net: &Mlp, xs: &[&[f32]], mirrored: bool, n: u
     let n_in = l0.inputs;
     // The second hidden layer's outputs unit-major (h2[i][lane]), so that the output layer
     // below runs across the lanes in registers. `P` = 8 for the shipped calls: 1 KiB to
-    // clear, where 16 lanes' 2 KiB took glibc's `rep stosb` path (7 % of a control step).
+    // clear, where 16 lanes' 2 KiB reached glibc's `rep stosb` threshold (2048 bytes here:
+    // `ld.so --list-tunables`), 7 % of the DRL cascade's profile.
     let mut h2 = [[0f32; P]; H];
     let mut neg = [0f32; MAX_IN];
     let mut pairs = 0;

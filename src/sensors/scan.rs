@@ -13,7 +13,7 @@
 
 use super::proximity::Vehicle2d;
 use crate::error::ConfigError;
-use crate::math::{Vec3, wrap_pi};
+use crate::math::{Vec3, surely_beyond, wrap_pi};
 use crate::rng::{ComponentRng, bernoulli, standard_normal};
 use crate::world::World;
 
@@ -196,16 +196,13 @@ pub fn scan(
     // Every obstacle at this height: (distance to centre, centre bearing in world, radius)
     // for the exact range, and a cheap bound for skipping the sectors it surely misses.
     let mut circles: Vec<Circle> = Vec::with_capacity(world.cylinders.len() + others.len());
-    // Without range noise, an obstacle whose nearest surface is beyond the maximum range
-    // (by 1 µm, far above the rounding of either side) cannot change any sector: its
-    // ranges all encode as "nothing in range", and noise is the one draw that depends on
-    // whether something is. Dropped before the trigonometry (issue #16: the scan of a
-    // 15-cylinder world with a 2 m sensor computed four libm calls for every cylinder).
+    // Without range noise, an obstacle whose nearest surface is surely beyond the maximum
+    // range cannot change any sector: its ranges all encode as "nothing in range", and
+    // noise is the one draw that depends on whether something is. Dropped before the
+    // trigonometry (issue #16: the scan of a 15-cylinder world with a 2 m sensor computed
+    // four libm calls for every cylinder).
     let cull = cfg.noise_std_m == 0.0;
-    let beyond = |dx: f64, dy: f64, r: f64| {
-        let reach = cfg.max_distance_m + r + 1e-6;
-        cull && dx * dx + dy * dy > reach * reach
-    };
+    let beyond = |dx: f64, dy: f64, r: f64| cull && surely_beyond(dx, dy, cfg.max_distance_m + r);
     for c in &world.cylinders {
         let (dx, dy) = (c.x_m - p.x, c.y_m - p.y);
         if p.z >= floor && p.z <= floor + c.height_m && !beyond(dx, dy, c.radius_m) {
@@ -339,8 +336,8 @@ mod tests {
     }
 
     /// The scan as it was before the sector bound and the range cull (issue #16): every
-    /// sector against every circle with wrap_pi, sin and cos. The fast scan must give the same bytes and draw the
-    /// same random numbers.
+    /// sector against every circle with wrap_pi, sin and cos. The fast scan must give the
+    /// same bytes and draw the same random numbers.
     fn scan_reference(
         world: &World,
         p: &Vec3,

@@ -7,6 +7,7 @@
 //! machine (a committed world file is reproduced byte for byte in the tests).
 
 use super::{Cylinder, Provenance, VehicleSpec, World};
+use crate::math::{surely_beyond, surely_within};
 use crate::rng::{component_rng, uniform};
 use std::f64::consts::TAU;
 
@@ -112,23 +113,18 @@ pub fn forest(p: &ForestParams, seed: u64, tag: &str) -> Result<Vec<Cylinder>, G
     Err(err("rejection sampling gave up; lower N or d_min"))
 }
 
-/// `surface_gap(a, b) >= d_min`, decided without the `hypot` when the squared centre
-/// distance is clear of the threshold by 1 µm either way (the rounding of either side is
-/// below 1e-12 m at any distance a world holds), exactly as the full test otherwise: the
-/// forest's rejection sampling compares every candidate with every placed cylinder, and
-/// the `hypot`s were 4 % of a Table 2 run (issue #16).
+/// `surface_gap(a, b) >= d_min`, decided by [`surely_beyond`] / [`surely_within`] on the
+/// centre distance when it is clearly either side of `d_min` plus both radii, and by the
+/// exact test otherwise: the forest's rejection sampling compares every candidate with every
+/// placed cylinder, and the `hypot`s were 4 % of a Table 2 run (issue #16).
 fn gap_at_least(a: &Cylinder, b: &Cylinder, d_min: f64) -> bool {
     let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
     let need = d_min + a.radius_m + b.radius_m;
-    let d2 = dx * dx + dy * dy;
-    const MARGIN_M: f64 = 1e-6;
-    if d2.is_finite() && need.is_finite() {
-        if d2 > (need + MARGIN_M) * (need + MARGIN_M) {
-            return true;
-        }
-        if need > MARGIN_M && d2 < (need - MARGIN_M) * (need - MARGIN_M) {
-            return false;
-        }
+    if surely_beyond(dx, dy, need) {
+        return true;
+    }
+    if surely_within(dx, dy, need) {
+        return false;
     }
     surface_gap(a, b) >= d_min
 }
