@@ -194,6 +194,31 @@ fn main() {
         black_box(agent.update(&buf));
     });
     report_target(m, 1.0, 3600.0, false, "TD3 updates per second ≥");
+    // Two cores: the hand-off to `fieldpilot train`'s helper thread, and an update with the
+    // second critic and half the target actor's batch on it (the same result bit for bit).
+    {
+        let h = fieldpilot::train::helper::Helper::start("bench").unwrap();
+        let mut v = Some(Box::new(0u64));
+        bench("helper thread: one small job there and back", 31, 2000, || {
+            let mut b = v.take().unwrap();
+            let t = h.submit(move || {
+                *b += 1;
+                b
+            });
+            v = Some(h.wait(t));
+        });
+    }
+    let helper = fieldpilot::train::td3::Td3Helper::start().unwrap();
+    let mut agent = Td3::new(6, 1, Td3Config::default(), 0, "bench");
+    bench("TD3 update, batch 512, with the helper thread (2 cores)", 11, 50, || {
+        black_box(agent.update_with(&buf, Some(&helper)));
+    });
+    let odd = Td3Config { odd_actor: true, ..Td3Config::default() };
+    let mut agent = Td3::new(6, 1, odd, 0, "bench");
+    bench("TD3 update, odd actor, fused, with the helper", 11, 50, || {
+        black_box(agent.update_with(&buf, Some(&helper)));
+    });
+    drop(helper);
     // Issue #16: the reference kernel (above: the default is now the fused one) beside the
     // fused one, two rounds alternating; the odd actor doubles its batch (the horizontal net).
     for round in 1..=2 {

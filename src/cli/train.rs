@@ -66,6 +66,11 @@ pub(crate) struct TrainArgs {
     /// of odd-symmetric ones (μ(0) = 0 is then not built in; issue #15's symmetry experiment).
     #[arg(long)]
     no_symmetry: bool,
+    /// Cores to keep busy (default: all). 1 trains one network after the other; with 2 or
+    /// more, angular and vertical train at once and a free core runs the second critic's
+    /// half of every update. The policy files are the same with any value.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -82,6 +87,7 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
         episodes: a.episodes,
         seed: a.seed,
         seed_overrides: [a.angular_seed, a.vertical_seed, a.horizontal_seed],
+        threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1),
         ..TrainConfig::default()
     };
     if let Some(v) = a.random_steps {

@@ -3,9 +3,13 @@
 //! Order as in the paper: the angular and vertical networks are independent (fieldpilot
 //! trains them on two threads at once, each with its own seeded streams, so the result is
 //! the same as one after the other); the horizontal network is trained afterwards, flying
-//! through the trained angular and vertical ones.
+//! through the trained angular and vertical ones. A core that no training occupies (after
+//! the short angular run, and during the horizontal one) runs the second critic's half of
+//! each TD3 update ([`td3::Td3Helper`]); the policy files are the same to the bit with
+//! any number of threads.
 
 pub mod env;
+pub mod helper;
 pub mod td3;
 
 use crate::control::drl::{DrlPolicies, input_names};
@@ -13,7 +17,8 @@ use crate::nn::{Policy, PolicyFile, TrainingRecord};
 use crate::rng::{component_rng, standard_normal, uniform};
 use crate::vehicle::Quadrotor;
 use env::{AngularEnv, Env, HorizontalEnv, VerticalEnv};
-use td3::{ReplayBuffer, Td3, Td3Config};
+use std::sync::{Mutex, PoisonError};
+use td3::{ReplayBuffer, Td3, Td3Config, Td3Helper};
 
 /// The three controllers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,6 +81,9 @@ pub struct TrainConfig {
     pub symmetric_actors: bool,
     /// Per-controller seeds [angular, vertical, horizontal] replacing `seed` where set.
     pub seed_overrides: [Option<u64>; 3],
+    /// Cores [`train_selected`] may keep busy (1: one network after the other, no helper
+    /// thread). Changes how long training takes, never what it computes.
+    pub threads: usize,
 }
 
 impl TrainConfig {
@@ -101,6 +109,7 @@ impl Default for TrainConfig {
             horizontal_exploration_noise: 0.2,
             symmetric_actors: true,
             seed_overrides: [None; 3],
+            threads: 1,
         }
     }
 }
@@ -160,6 +169,53 @@ impl Trained {
     }
 }
 
+/// A free core for whichever training can use it: a [`Td3Helper`] left here by the code
+/// that knows a core has become free, claimed by a training at its next episode and left
+/// here again when it ends.
+#[derive(Debug)]
+pub struct SpareCore {
+    enabled: bool,
+    helper: Mutex<Option<Td3Helper>>,
+}
+
+impl SpareCore {
+    /// A place for a helper when `enabled`; otherwise [`SpareCore::free_one`] does nothing.
+    pub fn new(enabled: bool) -> Self {
+        Self { enabled, helper: Mutex::new(None) }
+    }
+
+    /// Never a helper.
+    pub fn none() -> Self {
+        Self::new(false)
+    }
+
+    /// Says a core is free: starts a helper unless one is already waiting (or none may be).
+    /// A refused thread only means no help.
+    pub fn free_one(&self) {
+        if !self.enabled {
+            return;
+        }
+        let mut h = self.helper.lock().unwrap_or_else(PoisonError::into_inner);
+        if h.is_none() {
+            match Td3Helper::start() {
+                Ok(new) => *h = Some(new),
+                Err(e) => tracing::warn!("training continues on one core: no helper thread ({e})"),
+            }
+        }
+    }
+
+    fn claim(&self) -> Option<Td3Helper> {
+        self.helper.lock().unwrap_or_else(PoisonError::into_inner).take()
+    }
+
+    fn give_back(&self, helper: Td3Helper) {
+        let mut h = self.helper.lock().unwrap_or_else(PoisonError::into_inner);
+        if h.is_none() {
+            *h = Some(helper);
+        }
+    }
+}
+
 /// Trains one actor on `env` with TD3: uniformly random actions for the first
 /// `random_steps` steps, then the actor plus clipped Gaussian exploration noise; one
 /// gradient update per environment step once a batch is available. `progress` sees
@@ -170,6 +226,19 @@ pub fn train_env(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpisodeLog),
 ) -> Trained {
+    train_env_on(kind, env, cfg, &SpareCore::none(), progress)
+}
+
+/// [`train_env`], taking a helper from `spare` when one is there at an episode's start
+/// (the same result either way, only sooner).
+pub fn train_env_on(
+    kind: ControllerKind,
+    env: &mut dyn Env,
+    cfg: &TrainConfig,
+    spare: &SpareCore,
+    progress: &mut dyn FnMut(&EpisodeLog),
+) -> Trained {
+    let mut helper = None;
     let tag = format!("train/{}", kind.name());
     let seed = cfg.seed_of(kind);
     let mut agent = Td3::new(env.state_dim(), 1, cfg.td3.clone(), seed, &tag);
@@ -179,6 +248,9 @@ pub fn train_env(
     let mut log = Vec::with_capacity(cfg.episodes);
     let mut total = 0usize;
     for episode in 1..=cfg.episodes {
+        if helper.is_none() {
+            helper = spare.claim();
+        }
         let mut s = env.reset(&mut env_rng);
         let (mut ret, mut loss_sum, mut loss_n) = (0.0, 0.0, 0usize);
         let mut last_err;
@@ -194,7 +266,7 @@ pub fn train_env(
             last_err = f64::from(st.state[0]).abs();
             total += 1;
             if buf.len() >= cfg.td3.batch_size {
-                loss_sum += f64::from(agent.update(&buf));
+                loss_sum += f64::from(agent.update_with(&buf, helper.as_ref()));
                 loss_n += 1;
             }
             s = st.state;
@@ -213,20 +285,41 @@ pub fn train_env(
         progress(&l);
         log.push(l);
     }
+    if let Some(h) = helper {
+        spare.give_back(h);
+    }
     Trained { kind, actor: agent.policy(), log, updates: agent.updates(), env_steps: total }
 }
 
 /// Trains the angular controller.
 pub fn train_angular(model: &Quadrotor, cfg: &TrainConfig, progress: &mut dyn FnMut(&EpisodeLog)) -> Trained {
+    angular_on(model, cfg, &SpareCore::none(), progress)
+}
+
+fn angular_on(
+    model: &Quadrotor,
+    cfg: &TrainConfig,
+    spare: &SpareCore,
+    progress: &mut dyn FnMut(&EpisodeLog),
+) -> Trained {
     let mut env = AngularEnv::new(model.clone(), cfg.control_dt, cfg.substeps);
     let cfg = TrainConfig { td3: Td3Config { odd_actor: cfg.symmetric_actors, ..cfg.td3.clone() }, ..cfg.clone() };
-    train_env(ControllerKind::Angular, &mut env, &cfg, progress)
+    train_env_on(ControllerKind::Angular, &mut env, &cfg, spare, progress)
 }
 
 /// Trains the vertical controller.
 pub fn train_vertical(model: &Quadrotor, cfg: &TrainConfig, progress: &mut dyn FnMut(&EpisodeLog)) -> Trained {
+    vertical_on(model, cfg, &SpareCore::none(), progress)
+}
+
+fn vertical_on(
+    model: &Quadrotor,
+    cfg: &TrainConfig,
+    spare: &SpareCore,
+    progress: &mut dyn FnMut(&EpisodeLog),
+) -> Trained {
     let mut env = VerticalEnv::new(model.clone(), cfg.control_dt, cfg.substeps);
-    train_env(ControllerKind::Vertical, &mut env, cfg, progress)
+    train_env_on(ControllerKind::Vertical, &mut env, cfg, spare, progress)
 }
 
 /// Trains the horizontal controller through trained angular and vertical networks.
@@ -237,17 +330,30 @@ pub fn train_horizontal(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpisodeLog),
 ) -> Trained {
+    horizontal_on(model, angular, vertical, cfg, &SpareCore::none(), progress)
+}
+
+fn horizontal_on(
+    model: &Quadrotor,
+    angular: &Policy,
+    vertical: &Policy,
+    cfg: &TrainConfig,
+    spare: &SpareCore,
+    progress: &mut dyn FnMut(&EpisodeLog),
+) -> Trained {
     let mut env = HorizontalEnv::new(model.clone(), cfg.control_dt, cfg.substeps, angular.clone(), vertical.clone());
     let mut cfg = cfg.clone();
     cfg.td3.exploration_noise = cfg.horizontal_exploration_noise;
     cfg.td3.odd_actor = cfg.symmetric_actors;
-    train_env(ControllerKind::Horizontal, &mut env, &cfg, progress)
+    train_env_on(ControllerKind::Horizontal, &mut env, &cfg, spare, progress)
 }
 
 /// Trains the networks `only` names (all three when `None`) in the paper's order: angular
-/// and vertical in parallel, then horizontal, which flies through the angular and vertical
-/// networks just trained or, when those were not trained here, through `given` (e.g. the
-/// shipped ones). Each [`Trained`] comes back in that order.
+/// and vertical in parallel (with `cfg.threads` ≥ 2), then horizontal, which flies through
+/// the angular and vertical networks just trained or, when those were not trained here,
+/// through `given` (e.g. the shipped ones). Each [`Trained`] comes back in that order.
+/// With two or more threads, a core left free by a finished or absent network helps the
+/// training that is still running ([`SpareCore`]).
 pub fn train_selected(
     model: &Quadrotor,
     cfg: &TrainConfig,
@@ -256,10 +362,29 @@ pub fn train_selected(
     progress: &(dyn Fn(&EpisodeLog) + Sync),
 ) -> Vec<Trained> {
     let wants = |k: ControllerKind| only.is_none_or(|o| o == k);
+    let parallel = cfg.threads >= 2;
+    let spare = SpareCore::new(parallel);
+    let spare = &spare;
+    let both = wants(ControllerKind::Angular) && wants(ControllerKind::Vertical);
+    if !both {
+        // One network at a time from the start: the second core helps it.
+        spare.free_one();
+    }
     let (ang, ver) = std::thread::scope(|sc| {
-        let a = wants(ControllerKind::Angular).then(|| sc.spawn(|| train_angular(model, cfg, &mut |l| progress(l))));
-        let v = wants(ControllerKind::Vertical).then(|| train_vertical(model, cfg, &mut |l| progress(l)));
-        (a.map(|a| a.join().unwrap_or_else(|e| std::panic::resume_unwind(e))), v)
+        let run_a = move || {
+            let t = angular_on(model, cfg, spare, &mut |l| progress(l));
+            spare.free_one();
+            t
+        };
+        let on_its_own = (wants(ControllerKind::Angular) && parallel).then(|| sc.spawn(run_a));
+        let first = (wants(ControllerKind::Angular) && !parallel).then(run_a);
+        let v = wants(ControllerKind::Vertical).then(|| {
+            let t = vertical_on(model, cfg, spare, &mut |l| progress(l));
+            spare.free_one();
+            t
+        });
+        let a = first.or_else(|| on_its_own.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
+        (a, v)
     });
     let mut out: Vec<Trained> = ang.into_iter().chain(ver).collect();
     if wants(ControllerKind::Horizontal) {
@@ -267,7 +392,7 @@ pub fn train_selected(
             out.iter().find(|t| t.kind == k).map_or_else(|| fallback.clone(), |t| t.actor.clone())
         };
         let (a, v) = (pick(ControllerKind::Angular, &given.angular), pick(ControllerKind::Vertical, &given.vertical));
-        out.push(train_horizontal(model, &a, &v, cfg, &mut |l| progress(l)));
+        out.push(horizontal_on(model, &a, &v, cfg, spare, &mut |l| progress(l)));
     }
     out
 }
@@ -339,6 +464,34 @@ mod tests {
             assert!(act(x) < -bound, "mu({x}) = {}", act(x));
             assert!(act(-x) > bound, "mu({}) = {}", -x, act(-x));
         }
+    }
+
+    #[test]
+    fn the_thread_count_changes_nothing_in_what_is_trained() {
+        // All three networks, short: with two threads angular and vertical run at once and
+        // a helper joins whichever training runs alone (vertical after angular, horizontal).
+        let model = Quadrotor::new(crate::vehicle::VehicleParams::cf2x());
+        let base = TrainConfig {
+            episodes: 3,
+            td3: Td3Config { batch_size: 128, ..Td3Config::default() },
+            ..TrainConfig::default()
+        };
+        let run = |threads: usize| {
+            let cfg = TrainConfig { threads, ..base.clone() };
+            let t = train_selected(&model, &cfg, None, &DrlPolicies::shipped(), &|_| {});
+            // Debug prints every f32 and f64 exactly (and NaN as NaN, unlike ==).
+            t.iter().map(|t| format!("{:?} {:?} {:?} {}", t.kind, t.actor, t.log, t.updates)).collect::<Vec<_>>()
+        };
+        let one = run(1);
+        assert_eq!(one.len(), 3);
+        assert_eq!(one, run(2));
+        // And the horizontal network alone (the helper from its first episode).
+        let only = |threads: usize| {
+            let cfg = TrainConfig { threads, ..base.clone() };
+            let t = train_selected(&model, &cfg, Some(ControllerKind::Horizontal), &DrlPolicies::shipped(), &|_| {});
+            format!("{:?} {:?}", t[0].actor, t[0].log)
+        };
+        assert_eq!(only(1), only(2));
     }
 
     #[test]

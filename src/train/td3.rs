@@ -1,9 +1,11 @@
 //! TD3 (Fujimoto et al. 2018) as the paper uses it (§3.3, Eq. 7–9, Table 1): twin
 //! critics, target networks, target-policy smoothing, delayed actor updates.
 
+use super::helper::{Helper, Ticket};
 use crate::nn::{Adam, Cache, Grads, Kernel, Mlp, OutputActivation, Policy};
 use crate::rng::{ComponentRng, component_rng, standard_normal};
 use rand_core::Rng;
+use std::sync::Arc;
 
 /// TD3 hyperparameters. Defaults are the paper's Table 1, plus fieldpilot's choices for
 /// what the paper leaves open (exploration noise, warm-up steps), documented per field.
@@ -136,6 +138,128 @@ struct ActorBufs {
     out: Vec<f32>,
 }
 
+/// One of the twin critics with everything its part of an update touches, so that it
+/// can be moved to a [`Td3Helper`] and back as a whole.
+///
+/// Every input arrives as an `Arc` of its own (for the helper's job to own), and every
+/// piece of an update that can run on either thread is a function of such owned data.
+#[derive(Debug, Clone)]
+struct Critic {
+    net: Mlp,
+    target: Mlp,
+    opt: Adam,
+    /// The network's pass on [s, a], kept for the backward pass.
+    cache: Cache,
+    /// The target network's pass on [s', a'].
+    target_cache: Cache,
+    grads: Grads,
+    /// dL/dQ of the last training pass.
+    dq: Vec<f32>,
+    /// Q(s, a) − y of the last training pass; the loss is summed from these afterwards,
+    /// in one fixed order for both critics.
+    resid: Vec<f32>,
+}
+
+/// A critic's part of an update.
+#[derive(Debug, Clone)]
+enum CriticJob {
+    /// The forward passes, which need no TD target: the target network's Q'(s', a') of
+    /// Eq. (8) on `x_next` and the network's Q(s, a) on `x`.
+    Forward { kernel: Kernel, x_next: Arc<Vec<f32>>, x: Arc<Vec<f32>>, n: usize },
+    /// The rest of one Adam step of Eq. (8)'s loss, towards the targets `y`; then, with
+    /// `tau`, the target network by τ.
+    Fit { kernel: Kernel, y: Arc<Vec<f32>>, n: usize, tau: Option<f32> },
+}
+
+impl Critic {
+    fn new(net: Mlp, lr: f32) -> Self {
+        Self {
+            target: net.clone(),
+            opt: Adam::new(&net, lr),
+            grads: net.zero_grads(),
+            net,
+            cache: Cache::default(),
+            target_cache: Cache::default(),
+            dq: Vec::new(),
+            resid: Vec::new(),
+        }
+    }
+
+    fn run(&mut self, job: CriticJob) {
+        match job {
+            CriticJob::Forward { kernel, x_next, x, n } => {
+                self.target.forward_with(kernel, &x_next, n, &mut self.target_cache);
+                self.net.forward_with(kernel, &x, n, &mut self.cache);
+            }
+            CriticJob::Fit { kernel, y, n, tau } => {
+                self.dq.clear();
+                self.resid.clear();
+                for k in 0..n {
+                    let d = self.cache.output()[k] - y[k];
+                    self.resid.push(d);
+                    self.dq.push(2.0 * d / n as f32);
+                }
+                self.grads.clear();
+                self.net.backward_with(kernel, &self.dq, &mut self.cache, Some(&mut self.grads), false);
+                self.opt.step(&mut self.net, &self.grads);
+                if let Some(tau) = tau {
+                    self.target.soft_update(&self.net, tau);
+                }
+            }
+        }
+    }
+}
+
+/// A second thread for [`Td3::update_with`]: the second critic's part of every update,
+/// and half of the target actor's batch, run on it while the calling thread does the
+/// rest. Results are bitwise those of [`Td3::update`] (the same work on the same data;
+/// tested), only sooner when a core is free. Worth it only on an otherwise idle core: the
+/// helper spins while it waits.
+#[derive(Debug)]
+pub struct Td3Helper(Helper);
+
+impl Td3Helper {
+    /// Starts the helper thread.
+    ///
+    /// # Errors
+    /// When the operating system refuses the thread.
+    pub fn start() -> std::io::Result<Self> {
+        Helper::start("td3-helper").map(Self)
+    }
+}
+
+/// Work handed to the helper, or already done here when there is none.
+enum Pending<R> {
+    Here(R),
+    Away(Ticket<R>),
+}
+
+impl<R: Send + 'static> Pending<R> {
+    fn start(helper: Option<&Td3Helper>, f: impl FnOnce() -> R + Send + 'static) -> Self {
+        match helper {
+            Some(h) => Self::Away(h.0.submit(f)),
+            None => Self::Here(f()),
+        }
+    }
+
+    fn finish(self, helper: Option<&Td3Helper>) -> R {
+        match (self, helper) {
+            (Self::Here(r), _) => r,
+            (Self::Away(t), Some(h)) => h.0.wait(t),
+            (Self::Away(_), None) => unreachable!("work goes away only with a helper"),
+        }
+    }
+}
+
+/// The target actor's pass over the second half of its batch: −s' of an odd actor, the
+/// second half of the rows of a plain one (each sample's output is independent of the
+/// others in both kernels).
+#[derive(Debug, Clone, Default)]
+struct HalfPass {
+    input: Vec<f32>,
+    cache: Cache,
+}
+
 /// The learner: actor, twin critics, their targets and optimisers.
 #[derive(Debug, Clone)]
 pub struct Td3 {
@@ -143,11 +267,15 @@ pub struct Td3 {
     state_dim: usize,
     action_dim: usize,
     actor: Mlp,
-    actor_target: Mlp,
-    critics: [Mlp; 2],
-    critic_targets: [Mlp; 2],
+    /// Shared with the helper's half of the target action (Eq. 7) during a job.
+    actor_target: Arc<Mlp>,
+    /// The helper's half of the target actor's pass, `None` only while away.
+    half: Option<Box<HalfPass>>,
+    /// The first critic (the actor's, Eq. 9) …
+    q1: Critic,
+    /// … and the second, `None` only while it is away on a helper within an update.
+    q2: Option<Box<Critic>>,
     actor_opt: Adam,
-    critic_opts: [Adam; 2],
     rng: ComponentRng,
     updates: u64,
     // Scratch, reused every update.
@@ -155,16 +283,20 @@ pub struct Td3 {
     bs: Vec<f32>,
     ba: Vec<f32>,
     br: Vec<f32>,
-    bs2: Vec<f32>,
+    /// s' of the batch (shared with the helper's half of the target action).
+    bs2: Arc<Vec<f32>>,
     bd: Vec<f32>,
-    x: Vec<f32>,
-    y: Vec<f32>,
+    /// Critic inputs [s', a'] and [s, a] (shared with the helper during a job).
+    x_next: Arc<Vec<f32>>,
+    x: Arc<Vec<f32>>,
+    /// TD targets (likewise).
+    y: Arc<Vec<f32>>,
+    /// The target action a' of Eq. (7).
+    a2: Vec<f32>,
     dq: Vec<f32>,
     da: Vec<f32>,
     actor_bufs: ActorBufs,
-    cache_q: [Cache; 2],
     grads_a: Grads,
-    grads_q: [Grads; 2],
 }
 
 impl Td3 {
@@ -178,34 +310,34 @@ impl Td3 {
         let mut cw = vec![state_dim + action_dim];
         cw.extend_from_slice(&cfg.hidden);
         cw.push(1);
-        let critics =
-            [Mlp::new(&cw, OutputActivation::Linear, &mut init), Mlp::new(&cw, OutputActivation::Linear, &mut init)];
+        let c1 = Mlp::new(&cw, OutputActivation::Linear, &mut init);
+        let c2 = Mlp::new(&cw, OutputActivation::Linear, &mut init);
         let lr = cfg.learning_rate;
         Self {
             state_dim,
             action_dim,
-            actor_target: actor.clone(),
-            critic_targets: critics.clone(),
+            actor_target: Arc::new(actor.clone()),
+            half: Some(Box::default()),
             actor_opt: Adam::new(&actor, lr),
-            critic_opts: [Adam::new(&critics[0], lr), Adam::new(&critics[1], lr)],
             grads_a: actor.zero_grads(),
-            grads_q: [critics[0].zero_grads(), critics[1].zero_grads()],
             actor,
-            critics,
+            q1: Critic::new(c1, lr),
+            q2: Some(Box::new(Critic::new(c2, lr))),
             rng: component_rng(seed, &format!("{tag}/updates")),
             updates: 0,
             idx: Vec::new(),
             bs: Vec::new(),
             ba: Vec::new(),
             br: Vec::new(),
-            bs2: Vec::new(),
+            bs2: Arc::default(),
             bd: Vec::new(),
-            x: Vec::new(),
-            y: Vec::new(),
+            x_next: Arc::default(),
+            x: Arc::default(),
+            y: Arc::default(),
+            a2: Vec::new(),
             dq: Vec::new(),
             da: Vec::new(),
             actor_bufs: ActorBufs::default(),
-            cache_q: [Cache::default(), Cache::default()],
             cfg,
         }
     }
@@ -255,7 +387,7 @@ impl Td3 {
         let mut x = s.to_vec();
         x.extend_from_slice(a);
         let mut y = [0f32];
-        self.critics[0].forward_one(&x, &mut y);
+        self.q1.net.forward_one(&x, &mut y);
         y[0]
     }
 
@@ -269,74 +401,132 @@ impl Td3 {
         }
     }
 
+    /// Runs `job` on both critics: the second on the helper when there is one, while this
+    /// thread does the first. Returns what is still away.
+    fn critics_start(&mut self, helper: Option<&Td3Helper>, job: &CriticJob) -> Pending<Box<Critic>> {
+        let mut q2 = self.q2.take().expect("the second critic is home between jobs");
+        let away = job.clone();
+        let pending = Pending::start(helper, move || {
+            q2.run(away);
+            q2
+        });
+        self.q1.run(job.clone());
+        pending
+    }
+
+    /// The target actor's μ'(s') into `a2` (before Eq. 7's noise): the first half of the
+    /// batch here, the second on the helper (−s' for an odd actor; see [`HalfPass`]).
+    fn target_action(&mut self, helper: Option<&Td3Helper>, n: usize, a2: &mut Vec<f32>) {
+        let (kernel, odd, sd) = (self.cfg.kernel, self.cfg.odd_actor, self.state_dim);
+        // Rows [0, here) here; an odd actor's mirror rows, or rows [here, n), away.
+        let here = if odd { n } else { n.div_ceil(2) };
+        let mut half = self.half.take().expect("the half pass is home between updates");
+        let (net, s2) = (Arc::clone(&self.actor_target), Arc::clone(&self.bs2));
+        let pending = Pending::start(helper, move || {
+            let HalfPass { input, cache } = &mut *half;
+            input.clear();
+            if odd {
+                input.extend(s2[..n * sd].iter().map(|v| -v));
+            } else {
+                input.extend_from_slice(&s2[here * sd..n * sd]);
+            }
+            let rows = input.len() / sd;
+            if rows > 0 {
+                net.forward_with(kernel, input, rows, cache);
+            }
+            half
+        });
+        let cache = &mut self.actor_bufs.cache;
+        self.actor_target.forward_with(kernel, &self.bs2[..here * sd], here, cache);
+        let half = pending.finish(helper);
+        a2.clear();
+        let (mine, theirs) = (cache.output(), half.cache.output());
+        if odd {
+            // μ(s) = (net(s) − net(−s)) / 2, as `actor_forward` computes it.
+            a2.extend(mine.iter().zip(theirs).map(|(p, m)| 0.5 * (p - m)));
+        } else {
+            a2.extend_from_slice(mine);
+            if n > here {
+                a2.extend_from_slice(&theirs[..(n - here) * self.action_dim]);
+            }
+        }
+        self.half = Some(half);
+    }
+
     /// One TD3 update from a mini-batch of `buf`: both critics towards Eq. (8)'s target
     /// with the smoothed target action of Eq. (7); every `policy_delay` updates, the actor
     /// along Eq. (9) and all targets by τ. Returns the mean critic loss.
     pub fn update(&mut self, buf: &ReplayBuffer) -> f32 {
+        self.update_with(buf, None)
+    }
+
+    /// [`Td3::update`], with the second critic's work on `helper` when one is given; the
+    /// result is the same to the bit either way. With a helper, the second critic's
+    /// forward passes run beside the first's, and its backward pass, Adam step and target
+    /// update beside the first's and the delayed actor update (which reads only Q₁).
+    pub fn update_with(&mut self, buf: &ReplayBuffer, helper: Option<&Td3Helper>) -> f32 {
         let (sd, ad) = (self.state_dim, self.action_dim);
         let n = self.cfg.batch_size.min(buf.len()).max(1);
         self.idx.clear();
         for _ in 0..n {
             self.idx.push((self.rng.next_u64() % buf.len() as u64) as usize);
         }
-        for (v, len) in [(&mut self.bs, sd), (&mut self.ba, ad), (&mut self.bs2, sd)] {
+        for (v, len) in [(&mut self.bs, sd), (&mut self.ba, ad), (Arc::make_mut(&mut self.bs2), sd)] {
             v.clear();
             v.resize(n * len, 0.0);
         }
+        let bs2 = Arc::make_mut(&mut self.bs2);
         self.br.clear();
         self.bd.clear();
         for (j, &k) in self.idx.iter().enumerate() {
             copy_row(&mut self.bs[j * sd..(j + 1) * sd], &buf.s[k * sd..(k + 1) * sd]);
             copy_row(&mut self.ba[j * ad..(j + 1) * ad], &buf.a[k * ad..(k + 1) * ad]);
             self.br.push(buf.r[k]);
-            copy_row(&mut self.bs2[j * sd..(j + 1) * sd], &buf.s2[k * sd..(k + 1) * sd]);
+            copy_row(&mut bs2[j * sd..(j + 1) * sd], &buf.s2[k * sd..(k + 1) * sd]);
             self.bd.push(buf.terminated[k]);
         }
         // Eq. (7): target action with clipped Gaussian smoothing noise.
         let odd = self.cfg.odd_actor;
         let kernel = self.cfg.kernel;
-        Self::actor_forward(&self.actor_target, kernel, odd, &self.bs2, n, &mut self.actor_bufs);
-        let mut a2: Vec<f32> = self.actor_bufs.out.clone();
+        let mut a2 = std::mem::take(&mut self.a2);
+        self.target_action(helper, n, &mut a2);
         for v in &mut a2 {
             let eps = (self.cfg.policy_noise * standard_normal(&mut self.rng) as f32)
                 .clamp(-self.cfg.noise_clip, self.cfg.noise_clip);
             *v = (*v + eps).clamp(-1.0, 1.0);
         }
-        Self::concat(&mut self.x, &self.bs2, &a2, sd, ad, n);
-        self.critic_targets[0].forward_with(kernel, &self.x, n, &mut self.cache_q[0]);
-        self.critic_targets[1].forward_with(kernel, &self.x, n, &mut self.cache_q[1]);
-        self.y.clear();
+        // The inputs are unshared again whenever the helper is done with them
+        // (`Arc::make_mut` copies only otherwise).
+        Self::concat(Arc::make_mut(&mut self.x_next), &self.bs2, &a2, sd, ad, n);
+        Self::concat(Arc::make_mut(&mut self.x), &self.bs, &self.ba, sd, ad, n);
+        self.a2 = a2;
+        let forward = CriticJob::Forward { kernel, x_next: Arc::clone(&self.x_next), x: Arc::clone(&self.x), n };
+        let pending = self.critics_start(helper, &forward);
+        let q2 = &**self.q2.insert(pending.finish(helper));
+        let y = Arc::make_mut(&mut self.y);
+        y.clear();
+        let (q1_next, q2_next) = (self.q1.target_cache.output(), q2.target_cache.output());
         for k in 0..n {
-            let (q1, q2) = (self.cache_q[0].output()[k], self.cache_q[1].output()[k]);
-            self.y.push(td_target(self.br[k], self.bd[k], q1, q2, self.cfg.gamma));
+            y.push(td_target(self.br[k], self.bd[k], q1_next[k], q2_next[k], self.cfg.gamma));
         }
-        // Eq. (8): both critics.
-        Self::concat(&mut self.x, &self.bs, &self.ba, sd, ad, n);
-        let mut loss = 0.0;
-        for c in 0..2 {
-            self.critics[c].forward_with(kernel, &self.x, n, &mut self.cache_q[c]);
-            self.dq.clear();
-            for k in 0..n {
-                let d = self.cache_q[c].output()[k] - self.y[k];
-                loss += d * d / (2 * n) as f32;
-                self.dq.push(2.0 * d / n as f32);
-            }
-            self.grads_q[c].clear();
-            self.critics[c].backward_with(kernel, &self.dq, &mut self.cache_q[c], Some(&mut self.grads_q[c]), false);
-            self.critic_opts[c].step(&mut self.critics[c], &self.grads_q[c]);
-        }
+        // Eq. (8): both critics; with the delayed actor update, all targets by τ.
         self.updates += 1;
+        let delayed = self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64);
+        let tau = delayed.then_some(self.cfg.tau);
+        let fit = CriticJob::Fit { kernel, y: Arc::clone(&self.y), n, tau };
+        let pending = self.critics_start(helper, &fit);
         // Eq. (9): delayed actor update, ascending Q₁(s, μ(s)).
-        if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
+        if let Some(tau) = tau {
             Self::actor_forward(&self.actor, kernel, odd, &self.bs, n, &mut self.actor_bufs);
             let a_pi = self.actor_bufs.out.clone();
-            Self::concat(&mut self.x, &self.bs, &a_pi, sd, ad, n);
-            self.critics[0].forward_with(kernel, &self.x, n, &mut self.cache_q[0]);
+            let x = Arc::make_mut(&mut self.x);
+            Self::concat(x, &self.bs, &a_pi, sd, ad, n);
+            self.q1.net.forward_with(kernel, x, n, &mut self.q1.cache);
             self.dq.clear();
             self.dq.resize(n, -1.0 / n as f32);
-            self.critics[0].backward_with(kernel, &self.dq, &mut self.cache_q[0], None, true);
+            self.q1.net.backward_with(kernel, &self.dq, &mut self.q1.cache, None, true);
             self.da.clear();
-            let gx = self.cache_q[0].input_grad();
+            let gx = self.q1.cache.input_grad();
             for k in 0..n {
                 self.da.extend_from_slice(&gx[k * (sd + ad) + sd..(k + 1) * (sd + ad)]);
             }
@@ -350,10 +540,13 @@ impl Td3 {
             self.grads_a.clear();
             self.actor.backward_with(kernel, &self.da, &mut self.actor_bufs.cache, Some(&mut self.grads_a), false);
             self.actor_opt.step(&mut self.actor, &self.grads_a);
-            let tau = self.cfg.tau;
-            self.actor_target.soft_update(&self.actor, tau);
-            for c in 0..2 {
-                self.critic_targets[c].soft_update(&self.critics[c], tau);
+            Arc::make_mut(&mut self.actor_target).soft_update(&self.actor, tau);
+        }
+        let q2 = &**self.q2.insert(pending.finish(helper));
+        let mut loss = 0.0;
+        for q in [&self.q1, q2] {
+            for &d in &q.resid {
+                loss += d * d / (2 * n) as f32;
             }
         }
         loss
@@ -397,5 +590,39 @@ mod tests {
         assert_eq!(b.terminated, vec![0.0, 1.0]);
         b.push(&[5.0], &[0.0], 0.0, &[0.0], false);
         assert_eq!((b.len(), b.s[0]), (2, 5.0), "ring buffer overwrites the oldest");
+    }
+
+    fn random_buffer(sd: usize, len: usize) -> ReplayBuffer {
+        let mut b = ReplayBuffer::new(sd, 1, len);
+        let mut r = component_rng(7, "test-buffer");
+        for k in 0..len {
+            let s: Vec<f32> = (0..sd).map(|_| crate::rng::uniform(&mut r, -1.0, 1.0) as f32).collect();
+            let s2: Vec<f32> = (0..sd).map(|_| crate::rng::uniform(&mut r, -1.0, 1.0) as f32).collect();
+            let a = [crate::rng::uniform(&mut r, -1.0, 1.0) as f32];
+            b.push(&s, &a, crate::rng::uniform(&mut r, -0.1, 0.1) as f32, &s2, k % 17 == 0);
+        }
+        b
+    }
+
+    #[test]
+    fn an_update_with_the_helper_is_bitwise_the_update_without_it() {
+        let helper = Td3Helper::start().unwrap();
+        for kernel in [Kernel::Reference, Kernel::Fused] {
+            for odd_actor in [false, true] {
+                let cfg = Td3Config { batch_size: 64, kernel, odd_actor, ..Td3Config::default() };
+                let buf = random_buffer(6, 300);
+                let mut alone = Td3::new(6, 1, cfg.clone(), 3, "test");
+                let mut helped = Td3::new(6, 1, cfg, 3, "test");
+                // Mixed on purpose: the helper may join or leave between any two updates.
+                for k in 0..9 {
+                    let with = (k % 3 != 1).then_some(&helper);
+                    let (la, lh) = (alone.update(&buf), helped.update_with(&buf, with));
+                    assert_eq!(la.to_bits(), lh.to_bits(), "loss of update {k} ({kernel:?}, odd {odd_actor})");
+                }
+                // Every network, optimiser state, random stream and scratch buffer (Debug
+                // prints each f32 exactly).
+                assert_eq!(format!("{alone:?}"), format!("{helped:?}"), "{kernel:?}, odd {odd_actor}");
+            }
+        }
     }
 }
