@@ -145,7 +145,8 @@ struct ActorBufs {
 /// piece of an update that can run on either thread is a function of such owned data.
 #[derive(Debug, Clone)]
 struct Critic {
-    net: Mlp,
+    /// Shared with the helper's half of Q₁'s pass in the actor's update (Eq. 9).
+    net: Arc<Mlp>,
     target: Mlp,
     opt: Adam,
     /// The network's pass on [s, a], kept for the backward pass.
@@ -177,7 +178,7 @@ impl Critic {
             target: net.clone(),
             opt: Adam::new(&net, lr),
             grads: net.zero_grads(),
-            net,
+            net: Arc::new(net),
             cache: Cache::default(),
             target_cache: Cache::default(),
             dq: Vec::new(),
@@ -201,7 +202,8 @@ impl Critic {
                 }
                 self.grads.clear();
                 self.net.backward_with(kernel, &self.dq, &mut self.cache, Some(&mut self.grads), false);
-                self.opt.step(&mut self.net, &self.grads);
+                // Unshared here: the actor's update holds it only within its own step.
+                self.opt.step(Arc::make_mut(&mut self.net), &self.grads);
                 if let Some(tau) = tau {
                     self.target.soft_update(&self.net, tau);
                 }
@@ -251,11 +253,14 @@ impl<R: Send + 'static> Pending<R> {
     }
 }
 
-/// The target actor's pass over the second half of its batch: −s' of an odd actor, the
-/// second half of the rows of a plain one (each sample's output is independent of the
-/// others in both kernels).
+/// A pass over the second half of a batch on the helper: the target actor's (−s' of an
+/// odd actor, the second half of the rows of a plain one), and Q₁'s forward and input
+/// gradient in the actor's update. Each sample's output and input gradient are
+/// independent of the other samples' in both kernels; only weight gradients, which sum
+/// over the batch, are never split.
 #[derive(Debug, Clone, Default)]
 struct HalfPass {
+    /// The inputs (the target actor) or dL/dQ (Q₁).
     input: Vec<f32>,
     cache: Cache,
 }
@@ -271,6 +276,8 @@ pub struct Td3 {
     actor_target: Arc<Mlp>,
     /// The helper's half of the target actor's pass, `None` only while away.
     half: Option<Box<HalfPass>>,
+    /// The helper's half of Q₁'s pass in the actor's update, likewise.
+    critic_half: Option<Box<HalfPass>>,
     /// The first critic (the actor's, Eq. 9) …
     q1: Critic,
     /// … and the second, `None` only while it is away on a helper within an update.
@@ -318,6 +325,7 @@ impl Td3 {
             action_dim,
             actor_target: Arc::new(actor.clone()),
             half: Some(Box::default()),
+            critic_half: Some(Box::default()),
             actor_opt: Adam::new(&actor, lr),
             grads_a: actor.zero_grads(),
             actor,
@@ -453,6 +461,39 @@ impl Td3 {
         self.half = Some(half);
     }
 
+    /// dL/da of Eq. (9)'s loss −mean Q₁(s, a) at `self.x` = [s, μ(s)] into `self.da`:
+    /// rows [0, ⌈n/2⌉) here, the rest on the helper.
+    fn q1_action_gradient(&mut self, helper: Option<&Td3Helper>, n: usize) {
+        let (kernel, sd, w) = (self.cfg.kernel, self.state_dim, self.state_dim + self.action_dim);
+        let here = n.div_ceil(2);
+        let scale = -1.0 / n as f32;
+        let mut half = self.critic_half.take().expect("the half pass is home between updates");
+        let (net, x) = (Arc::clone(&self.q1.net), Arc::clone(&self.x));
+        let pending = Pending::start(helper, move || {
+            let HalfPass { input: dq, cache } = &mut *half;
+            let rows = n - here;
+            if rows > 0 {
+                net.forward_with(kernel, &x[here * w..n * w], rows, cache);
+                dq.clear();
+                dq.resize(rows, scale);
+                net.backward_with(kernel, dq, cache, None, true);
+            }
+            half
+        });
+        self.q1.net.forward_with(kernel, &self.x[..here * w], here, &mut self.q1.cache);
+        self.dq.clear();
+        self.dq.resize(here, scale);
+        self.q1.net.backward_with(kernel, &self.dq, &mut self.q1.cache, None, true);
+        let half = pending.finish(helper);
+        self.da.clear();
+        for (gx, rows) in [(self.q1.cache.input_grad(), here), (half.cache.input_grad(), n - here)] {
+            for k in 0..rows {
+                self.da.extend_from_slice(&gx[k * w + sd..(k + 1) * w]);
+            }
+        }
+        self.critic_half = Some(half);
+    }
+
     /// One TD3 update from a mini-batch of `buf`: both critics towards Eq. (8)'s target
     /// with the smoothed target action of Eq. (7); every `policy_delay` updates, the actor
     /// along Eq. (9) and all targets by τ. Returns the mean critic loss.
@@ -514,22 +555,17 @@ impl Td3 {
         let delayed = self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64);
         let tau = delayed.then_some(self.cfg.tau);
         let fit = CriticJob::Fit { kernel, y: Arc::clone(&self.y), n, tau };
-        let pending = self.critics_start(helper, &fit);
+        let mut fitting = Some(self.critics_start(helper, &fit));
         // Eq. (9): delayed actor update, ascending Q₁(s, μ(s)).
         if let Some(tau) = tau {
             Self::actor_forward(&self.actor, kernel, odd, &self.bs, n, &mut self.actor_bufs);
             let a_pi = self.actor_bufs.out.clone();
-            let x = Arc::make_mut(&mut self.x);
-            Self::concat(x, &self.bs, &a_pi, sd, ad, n);
-            self.q1.net.forward_with(kernel, x, n, &mut self.q1.cache);
-            self.dq.clear();
-            self.dq.resize(n, -1.0 / n as f32);
-            self.q1.net.backward_with(kernel, &self.dq, &mut self.q1.cache, None, true);
-            self.da.clear();
-            let gx = self.q1.cache.input_grad();
-            for k in 0..n {
-                self.da.extend_from_slice(&gx[k * (sd + ad) + sd..(k + 1) * (sd + ad)]);
+            Self::concat(Arc::make_mut(&mut self.x), &self.bs, &a_pi, sd, ad, n);
+            // The second critic's fit (shorter than the actor's pass) frees the helper.
+            if let Some(p) = fitting.take() {
+                self.q2 = Some(p.finish(helper));
             }
+            self.q1_action_gradient(helper, n);
             if odd {
                 // out = (y₊ − y₋)/2  ⇒  dL/dy₊ = dL/dout / 2, dL/dy₋ = −dL/dout / 2.
                 let half: Vec<f32> = self.da.iter().map(|g| 0.5 * g).collect();
@@ -542,7 +578,10 @@ impl Td3 {
             self.actor_opt.step(&mut self.actor, &self.grads_a);
             Arc::make_mut(&mut self.actor_target).soft_update(&self.actor, tau);
         }
-        let q2 = &**self.q2.insert(pending.finish(helper));
+        if let Some(p) = fitting {
+            self.q2 = Some(p.finish(helper));
+        }
+        let q2 = self.q2.as_deref().expect("the second critic is home after its fit");
         let mut loss = 0.0;
         for q in [&self.q1, q2] {
             for &d in &q.resid {
