@@ -68,7 +68,8 @@ pub(crate) struct TrainArgs {
     no_symmetry: bool,
     /// Cores to keep busy (default: all). 1 trains one network after the other; with 2 or
     /// more, angular and vertical train at once and a free core runs the second critic's
-    /// half of every update. The policy files are the same with any value.
+    /// half of every update. The policy files are the same with any value; on a machine
+    /// whose cores are busy with other work, 1 is faster.
     #[arg(long)]
     threads: Option<usize>,
 }

@@ -9,10 +9,12 @@
 //! worker *spins* while it waits, so a hand-off costs about half a microsecond there and
 //! back (`cargo bench --bench core -- helper`), and parks only after [`IDLE_SPINS`]
 //! without work (between trainings, or when its trainer is busy elsewhere for long). The
-//! waiting side spins as well, and yields its time slice after [`WAIT_SPINS`] so that an
-//! oversubscribed machine (tests run in parallel) still makes progress. Both limits are
-//! counts, not clocks (the training core reads no clock): one spin is a `pause` and an
-//! atomic load, about 25 ns on this machine's AMD EPYC.
+//! waiting side spins as well, for up to [`WAIT_SPINS`], then parks until the worker wakes
+//! it: on a machine whose cores are all busy (another program, tests in parallel) a spinner
+//! would take the time slice that the thread it waits for needs — with spinning alone, 1000
+//! small jobs took 4.3 s beside two CPU hogs. Both limits are counts, not clocks (the
+//! training core reads no clock): one spin is a `pause` and an atomic load, about 25 ns on
+//! this machine's AMD EPYC.
 //!
 //! Which thread runs a job never changes what it computes: the job is the same function on
 //! the same data. `train::td3` checks that an update with the helper is bitwise the update
@@ -22,12 +24,13 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::{self, JoinHandle};
 
-/// Spins without work before the worker parks: about 6.5 ms here, far longer than the
-/// gaps inside a training's update loop (a few hundred µs at most).
-pub const IDLE_SPINS: u32 = 1 << 18;
-/// Spins before a waiter starts yielding its time slice: about 0.8 ms here, longer than
-/// any job `train::td3` hands over.
-pub const WAIT_SPINS: u32 = 1 << 15;
+/// Spins without work before the worker parks: about 0.8 ms here, longer than the gaps
+/// between the jobs of a training's update loop (the actor's update, 0.1–0.2 ms, is the
+/// longest).
+pub const IDLE_SPINS: u32 = 1 << 15;
+/// Spins before a waiter parks: about 0.2 ms here, longer than the waits of
+/// `train::td3` on an otherwise idle core (tens of µs).
+pub const WAIT_SPINS: u32 = 1 << 13;
 
 const EMPTY: u8 = 0;
 const JOB: u8 = 1;
@@ -44,6 +47,10 @@ struct Shared {
     job: Mutex<Option<Job>>,
     /// True while the worker is parked (for tests and diagnostics).
     parked: AtomicBool,
+    /// The thread that waits for the job in progress, and whether it is parked (then the
+    /// worker wakes it when the job is done).
+    waiter: Mutex<Option<thread::Thread>>,
+    waiter_parked: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -74,8 +81,13 @@ impl Helper {
     /// # Errors
     /// When the operating system refuses the thread.
     pub fn start(name: &str) -> std::io::Result<Self> {
-        let shared =
-            Arc::new(Shared { state: AtomicU8::new(EMPTY), job: Mutex::new(None), parked: AtomicBool::new(false) });
+        let shared = Arc::new(Shared {
+            state: AtomicU8::new(EMPTY),
+            job: Mutex::new(None),
+            parked: AtomicBool::new(false),
+            waiter: Mutex::new(None),
+            waiter_parked: AtomicBool::new(false),
+        });
         let s = Arc::clone(&shared);
         let thread = thread::Builder::new().name(name.into()).spawn(move || serve(&s))?;
         Ok(Self { shared, thread: Some(thread) })
@@ -110,7 +122,7 @@ impl Helper {
     pub fn wait<R>(&self, ticket: Ticket<R>) -> R {
         let mut spins = 0u32;
         loop {
-            match self.shared.state.load(Ordering::Acquire) {
+            match self.shared.state.load(Ordering::SeqCst) {
                 DONE => break,
                 PANICKED => panic!("a job on the helper thread panicked"),
                 _ => {}
@@ -118,9 +130,16 @@ impl Helper {
             if spins < WAIT_SPINS {
                 spins += 1;
                 std::hint::spin_loop();
-            } else {
-                thread::yield_now();
+                continue;
             }
+            // Say so, then look once more: the worker stores DONE before it reads the flag
+            // (both SeqCst), so either it sees the flag and unparks, or this load sees DONE.
+            *lock(&self.shared.waiter) = Some(thread::current());
+            self.shared.waiter_parked.store(true, Ordering::SeqCst);
+            if matches!(self.shared.state.load(Ordering::SeqCst), JOB) {
+                thread::park();
+            }
+            self.shared.waiter_parked.store(false, Ordering::SeqCst);
         }
         self.shared.state.store(EMPTY, Ordering::Release);
         lock(&ticket.result).take().expect("a job stores its result before DONE")
@@ -138,6 +157,15 @@ impl Drop for Helper {
     }
 }
 
+/// Unparks the waiter if it said it parks (see [`Helper::wait`]).
+fn wake_waiter(shared: &Shared) {
+    if shared.waiter_parked.load(Ordering::SeqCst)
+        && let Some(t) = lock(&shared.waiter).as_ref()
+    {
+        t.unpark();
+    }
+}
+
 fn serve(shared: &Shared) {
     let mut idle = 0u32;
     loop {
@@ -147,14 +175,16 @@ fn serve(shared: &Shared) {
                 // The job and everything it owns (`Arc`s of its inputs, say) are consumed
                 // here, before DONE: the submitter gets its inputs back unshared.
                 if std::panic::catch_unwind(std::panic::AssertUnwindSafe(job)).is_err() {
-                    shared.state.store(PANICKED, Ordering::Release);
+                    shared.state.store(PANICKED, Ordering::SeqCst);
+                    wake_waiter(shared);
                     return;
                 }
                 // Not a plain store: a `drop` during the job (its owner unwinding) wrote
                 // QUIT, which must not be overwritten.
-                if shared.state.compare_exchange(JOB, DONE, Ordering::AcqRel, Ordering::Acquire).is_err() {
+                if shared.state.compare_exchange(JOB, DONE, Ordering::SeqCst, Ordering::SeqCst).is_err() {
                     return;
                 }
+                wake_waiter(shared);
                 idle = 0;
             }
             QUIT => return,
@@ -205,6 +235,22 @@ mod tests {
             }
             let t = h.submit(move || 7 + k);
             assert_eq!(h.wait(t), 7 + k);
+        }
+    }
+
+    #[test]
+    fn a_waiter_that_parked_is_woken_when_the_job_ends() {
+        let h = Helper::start("test-helper").unwrap();
+        for k in 0..3 {
+            // The job ends only once the waiter has given up spinning and parks.
+            let shared = Arc::clone(&h.shared);
+            let t = h.submit(move || {
+                while !shared.waiter_parked.load(Ordering::SeqCst) {
+                    std::hint::spin_loop();
+                }
+                k
+            });
+            assert_eq!(h.wait(t), k);
         }
     }
 
