@@ -4,9 +4,9 @@
 //! trains them on two threads at once, each with its own seeded streams, so the result is
 //! the same as one after the other); the horizontal network is trained afterwards, flying
 //! through the trained angular and vertical ones. A core that no training occupies (after
-//! the short angular run, and during the horizontal one) runs the second critic's half of
-//! each TD3 update ([`td3::Td3Helper`]); the policy files are the same to the bit with
-//! any number of threads.
+//! the short angular run, and during the horizontal one) runs part of each TD3 update of
+//! the training still running ([`td3::Td3Helper`]); the policy files are the same to the
+//! bit with any number of threads.
 
 pub mod env;
 pub mod helper;
