@@ -293,33 +293,12 @@ pub fn train_env_on(
 
 /// Trains the angular controller.
 pub fn train_angular(model: &Quadrotor, cfg: &TrainConfig, progress: &mut dyn FnMut(&EpisodeLog)) -> Trained {
-    angular_on(model, cfg, &SpareCore::none(), progress)
-}
-
-fn angular_on(
-    model: &Quadrotor,
-    cfg: &TrainConfig,
-    spare: &SpareCore,
-    progress: &mut dyn FnMut(&EpisodeLog),
-) -> Trained {
-    let mut env = AngularEnv::new(model.clone(), cfg.control_dt, cfg.substeps);
-    let cfg = TrainConfig { td3: Td3Config { odd_actor: cfg.symmetric_actors, ..cfg.td3.clone() }, ..cfg.clone() };
-    train_env_on(ControllerKind::Angular, &mut env, &cfg, spare, progress)
+    train_kind(ControllerKind::Angular, model, None, cfg, &SpareCore::none(), progress)
 }
 
 /// Trains the vertical controller.
 pub fn train_vertical(model: &Quadrotor, cfg: &TrainConfig, progress: &mut dyn FnMut(&EpisodeLog)) -> Trained {
-    vertical_on(model, cfg, &SpareCore::none(), progress)
-}
-
-fn vertical_on(
-    model: &Quadrotor,
-    cfg: &TrainConfig,
-    spare: &SpareCore,
-    progress: &mut dyn FnMut(&EpisodeLog),
-) -> Trained {
-    let mut env = VerticalEnv::new(model.clone(), cfg.control_dt, cfg.substeps);
-    train_env_on(ControllerKind::Vertical, &mut env, cfg, spare, progress)
+    train_kind(ControllerKind::Vertical, model, None, cfg, &SpareCore::none(), progress)
 }
 
 /// Trains the horizontal controller through trained angular and vertical networks.
@@ -330,22 +309,36 @@ pub fn train_horizontal(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpisodeLog),
 ) -> Trained {
-    horizontal_on(model, angular, vertical, cfg, &SpareCore::none(), progress)
+    train_kind(ControllerKind::Horizontal, model, Some((angular, vertical)), cfg, &SpareCore::none(), progress)
 }
 
-fn horizontal_on(
+/// One controller's environment and settings: the angular and horizontal actors odd when
+/// `cfg.symmetric_actors`, the horizontal network with its own exploration noise, flying
+/// through `through` = (angular, vertical).
+fn train_kind(
+    kind: ControllerKind,
     model: &Quadrotor,
-    angular: &Policy,
-    vertical: &Policy,
+    through: Option<(&Policy, &Policy)>,
     cfg: &TrainConfig,
     spare: &SpareCore,
     progress: &mut dyn FnMut(&EpisodeLog),
 ) -> Trained {
-    let mut env = HorizontalEnv::new(model.clone(), cfg.control_dt, cfg.substeps, angular.clone(), vertical.clone());
+    let (m, dt, sub) = (model.clone(), cfg.control_dt, cfg.substeps);
     let mut cfg = cfg.clone();
-    cfg.td3.exploration_noise = cfg.horizontal_exploration_noise;
-    cfg.td3.odd_actor = cfg.symmetric_actors;
-    train_env_on(ControllerKind::Horizontal, &mut env, &cfg, spare, progress)
+    let mut env: Box<dyn Env> = match kind {
+        ControllerKind::Angular => {
+            cfg.td3.odd_actor = cfg.symmetric_actors;
+            Box::new(AngularEnv::new(m, dt, sub))
+        }
+        ControllerKind::Vertical => Box::new(VerticalEnv::new(m, dt, sub)),
+        ControllerKind::Horizontal => {
+            cfg.td3.exploration_noise = cfg.horizontal_exploration_noise;
+            cfg.td3.odd_actor = cfg.symmetric_actors;
+            let (a, v) = through.expect("the horizontal network is trained through two others");
+            Box::new(HorizontalEnv::new(m, dt, sub, a.clone(), v.clone()))
+        }
+    };
+    train_env_on(kind, env.as_mut(), &cfg, spare, progress)
 }
 
 /// Trains the networks `only` names (all three when `None`) in the paper's order: angular
@@ -372,14 +365,14 @@ pub fn train_selected(
     }
     let (ang, ver) = std::thread::scope(|sc| {
         let run_a = move || {
-            let t = angular_on(model, cfg, spare, &mut |l| progress(l));
+            let t = train_kind(ControllerKind::Angular, model, None, cfg, spare, &mut |l| progress(l));
             spare.free_one();
             t
         };
         let on_its_own = (wants(ControllerKind::Angular) && parallel).then(|| sc.spawn(run_a));
         let first = (wants(ControllerKind::Angular) && !parallel).then(run_a);
         let v = wants(ControllerKind::Vertical).then(|| {
-            let t = vertical_on(model, cfg, spare, &mut |l| progress(l));
+            let t = train_kind(ControllerKind::Vertical, model, None, cfg, spare, &mut |l| progress(l));
             spare.free_one();
             t
         });
@@ -392,7 +385,7 @@ pub fn train_selected(
             out.iter().find(|t| t.kind == k).map_or_else(|| fallback.clone(), |t| t.actor.clone())
         };
         let (a, v) = (pick(ControllerKind::Angular, &given.angular), pick(ControllerKind::Vertical, &given.vertical));
-        out.push(horizontal_on(model, &a, &v, cfg, spare, &mut |l| progress(l)));
+        out.push(train_kind(ControllerKind::Horizontal, model, Some((&a, &v)), cfg, spare, &mut |l| progress(l)));
     }
     out
 }

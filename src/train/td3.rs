@@ -216,7 +216,7 @@ impl Critic {
 /// and half of the target actor's batch, run on it while the calling thread does the
 /// rest. Results are bitwise those of [`Td3::update`] (the same work on the same data;
 /// tested), only sooner when a core is free. Worth it only on an otherwise idle core: the
-/// helper spins while it waits.
+/// helper spins for a while before it parks (`train::helper`).
 #[derive(Debug)]
 pub struct Td3Helper(Helper);
 
@@ -501,10 +501,11 @@ impl Td3 {
         self.update_with(buf, None)
     }
 
-    /// [`Td3::update`], with the second critic's work on `helper` when one is given; the
-    /// result is the same to the bit either way. With a helper, the second critic's
-    /// forward passes run beside the first's, and its backward pass, Adam step and target
-    /// update beside the first's and the delayed actor update (which reads only Q₁).
+    /// [`Td3::update`], with part of the work on `helper` when one is given; the result is
+    /// the same to the bit either way. With a helper, the second critic's forward passes run
+    /// beside the first's, and its backward pass, Adam step and target update beside the
+    /// first's and the delayed actor update (which reads only Q₁); half of the target
+    /// actor's batch and of Q₁'s pass in the actor's update run there too.
     pub fn update_with(&mut self, buf: &ReplayBuffer, helper: Option<&Td3Helper>) -> f32 {
         let (sd, ad) = (self.state_dim, self.action_dim);
         let n = self.cfg.batch_size.min(buf.len()).max(1);
