@@ -231,7 +231,7 @@ fn main() {
         }
     }
 
-    let open = world.without_cylinders();
+    let open = world.without_obstacles();
     bench("trial: 3 × SE(3) crossing, no cylinders", 11, 3, || {
         let mut c: Vec<Box<dyn Controller>> =
             (0..3).map(|_| Box::new(Se3Controller::new(model.clone())) as Box<dyn Controller>).collect();

@@ -30,6 +30,12 @@
       <entry value="4" name="FIELDPILOT_HIT_VEHICLE">
         <description>Another vehicle; index is its vehicle index (system id minus one).</description>
       </entry>
+      <entry value="5" name="FIELDPILOT_HIT_BOX">
+        <description>An oriented box of the world (a wall, a shelf); index is its position among the world file's boxes.</description>
+      </entry>
+      <entry value="6" name="FIELDPILOT_HIT_PRISM">
+        <description>A vertical prism of the world (a building); index is its position among the world file's prisms.</description>
+      </entry>
     </enum>
     <enum name="FIELDPILOT_APF_VARIANT">
       <description>Controller variants of the paper (Xi et al., Drones 2024, 8, 85, section 5.2).</description>
@@ -84,7 +90,7 @@
       <description>A simulated vehicle collided; it stops where it hit (and stays an obstacle). Sent once per collision, with a STATUSTEXT.</description>
       <field type="uint32_t" name="time_boot_ms" units="ms">Simulator time of the hit.</field>
       <field type="uint8_t" name="hit" enum="FIELDPILOT_HIT">What it hit.</field>
-      <field type="uint16_t" name="index">Cylinder or vehicle index; 0 for floor and ceiling.</field>
+      <field type="uint16_t" name="index">Cylinder, box, prism or vehicle index (by hit); 0 for floor and ceiling.</field>
       <field type="float[3]" name="position" units="m">Where, LOCAL_NED.</field>
       <field type="float" name="speed" units="m/s">Speed at the hit.</field>
     </message>

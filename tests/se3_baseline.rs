@@ -23,7 +23,7 @@ fn flies_each_crossing_vehicle_to_its_target_with_obstacles_removed() {
     // GIVEN the paper's (0.7, 12) crossing world for several seeds, cylinders removed
     let model = cf2x();
     for seed in [0, 3, 17] {
-        let w = crossing(&CrossingParams::paper(0.7, 12), seed).unwrap().without_cylinders();
+        let w = crossing(&CrossingParams::paper(0.7, 12), seed).unwrap().without_obstacles();
         for i in 0..w.vehicles.len() {
             // WHEN each vehicle flies alone with the SE(3) controller
             let solo = w.only_vehicle(i);

@@ -219,7 +219,9 @@ fn plot_draws_a_trial_from_above() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = std::fs::read_to_string(&svg).unwrap();
-    assert_eq!(s.matches("<circle").count(), 12, "twelve cylinders");
+    let circles = |fill: &str| s.lines().filter(|l| l.starts_with("<circle") && l.contains(fill)).count();
+    assert_eq!(circles("#ccc"), 12, "twelve cylinders");
+    assert_eq!(circles("fill=\"white\""), 1, "one start marker");
     assert!(s.contains("<polyline") && s.contains("reached at"));
     let o = fieldpilot(&["plot", "--controller", "7", "--out", svg.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));

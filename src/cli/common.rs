@@ -8,6 +8,7 @@ use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
 use fieldpilot::eval::experiment::Scenario;
 use fieldpilot::sim::SimConfig;
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::world::families::{Family, PocketShape};
 use fieldpilot::world::{World, scenario};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -25,6 +26,29 @@ pub(crate) enum ScenarioKind {
     Trap,
     /// §5.3.4 / Table 6: one vehicle, twelve r = 0.4 m cylinders.
     Single,
+    /// Beyond the paper: one vehicle through a 16 m wall across its way with --doors doors.
+    Wall,
+    /// Beyond the paper: one vehicle at a U- or L-shaped pocket open towards it (--pocket).
+    Pocket,
+    /// Beyond the paper: three vehicles cross --n box and L-shaped buildings (default 8,
+    /// --dmin 0.7 m apart).
+    Buildings,
+    /// Beyond the paper: one vehicle follows an L-shaped corridor round its bend.
+    Corridor,
+    /// Beyond the paper: three vehicles cross --n cylinders of radii 0.15-1 m (default 24,
+    /// --dmin 0.5 m apart).
+    Mixed,
+    /// Beyond the paper: --agents vehicles (default 8) cross the paper's (0.9, 9) forest.
+    Swarm,
+}
+
+/// `--pocket`: the pocket family's shape.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum PocketArg {
+    /// Back wall and both side walls.
+    U,
+    /// Back wall and one side wall.
+    L,
 }
 
 /// One of the paper's seeded worlds.
@@ -37,9 +61,16 @@ pub(crate) struct ScenarioArgs {
     /// 0.7 (fieldpilot's choice, the paper gives none); single is fixed at 0.6.
     #[arg(long, allow_negative_numbers = true)]
     pub(crate) dmin: Option<f64>,
-    /// Number of cylinders N (crossing only; the paper uses 9, 12 and 15).
-    #[arg(long, default_value_t = 12)]
-    pub(crate) n: usize,
+    /// Number of cylinders N (crossing: the paper uses 9, 12 and 15; default 12), of
+    /// buildings (default 8) or of mixed cylinders (default 24).
+    #[arg(long)]
+    pub(crate) n: Option<usize>,
+    /// `--scenario wall`: the number of doors (1-4).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) doors: usize,
+    /// `--scenario pocket`: its shape.
+    #[arg(long, value_enum, default_value_t = PocketArg::U)]
+    pub(crate) pocket: PocketArg,
     /// Master seed of the world: the same seed gives the same world on any machine, and it is
     /// the `world_seed` column of eval's CSV. Default 0 (`fly`: 2, a (0.7, 12) forest all
     /// three vehicles cross).
@@ -53,26 +84,51 @@ impl ScenarioArgs {
         self.seed.unwrap_or(default)
     }
 
+    /// The family of a beyond-the-paper scenario kind, with this command line's settings
+    /// (`None` for the paper's three); `agents` for the swarm (default 8).
+    pub(crate) fn family(&self, kind: ScenarioKind, agents: Option<usize>) -> Option<Family> {
+        Some(match kind {
+            ScenarioKind::Crossing | ScenarioKind::Trap | ScenarioKind::Single => return None,
+            ScenarioKind::Wall => Family::Wall { doors: self.doors },
+            ScenarioKind::Pocket => {
+                Family::Pocket { shape: if self.pocket == PocketArg::U { PocketShape::U } else { PocketShape::L } }
+            }
+            ScenarioKind::Buildings => Family::Buildings { n: self.n.unwrap_or(8), d_min_m: self.dmin.unwrap_or(0.7) },
+            ScenarioKind::Corridor => Family::Corridor,
+            ScenarioKind::Mixed => Family::Mixed { n: self.n.unwrap_or(24), d_min_m: self.dmin.unwrap_or(0.5) },
+            ScenarioKind::Swarm => Family::Swarm { agents: agents.unwrap_or(8) },
+        })
+    }
+
     /// The scenario as the experiment runner names it (for scoring), `default` when none was
     /// given.
     pub(crate) fn eval_scenario(&self, default: ScenarioKind) -> Scenario {
-        match self.scenario.unwrap_or(default) {
-            ScenarioKind::Crossing => Scenario::Crossing { d_min_m: self.dmin.unwrap_or(0.7), n: self.n },
+        let kind = self.scenario.unwrap_or(default);
+        if let Some(f) = self.family(kind, None) {
+            return Scenario::Family(f);
+        }
+        match kind {
             ScenarioKind::Trap => Scenario::Trap,
             ScenarioKind::Single => Scenario::Single,
+            _ => Scenario::Crossing { d_min_m: self.dmin.unwrap_or(0.7), n: self.n.unwrap_or(12) },
         }
     }
 
     /// The generated world (`default` scenario and seed when none was given), with `agents`
-    /// crossing vehicles.
-    pub(crate) fn generate(&self, default: ScenarioKind, default_seed: u64, agents: usize) -> Result<World> {
+    /// crossing vehicles (`None`: the scenario's own number).
+    pub(crate) fn generate(&self, default: ScenarioKind, default_seed: u64, agents: Option<usize>) -> Result<World> {
         let seed = self.seed_or(default_seed);
-        Ok(match self.scenario.unwrap_or(default) {
+        let kind = self.scenario.unwrap_or(default);
+        if let Some(f) = self.family(kind, agents) {
+            return Ok(f.world(seed)?);
+        }
+        Ok(match kind {
             ScenarioKind::Crossing => {
+                let agents = agents.unwrap_or(3);
                 if agents == 0 {
                     bail!("--agents must be at least 1");
                 }
-                let mut p = scenario::CrossingParams::paper(self.dmin.unwrap_or(0.7), self.n);
+                let mut p = scenario::CrossingParams::paper(self.dmin.unwrap_or(0.7), self.n.unwrap_or(12));
                 p.vehicles = agents;
                 scenario::crossing(&p, seed)?
             }
@@ -83,6 +139,7 @@ impl ScenarioArgs {
                 }
                 scenario::single_agent(seed)?
             }
+            _ => unreachable!("the families returned above"),
         })
     }
 }

@@ -342,7 +342,7 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
     let seed = a.scenario.seed_or(0);
     let world = match &a.world {
         Some(p) => read_world(p)?,
-        None => a.scenario.generate(ScenarioKind::Crossing, 0, 3)?,
+        None => a.scenario.generate(ScenarioKind::Crossing, 0, None)?,
     };
     let method = if a.controller == "astar" {
         Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default())
@@ -377,9 +377,8 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
             }
         })
         .collect();
-    let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
     let title = format!("{} — controller {}{}", world.name, a.controller, if a.scan { ", scan" } else { "" });
-    std::fs::write(&a.out, top_view(&title, &circles, &tracks))
+    std::fs::write(&a.out, top_view(&title, &world, &tracks))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for v in &r.vehicles {
         println!("{}: {} (min clearance {:.3} m, {} sharp turns)", v.name, v.outcome, v.min_clearance_m, v.sharp_turns);

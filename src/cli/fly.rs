@@ -44,7 +44,7 @@ const DEFAULT_SEED: u64 = 2;
 pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
     let world = match &a.world {
         Some(p) => read_world(p)?,
-        None => a.scenario.generate(ScenarioKind::Crossing, DEFAULT_SEED, 3)?,
+        None => a.scenario.generate(ScenarioKind::Crossing, DEFAULT_SEED, None)?,
     };
     if !(a.max_time.is_finite() && a.max_time > 0.0) {
         bail!("--max-time must be a positive number of seconds");
@@ -105,9 +105,8 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
             collision: v.collided.as_ref().and_then(|_| pts.last().map(|p| (p.x, p.y))),
         });
     }
-    let circles: Vec<(f64, f64, f64)> = world.cylinders.iter().map(|c| (c.x_m, c.y_m, c.radius_m)).collect();
     let svg = a.out.join("fly.svg");
-    std::fs::write(&svg, top_view(&format!("fieldpilot fly — {}", world.name), &circles, &tracks))?;
+    std::fs::write(&svg, top_view(&format!("fieldpilot fly — {}", world.name), &world, &tracks))?;
     let reached = report.vehicles.iter().filter(|v| v.reached_s.is_some()).count();
     println!(
         "{reached}/{n} reached; {:.1} s simulated in {:.1} s wall; {} lockstep timeouts; wrote {} and {}",

@@ -16,9 +16,9 @@ use std::process::ExitCode;
 pub(crate) struct WorldArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// Number of crossing vehicles K (the paper: 3; its Fig. 8 uses 5 and 6).
-    #[arg(long, default_value_t = 3)]
-    agents: usize,
+    /// Number of crossing vehicles K (the paper: 3; its Fig. 8 uses 5 and 6; the swarm: 8).
+    #[arg(long)]
+    agents: Option<usize>,
     /// Write here instead of standard output.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -83,9 +83,9 @@ pub(crate) struct RunArgs {
     controller: ControllerKind,
     #[command(flatten)]
     vehicle: VehicleOpt,
-    /// Remove the world's cylinders before flying.
-    #[arg(long)]
-    without_cylinders: bool,
+    /// Remove the world's static obstacles (cylinders, boxes, prisms) before flying.
+    #[arg(long, alias = "without-cylinders")]
+    without_obstacles: bool,
     /// Fly each vehicle alone (one trial per vehicle) instead of all together.
     #[arg(long)]
     one_at_a_time: bool,
@@ -150,8 +150,8 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
         Some(p) => read_world(p)?,
         None => World::from_toml_str(OPEN_CROSSING, "bundled open_crossing.toml")?,
     };
-    if a.without_cylinders {
-        w = w.without_cylinders();
+    if a.without_obstacles {
+        w = w.without_obstacles();
     }
     if w.vehicles.is_empty() {
         bail!("the world has no vehicles");

@@ -96,7 +96,7 @@ fn sim_world(a: &SimArgs) -> Result<World> {
     let mut w = match (&a.world, a.scenario.scenario) {
         (Some(_), Some(_)) => bail!("--world and --scenario are exclusive"),
         (Some(p), None) => read_world(p)?,
-        (None, Some(_)) => a.scenario.generate(ScenarioKind::Crossing, 0, 3)?,
+        (None, Some(_)) => a.scenario.generate(ScenarioKind::Crossing, 0, None)?,
         (None, None) => World::from_toml_str(OPEN_SKY, "bundled open_sky.toml")?,
     };
     if let Some(n) = a.vehicles {

@@ -3,7 +3,7 @@
 //!
 //! Choices the paper leaves open, stated here and beside Table 6: voxels are blocked when
 //! their centre is within the vehicle's collision radius plus `inflation_m` of a cylinder
-//! (horizontally) or of the floor/ceiling; moves go to the 26 neighbours with Euclidean
+//! (horizontally), of a box or prism (in 3-D) or of the floor/ceiling; moves go to the 26 neighbours with Euclidean
 //! cost and an admissible octile heuristic; the SE(3) reference runs along the voxel-centre
 //! path at a constant `speed_mps` with velocity feed-forward (no smoothing, so the path is
 //! the staircase of voxel centres the paper describes).
@@ -53,6 +53,12 @@ impl VoxelGrid {
             lo = lo.inf(&Vec3::new(c.x_m - c.radius_m, c.y_m - c.radius_m, 0.0));
             hi = hi.sup(&Vec3::new(c.x_m + c.radius_m, c.y_m + c.radius_m, 0.0));
         }
+        for sh in world.shapes() {
+            for c in sh.footprint() {
+                lo = lo.inf(&Vec3::new(c[0], c[1], 0.0));
+                hi = hi.sup(&Vec3::new(c[0], c[1], 0.0));
+            }
+        }
         for v in &world.vehicles {
             for q in [v.start_m, v.target_m] {
                 lo = lo.inf(&Vec3::new(q[0], q[1], 0.0));
@@ -65,7 +71,8 @@ impl VoxelGrid {
             world.room.ceiling_m
         } else {
             let top = world.vehicles.iter().flat_map(|v| [v.start_m[2], v.target_m[2]]);
-            let top = top.chain(world.cylinders.iter().map(|c| floor + c.height_m)).fold(floor, f64::max);
+            let top = top.chain(world.cylinders.iter().map(|c| floor + c.height_m));
+            let top = top.chain(world.shapes().map(|s| s.z_span(floor).1)).fold(floor, f64::max);
             top + p.margin_m + radius_m + p.inflation_m
         };
         let origin_m = Vec3::new(lo.x - p.margin_m, lo.y - p.margin_m, floor);
@@ -82,8 +89,9 @@ impl VoxelGrid {
                     let in_cylinder = world.cylinders.iter().any(|cy| {
                         c.z <= floor + cy.height_m + keep && (c.x - cy.x_m).hypot(c.y - cy.y_m) < cy.radius_m + keep
                     });
+                    let in_shape = || world.shapes().any(|s| s.distance_3d(&c, floor) < keep);
                     let idx = g.index([i, j, k]);
-                    g.blocked[idx] = out_of_room || in_cylinder;
+                    g.blocked[idx] = out_of_room || in_cylinder || in_shape();
                 }
             }
         }
@@ -302,6 +310,25 @@ mod tests {
         assert!(len >= best - 1e-6 && len < best * 1.15, "{len} vs {best}");
         // Blocked ends: no path.
         assert!(astar(&g, &Vec3::zeros(), &b).is_none());
+    }
+
+    #[test]
+    fn a_wall_with_a_door_is_passed_through_the_door() {
+        // GIVEN a wall across the way (y = 0, x from -6 to 6) with a 1.2 m door at x = 1.5..2.7
+        let mut w = world(vec![]);
+        w.boxes.push(crate::world::ObstacleBox::wall([-6.0, 0.0], [1.5, 0.0], 0.2, 0.0, 5.0));
+        w.boxes.push(crate::world::ObstacleBox::wall([2.7, 0.0], [6.0, 0.0], 0.2, 0.0, 5.0));
+        let p = PlannerParams::default();
+        let g = VoxelGrid::from_world(&w, 0.06, &p);
+        // WHEN A* plans from one side to the other
+        let path = astar(&g, &Vec3::new(0.0, 3.0, 2.5), &Vec3::new(0.0, -3.0, 2.5)).unwrap();
+        // THEN it crosses the wall's line inside the door, clear of both posts
+        let crossing = path.windows(2).find(|q| q[0].y >= 0.0 && q[1].y < 0.0).unwrap()[0];
+        assert!(crossing.x > 1.5 + 0.2 && crossing.x < 2.7 - 0.2, "through the door: {crossing:?}");
+        for q in &path {
+            let d = w.shapes().map(|s| s.distance_3d(q, 0.0)).fold(f64::INFINITY, f64::min);
+            assert!(d >= 0.06 + 0.15 - 1e-9, "{q:?} is {d} m from the wall");
+        }
     }
 
     #[test]

@@ -15,6 +15,7 @@ use crate::sensors::{ClusterParams, ScanConfig};
 use crate::sim::{Outcome, Sensing, SimConfig, TrialLimits, TrialResult, run_trial_sensed};
 use crate::vehicle::Quadrotor;
 use crate::world::World;
+use crate::world::families::Family;
 use crate::world::scenario::{CrossingParams, GenerationError, crossing, single_agent, trap};
 use std::fmt::Write as _;
 
@@ -32,6 +33,8 @@ pub enum Scenario {
     Trap,
     /// §5.3.4 / Table 6: one vehicle through twelve small cylinders.
     Single,
+    /// Beyond the paper: a family of the real world's shapes (issue #28).
+    Family(Family),
 }
 
 impl Scenario {
@@ -41,6 +44,7 @@ impl Scenario {
             Self::Crossing { .. } => "crossing",
             Self::Trap => "trap",
             Self::Single => "single",
+            Self::Family(f) => f.name(),
         }
     }
 
@@ -54,6 +58,7 @@ impl Scenario {
             // The paper gives no gap for the trap; 0.7 m, the densest forest's d_min.
             Self::Trap => trap(0.7, seed),
             Self::Single => single_agent(seed),
+            Self::Family(f) => f.world(seed),
         }
     }
 
@@ -63,6 +68,7 @@ impl Scenario {
             Self::Crossing { d_min_m, n } => format!("({d_min_m}, {n})"),
             Self::Trap => "trap".into(),
             Self::Single => "single".into(),
+            Self::Family(f) => f.label(),
         }
     }
 }
@@ -324,6 +330,8 @@ fn parse_hit(s: &str) -> Option<crate::world::Hit> {
         ("floor", None) => Some(Hit::Floor),
         ("ceiling", None) => Some(Hit::Ceiling),
         ("cylinder", Some(k)) => k.parse().ok().map(Hit::Cylinder),
+        ("box", Some(k)) => k.parse().ok().map(Hit::Box),
+        ("prism", Some(k)) => k.parse().ok().map(Hit::Prism),
         ("vehicle", Some(k)) => k.parse().ok().map(Hit::Vehicle),
         _ => None,
     }

@@ -1,6 +1,7 @@
 //! Minimal SVG charts (no dependencies): line charts (learning curves, step responses),
 //! grouped bar charts (the tables) and top views of trials (the paper's Figs. 7, 10, 11).
 
+use crate::world::World;
 use std::fmt::Write as _;
 
 /// One named series of (x, y) points.
@@ -188,9 +189,11 @@ pub struct Track {
     pub collision: Option<(f64, f64)>,
 }
 
-/// A top view (x east right, y north up, 1:1) of circles `(x, y, r)` and tracks: targets as
-/// stars, collisions as red crosses.
-pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> String {
+/// A top view (x east right, y north up, 1:1) of a world's obstacles (cylinders as circles,
+/// boxes and prisms as their footprints) and tracks: starts as rings, targets as stars,
+/// collisions as red crosses; a 1 m scale bar under the map and the legend on lines of its
+/// own below it.
+pub fn top_view(title: &str, world: &World, tracks: &[Track]) -> String {
     let mut lo = (f64::INFINITY, f64::INFINITY);
     let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
     let mut grow = |x: f64, y: f64, r: f64| {
@@ -199,8 +202,13 @@ pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> S
             hi = (hi.0.max(x + r), hi.1.max(y + r));
         }
     };
-    for &(x, y, r) in circles {
-        grow(x, y, r);
+    for c in &world.cylinders {
+        grow(c.x_m, c.y_m, c.radius_m);
+    }
+    for sh in world.shapes() {
+        for v in sh.footprint() {
+            grow(v[0], v[1], 0.0);
+        }
     }
     for t in tracks {
         for &(x, y) in &t.points {
@@ -218,12 +226,23 @@ pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> S
     let (mx, my) = (20.0, 40.0);
     let px = |x: f64| mx + (x - lo.0) * k;
     let py = |y: f64| my + size - (y - lo.1) * k;
+    // The legend: as many entries a line as fit in the map's width, 7 px a character.
+    let widths: Vec<f64> = tracks.iter().map(|t| 24.0 + 7.0 * t.name.chars().count() as f64).collect();
+    let mut legend = Vec::with_capacity(tracks.len());
+    let (mut x, mut line) = (0.0, 0usize);
+    for w in &widths {
+        if x > 0.0 && x + w > size {
+            (x, line) = (0.0, line + 1);
+        }
+        legend.push((mx + x, my + size + 54.0 + 18.0 * line as f64));
+        x += w;
+    }
+    let height = my + size + 54.0 + 18.0 * (line + 1) as f64;
     let mut s = String::new();
     let _ = writeln!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{height}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#,
         size + 2.0 * mx,
-        size + my + 50.0
     );
     let _ = writeln!(
         s,
@@ -231,14 +250,18 @@ pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> S
         mx + size / 2.0,
         esc(title)
     );
-    for &(x, y, r) in circles {
+    for c in &world.cylinders {
         let _ = writeln!(
             s,
             r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#ccc" stroke="#666"/>"##,
-            px(x),
-            py(y),
-            r * k
+            px(c.x_m),
+            py(c.y_m),
+            c.radius_m * k
         );
+    }
+    for sh in world.shapes() {
+        let pts: Vec<String> = sh.footprint().iter().map(|v| format!("{:.1},{:.1}", px(v[0]), py(v[1]))).collect();
+        let _ = writeln!(s, r##"<polygon points="{}" fill="#ccc" stroke="#666"/>"##, pts.join(" "));
     }
     for (i, t) in tracks.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
@@ -249,6 +272,14 @@ pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> S
             .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
             .collect();
         let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.5"/>"#, pts.join(" "));
+        if let Some(&(x, y)) = t.points.iter().find(|(x, y)| x.is_finite() && y.is_finite()) {
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="6" fill="white" stroke="{c}" stroke-width="2.5"/>"#,
+                px(x),
+                py(y)
+            );
+        }
         let (tx, ty) = (px(t.target.0), py(t.target.1));
         let star: Vec<String> = (0..10)
             .map(|j| {
@@ -273,20 +304,26 @@ pub fn top_view(title: &str, circles: &[(f64, f64, f64)], tracks: &[Track]) -> S
                 cy - 7.0
             );
         }
+        let (lx, ly) = legend[i];
         let _ = writeln!(
             s,
-            r#"<text x="{:.1}" y="{:.1}" fill="{c}">{}</text>"#,
-            mx + i as f64 * 210.0,
-            my + size + 30.0,
+            r#"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{c}" stroke-width="3"/><text x="{:.1}" y="{ly:.1}" fill="{c}">{}</text>"#,
+            ly - 4.0,
+            lx + 16.0,
+            ly - 4.0,
+            lx + 20.0,
             esc(&t.name)
         );
     }
+    // A 1 m scale bar, right-aligned under the map (ticks at its ends).
+    let (bx1, by) = (mx + size, my + size + 22.0);
+    let bx0 = bx1 - k;
     let _ = writeln!(
         s,
-        r#"<text x="{:.1}" y="{:.1}" text-anchor="end">grid: 1 m = {:.1} px</text></svg>"#,
-        mx + size,
-        my + size + 30.0,
-        k
+        r#"<path d="M{bx0:.1},{:.1}V{by:.1}H{bx1:.1}V{:.1}" fill="none" stroke="black" stroke-width="2"/><text x="{:.1}" y="{by:.1}" text-anchor="end">1 m</text></svg>"#,
+        by - 5.0,
+        by - 5.0,
+        bx0 - 6.0,
     );
     s
 }
@@ -323,9 +360,12 @@ mod tests {
         let b = bar_chart("t", "SCR", &["a".into(), "b".into()], &[("c1".into(), vec![0.9, f64::NAN])]);
         assert!(b.starts_with("<svg") && b.trim_end().ends_with("</svg>"));
         assert_eq!(b.matches("<rect x=").count(), 2, "one bar (NaN skipped) and one legend swatch");
+        let mut w =
+            World::new("t", vec![], vec![crate::world::Cylinder { x_m: 0.0, y_m: 0.0, radius_m: 1.0, height_m: 5.0 }]);
+        w.boxes.push(crate::world::ObstacleBox::new([2.0, 0.0, 1.0], [0.2, 2.0, 2.0], 0.0));
         let t = top_view(
             "t",
-            &[(0.0, 0.0, 1.0)],
+            &w,
             &[Track {
                 name: "v".into(),
                 points: vec![(0.0, 3.0), (1.5, 0.0)],
@@ -334,6 +374,8 @@ mod tests {
             }],
         );
         assert!(t.contains("<circle") && t.contains("<polyline") && t.contains("stroke=\"red\""));
+        assert_eq!(t.matches("<polygon points").count(), 2, "the box and the target's star");
+        assert!(t.contains(">1 m</text>"), "the scale bar");
         assert!(t.trim_end().ends_with("</svg>"));
     }
 }

@@ -430,7 +430,7 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
                 let paper = match c1.scenario {
                     Scenario::Crossing { .. } => env_of(c1).map(|i| f3(PAPER_TABLE2[i][0].0)),
                     Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
-                    Scenario::Trap => None,
+                    Scenario::Trap | Scenario::Family(_) => None,
                 };
                 // Overshooting and trapped are the trap's measures (Table 4); elsewhere "–".
                 let trap = |m: &Summary| {

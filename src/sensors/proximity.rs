@@ -8,6 +8,10 @@ use crate::world::World;
 pub enum ObstacleId {
     /// Cylinder index in the world.
     Cylinder(usize),
+    /// Box index in the world.
+    Box(usize),
+    /// Prism index in the world.
+    Prism(usize),
     /// Vehicle index in the world.
     Vehicle(usize),
     /// The k-th obstacle clustered from a scan (not stable from one scan to the next).
@@ -108,10 +112,11 @@ pub fn nearer_by(r: &ProximityReading, at: &Vec3, by_m: f64) -> ProximityReading
     }
 }
 
-/// Readings for the vehicle at `p`: every cylinder (whose height span covers `p.z`) and
-/// every other vehicle whose closest point is within `range_m` horizontally, cylinders
-/// first then vehicles, each in world order. Clears `out` first, so a caller can reuse the
-/// buffer on every control step.
+/// Readings for the vehicle at `p`: every cylinder, box and prism (whose height span covers
+/// `p.z`) and every other vehicle whose closest point is within `range_m` horizontally —
+/// cylinders, boxes, prisms, then vehicles, each in world order. Clears `out` first, so a
+/// caller can reuse the buffer on every control step. A box's or prism's reading is the
+/// exact closest point of its footprint (`surface_radius_m` ∞ on a face, 0 at a corner).
 pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f64, out: &mut Vec<ProximityReading>) {
     out.clear();
     let floor = world.room.floor_m;
@@ -120,6 +125,29 @@ pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f
             continue;
         }
         let r = reading(ObstacleId::Cylinder(i), p, c.x_m, c.y_m, c.radius_m);
+        if r.horizontal_distance_m <= range_m {
+            out.push(r);
+        }
+    }
+    let nb = world.boxes.len();
+    for (k, s) in world.shapes().enumerate() {
+        let (lo, hi) = s.z_span(floor);
+        let (c, reach) = s.bounding_circle();
+        if p.z > hi || p.z < lo || surely_beyond(p.x - c[0], p.y - c[1], reach + range_m) {
+            continue;
+        }
+        let id = if k < nb { ObstacleId::Box(k) } else { ObstacleId::Prism(k - nb) };
+        let n = s.nearest(p.x, p.y);
+        let r = if n.signed_m <= 0.0 {
+            ProximityReading { id, closest_point_m: *p, horizontal_distance_m: 0.0, surface_radius_m: f64::INFINITY }
+        } else {
+            ProximityReading {
+                id,
+                closest_point_m: Vec3::new(n.point[0], n.point[1], p.z),
+                horizontal_distance_m: n.signed_m,
+                surface_radius_m: n.surface_radius_m,
+            }
+        };
         if r.horizontal_distance_m <= range_m {
             out.push(r);
         }
@@ -177,6 +205,49 @@ mod tests {
         // Never nearer than touching; nothing for nothing.
         assert_eq!(nearer_by(&r[0], &at, 5.0).horizontal_distance_m, 0.0);
         assert_eq!(nearer_by(&r[0], &at, 0.0), r[0]);
+    }
+
+    #[test]
+    fn boxes_and_prisms_read_their_exact_closest_points_at_the_vehicles_height() {
+        use crate::world::{ObstacleBox, Prism};
+        let mut w = World::new("t", vec![], vec![Cylinder { x_m: 4.0, y_m: 0.0, radius_m: 0.5, height_m: 5.0 }]);
+        // A wall 1 m to the north, a crate below the flight height, an L-building to the west.
+        w.boxes.push(ObstacleBox::wall([-3.0, 1.0], [3.0, 1.0], 0.2, 0.0, 5.0));
+        w.boxes.push(ObstacleBox::new([0.0, -0.5, 0.3], [0.4, 0.4, 0.6], 0.0));
+        w.prisms.push(Prism::new(
+            vec![[-2.0, -1.0], [-1.5, -1.0], [-1.5, 0.0], [-1.0, 0.0], [-1.0, 0.5], [-2.0, 0.5]],
+            3.0,
+        ));
+        let p = Vec3::new(0.0, 0.0, 2.0);
+        let mut out = Vec::new();
+        ideal_proximity(&w, &p, &[], 2.0, &mut out);
+        let ids: Vec<ObstacleId> = out.iter().map(|r| r.id).collect();
+        assert_eq!(ids, [ObstacleId::Box(0), ObstacleId::Prism(0)], "the crate is below, the cylinder out of range");
+        assert!((out[0].horizontal_distance_m - 0.9).abs() < 1e-12 && out[0].surface_radius_m.is_infinite());
+        assert!((out[0].closest_point_m - Vec3::new(0.0, 0.9, 2.0)).norm() < 1e-12);
+        // The building's nearest point is its inner corner edge x = -1 (a face).
+        assert!((out[1].horizontal_distance_m - 1.0).abs() < 1e-12, "{:?}", out[1]);
+        // Low enough, the crate is seen: its east face, 0.3 m away.
+        ideal_proximity(&w, &Vec3::new(0.5, -0.5, 0.4), &[], 2.0, &mut out);
+        let crate_reading = out.iter().find(|r| r.id == ObstacleId::Box(1)).unwrap();
+        assert!((crate_reading.horizontal_distance_m - 0.3).abs() < 1e-12);
+        // Inside a shape: distance 0 at the vehicle.
+        ideal_proximity(&w, &Vec3::new(0.0, 1.05, 2.0), &[], 2.0, &mut out);
+        assert_eq!(out[0].horizontal_distance_m, 0.0);
+        assert_eq!(
+            crate::world::collision_of(&w, &Vec3::new(0.0, 0.85, 2.0), 0.06, std::iter::empty()),
+            Some(crate::world::Hit::Box(0))
+        );
+        assert_eq!(crate::world::collision_of(&w, &Vec3::new(0.0, 0.83, 2.0), 0.06, std::iter::empty()), None);
+        assert_eq!(
+            crate::world::collision_of(&w, &Vec3::new(-1.04, 0.2, 2.9), 0.06, std::iter::empty()),
+            Some(crate::world::Hit::Prism(0))
+        );
+        assert_eq!(
+            crate::world::collision_of(&w, &Vec3::new(-1.5, 0.2, 3.07), 0.06, std::iter::empty()),
+            None,
+            "above it"
+        );
     }
 
     #[test]

@@ -16,6 +16,7 @@ use crate::error::ConfigError;
 use crate::math::{Vec3, surely_beyond, wrap_pi};
 use crate::rng::{ComponentRng, bernoulli, standard_normal};
 use crate::world::World;
+use crate::world::shape::{P2, sector_min};
 
 /// OBSTACLE_DISTANCE's "unknown / not used" value.
 pub const OBSTACLE_DISTANCE_UNKNOWN: u16 = u16::MAX;
@@ -215,6 +216,21 @@ pub fn scan(
             circles.push(Circle::new(dx, dy, o.radius_m, half));
         }
     }
+    // Boxes and prisms at this height: their footprints, each with its bounding circle for
+    // the same sector bound (issue #28).
+    let polygons: Vec<(&[P2], Circle)> = world
+        .shapes()
+        .filter(|s| {
+            let (lo, hi) = s.z_span(floor);
+            p.z >= lo && p.z <= hi
+        })
+        .filter_map(|s| {
+            let (c, r) = s.bounding_circle();
+            let (dx, dy) = (c[0] - p.x, c[1] - p.y);
+            (!beyond(dx, dy, r)).then(|| (s.footprint(), Circle::new(dx, dy, r, half)))
+        })
+        .collect();
+    let (sh, ch) = half.sin_cos();
     let min_cm = (cfg.min_distance_m * 100.0 + 1e-6).floor() as u16;
     let max_cm = (cfg.max_distance_m * 100.0 + 1e-6).floor() as u16;
     let mut distances_cm = [OBSTACLE_DISTANCE_UNKNOWN; 72];
@@ -238,6 +254,19 @@ pub fn scan(
             let delta = (wrap_pi(c.bearing - centre).abs() - half).max(0.0);
             if let Some(r) = sector_range(c.dist, c.radius, delta) {
                 best = best.min(r);
+            }
+        }
+        if !polygons.is_empty() {
+            // The sector's edges: its centre turned by ∓ half.
+            let lo = [cc * ch + sc * sh, sc * ch - cc * sh];
+            let hi = [cc * ch - sc * sh, sc * ch + cc * sh];
+            for (poly, bound) in &polygons {
+                if bound.surely_misses(cc, sc) {
+                    continue;
+                }
+                if let Some(r) = sector_min(poly, [p.x, p.y], lo, hi) {
+                    best = best.min(r);
+                }
             }
         }
         *slot = encode_sector(best, cfg, min_cm, max_cm, rng);
@@ -375,6 +404,65 @@ mod tests {
             *slot = encode_sector(best, cfg, min_cm, max_cm, rng);
         }
         d
+    }
+
+    #[test]
+    fn boxes_and_prisms_read_as_a_brute_force_ray_cast_does_sector_by_sector() {
+        use crate::world::shape::{P2, ray_hit};
+        use crate::world::{ObstacleBox, Prism};
+        // GIVEN a room with two walls, a crate and an L-shaped building around the sensor
+        let mut w = World::new("t", vec![], vec![Cylinder { x_m: -1.5, y_m: -1.2, radius_m: 0.3, height_m: 5.0 }]);
+        w.boxes.push(ObstacleBox::wall([-3.0, 1.0], [3.0, 1.4], 0.2, 0.0, 5.0));
+        w.boxes.push(ObstacleBox::new([1.2, -0.8, 0.5], [0.6, 0.4, 1.0], 35.0));
+        w.boxes.push(ObstacleBox::new([1.2, -0.8, 4.0], [0.6, 0.4, 0.5], 0.0));
+        w.prisms.push(Prism::new(
+            vec![[-1.0, -2.5], [0.5, -2.5], [0.5, -2.0], [-0.5, -2.0], [-0.5, -1.6], [-1.0, -1.6]],
+            3.0,
+        ));
+        let cfg = ScanConfig::default();
+        let mut r = component_rng(9, "box-scan");
+        for _ in 0..200 {
+            let p = Vec3::new(crate::rng::uniform(&mut r, -2.0, 2.0), crate::rng::uniform(&mut r, -1.5, 0.8), 0.7);
+            let yaw = crate::rng::uniform(&mut r, -4.0, 4.0);
+            let inside = (p.x + 1.5).hypot(p.y + 1.2) <= 0.3 || w.shapes().any(|s| s.distance_3d(&p, 0.0) == 0.0);
+            if inside {
+                continue;
+            }
+            // WHEN it scans
+            let s = scan(&w, &p, yaw, &[], &cfg, &mut component_rng(0, "n"));
+            // THEN every sector holds the nearest first hit of the rays across it (the high crate
+            // is above the sensor and not seen), truncated to cm: the same cm or one above
+            let half = cfg.increment_deg.to_radians() / 2.0;
+            for (j, &got) in s.distances_cm.iter().enumerate() {
+                let c = yaw - (j as f64 * cfg.increment_deg).to_radians();
+                let polys: Vec<Vec<P2>> = w.boxes[..2]
+                    .iter()
+                    .map(|b| b.corners().to_vec())
+                    .chain([w.prisms[0].footprint().to_vec()])
+                    .collect();
+                let rays = (0..=400).map(|k| c - half + 2.0 * half * f64::from(k) / 400.0);
+                let corners = polys.iter().flatten().map(|v| libm::atan2(v[1] - p.y, v[0] - p.x));
+                let corners = corners.filter(|a| crate::math::wrap_pi(a - c).abs() <= half);
+                let mut best = f64::INFINITY;
+                for a in rays.chain(corners) {
+                    let d = [a.cos(), a.sin()];
+                    for poly in &polys {
+                        if let Some(t) = ray_hit(poly, [p.x, p.y], d) {
+                            best = best.min(t);
+                        }
+                    }
+                    // The cylinder, by the quadratic.
+                    let (ox, oy) = (p.x - -1.5, p.y - -1.2);
+                    let b = ox * d[0] + oy * d[1];
+                    let disc = b * b - (ox * ox + oy * oy - 0.09);
+                    if disc >= 0.0 && -b - disc.sqrt() >= 0.0 {
+                        best = best.min(-b - disc.sqrt());
+                    }
+                }
+                let want = if best > 2.0 { 201 } else { (best * 100.0 + 1e-6).floor() as u16 };
+                assert!(got <= want && want <= got + 1, "p {p:?} yaw {yaw} sector {j}: {got} cm vs rays {want}");
+            }
+        }
     }
 
     #[test]

@@ -9,7 +9,7 @@ use crate::rng::{ComponentRng, component_rng};
 use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
 use crate::sim::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
 use crate::vehicle::{MotorCommand, Quadrotor};
-use crate::world::{Hit, World, horizontal_clearance};
+use crate::world::{Hit, World, horizontal_clearance, shape_clearance_below};
 
 /// When a trial ends and what counts as reaching.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,7 +135,8 @@ fn clearance(sim: &Sim, i: usize) -> f64 {
 
 /// `bound.min(clearance(sim, i))`, skipping the square root of every cylinder that is
 /// surely farther than `bound` (issue #16: the trial's running minimum; the same value,
-/// as a minimum does not depend on the order it is taken in).
+/// as a minimum does not depend on the order it is taken in). Boxes and prisms count by
+/// their exact clearance ([`shape_clearance_below`]).
 fn clearance_below(sim: &Sim, i: usize, bound: f64) -> f64 {
     let v = &sim.vehicles()[i];
     let p = v.state().position_m;
@@ -145,6 +146,9 @@ fn clearance_below(sim: &Sim, i: usize, bound: f64) -> f64 {
         if !surely_beyond(p.x - c.x_m, p.y - c.y_m, m + c.radius_m + r) {
             m = m.min(horizontal_clearance(&p, c) - r);
         }
+    }
+    if sim.world().has_shapes() {
+        m = shape_clearance_below(sim.world(), &p, r, m);
     }
     for (j, o) in sim.vehicles().iter().enumerate() {
         if j != i {

@@ -529,6 +529,8 @@ impl Autopilot {
             Hit::Floor => (own::FieldpilotHit::FIELDPILOT_HIT_FLOOR, 0),
             Hit::Ceiling => (own::FieldpilotHit::FIELDPILOT_HIT_CEILING, 0),
             Hit::Cylinder(k) => (own::FieldpilotHit::FIELDPILOT_HIT_CYLINDER, k as u16),
+            Hit::Box(k) => (own::FieldpilotHit::FIELDPILOT_HIT_BOX, k as u16),
+            Hit::Prism(k) => (own::FieldpilotHit::FIELDPILOT_HIT_PRISM, k as u16),
             Hit::Vehicle(k) => (own::FieldpilotHit::FIELDPILOT_HIT_VEHICLE, k as u16),
         };
         let ned = crate::frames::enu_to_ned(&(s.position_m - self.home));

@@ -233,6 +233,21 @@ pub(super) fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng:
     }))
 }
 
+/// OBSTACLE_DISTANCE_3D's `obstacle_id` of a reading: the world's static obstacles numbered
+/// in file order — cylinders, then boxes, then prisms — from 0, other vehicles 1000 + their
+/// index; UINT16_MAX (unknown) past those ranges and for sensed clusters.
+fn obstacle_id(id: crate::sensors::ObstacleId, w: &crate::world::World) -> u16 {
+    use crate::sensors::ObstacleId as O;
+    let k = match id {
+        O::Cylinder(k) => k,
+        O::Box(k) => w.cylinders.len() + k,
+        O::Prism(k) => w.cylinders.len() + w.boxes.len() + k,
+        O::Vehicle(k) => return u16::try_from(1000 + k).unwrap_or(u16::MAX),
+        O::Sensed(_) => return u16::MAX,
+    };
+    if k < 1000 { k as u16 } else { u16::MAX }
+}
+
 /// Builds message `msg_id` for vehicle `i` now (several for OBSTACLE_DISTANCE_3D and
 /// DISTANCE_SENSOR), or `None` for ids this simulator does not produce.
 pub(super) fn build(
@@ -473,11 +488,7 @@ pub(super) fn build(
                 .map(|r| {
                     let d_world = r.closest_point_m - st.position_m;
                     let d_body = flu_to_frd(&(st.attitude.inverse() * d_world));
-                    let oid = match r.id {
-                        crate::sensors::ObstacleId::Cylinder(k) => k as u16,
-                        crate::sensors::ObstacleId::Vehicle(k) => 1000 + k as u16,
-                        crate::sensors::ObstacleId::Sensed(_) => u16::MAX,
-                    };
+                    let oid = obstacle_id(r.id, sim.world());
                     Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
                         time_boot_ms: boot_ms,
                         x: d_body.x as f32,
@@ -549,7 +560,7 @@ pub(super) fn build(
                 let r = v.model().params().body.collision_radius_m;
                 let cyl =
                     sim.world().cylinders.iter().map(|c| crate::world::horizontal_clearance(&st.position_m, c) - r);
-                cyl.fold(f64::INFINITY, f64::min)
+                crate::world::shape_clearance_below(sim.world(), &st.position_m, r, cyl.fold(f64::INFINITY, f64::min))
             };
             Some(vec![Msg::Own(own::MavMessage::FIELDPILOT_GROUND_TRUTH(own::FIELDPILOT_GROUND_TRUTH_DATA {
                 time_boot_ms: boot_ms,

@@ -1,7 +1,7 @@
-//! Collision of a vehicle's collision sphere with the floor, the ceiling, the cylinders
-//! and the other vehicles.
+//! Collision of a vehicle's collision sphere with the floor, the ceiling, the cylinders, the
+//! boxes and prisms, and the other vehicles.
 
-use super::{Cylinder, World};
+use super::{Cylinder, Shape, World};
 use crate::math::{Vec3, surely_beyond};
 
 /// What a vehicle hit.
@@ -13,6 +13,10 @@ pub enum Hit {
     Ceiling,
     /// Cylinder with this index in the world file.
     Cylinder(usize),
+    /// Box with this index in the world file.
+    Box(usize),
+    /// Prism with this index in the world file.
+    Prism(usize),
     /// Vehicle with this index in the world file.
     Vehicle(usize),
 }
@@ -23,6 +27,8 @@ impl std::fmt::Display for Hit {
             Self::Floor => write!(f, "floor"),
             Self::Ceiling => write!(f, "ceiling"),
             Self::Cylinder(i) => write!(f, "cylinder {i}"),
+            Self::Box(i) => write!(f, "box {i}"),
+            Self::Prism(i) => write!(f, "prism {i}"),
             Self::Vehicle(i) => write!(f, "vehicle {i}"),
         }
     }
@@ -101,12 +107,49 @@ pub fn collision_among(
             return Some(Hit::Cylinder(i));
         }
     }
+    if let Some(hit) = shape_hit(world, p, radius_m) {
+        return Some(hit);
+    }
     for (j, q, r) in others {
         if (p - q).norm() <= radius_m + r {
             return Some(Hit::Vehicle(j));
         }
     }
     None
+}
+
+/// The first box, then prism, that the sphere of radius `radius_m` at `p` touches.
+fn shape_hit(world: &World, p: &Vec3, radius_m: f64) -> Option<Hit> {
+    let floor = world.room.floor_m;
+    let nb = world.boxes.len();
+    world.shapes().enumerate().find_map(|(k, s)| {
+        let (c, r) = s.bounding_circle();
+        if surely_beyond(p.x - c[0], p.y - c[1], r + radius_m) || s.distance_3d(p, floor) > radius_m {
+            return None;
+        }
+        Some(if k < nb { Hit::Box(k) } else { Hit::Prism(k - nb) })
+    })
+}
+
+/// Gap from `p` to the surface of a box or prism (m): the signed horizontal distance
+/// (negative inside) while `p` is within its height, the 3-D distance above or below it.
+pub fn clearance_of_shape(p: &Vec3, s: &Shape<'_>, floor_m: f64) -> f64 {
+    let (lo, hi) = s.z_span(floor_m);
+    if p.z >= lo && p.z <= hi { s.nearest(p.x, p.y).signed_m } else { s.distance_3d(p, floor_m) }
+}
+
+/// `bound.min(g)` where g is the smallest [`clearance_of_shape`] of the world's boxes and
+/// prisms less `radius_m`, skipping those whose bounding circle is surely farther.
+pub fn shape_clearance_below(world: &World, p: &Vec3, radius_m: f64, bound: f64) -> f64 {
+    let floor = world.room.floor_m;
+    world.shapes().fold(bound, |m, s| {
+        let (c, r) = s.bounding_circle();
+        if surely_beyond(p.x - c[0], p.y - c[1], m + r + radius_m) {
+            m
+        } else {
+            m.min(clearance_of_shape(p, &s, floor) - radius_m)
+        }
+    })
 }
 
 #[cfg(test)]

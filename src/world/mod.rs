@@ -1,11 +1,17 @@
-//! Worlds: the room (floor, ceiling), vertical cylinders and the vehicles' starts and
-//! targets, as data (`missions/worlds/*.toml`) or from the seeded generators in
-//! [`scenario`].
+//! Worlds: the room (floor, ceiling), vertical cylinders, oriented boxes and vertical prisms
+//! ([`shape`], issue #28) and the vehicles' starts and targets, as data
+//! (`missions/worlds/*.toml`) or from the seeded generators in [`scenario`] (the paper's)
+//! and [`families`] (the real world's shapes).
 
 mod collision;
+pub mod families;
 pub mod scenario;
+pub mod shape;
 
-pub use collision::{Hit, collision_among, collision_of, horizontal_clearance, near_cylinders};
+pub use collision::{
+    Hit, clearance_of_shape, collision_among, collision_of, horizontal_clearance, near_cylinders, shape_clearance_below,
+};
+pub use shape::{BoxSpec, Nearest, ObstacleBox, Prism, PrismSpec, Shape};
 
 use crate::error::{DataError, check_finite, check_positive};
 use serde::{Deserialize, Serialize};
@@ -104,9 +110,15 @@ pub struct World {
     /// Vehicles (vehicle i is MAVLink system 1+i later on).
     #[serde(default)]
     pub vehicles: Vec<VehicleSpec>,
-    /// Static obstacles.
+    /// Static obstacles: the paper's vertical cylinders.
     #[serde(default)]
     pub cylinders: Vec<Cylinder>,
+    /// Oriented boxes (walls, shelves, crates); none in the paper's worlds.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub boxes: Vec<ObstacleBox>,
+    /// Vertical prisms over polygon footprints (buildings); none in the paper's worlds.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prisms: Vec<Prism>,
 }
 
 impl World {
@@ -120,7 +132,20 @@ impl World {
             room: Room::default(),
             vehicles,
             cylinders,
+            boxes: Vec::new(),
+            prisms: Vec::new(),
         }
+    }
+
+    /// The boxes and prisms, boxes first, each kind in file order (the order of [`Hit::Box`],
+    /// [`Hit::Prism`] and the sensors' readings).
+    pub fn shapes(&self) -> impl Iterator<Item = Shape<'_>> + Clone {
+        self.boxes.iter().map(Shape::Box).chain(self.prisms.iter().map(Shape::Prism))
+    }
+
+    /// True when the world has obstacles other than cylinders.
+    pub fn has_shapes(&self) -> bool {
+        !(self.boxes.is_empty() && self.prisms.is_empty())
     }
 
     /// Parses and validates a world file's text; `what` names it in errors.
@@ -175,6 +200,12 @@ impl World {
             check_positive(&format!("cylinders[{i}].radius_m"), c.radius_m)?;
             check_positive(&format!("cylinders[{i}].height_m"), c.height_m)?;
         }
+        for (i, b) in self.boxes.iter().enumerate() {
+            b.check().map_err(|e| format!("boxes[{i}]: {e}"))?;
+        }
+        for (i, p) in self.prisms.iter().enumerate() {
+            p.check().map_err(|e| format!("prisms[{i}]: {e}"))?;
+        }
         for (i, v) in self.vehicles.iter().enumerate() {
             for (k, x) in v.start_m.iter().chain(v.target_m.iter()).enumerate() {
                 check_finite(&format!("vehicles[{i}] ({}) coordinate {k}", v.name), *x)?;
@@ -193,9 +224,9 @@ impl World {
         Ok(())
     }
 
-    /// The same world without its cylinders.
-    pub fn without_cylinders(&self) -> Self {
-        Self { cylinders: Vec::new(), ..self.clone() }
+    /// The same world without its static obstacles (cylinders, boxes and prisms).
+    pub fn without_obstacles(&self) -> Self {
+        Self { cylinders: Vec::new(), boxes: Vec::new(), prisms: Vec::new(), ..self.clone() }
     }
 
     /// The same world with only vehicle `i`.

@@ -57,9 +57,11 @@ impl CrossingParams {
 
 /// A generator could not honour its constraints.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("cannot place {count} cylinders with d_min = {d_min_m} m in the allowed ring: {reason}")]
+#[error("cannot place {count} {what} with d_min = {d_min_m} m: {reason}")]
 pub struct GenerationError {
-    /// Cylinders asked for.
+    /// What was to be placed ("cylinders", "doors", ...).
+    pub what: &'static str,
+    /// How many were asked for.
     pub count: usize,
     /// Gap asked for (m).
     pub d_min_m: f64,
@@ -75,7 +77,12 @@ const RESTARTS: usize = 200;
 /// # Errors
 /// [`GenerationError`] when the parameters are invalid or no placement is found.
 pub fn forest(p: &ForestParams, seed: u64, tag: &str) -> Result<Vec<Cylinder>, GenerationError> {
-    let err = |reason: &str| GenerationError { count: p.count, d_min_m: p.d_min_m, reason: reason.into() };
+    let err = |reason: &str| GenerationError {
+        what: "cylinders",
+        count: p.count,
+        d_min_m: p.d_min_m,
+        reason: format!("in the allowed ring: {reason}"),
+    };
     let (a0, a1) = p.axis_distance_m;
     let (r0, r1) = p.radius_m;
     let ok = |v: f64| v.is_finite() && v >= 0.0;
@@ -137,7 +144,7 @@ pub fn surface_gap(a: &Cylinder, b: &Cylinder) -> f64 {
 /// Vehicles k = 0..K−1 starting at `r_start (sin 2kπ/K, cos 2kπ/K)` and flying to
 /// `r_target (−sin 2kπ/K, −cos 2kπ/K)`, facing their target. K = 3 gives the paper's
 /// `[8 sin(2kπ/3), 8 cos(2kπ/3)]`.
-fn ring_vehicles(k: usize, r_start: f64, r_target: f64, z: f64) -> Vec<VehicleSpec> {
+pub(super) fn ring_vehicles(k: usize, r_start: f64, r_target: f64, z: f64) -> Vec<VehicleSpec> {
     (0..k)
         .map(|i| {
             let a = TAU * i as f64 / k as f64;
