@@ -127,6 +127,24 @@ fn main() {
         black_box(scan(black_box(&world), black_box(&p), 0.3, &[], &cfg, &mut rng));
     });
 
+    // Issue #28: the exact box distance (≤ 30 ns), a scan among walls and shelves.
+    let wall = fieldpilot::world::ObstacleBox::new([1.0, 2.0, 2.5], [6.0, 0.2, 5.0], 30.0);
+    let m = bench("box: closest point and signed distance", 31, 200_000, || {
+        black_box(wall.nearest(black_box(0.3), black_box(-0.7)));
+    });
+    report_target(m, 1.0, 30.0, true, "box distance ≤");
+    let warehouse =
+        fieldpilot::world::World::from_toml_str(include_str!("../missions/worlds/warehouse.toml"), "warehouse.toml")
+            .unwrap();
+    let in_aisle = Vec3::new(9.0, 1.75, 2.5);
+    bench("72-sector scan, warehouse aisle (14 boxes)", 31, 2_000, || {
+        black_box(scan(black_box(&warehouse), black_box(&in_aisle), 0.3, &[], &cfg, &mut rng));
+    });
+    bench("ideal proximity, warehouse aisle", 31, 20_000, || {
+        ideal_proximity(black_box(&warehouse), black_box(&in_aisle), &[], 2.0, &mut out);
+        black_box(&out);
+    });
+
     let actor = Mlp::new(&[6, 32, 32, 1], OutputActivation::Tanh, &mut component_rng(0, "bench-net"));
     let x = [0.3f32, -0.2, 0.1, 0.05, 0.02, -0.4];
     let mut y = [0f32];
@@ -275,6 +293,40 @@ fn main() {
         black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
     });
     report_target(m, 1.0, 1000.0, true, "vehicle control step ≤");
+    // Issue #28: the same step with what realism adds per vehicle and step — PX4 SIH's
+    // estimate (the filter, the fixes due, the delay line), the readings placed by it, and the
+    // wind's gusts (the physics' air load is the sim's, not the controller's) — side by side.
+    {
+        use fieldpilot::estimate::{EstimateParams, EstimatePreset, Estimator};
+        use fieldpilot::sensors::seen_by_estimate;
+        let mut est = Estimator::new(EstimateParams::preset(EstimatePreset::Px4Sih), component_rng(1, "bench-est"));
+        let mut gusts = fieldpilot::wind::Gusts::new(
+            &fieldpilot::wind::WindParams::new(2.0, 90.0),
+            0.02,
+            component_rng(1, "bench-wind"),
+        );
+        for round in 1..=2 {
+            let m0 = bench(&format!("vehicle control step (truth, still air), round {round}"), 31, 20_000, || {
+                ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
+                apf.sense(&out);
+                black_box(apf.update(black_box(&s_near), black_box(&target), 0.02));
+            });
+            let m1 =
+                bench(&format!("vehicle control step, px4-sih estimate + wind, round {round}"), 31, 20_000, || {
+                    black_box(gusts.step());
+                    let e = est.step(black_box(&s_near), 0.02);
+                    ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
+                    for r in out.iter_mut() {
+                        *r = seen_by_estimate(r, &s_near, &e.state);
+                    }
+                    apf.sense(&out);
+                    black_box(apf.update(black_box(&e.state), black_box(&target), 0.02));
+                });
+            if let (Some(a), Some(b)) = (m0, m1) {
+                println!("  realism costs {:.1} % of a control step (target: ≤ 20 %)", (b / a - 1.0) * 100.0);
+            }
+        }
+    }
     let sc = scan(&world, &near, 0.3, &[], &cfg, &mut rng);
     bench("scan clustering into obstacles", 31, 20_000, || {
         scan_obstacles(black_box(&sc), &near, 0.3, &ClusterParams::default(), 2.0, &mut out);

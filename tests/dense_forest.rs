@@ -25,9 +25,15 @@ fn outcomes_in(seed: u64, params: ApfParams) -> Vec<(Outcome, f64)> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
     let scenario = Scenario::Crossing { d_min_m: 0.7, n: 15 };
-    let world = scenario.world(seed).expect("the world generates");
-    let cell =
-        Cell { label: "t".into(), scenario, method: Method::Apf(params), sensor: SensorChoice::Ideal, max_steps: 3000 };
+    let world = scenario.world(0, seed).expect("the world generates");
+    let cell = Cell {
+        label: "t".into(),
+        scenario,
+        method: Method::Apf(params),
+        sensor: SensorChoice::Ideal,
+        max_steps: 3000,
+        realism: fieldpilot::sim::Realism::OFF,
+    };
     let r = fly(&model, &cascade, &cell, &world, seed).expect("APF needs no path");
     records_of(&world, &r, SimConfig::default().control_dt()).iter().map(|v| (v.outcome, v.final_speed_mps)).collect()
 }

@@ -3,7 +3,9 @@
 //! bitwise the same over UDP twice and in-process without sockets.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+use fieldpilot::estimate::{EstimateParams, EstimatePreset};
 use fieldpilot::link::sim_server::{ServerConfig, run};
+use fieldpilot::sim::Realism;
 use fieldpilot::sitl::{Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use fieldpilot::wire::Msg;
@@ -19,6 +21,11 @@ use std::time::{Duration, Instant};
 const GCS: MavHeader = MavHeader { system_id: 245, component_id: 190, sequence: 0 };
 
 fn sitl() -> Sitl {
+    sitl_with(Realism::OFF)
+}
+
+/// The test vehicle, flying on `realism`'s estimate in its wind (noise seed 5).
+fn sitl_with(realism: Realism) -> Sitl {
     let v = VehicleSpec {
         name: "a".into(),
         start_m: [1.0, 2.0, 2.5],
@@ -26,7 +33,18 @@ fn sitl() -> Sitl {
         target_m: [1.0, 2.0, 2.5],
         target_yaw_rad: 0.3,
     };
-    Sitl::try_new(SitlConfig::new(World::new("t", vec![v], vec![]), Quadrotor::new(VehicleParams::cf2x()))).unwrap()
+    let mut cfg = SitlConfig::new(World::new("t", vec![v], vec![]), Quadrotor::new(VehicleParams::cf2x()));
+    cfg.realism = realism;
+    cfg.seed = 5;
+    Sitl::try_new(cfg).unwrap()
+}
+
+/// Issue #28's realism: PX4 SIH's estimate in 2 m/s of gusting wind from the east.
+fn real_world() -> Realism {
+    Realism {
+        estimate: EstimateParams::preset(EstimatePreset::Px4Sih),
+        wind: Some(fieldpilot::wind::WindParams::new(2.0, 90.0)),
+    }
 }
 
 fn cmd(command: m::MavCmd, p1: f32, p2: f32, p3: f32) -> Msg {
@@ -115,6 +133,10 @@ impl Client {
 /// Arms, enters OFFBOARD and flies `ticks` lockstep ticks; returns the LOCAL_POSITION_NED
 /// samples (time relative to the OFFBOARD entry, x, y, z) as raw bits.
 fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
+    fly_over_udp_with(ticks, Realism::OFF)
+}
+
+fn fly_over_udp_with(ticks: u32, realism: Realism) -> Vec<(u32, [u32; 3])> {
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
     let gcs_sink = UdpSocket::bind("127.0.0.1:0").unwrap();
     let cfg = ServerConfig {
@@ -125,6 +147,9 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
         lockstep: true,
         speed: 0.0,
         lockstep_timeout: Duration::from_secs(5),
+        // With an estimate, noise is drawn every tick, landed or not: time is held at 0 until
+        // the client has taken over, so the run does not depend on how long that took.
+        wait_for_takeover: (!realism.is_off()).then_some(Duration::from_secs(5)),
         ..ServerConfig::default()
     };
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
@@ -133,7 +158,7 @@ fn fly_over_udp(ticks: u32) -> Vec<(u32, [u32; 3])> {
     let server = std::thread::spawn(move || {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         rt.block_on(run(
-            sitl(),
+            sitl_with(realism),
             ServerConfig { speed: 50.0, ..cfg },
             |lines| ready_tx.send(lines.to_vec()).unwrap(),
             stop2,
@@ -215,14 +240,40 @@ fn lockstep_offboard_flight_is_bitwise_repeatable_over_udp() {
 fn in_process_and_over_udp_agree() {
     // The same client law fed directly (no sockets): the trajectory matches the UDP run.
     let udp = fly_over_udp(100);
-    let mut s = sitl();
+    let samples = fly_in_process(100, Realism::OFF);
+    let n = udp.len().min(samples.len()) - 2;
+    assert!(n > 30);
+    assert_eq!(udp[..n], samples[..n]);
+}
+
+#[test]
+fn with_an_estimate_and_wind_the_same_seed_flies_the_same_over_udp_and_in_process() {
+    // Issue #28: the estimate's noise and the gusts are drawn per tick, never per message, so
+    // lockstep over UDP repeats the run bit for bit, and matches the run without sockets.
+    let a = fly_over_udp_with(120, real_world());
+    let b = fly_over_udp_with(120, real_world());
+    let c = fly_in_process(120, real_world());
+    let n = a.len().min(b.len()).min(c.len()) - 2;
+    assert!(n > 40, "{n} samples");
+    assert_eq!(a[..n], b[..n]);
+    assert_eq!(a[..n], c[..n]);
+    // And it is not the truth's flight: the estimate (and the vehicle) moved.
+    let truth = fly_in_process(120, Realism::OFF);
+    assert_ne!(a[..n], truth[..n]);
+}
+
+fn fly_in_process(ticks: u32, realism: Realism) -> Vec<(u32, [u32; 3])> {
+    let held = !realism.is_off();
+    let mut s = sitl_with(realism);
     let mut out = Vec::new();
     let hdr = GCS;
     let feed = |s: &mut Sitl, msg: Msg, out: &mut Vec<_>| {
         let f = Frame { header: hdr, version: MavlinkVersion::V2, msg, signed: false };
         s.handle(0, &f, out);
     };
-    s.step(&mut out);
+    if !held {
+        s.step(&mut out);
+    }
     feed(&mut s, cmd(m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 32.0, 20_000.0, 0.0), &mut out);
     feed(&mut s, cmd(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0), &mut out);
     feed(&mut s, setpoint(0, 0.0, 0.0), &mut out);
@@ -234,7 +285,7 @@ fn in_process_and_over_udp_agree() {
     let (mut z, mut vz) = (0.0f32, 0.0f32);
     let mut t0 = None;
     let mut samples = Vec::new();
-    for _ in 0..100 {
+    for _ in 0..ticks {
         s.step(&mut out);
         // The onboard link's telemetry in the order the UDP client reads it; the client
         // answers at the ATTITUDE with the latest position it has seen.
@@ -253,9 +304,7 @@ fn in_process_and_over_udp_agree() {
         }
         out.clear();
     }
-    let n = udp.len().min(samples.len()) - 2;
-    assert!(n > 30);
-    assert_eq!(udp[..n], samples[..n]);
+    samples
 }
 
 #[test]

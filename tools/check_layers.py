@@ -7,9 +7,9 @@ Layers, lowest first (a module may use only modules of lower layers and itself):
 
     0  math, rng, error, cpu         units and Eq. (1)/(2)/(12), seeded randomness, errors,
                                      the run-time CPU check of the vector kernels
-    1  frames                        ENU/FLU <-> NED/FRD, the only place
+    1  frames, wind                  ENU/FLU <-> NED/FRD, the only place; the Dryden gusts
     2  vehicle, world, nn            the airframe, the world, the networks
-    3  sensors                       ideal proximity, the scan, clustering
+    3  sensors, estimate             ideal proximity, the scan, clustering; the state estimate
     4  control                       SE(3), the DRL cascade, the APF
     5  sim, train                    stepping and trials; TD3
     6  eval, wire                    the paper's experiments, A*, plots; MAVLink types + codec
@@ -26,9 +26,9 @@ import sys
 
 LAYERS = {
     "math": 0, "rng": 0, "error": 0, "cpu": 0,
-    "frames": 1,
+    "frames": 1, "wind": 1,
     "vehicle": 2, "world": 2, "nn": 2,
-    "sensors": 3,
+    "sensors": 3, "estimate": 3,
     "control": 4,
     "sim": 5, "train": 5,
     "eval": 6, "wire": 6,

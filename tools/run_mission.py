@@ -8,12 +8,14 @@ landed and disarmed.
     python3 tools/run_mission.py missions/forest_crossing.plan --world missions/worlds/forest_crossing.toml
 
 Options: --speed (sim speed factor, lockstep; default 10), --timeout (wall s, default 120),
---bridge-arg (repeatable, passed to the bridge, e.g. --bridge-arg=--hessian), --tlog FILE,
+--bridge-arg (repeatable, passed to the bridge, e.g. --bridge-arg=--hessian), --sim-arg
+(repeatable, passed to the sim, e.g. --sim-arg=--estimate=uwb), --tlog FILE,
 --stale-after S (test hook: after S wall seconds of mission, fail the sim's proximity
 sensor with MAV_CMD_INJECT_FAILURE, as PX4's `failure distance_sensor off`, and expect the
 bridge to command Hold; exits 0 only if it does).
 """
 import argparse
+import json
 import os
 import random
 import subprocess
@@ -40,8 +42,10 @@ def launch(world, speed="10", bridge_args=(), tlog=None, loss=0.0, sim_args=(), 
                "--onboard-port", "0", "--gcs-port", "0", "--onboard-remote", str(fpmav.free_udp_port()),
                "--gcs-remote", str(gcs_port)] + (["--tlog", tlog] if tlog else []) + list(sim_args)
     sim = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    sim.started_with = []  # the lines read here, kept for --log-dir
     onboard = None
     for line in sim.stdout:
+        sim.started_with.append(line)
         if " onboard " in line:
             onboard = line.split()[5]
         if " gcs " in line:
@@ -94,10 +98,11 @@ def flood(sock, addr, rate, done):
     print(f"run_mission: flooded the GCS port with {sent} datagrams in {time.time() - t0:.1f} s")
 
 
-def stop(*procs):
+def stop(*procs, log_dir=None):
     """SIGINT (summaries printed, tlogs flushed), then kill after 10 s; prints the last lines
-    each process wrote (the sim's, the bridge's and the proxy's counters)."""
-    for p in procs:
+    each process wrote (the sim's, the bridge's and the proxy's counters) and, with `log_dir`,
+    writes each one's whole output there (sim.log, bridge.log, proxy.log)."""
+    for p, name in zip(procs, ("bridge", "proxy", "sim")):
         if p is None:
             continue
         out = ""
@@ -107,8 +112,13 @@ def stop(*procs):
                 out = p.communicate(timeout=10)[0] or ""
             except subprocess.TimeoutExpired:
                 p.kill()
+                out = p.communicate()[0] or ""
         else:
             out = p.communicate()[0] or ""
+        if log_dir:
+            os.makedirs(log_dir, exist_ok=True)
+            with open(os.path.join(log_dir, f"{name}.log"), "a") as f:
+                f.write("".join(getattr(p, "started_with", [])) + out)
         for line in out.strip().splitlines()[-3:]:
             print(f"  | {line}")
 
@@ -120,6 +130,8 @@ def main(argv=None):
     ap.add_argument("--speed", default="10")
     ap.add_argument("--timeout", type=float, default=120.0)
     ap.add_argument("--bridge-arg", action="append", default=[])
+    ap.add_argument("--sim-arg", action="append", default=[],
+                    help="passed to the sim, e.g. --sim-arg=--estimate=uwb --sim-arg=--wind=1,90")
     ap.add_argument("--tlog")
     ap.add_argument("--stale-after", type=float)
     ap.add_argument("--loss", type=float, default=0.0, help="datagram loss between bridge and sim (fault proxy)")
@@ -132,16 +144,31 @@ def main(argv=None):
                     "reached, then go silent; with --dll-act 1 expect Hold, the bridge to yield and stay off, then come "
                     "back and MISSION_START again")
     ap.add_argument("--dll-act", type=int, default=0, help="NAV_DLL_ACT for --gcs-loss-after (0 none, 1 Hold)")
+    ap.add_argument("--report", help="write the outcome here as JSON: items reached, collision, how it ended")
+    ap.add_argument("--log-dir", help="keep every process's whole output here (sim.log, bridge.log, proxy.log)")
+    ap.add_argument("--stop-on-handback", action="store_true",
+                    help="end (exit 1) as soon as the bridge hands the vehicle back on no progress")
     a = ap.parse_args(argv)
+    report = {"items": 0, "reached": [], "outcome": "error", "texts": []}
+    try:
+        return run(a, report)
+    finally:
+        if a.report:
+            with open(a.report, "w") as f:
+                json.dump(report, f, indent=1)
+
+
+def run(a, report):
     try:
         items = fpmav.load_plan(a.plan)
     except (fpmav.PlanError, OSError) as e:
         print(f"run_mission: {e}", file=sys.stderr)
         return 2
+    report["items"] = len(items)
     gcs = sim = bridge = proxy = None
     try:
         # A lost state or setpoint costs one lockstep re-send (20 ms wall), not the timeout.
-        sim_args = []
+        sim_args = list(a.sim_arg)
         gcs, sim, bridge, proxy = launch(a.world, a.speed, a.bridge_arg, a.tlog, a.loss, sim_args, a.proxy_arg)
         bridge_target = bridge.args[3].split("://", 1)[1]
         gcs_heartbeats = a.gcs_loss_after is not None
@@ -191,9 +218,16 @@ def main(argv=None):
             if msg is None:
                 continue
             kind = msg.get_type()
+            report["reached"] = sorted(reached)
             if kind == "STATUSTEXT":
                 print(f"[{msg.get_srcSystem()}:{msg.get_srcComponent()}] {msg.text}")
+                report["texts"].append(f"[{msg.get_srcSystem()}:{msg.get_srcComponent()}] {msg.text}")
                 if "Collision" in msg.text:
+                    report["outcome"] = "collision"
+                    return 1
+                if a.stop_on_handback and "handed back" in msg.text:
+                    report["outcome"] = "handed_back"
+                    print(f"run_mission: handed back; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
                     return 1
                 if stale_sent and "stale data, holding" in msg.text:
                     hb = fpmav.wait(gcs, "HEARTBEAT", timeout=10,
@@ -268,16 +302,20 @@ def main(argv=None):
                         return 1
                     a.restart_bridge_after = None
                 if reached >= set(range(len(items))) and not lands:
+                    report["outcome"] = "complete"
                     return 1 if a.stale_after is not None else 0
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and lands and reached >= set(range(len(items) - 1)):
                 # Landed and disarmed after every earlier item: the land item is done (its own
                 # MISSION_ITEM_REACHED may have been lost).
                 if not msg.base_mode & MC.MAV_MODE_FLAG_SAFETY_ARMED:
+                    report["reached"] = sorted(reached | {len(items) - 1})
+                    report["outcome"] = "complete"
                     print(f"run_mission: landed and disarmed, mission complete ({time.time() - t0:.1f} s wall)")
                     if a.stale_after is not None:
                         print("run_mission: the mission ended before the bridge held on stale input", file=sys.stderr)
                         return 1
                     return 0
+        report["outcome"] = "timeout"
         print(f"run_mission: timed out; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
         return 1
     except RuntimeError as e:
@@ -287,7 +325,7 @@ def main(argv=None):
         if "flood_stop" in locals():
             flood_stop.set()
             time.sleep(0.05)
-        stop(bridge, proxy, sim)
+        stop(bridge, proxy, sim, log_dir=a.log_dir)
         if gcs is not None:
             gcs.close()
 

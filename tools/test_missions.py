@@ -16,7 +16,10 @@ from pymavlink import mavutil
 
 # Every mission is flown with the bridge's default controller, fieldpilot's method (issue #15);
 # dense_forest.plan is the forest in which the paper's controller 1 stalls (tested below too).
-MISSIONS = sorted(glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")))
+# The warehouse (issue #28) is the real world's: flown below with an estimate and wind, and
+# judged by what the method does today.
+WAREHOUSE = os.path.join(fpmav.ROOT, "missions", "warehouse.plan")
+MISSIONS = sorted(p for p in glob.glob(os.path.join(fpmav.ROOT, "missions", "*.plan")) if p != WAREHOUSE)
 DENSE = os.path.join(fpmav.ROOT, "missions", "dense_forest.plan")
 
 
@@ -42,6 +45,28 @@ def fly_keeping_tlog_on_failure(name, args):
 def test_there_are_missions():
     assert {os.path.basename(m) for m in MISSIONS} >= {"forest_crossing.plan", "corridor.plan", "trap_escape.plan",
                                                        "dense_forest.plan"}
+
+
+def test_the_warehouse_through_its_doorway_with_a_uwb_estimate_and_wind(tmp_path):
+    # Issue #28: the indoor warehouse (walls, a 1.4 m doorway, shelf aisles, boxes) flown over
+    # MAVLink with the sim's `uwb` estimate and 1 m/s of gusting wind from the east. Today's
+    # method (issue #29 is the one to fix it) passes the doorway and flies the first aisle
+    # (items 0-3), then stalls at the aisle's end, where the next waypoint lies round the middle
+    # shelf's corner, and hands the vehicle back in Hold after FP_STALL_HOLD_T: that honest
+    # outcome is what this checks, with no collision on the way. Tighten to "complete" when
+    # the planner lands.
+    report = tmp_path / "warehouse.json"
+    rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", "60", "--sim-arg=--estimate=uwb",
+                           "--sim-arg=--wind=1,90", "--stop-on-handback", "--report", str(report),
+                           "--log-dir", str(tmp_path / "logs")])
+    r = json.load(open(report))
+    assert r["outcome"] in ("handed_back", "complete"), r
+    assert set(r["reached"]) >= {0, 1, 2, 3}, r
+    assert not any("Collision" in t for t in r["texts"]), r
+    if r["outcome"] == "complete":
+        assert rc == 0
+    sim_log = (tmp_path / "logs" / "sim.log").read_text()
+    assert "estimate uwb, wind 1 m/s from 90" in sim_log, sim_log[:500]
 
 
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)

@@ -5,9 +5,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
+use fieldpilot::estimate::EstimateParams;
 use fieldpilot::eval::experiment::Scenario;
-use fieldpilot::sim::SimConfig;
+use fieldpilot::sim::{Realism, SimConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wind::WindParams;
 use fieldpilot::world::families::{Family, PocketShape};
 use fieldpilot::world::{World, scenario};
 use std::io::Write as _;
@@ -142,6 +144,128 @@ impl ScenarioArgs {
             _ => unreachable!("the families returned above"),
         })
     }
+}
+
+/// What the controllers see and the air they fly in (issue #28); the world file's
+/// `[environment]` when none of these is given, the truth in still air when neither is.
+#[derive(Args, Debug, Clone, Default)]
+pub(crate) struct RealismArgs {
+    /// The state estimate the controllers see: `truth` (the paper's), `mocap`, `uwb` or
+    /// `px4-sih`, each number overridable, e.g. `uwb:noise_m=0.2,delay_s=0.05` (the presets and
+    /// their keys: docs/model.md).
+    #[arg(long, value_name = "PRESET[:KEY=V,...]")]
+    pub(crate) estimate: Option<String>,
+    /// Wind: mean speed (m/s) and where it blows from, clockwise from north (deg; default 0),
+    /// as PX4 SIH's SIH_WIND_N/E name it, with MIL-HDBK-1797 Dryden gusts (σ ≈ 0.2 × the speed
+    /// at 2.5 m) unless --gusts; it acts through the vehicle's drag (the Crazyflie's rotor drag
+    /// when its file sets none).
+    #[arg(long, value_name = "M/S[,FROM_DEG]")]
+    pub(crate) wind: Option<String>,
+    /// The gusts' rms along the wind, σ_u (m/s; 0 = a steady wind). Needs --wind.
+    #[arg(long, value_name = "M/S", requires = "wind")]
+    pub(crate) gusts: Option<f64>,
+}
+
+impl RealismArgs {
+    /// True when the command line says nothing of realism.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.estimate.is_none() && self.wind.is_none()
+    }
+
+    /// The realism asked for, or `world`'s environment when nothing was asked.
+    pub(crate) fn realism(&self, world: Option<&World>) -> Result<Realism> {
+        if self.is_empty() {
+            return match world.and_then(|w| w.environment.as_ref()) {
+                Some(e) => Realism::of_environment(e).with_context(|| "the world file's [environment]".to_string()),
+                None => Ok(Realism::OFF),
+            };
+        }
+        let estimate = match &self.estimate {
+            Some(s) => EstimateParams::parse(s).map_err(|e| anyhow::anyhow!("--estimate {s}: {e}"))?,
+            None => EstimateParams::TRUTH,
+        };
+        let wind = match &self.wind {
+            None => None,
+            Some(w) => {
+                let mut parts = w.split(',').map(str::trim);
+                let num = |x: Option<&str>, what: &str| -> Result<Option<f64>> {
+                    x.map(|t| t.parse::<f64>().map_err(|_| anyhow::anyhow!("--wind {w}: {what} {t:?} is not a number")))
+                        .transpose()
+                };
+                let speed = num(parts.next(), "speed")?.unwrap_or(0.0);
+                let from = num(parts.next(), "direction")?.unwrap_or(0.0);
+                if parts.next().is_some() {
+                    bail!("--wind {w}: expected M/S[,FROM_DEG]");
+                }
+                let p = WindParams { gust_mps: self.gusts, ..WindParams::new(speed, from) };
+                p.validate().map_err(|e| anyhow::anyhow!("--wind {w}: {e}"))?;
+                Some(p)
+            }
+        };
+        Ok(Realism { estimate, wind })
+    }
+}
+
+/// The world files of `patterns` (files, directories — their `*.toml` — or a `*`/`?` pattern in
+/// the last part of a path), read and validated, as one set for `eval --worlds`.
+pub(crate) fn read_world_files(patterns: &[String]) -> Result<fieldpilot::eval::experiment::WorldFiles> {
+    let mut paths: Vec<PathBuf> = Vec::new();
+    for pat in patterns {
+        let p = Path::new(pat);
+        if p.is_dir() {
+            paths.extend(matching(p, "*.toml")?);
+        } else if p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains(['*', '?'])) {
+            let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let found = matching(dir, p.file_name().and_then(|n| n.to_str()).unwrap_or(""))?;
+            if found.is_empty() {
+                bail!("--worlds {pat}: no file matches");
+            }
+            paths.extend(found);
+        } else {
+            paths.push(p.to_path_buf());
+        }
+    }
+    paths.sort();
+    paths.dedup();
+    if paths.is_empty() {
+        bail!("--worlds: no world files found");
+    }
+    let mut worlds = Vec::new();
+    for p in &paths {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        let w = World::from_toml_str(&text, &p.display().to_string())?;
+        if w.vehicles.is_empty() {
+            bail!("{}: a world to fly needs at least one vehicle", p.display());
+        }
+        if let Some(env) = &w.environment {
+            Realism::of_environment(env).with_context(|| format!("{}: [environment]", p.display()))?;
+        }
+        worlds.push((p.display().to_string(), text, w));
+    }
+    Ok(fieldpilot::eval::experiment::WorldFiles::new(&patterns.join(" "), worlds))
+}
+
+/// The files in `dir` whose names match `pattern` (`*` any run, `?` one character).
+fn matching(dir: &Path, pattern: &str) -> Result<Vec<PathBuf>> {
+    fn wild(p: &[char], s: &[char]) -> bool {
+        match (p.first(), s.first()) {
+            (None, None) => true,
+            (Some('*'), _) => wild(&p[1..], s) || (!s.is_empty() && wild(p, &s[1..])),
+            (Some('?'), Some(_)) => wild(&p[1..], &s[1..]),
+            (Some(a), Some(b)) if a == b => wild(&p[1..], &s[1..]),
+            _ => false,
+        }
+    }
+    let pat: Vec<char> = pattern.chars().collect();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let e = e?;
+        let name: Vec<char> = e.file_name().to_string_lossy().chars().collect();
+        if e.file_type()?.is_file() && wild(&pat, &name) {
+            out.push(e.path());
+        }
+    }
+    Ok(out)
 }
 
 /// A world file, with the file's path in every error.

@@ -1,7 +1,7 @@
 //! `fieldpilot eval` (the paper's Tables 2–7 and the controller report) and `fieldpilot plot`
 //! (one trial from above).
 
-use super::common::{ApfArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world};
+use super::common::{ApfArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -28,13 +28,19 @@ enum EvalWhat {
 #[derive(Args, Debug)]
 struct TablesArgs {
     /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, `extras` (beyond the paper's
-    /// switches) or `beyond` (fieldpilot's method beside controller 1, every scenario and
-    /// sensor); repeatable; default 2, 4, 5 and 6.
+    /// switches), `beyond` (fieldpilot's method beside controller 1, every scenario and
+    /// sensor) or `world` (both in every real-world family, estimate preset and two winds);
+    /// repeatable; default 2, 4, 5 and 6 (or, with --worlds, your files).
     #[arg(long = "table")]
     tables: Vec<String>,
-    /// Trials per cell; the paper's protocol is 1000.
-    #[arg(long, default_value_t = 100)]
-    trials: usize,
+    /// Fly these world files (a file, a directory, or a pattern with `*` in the file name,
+    /// e.g. 'DIR/*.toml'; repeatable) with controller 1 and fieldpilot's method (or
+    /// --controller): the `files` table. Trial k flies file k mod N; --trials defaults to N.
+    #[arg(long = "worlds", value_name = "PATTERN")]
+    worlds: Vec<String>,
+    /// Trials per cell; the paper's protocol is 1000. Default 100 (with --worlds: one per file).
+    #[arg(long)]
+    trials: Option<usize>,
     /// Master seed of the worlds (trial k of every cell flies the same world).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -68,6 +74,10 @@ struct TablesArgs {
     /// With `--sensor scan`: the scan's range noise, standard deviation (m).
     #[arg(long, default_value_t = 0.0, value_name = "M")]
     scan_noise: f64,
+    /// The estimate and wind of every cell (the `world` table sets its own; with --worlds, a
+    /// file's [environment] when these are not given).
+    #[command(flatten)]
+    realism: RealismArgs,
     #[command(flatten)]
     apf: ApfArgs,
 }
@@ -121,6 +131,8 @@ pub(crate) struct PlotArgs {
     #[arg(long, default_value = "trial.svg")]
     out: PathBuf,
     #[command(flatten)]
+    realism: RealismArgs,
+    #[command(flatten)]
     apf: ApfArgs,
 }
 
@@ -140,7 +152,9 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
     };
     let drl = DrlCascade::new(model.clone(), policies);
     let report = fieldpilot::eval::controllers::run(&model, &drl, a.seed, a.steps, a.flights);
-    let md = report.to_markdown();
+    let shipped = a.policies.as_ref().map(|_| DrlCascade::shipped(model.clone()));
+    let realism = fieldpilot::eval::controllers::run_realism(&model, &drl, shipped.as_ref(), a.seed, a.flights);
+    let md = report.to_markdown() + &realism.to_markdown();
     print!("{md}");
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -175,12 +189,20 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 .ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 (the paper's) or fieldpilot"))
         })
         .collect::<Result<Vec<_>>>()?;
-    let names =
-        if a.tables.is_empty() { vec!["2".into(), "4".into(), "5".into(), "6".into()] } else { a.tables.clone() };
+    let files = if a.worlds.is_empty() { None } else { Some(super::common::read_world_files(&a.worlds)?) };
+    let names = match (&files, a.tables.is_empty()) {
+        (Some(_), true) => vec!["files".into()],
+        (_, true) => vec!["2".into(), "4".into(), "5".into(), "6".into()],
+        (_, false) => a.tables.clone(),
+    };
+    if files.is_some() != names.iter().any(|n| n == "files") {
+        bail!("--table files and --worlds go together");
+    }
+    let realism = a.realism.realism(None)?;
     let mut tables: Vec<Table> = Vec::new();
     for t in &names {
         let t = Table::parse(t)
-            .ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7, extras or beyond"))?;
+            .ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7, extras, beyond or world"))?;
         if !tables.contains(&t) {
             tables.push(t);
         }
@@ -195,7 +217,19 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
     };
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     for table in tables {
-        let mut cells = cells(table, &base, &envs, &variants);
+        let mut cells = match (&files, table) {
+            (Some(f), Table::Files) => fieldpilot::eval::tables::files_cells(f, &base, &variants, realism),
+            _ => cells(table, &base, &envs, &variants),
+        };
+        if !matches!(table, Table::World | Table::Files) && !realism.is_off() {
+            for c in &mut cells {
+                c.realism = realism;
+            }
+        }
+        let trials = match (table, &files) {
+            (Table::Files, Some(f)) => a.trials.unwrap_or(f.worlds.len()),
+            _ => a.trials.unwrap_or(100),
+        };
         // `extras` and `beyond` choose their own sensors.
         let sensor = sensor.filter(|_| !matches!(table, Table::Extras | Table::Beyond));
         if let Some(s) = sensor {
@@ -203,7 +237,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 c.sensor = s;
             }
         }
-        let e = Experiment { cells, trials: a.trials, seed: a.seed, threads };
+        let e = Experiment { cells, trials, seed: a.seed, threads };
         let total = e.cells.len() * e.trials;
         let start = std::time::Instant::now();
         let name = table.name();
@@ -295,11 +329,22 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
         println!("\n{total} trials in {elapsed:.1} s on {threads} thread(s)\n");
         if let Some(dir) = &a.out {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            let realism_args = if realism.is_off() || table == Table::World {
+                String::new()
+            } else {
+                format!(
+                    "{}{}{}",
+                    a.realism.estimate.as_ref().map(|s| format!(" --estimate {s}")).unwrap_or_default(),
+                    a.realism.wind.as_ref().map(|s| format!(" --wind {s}")).unwrap_or_default(),
+                    a.realism.gusts.map(|g| format!(" --gusts {g}")).unwrap_or_default()
+                )
+            };
             let cmd = format!(
-                "fieldpilot eval --table {} --trials {} --seed {}{}{}{}",
-                if matches!(table, Table::Extras | Table::Beyond) { name } else { &name[5..] },
-                a.trials,
+                "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}",
+                name.strip_prefix("table").unwrap_or(name),
+                trials,
                 a.seed,
+                a.worlds.iter().map(|w| format!(" --worlds '{w}'")).collect::<String>(),
                 a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
                 sensor.map(|_| format!(" --sensor scan --scan-noise {}", a.scan_noise)).unwrap_or_default(),
                 if a.envs.is_empty() && a.controllers.is_empty() {
@@ -352,7 +397,8 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
         Method::Apf(c.params(&base))
     };
     let sensor = if a.scan { SensorChoice::Scan { noise_std_m: 0.0 } } else { SensorChoice::Ideal };
-    let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000 };
+    let realism = a.realism.realism(Some(&world))?;
+    let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000, realism };
     let Some(r) = fly(&model, &cascade, &cell, &world, seed) else {
         bail!("A* found no path in this world");
     };
@@ -377,7 +423,8 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
             }
         })
         .collect();
-    let title = format!("{} — controller {}{}", world.name, a.controller, if a.scan { ", scan" } else { "" });
+    let extra = if realism.is_off() { String::new() } else { format!(", {}", realism.describe()) };
+    let title = format!("{} — controller {}{}{extra}", world.name, a.controller, if a.scan { ", scan" } else { "" });
     std::fs::write(&a.out, top_view(&title, &world, &tracks))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for v in &r.vehicles {

@@ -3,7 +3,7 @@
 //! top view and the exit code.
 
 use super::bridge::{BridgeOpts, apply_params, bridge_config};
-use super::common::{ScenarioArgs, ScenarioKind, read_world, runtime};
+use super::common::{RealismArgs, ScenarioArgs, ScenarioKind, read_world, runtime};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use fieldpilot::bridge::BRIDGE_COMPID;
@@ -35,6 +35,8 @@ pub(crate) struct FlyArgs {
     #[arg(long)]
     patrol: bool,
     #[command(flatten)]
+    realism: RealismArgs,
+    #[command(flatten)]
     opts: BridgeOpts,
 }
 
@@ -63,7 +65,9 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
         max_time_s: a.max_time,
         patrol: a.patrol,
         tlog: Some(tlog.clone()),
+        realism: a.realism.realism(Some(&world))?,
     };
+    let conditions = if cfg.realism.is_off() { String::new() } else { format!("; {}", cfg.realism.describe()) };
     let report = runtime()?.block_on(run_fly(cfg, |e| match e {
         // A soak reports what went wrong, when, and its memory.
         FlyEvent::Warning { time_s, from, text } => {
@@ -81,7 +85,7 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
         return Ok(if collided { ExitCode::from(1) } else { ExitCode::SUCCESS });
     }
     println!(
-        "fieldpilot fly: world {}, {n} vehicles, controller {} ({:?} output, {:?} obstacles), lockstep over loopback UDP",
+        "fieldpilot fly: world {}, {n} vehicles, controller {} ({:?} output, {:?} obstacles), lockstep over loopback UDP{conditions}",
         world.name, a.opts.controller, a.opts.output, a.opts.sensor
     );
     println!("{:<8} {:<32} {:>14} {:>12}", "vehicle", "outcome", "min clearance", "sharp turns");

@@ -1,12 +1,14 @@
 //! The offline subcommands: `world` (a seeded world file), `replay-motors` (an open-loop
 //! motor schedule), `run` (a world flown in-process) and `vehicle` (a vehicle file's numbers).
 
-use super::common::{ApfArgs, OPEN_CROSSING, RateArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world, write_out};
+use super::common::{
+    ApfArgs, OPEN_CROSSING, RateArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world, write_out,
+};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::control::{Controller, Se3Controller};
 use fieldpilot::sim::replay::{InitialState, OutputFrame, Schedule, replay, to_csv};
-use fieldpilot::sim::{TrialLimits, TrialResult, run_trial};
+use fieldpilot::sim::{TrialLimits, TrialResult, TrialSetup, run_trial_with};
 use fieldpilot::world::World;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -105,6 +107,12 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     path_csv: Option<PathBuf>,
     #[command(flatten)]
+    realism: RealismArgs,
+    /// Master seed of the estimate's noise and the gusts (with --estimate, --wind or a world
+    /// file's [environment]).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[command(flatten)]
     apf: ApfArgs,
 }
 
@@ -194,25 +202,34 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
             })
             .collect()
     };
+    let setup =
+        TrialSetup { realism: a.realism.realism(Some(&w))?, realism_seed: a.seed, ..TrialSetup::new(config, limits) };
     let trials: Vec<(String, TrialResult)> = if a.one_at_a_time {
         (0..w.vehicles.len())
             .map(|i| {
                 let solo = w.only_vehicle(i);
-                (format!("{} alone", solo.vehicles[0].name), run_trial(&solo, &model, &mut make(1), config, limits))
+                (format!("{} alone", solo.vehicles[0].name), run_trial_with(&solo, &model, &mut make(1), &setup))
             })
             .collect()
     } else {
-        vec![("all together".to_string(), run_trial(&w, &model, &mut make(w.vehicles.len()), config, limits))]
+        vec![("all together".to_string(), run_trial_with(&w, &model, &mut make(w.vehicles.len()), &setup))]
     };
     println!(
-        "world {}: {} vehicle(s), {} cylinder(s), controller {:?}, {} Hz control / {} Hz physics, limit {} steps",
+        "world {}: {} vehicle(s), {} cylinder(s), {} box(es), {} prism(s), controller {:?}, {} Hz control / {} Hz physics, limit {} steps{}",
         w.name,
         w.vehicles.len(),
         w.cylinders.len(),
+        w.boxes.len(),
+        w.prisms.len(),
         a.controller,
         config.control_hz(),
         config.physics_hz(),
-        a.max_steps
+        a.max_steps,
+        if setup.realism.is_off() {
+            String::new()
+        } else {
+            format!("; {} (seed {})", setup.realism.describe(), a.seed)
+        }
     );
     println!(
         "{:<18} {:<8} {:<34} {:>13} {:>15} {:>11}",

@@ -1,6 +1,8 @@
 //! `fieldpilot sim`: the bundled simulator as PX4-like SITL vehicles over MAVLink/UDP.
 
-use super::common::{OPEN_SKY, ScenarioArgs, ScenarioKind, parse_home, read_world, runtime, stop_on_ctrl_c};
+use super::common::{
+    OPEN_SKY, RealismArgs, ScenarioArgs, ScenarioKind, parse_home, read_world, runtime, stop_on_ctrl_c,
+};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::link::sim_server::{ServerConfig, run};
@@ -90,6 +92,12 @@ pub(crate) struct SimArgs {
     /// there is signed, and unsigned or badly signed frames from the ground are dropped.
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
+    /// The estimate the vehicles fly on and send (LOCAL_POSITION_NED, ODOMETRY with its
+    /// covariance, ATTITUDE_QUATERNION, GLOBAL_POSITION_INT) and the wind, which the
+    /// parameters SIH_WIND_N, SIH_WIND_E (PX4 SIH's) and SIM_GUST change in flight; noise and
+    /// gusts are seeded by --seed.
+    #[command(flatten)]
+    realism: RealismArgs,
 }
 
 fn sim_world(a: &SimArgs) -> Result<World> {
@@ -130,8 +138,10 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         bail!("--speed 0 (as fast as possible) needs --lockstep");
     }
     let world = sim_world(&a)?;
+    let realism = a.realism.realism(Some(&world))?;
     let mut cfg = SitlConfig::new(world, Quadrotor::new(VehicleParams::cf2x()));
     cfg.seed = a.scenario.seed_or(0);
+    cfg.realism = realism;
     cfg.start_on_ground = !a.start_in_air;
     cfg.inner_loop = match a.controller {
         InnerLoopArg::Drl => InnerLoop::Drl,
@@ -183,9 +193,10 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
             server,
             |links| {
                 println!(
-                    "fieldpilot sim: world {name}, {n} vehicle(s), {}, speed {}",
+                    "fieldpilot sim: world {name}, {n} vehicle(s), {}, speed {}{}",
                     if a.lockstep { "lockstep" } else { "real time" },
-                    if a.speed == 0.0 { "max".to_string() } else { format!("{}x", a.speed) }
+                    if a.speed == 0.0 { "max".to_string() } else { format!("{}x", a.speed) },
+                    if realism.is_off() { String::new() } else { format!(", {}", realism.describe()) }
                 );
                 for l in links {
                     println!("fieldpilot sim: {l}");

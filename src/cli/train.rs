@@ -72,6 +72,12 @@ pub(crate) struct TrainArgs {
     /// whose cores are busy with other work, 1 is faster.
     #[arg(long)]
     threads: Option<usize>,
+    /// Domain randomisation (issue #28): every episode flies a vehicle of ±10 % mass and
+    /// 0.5-1.5 x the motor time constant, in up to 2 m/s of gusting wind, seeing its state
+    /// through a random estimate preset (truth, mocap, uwb, px4-sih); rewards stay the true
+    /// errors'. Compare with `fieldpilot eval controllers --policies OUT`.
+    #[arg(long)]
+    randomize: bool,
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -103,6 +109,7 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
     }
     cfg.td3.kernel = fieldpilot::nn::Kernel::from_name(&a.kernel).context("--kernel")?;
     cfg.symmetric_actors = !a.no_symmetry;
+    cfg.randomize = a.randomize.then(fieldpilot::train::env::Randomize::default);
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let start = Instant::now();
     let every = a.print_every;
@@ -182,6 +189,9 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
         if let Some(v) = v {
             command.push_str(&format!(" --{flag} {v}"));
         }
+    }
+    if a.randomize {
+        command.push_str(" --randomize");
     }
     if a.no_symmetry {
         command.push_str(" --no-symmetry");

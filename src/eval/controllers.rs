@@ -243,6 +243,145 @@ pub fn run(model: &Quadrotor, drl: &DrlCascade, seed: u64, n_steps: usize, n_fli
     Report { seed, sections }
 }
 
+/// A 3-D flight like [`fly`], the controller seeing its state through `realism`'s estimate
+/// and the vehicle flying in its wind (noise and gusts from `seed`): the true states, and the
+/// rms of the estimate's position error over the flight.
+fn fly_in(
+    model: &Quadrotor,
+    ctrl: &mut dyn Controller,
+    target: Vec3,
+    steps: usize,
+    realism: &crate::sim::Realism,
+    seed: u64,
+) -> (Vec<RigidBodyState>, f64) {
+    use crate::estimate::Estimator;
+    use crate::vehicle::{AeroParams, AirLoad};
+    let mut s = RigidBodyState::at_rest(start(), 0.0, model.params().hover_rpm());
+    let mut est = (!realism.estimate.is_truth())
+        .then(|| Estimator::new(realism.estimate, component_rng(seed, "estimate/vehicle/0")));
+    let mut gusts = realism.wind.map(|w| crate::wind::Gusts::new(&w, DT, component_rng(seed, "wind/vehicle/0")));
+    let drag = if model.params().aero.has_drag() { [0.0; 3] } else { AeroParams::FORSTER_ROTOR_DRAG };
+    let t = PositionTarget::hold(target, 0.0);
+    let (mut seen, mut out, mut sq) = (s, vec![s], 0.0);
+    for _ in 0..steps {
+        let c = ctrl.update(&seen, &t, DT);
+        let rpm = c.steady_state_rpm(model.params()).unwrap_or(s.rotor_rpm);
+        let air = gusts.as_mut().map(|g| AirLoad { air_world_mps: g.step(), rotor_drag: drag });
+        for _ in 0..SUBSTEPS {
+            s = match &air {
+                Some(a) => model.step_in_air(&s, &rpm, DT / SUBSTEPS as f64, a),
+                None => model.step(&s, &rpm, DT / SUBSTEPS as f64),
+            };
+        }
+        seen = est.as_mut().map_or(s, |e| e.step(&s, DT).state);
+        sq += (seen.position_m - s.position_m).norm_squared();
+        out.push(s);
+    }
+    (out, (sq / steps.max(1) as f64).sqrt())
+}
+
+/// One row of [`RealismReport`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealismRow {
+    /// The conditions (estimate spec, wind).
+    pub conditions: String,
+    /// Which policies (`under test` or `shipped`).
+    pub policies: String,
+    /// The flights' summary, judged on the true state.
+    pub summary: Summary,
+    /// Rms of the estimate's position error over all flights (m).
+    pub estimate_rms_m: f64,
+}
+
+/// The DRL cascade's 3-D point-to-point flights under each estimate preset and in wind
+/// (issue #28), for the policies under test beside the shipped ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealismReport {
+    /// Seed of the targets and the noise.
+    pub seed: u64,
+    /// Rows, two per condition when both policies are shown.
+    pub rows: Vec<RealismRow>,
+}
+
+/// Flies `n_flights` seeded 3-D flights (as [`run`]'s) with `under_test` and, when given,
+/// `shipped`, under every estimate preset in still air and under `uwb` in 2 m/s of wind.
+pub fn run_realism(
+    model: &Quadrotor,
+    under_test: &DrlCascade,
+    shipped: Option<&DrlCascade>,
+    seed: u64,
+    n_flights: usize,
+) -> RealismReport {
+    use crate::estimate::{EstimateParams, EstimatePreset};
+    use crate::sim::Realism;
+    let mut rng = component_rng(seed, "eval/controllers/realism");
+    let flights: Vec<Vec3> = (0..n_flights)
+        .map(|_| {
+            let r = uniform(&mut rng, 0.0, 5.0);
+            let a = uniform(&mut rng, 0.0, std::f64::consts::TAU);
+            start() + Vec3::new(r * a.cos(), r * a.sin(), uniform(&mut rng, -2.0, 2.0))
+        })
+        .collect();
+    let mut conditions: Vec<Realism> =
+        EstimatePreset::ALL.iter().map(|&p| Realism { estimate: EstimateParams::preset(p), wind: None }).collect();
+    conditions.push(Realism {
+        estimate: EstimateParams::preset(EstimatePreset::Uwb),
+        wind: Some(crate::wind::WindParams::new(2.0, 0.0)),
+    });
+    let mut rows = Vec::new();
+    for r in &conditions {
+        let sets: Vec<(&str, &DrlCascade)> =
+            std::iter::once(("under test", under_test)).chain(shipped.map(|s| ("shipped", s))).collect();
+        for (name, drl) in sets {
+            let mut rms2 = 0.0;
+            let responses: Vec<Response> = flights
+                .iter()
+                .enumerate()
+                .map(|(k, t)| {
+                    let mut c = drl.clone().with_frame(HorizontalFrame::Isotropic);
+                    let (traj, rms) =
+                        fly_in(model, &mut c, *t, 750, r, crate::rng::derive_seed(seed, &format!("flight/{k}")));
+                    rms2 += rms * rms;
+                    position_response(&traj, *t)
+                })
+                .collect();
+            rows.push(RealismRow {
+                conditions: r.describe(),
+                policies: name.into(),
+                summary: summarise(&responses, 10.0, 0.3),
+                estimate_rms_m: (rms2 / flights.len().max(1) as f64).sqrt(),
+            });
+        }
+    }
+    RealismReport { seed, rows }
+}
+
+impl RealismReport {
+    /// A Markdown table.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::from(
+            "\n## 3-D point-to-point under each estimate preset and in wind (issue #28)\n\nThe same flights as above (≤ 5 m horizontal, ≤ 2 m vertical, 15 s), the cascade seeing its state through the estimate; judged on the true state (pass: within 0.1 m for good before 10 s, overshoot < 0.3 m). Estimate rms: the position estimate's error over the flights.\n\n| conditions | policies | cases | settled | passed | median settling (s) | worst overshoot | worst final error | estimate rms (m) |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for r in &self.rows {
+            let m = &r.summary;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {:.2} | {:.3} | {:.4} | {:.4} |",
+                r.conditions,
+                r.policies,
+                m.n,
+                m.settled,
+                m.passed,
+                m.settling_median_s,
+                m.overshoot_max,
+                m.final_error_max,
+                r.estimate_rms_m
+            );
+        }
+        s
+    }
+}
+
 fn num(v: f64) -> String {
     if v.is_finite() { format!("{v}") } else { "null".into() }
 }

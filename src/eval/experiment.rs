@@ -12,15 +12,51 @@ use crate::eval::astar::{PathFollower, PlannerParams, VoxelGrid, astar};
 use crate::math::Vec3;
 use crate::rng::derive_seed;
 use crate::sensors::{ClusterParams, ScanConfig};
-use crate::sim::{Outcome, Sensing, SimConfig, TrialLimits, TrialResult, run_trial_sensed};
+use crate::sim::{Outcome, Realism, Sensing, SimConfig, TrialLimits, TrialResult, TrialSetup, run_trial_with};
 use crate::vehicle::Quadrotor;
 use crate::world::World;
 use crate::world::families::Family;
 use crate::world::scenario::{CrossingParams, GenerationError, crossing, single_agent, trap};
 use std::fmt::Write as _;
 
-/// The worlds of the paper's experiments.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A set of world files a user brings (`fieldpilot eval --worlds 'DIR/*.toml'`): trial k flies
+/// file k mod N (file names sorted), each repetition with its own noise seeds.
+#[derive(Clone, PartialEq)]
+pub struct WorldFiles {
+    /// What the user asked for (the pattern), for labels.
+    pub label: String,
+    /// FNV-1a of every file's name and text, in order: a cell's config changes with the files.
+    pub digest: u64,
+    /// (file name, world), sorted by name.
+    pub worlds: std::sync::Arc<Vec<(String, World)>>,
+}
+
+impl std::fmt::Debug for WorldFiles {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "WorldFiles({:?}, {} files, {:016x})", self.label, self.worlds.len(), self.digest)
+    }
+}
+
+impl WorldFiles {
+    /// The set `label` of `worlds` ((name, file text, world)), sorted by name.
+    pub fn new(label: &str, mut worlds: Vec<(String, String, World)>) -> Self {
+        worlds.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut text = String::new();
+        for (name, body, _) in &worlds {
+            text.push_str(name);
+            text.push('\0');
+            text.push_str(body);
+        }
+        Self {
+            label: label.to_string(),
+            digest: derive_seed(0, &text),
+            worlds: std::sync::Arc::new(worlds.into_iter().map(|(n, _, w)| (n, w)).collect()),
+        }
+    }
+}
+
+/// The worlds of the paper's experiments, the real world's families, and world files.
+#[derive(Debug, Clone, PartialEq)]
 pub enum Scenario {
     /// §5.2: three vehicles cross a forest of N cylinders with gaps ≥ d_min.
     Crossing {
@@ -35,6 +71,8 @@ pub enum Scenario {
     Single,
     /// Beyond the paper: a family of the real world's shapes (issue #28).
     Family(Family),
+    /// World files a user brought.
+    Files(WorldFiles),
 }
 
 impl Scenario {
@@ -45,20 +83,29 @@ impl Scenario {
             Self::Trap => "trap",
             Self::Single => "single",
             Self::Family(f) => f.name(),
+            Self::Files(_) => "files",
         }
     }
 
-    /// The world of trial seed `seed`.
+    /// The world of trial `trial`, whose world seed is `seed`.
     ///
     /// # Errors
-    /// [`GenerationError`] when the generator cannot place the cylinders.
-    pub fn world(&self, seed: u64) -> Result<World, GenerationError> {
-        match *self {
-            Self::Crossing { d_min_m, n } => crossing(&CrossingParams::paper(d_min_m, n), seed),
+    /// [`GenerationError`] when the generator cannot place the obstacles.
+    pub fn world(&self, trial: usize, seed: u64) -> Result<World, GenerationError> {
+        match self {
+            Self::Crossing { d_min_m, n } => crossing(&CrossingParams::paper(*d_min_m, *n), seed),
             // The paper gives no gap for the trap; 0.7 m, the densest forest's d_min.
             Self::Trap => trap(0.7, seed),
             Self::Single => single_agent(seed),
             Self::Family(f) => f.world(seed),
+            Self::Files(files) => {
+                files.worlds.get(trial % files.worlds.len().max(1)).map(|(_, w)| w.clone()).ok_or(GenerationError {
+                    what: "world files",
+                    count: 0,
+                    d_min_m: 0.0,
+                    reason: "the set is empty".into(),
+                })
+            }
         }
     }
 
@@ -69,6 +116,7 @@ impl Scenario {
             Self::Trap => "trap".into(),
             Self::Single => "single".into(),
             Self::Family(f) => f.label(),
+            Self::Files(f) => f.label.clone(),
         }
     }
 }
@@ -110,6 +158,9 @@ pub struct Cell {
     pub sensor: SensorChoice,
     /// Control steps before a trial is cut off (the paper: 3000; 5000 for d_c ≤ 0.4).
     pub max_steps: u64,
+    /// The estimate the controllers see and the wind ([`Realism::OFF`] in the paper's tables);
+    /// its noise and gusts are drawn from the trial's world seed.
+    pub realism: Realism,
 }
 
 /// An experiment.
@@ -216,14 +267,19 @@ pub fn fly(
 ) -> Option<TrialResult> {
     let mut ctrls = controllers(model, cascade, &cell.method, world)?;
     let limits = TrialLimits { max_steps: cell.max_steps, ..TrialLimits::default() };
-    Some(run_trial_sensed(
-        world,
-        model,
-        &mut ctrls,
-        SimConfig::default(),
-        limits,
-        &sensing(&cell.sensor, &cell.method, world_seed),
-    ))
+    // A world file's own conditions apply when the cell sets none (`eval --worlds`); read and
+    // checked when the files were loaded.
+    let realism = match (&world.environment, cell.realism.is_off()) {
+        (Some(env), true) => Realism::of_environment(env).unwrap_or(cell.realism),
+        _ => cell.realism,
+    };
+    let setup = TrialSetup {
+        sensing: sensing(&cell.sensor, &cell.method, world_seed),
+        realism,
+        realism_seed: derive_seed(world_seed, "realism"),
+        ..TrialSetup::new(SimConfig::default(), limits)
+    };
+    Some(run_trial_with(world, model, &mut ctrls, &setup))
 }
 
 /// Condenses a trial result to records.
@@ -284,14 +340,15 @@ pub fn run_resumable(
     let run_job = |&(cell, trial): &(usize, usize)| -> TrialRecord {
         let c = &e.cells[cell];
         let world_seed = trial_world_seed(e.seed, &c.scenario, trial);
-        let flown = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match c.scenario.world(world_seed) {
-            Ok(world) => match fly(model, cascade, c, &world, world_seed) {
-                Some(r) => records_of(&world, &r, SimConfig::default().control_dt()),
-                // No A* path: every vehicle counts as a failure that never moved.
-                None => no_path_records(&world),
-            },
-            Err(_) => Vec::new(),
-        }));
+        let flown =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match c.scenario.world(trial, world_seed) {
+                Ok(world) => match fly(model, cascade, c, &world, world_seed) {
+                    Some(r) => records_of(&world, &r, SimConfig::default().control_dt()),
+                    // No A* path: every vehicle counts as a failure that never moved.
+                    None => no_path_records(&world),
+                },
+                Err(_) => Vec::new(),
+            }));
         let (vehicles, error) = match flown {
             Ok(v) => (v, None),
             Err(p) => {
@@ -422,7 +479,11 @@ pub fn read_jsonl(e: &Experiment, text: &str) -> JsonlRead {
 /// APF and fieldpilot parameter), sensor and step limit. Written into every JSON line, so that
 /// `--resume` never mixes trials flown with other options under the same label.
 pub fn cell_config(c: &Cell) -> String {
-    let text = format!("{:?}|{:?}|{:?}|{}", c.scenario, c.method, c.sensor, c.max_steps);
+    let mut text = format!("{:?}|{:?}|{:?}|{}", c.scenario, c.method, c.sensor, c.max_steps);
+    // The paper's cells keep the configs they had before realism existed (their files resume).
+    if !c.realism.is_off() {
+        text.push_str(&format!("|{:?}", c.realism));
+    }
     format!("{:016x}", derive_seed(0, &text))
 }
 
@@ -607,8 +668,21 @@ pub fn to_jsonl_line(e: &Experiment, r: &TrialRecord) -> String {
         .collect();
     let err =
         r.error.as_ref().map_or(String::new(), |m| format!(",\"error\":{}", serde_json::Value::String(m.clone())));
+    // Which estimate and wind (only when not the paper's), and which file.
+    let realism = if c.realism.is_off() {
+        String::new()
+    } else {
+        format!(",\"realism\":{}", serde_json::Value::String(c.realism.describe()))
+    };
+    let file = match &c.scenario {
+        Scenario::Files(f) => f
+            .worlds
+            .get(r.trial % f.worlds.len().max(1))
+            .map_or(String::new(), |(n, _)| format!(",\"world\":{}", serde_json::Value::String(n.clone()))),
+        _ => String::new(),
+    };
     format!(
-        "{{\"cell\":{},\"config\":\"{}\",\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{},\"vehicles\":[{}]{err}}}",
+        "{{\"cell\":{},\"config\":\"{}\",\"scenario\":\"{}\",\"trial\":{},\"world_seed\":{}{file}{realism},\"vehicles\":[{}]{err}}}",
         serde_json::Value::String(c.label.clone()),
         cell_config(c),
         c.scenario.label(),

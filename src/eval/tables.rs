@@ -6,9 +6,15 @@
 //! is per vehicle, and the share of trials in which every vehicle succeeded is shown too.
 //! ART, sharp turns and |κ| are means over successful vehicles.
 
-use super::experiment::{Cell, Experiment, Method, Scenario, SensorChoice, Summary, TrialRecord, summarize};
+use super::experiment::{
+    Cell, Experiment, Method, Scenario, SensorChoice, Summary, TrialRecord, WorldFiles, summarize,
+};
 use crate::control::apf::{ApfParams, ApfVariant, TargetVelocityMethod};
+use crate::estimate::{EstimateParams, EstimatePreset};
 use crate::eval::astar::PlannerParams;
+use crate::sim::Realism;
+use crate::wind::WindParams;
+use crate::world::families::Family;
 use std::fmt::Write as _;
 
 /// The paper's four forests (d_min, N).
@@ -64,6 +70,12 @@ pub enum Table {
     /// fieldpilot's method beside the paper's controller 1 in every scenario and sensor
     /// (issue #15).
     Beyond,
+    /// The real world (issue #28): controller 1 and fieldpilot's method in every family of
+    /// [`crate::world::families`], under every estimate preset, in still air and in 2 m/s of
+    /// gusting wind.
+    World,
+    /// World files a user brought (`eval --worlds`): one row per controller.
+    Files,
 }
 
 impl Table {
@@ -76,6 +88,8 @@ impl Table {
             "6" => Some(Self::Single),
             "extras" => Some(Self::Extras),
             "beyond" => Some(Self::Beyond),
+            "world" => Some(Self::World),
+            "files" => Some(Self::Files),
             _ => None,
         }
     }
@@ -89,6 +103,8 @@ impl Table {
             Self::Single => "table6",
             Self::Extras => "extras",
             Self::Beyond => "beyond",
+            Self::World => "world",
+            Self::Files => "files",
         }
     }
 }
@@ -154,7 +170,14 @@ pub fn variant_of(k: usize) -> Option<ApfVariant> {
 const VARIANTS: [ApfVariant; 3] = [ApfVariant::Full, ApfVariant::NoRadialCancellation, ApfVariant::NoVelocity];
 
 fn apf_cell(label: String, scenario: Scenario, a: ApfParams) -> Cell {
-    Cell { label, scenario, method: Method::Apf(a), sensor: SensorChoice::Ideal, max_steps: 3000 }
+    Cell {
+        label,
+        scenario,
+        method: Method::Apf(a),
+        sensor: SensorChoice::Ideal,
+        max_steps: 3000,
+        realism: Realism::OFF,
+    }
 }
 
 /// The cells of a table. `base` carries λ, d, d_c, v̄, ṽ and options; `envs` and
@@ -208,6 +231,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
                 method: Method::AstarSe3(PlannerParams::default()),
                 sensor: SensorChoice::Ideal,
                 max_steps: 3000,
+                realism: Realism::OFF,
             },
             apf_cell("Controller 3".into(), Scenario::Single, with(ApfVariant::NoVelocity)),
         ],
@@ -229,7 +253,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
                             sensor,
                             ..apf_cell(
                                 format!("{} {} {}", scenario.label(), sensor_label(&sensor), label(c)),
-                                scenario,
+                                scenario.clone(),
                                 c.params(base),
                             )
                         });
@@ -238,28 +262,57 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
             }
             out
         }
+        Table::World => {
+            // Always the pair: the table shows them side by side.
+            let pair = [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot];
+            let mut out = Vec::new();
+            for f in Family::defaults() {
+                for (cond, realism) in world_conditions() {
+                    for &c in &pair {
+                        out.push(Cell {
+                            realism,
+                            ..apf_cell(
+                                format!("{} {cond} {}", f.label(), label(c)),
+                                Scenario::Family(f),
+                                c.params(base),
+                            )
+                        });
+                    }
+                }
+            }
+            out
+        }
+        // Made by `files_cells`, which has the files.
+        Table::Files => Vec::new(),
         Table::Extras => {
             let full = with(ApfVariant::Full);
             let mut out = Vec::new();
             for scenario in [Scenario::Crossing { d_min_m: 0.7, n: 12 }, Scenario::Trap, Scenario::Single] {
                 let l = scenario.label();
-                out.push(apf_cell(format!("{l} paper (c1)"), scenario, full));
-                out.push(apf_cell(format!("{l} + GNRON damping"), scenario, ApfParams { gnron_radius_m: 1.0, ..full }));
+                out.push(apf_cell(format!("{l} paper (c1)"), scenario.clone(), full));
+                out.push(apf_cell(
+                    format!("{l} + GNRON damping"),
+                    scenario.clone(),
+                    ApfParams { gnron_radius_m: 1.0, ..full },
+                ));
                 out.push(apf_cell(
                     format!("{l} + Hessian v_tar"),
-                    scenario,
+                    scenario.clone(),
                     ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full },
                 ));
-                out.push(apf_cell(format!("{l} + vortex"), scenario, ApfParams { vortex_gain: 1.0, ..full }));
+                out.push(apf_cell(format!("{l} + vortex"), scenario.clone(), ApfParams { vortex_gain: 1.0, ..full }));
                 let hessian = ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full };
                 out.push(apf_cell(
                     format!("{l} + vortex + Hessian"),
-                    scenario,
+                    scenario.clone(),
                     ApfParams { vortex_gain: 1.0, ..hessian },
                 ));
                 let scan = |noise_std_m: f64| SensorChoice::Scan { noise_std_m };
-                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan 72×5°"), scenario, full) });
-                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan + Hessian"), scenario, hessian) });
+                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan 72×5°"), scenario.clone(), full) });
+                out.push(Cell {
+                    sensor: scan(0.0),
+                    ..apf_cell(format!("{l} scan + Hessian"), scenario.clone(), hessian)
+                });
                 out.push(Cell {
                     sensor: scan(0.02),
                     ..apf_cell(format!("{l} scan 2 cm noise + Hessian"), scenario, hessian)
@@ -270,12 +323,60 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
     }
 }
 
+/// The conditions of the `world` table: every estimate preset, in still air and in 2 m/s of
+/// wind from the north with the handbook's gusts (σ_u ≈ 0.39 m/s), as (label, realism).
+pub fn world_conditions() -> Vec<(String, Realism)> {
+    let mut out = Vec::new();
+    for wind in [None, Some(WindParams::new(2.0, 0.0))] {
+        for p in EstimatePreset::ALL {
+            let label = format!("{}{}", p.name(), if wind.is_some() { " wind 2" } else { "" });
+            out.push((label, Realism { estimate: EstimateParams::preset(p), wind }));
+        }
+    }
+    out
+}
+
+/// The cells of the `files` table: each controller (default: the paper's controller 1 and
+/// fieldpilot's method) on the world files `files`, in `realism`.
+pub fn files_cells(
+    files: &WorldFiles,
+    base: &ApfParams,
+    controllers: &[TableController],
+    realism: Realism,
+) -> Vec<Cell> {
+    let pair = if controllers.is_empty() {
+        vec![TableController::Paper(ApfVariant::Full), TableController::Fieldpilot]
+    } else {
+        controllers.to_vec()
+    };
+    pair.iter()
+        .map(|&c| {
+            let name = match c {
+                TableController::Paper(v) => format!("c{}", variant_number(v)),
+                TableController::Fieldpilot => "fieldpilot".into(),
+            };
+            Cell {
+                realism,
+                ..apf_cell(format!("{} {name}", files.label), Scenario::Files(files.clone()), c.params(base))
+            }
+        })
+        .collect()
+}
+
 /// `ideal`, `scan`, `scan 2 cm`.
 pub fn sensor_label(s: &SensorChoice) -> String {
     match *s {
         SensorChoice::Ideal => "ideal".into(),
         SensorChoice::Scan { noise_std_m: 0.0 } => "scan".into(),
         SensorChoice::Scan { noise_std_m } => format!("scan {} cm", noise_std_m * 100.0),
+    }
+}
+
+/// `truth`, `uwb, wind 2 m/s from 0°`.
+fn describe_conditions(r: &Realism) -> String {
+    match &r.wind {
+        None => r.estimate.spec(),
+        Some(w) => format!("{}, wind {} m/s from {}°", r.estimate.spec(), w.speed_mps, w.from_deg),
     }
 }
 
@@ -427,10 +528,10 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
                 let [c1, _] = pair else { continue };
                 let [a, b] = m else { continue };
-                let paper = match c1.scenario {
+                let paper = match &c1.scenario {
                     Scenario::Crossing { .. } => env_of(c1).map(|i| f3(PAPER_TABLE2[i][0].0)),
                     Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
-                    Scenario::Trap | Scenario::Family(_) => None,
+                    Scenario::Trap | Scenario::Family(_) | Scenario::Files(_) => None,
                 };
                 // Overshooting and trapped are the trap's measures (Table 4); elsewhere "–".
                 let trap = |m: &Summary| {
@@ -460,6 +561,68 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
                     f2(b.sharp_turns),
                     trap(a),
                     trap(b)
+                );
+            }
+        }
+        Table::World => {
+            s.push_str("**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR fieldpilot | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n");
+            for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
+                let [c1, _] = pair else { continue };
+                let [a, b] = m else { continue };
+                let cond = describe_conditions(&c1.realism);
+                let _ = writeln!(
+                    s,
+                    "| {} | {cond} | {} | **{}** | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} |",
+                    c1.scenario.label(),
+                    f3(a.scr()),
+                    f3(b.scr()),
+                    a.collided,
+                    b.collided,
+                    a.timed_out,
+                    a.stalled,
+                    b.timed_out,
+                    b.stalled,
+                    f2(a.art_s),
+                    f2(b.art_s),
+                    f3(a.min_clearance_m),
+                    f3(b.min_clearance_m),
+                );
+            }
+        }
+        Table::Files => {
+            s.push_str("**Your worlds** — each controller on every file (trial k flies file k mod N, sorted by name); success, collisions and times judged on the true state.\n\n| cell | conditions | SCR | all reached | collided | timed out (stalled) | ART s | min clearance m | worlds with a failure |\n|---|---|---|---|---|---|---|---|---|\n");
+            for (i, (c, m)) in e.cells.iter().zip(&sums).enumerate() {
+                let names: Vec<String> = match &c.scenario {
+                    Scenario::Files(f) => {
+                        let mut n: Vec<String> = records
+                            .iter()
+                            .filter(|r| r.cell == i && r.vehicles.iter().any(|v| !v.outcome.is_success()))
+                            .filter_map(|r| f.worlds.get(r.trial % f.worlds.len().max(1)).map(|w| w.0.clone()))
+                            .collect();
+                        n.dedup();
+                        n
+                    }
+                    _ => Vec::new(),
+                };
+                let shown = if names.len() > 12 {
+                    format!("{} and {} more", names[..12].join(", "), names.len() - 12)
+                } else {
+                    names.join(", ")
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {}/{} | {} | {} ({}) | {} | {} | {} |",
+                    c.label,
+                    describe_conditions(&c.realism),
+                    f3(m.scr()),
+                    m.all_reached_trials,
+                    m.trials,
+                    m.collided,
+                    m.timed_out,
+                    m.stalled,
+                    f2(m.art_s),
+                    f3(m.min_clearance_m),
+                    if shown.is_empty() { "–".into() } else { shown }
                 );
             }
         }

@@ -54,6 +54,8 @@ pub struct FlyConfig {
     pub patrol: bool,
     /// Record the onboard links (every bridge's exchange with the simulator) here.
     pub tlog: Option<PathBuf>,
+    /// The estimate the simulated autopilots fly on and send, and the wind (issue #28).
+    pub realism: crate::sim::Realism,
 }
 
 /// What happened to one vehicle.
@@ -155,6 +157,7 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
     let mut sc = SitlConfig::new(world.clone(), cfg.model.clone());
     sc.start_on_ground = false;
     sc.seed = cfg.seed;
+    sc.realism = cfg.realism;
     let sitl = Sitl::try_new(sc)?;
     let floor = world.room.floor_m;
     let homes: Vec<Vec3> = world.vehicles.iter().map(|v| Vec3::new(v.start_m[0], v.start_m[1], floor)).collect();

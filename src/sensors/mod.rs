@@ -11,5 +11,5 @@ mod proximity;
 mod scan;
 
 pub use cluster::{ClusterParams, scan_obstacles};
-pub use proximity::{ObstacleId, ProximityReading, Vehicle2d, ideal_proximity, nearer_by, seen_from};
+pub use proximity::{ObstacleId, ProximityReading, Vehicle2d, ideal_proximity, nearer_by, seen_by_estimate, seen_from};
 pub use scan::{OBSTACLE_DISTANCE_UNKNOWN, Scan, ScanConfig, scan};

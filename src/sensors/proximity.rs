@@ -89,6 +89,23 @@ pub fn seen_from(r: &ProximityReading, from: &Vec3, to: &Vec3) -> ProximityReadi
     }
 }
 
+/// A reading `r` of an obstacle taken by a vehicle whose true state is `truth`, placed in the
+/// world by a vehicle that believes it is at `est`: the sensor measures the obstacle relative
+/// to its true pose (body frame), and the controller puts that measurement where its estimate
+/// says it is — the relative vector is turned by the attitude error and moved with the
+/// position error. The distance measured is the same.
+pub fn seen_by_estimate(
+    r: &ProximityReading,
+    truth: &crate::vehicle::RigidBodyState,
+    est: &crate::vehicle::RigidBodyState,
+) -> ProximityReading {
+    let rel = r.closest_point_m - truth.position_m;
+    let turned = est.attitude * (truth.attitude.inverse() * rel);
+    let mut o = est.position_m + turned;
+    o.z = est.position_m.z;
+    ProximityReading { closest_point_m: o, ..*r }
+}
+
 /// `r` (a reading taken at `at`) as if the obstacle were `by_m` nearer: its surface moved
 /// towards `at` by `by_m` (a circle's radius grows by it). For a controller flying a model
 /// that the vehicle follows within `by_m`: whatever clearance the model keeps, the vehicle

@@ -7,13 +7,18 @@ pub mod metrics;
 pub mod replay;
 mod trial;
 
-pub use trial::{Outcome, Sensing, TrialLimits, TrialResult, VehicleResult, run_trial, run_trial_sensed};
+pub use trial::{
+    Outcome, Realism, Sensing, TrialLimits, TrialResult, TrialSetup, VehicleResult, run_trial, run_trial_sensed,
+    run_trial_with,
+};
 
 use crate::error::ConfigError;
 use crate::math::Vec3;
+use crate::rng::component_rng;
 use crate::sensors::Vehicle2d;
 use crate::vehicle::lanes::{LANES, LaneModel, step_lanes};
-use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
+use crate::vehicle::{AeroParams, AirLoad, MotorCommand, Quadrotor, RigidBodyState};
+use crate::wind::{Gusts, WindParams};
 use crate::world::{Hit, World, collision_among, collision_of, near_cylinders};
 
 /// Control and physics rates.
@@ -159,6 +164,20 @@ pub struct Sim {
     /// while the vehicle stays within [`NEAR_MARGIN_M`] of it; the same hits bit for bit).
     near: Vec<Vec<usize>>,
     near_at: Vec<Vec3>,
+    /// Wind (issue #28), off unless set: each vehicle's gusts and the air load they make.
+    wind: Option<SimWind>,
+}
+
+/// The wind of a simulation: one gust realisation per vehicle, sampled once per control
+/// period, and the air each vehicle flies through over it.
+#[derive(Debug, Clone)]
+struct SimWind {
+    params: Vec<WindParams>,
+    gusts: Vec<Gusts>,
+    air: Vec<AirLoad>,
+    seed: u64,
+    /// Winds changed since the first (each change's gusts get a stream of their own).
+    changes: u64,
 }
 
 /// How far (horizontally) a vehicle may move within one control step before its list of
@@ -240,7 +259,66 @@ impl Sim {
             lanes,
             near: vec![Vec::new(); n],
             near_at: vec![Vec3::zeros(); n],
+            wind: None,
         }
+    }
+
+    /// Wind over every vehicle (issue #28; `None`, the default, is still air): a steady wind
+    /// plus Dryden gusts ([`crate::wind`]), vehicle i's drawn from `(seed, "wind/vehicle/i")`,
+    /// acting through each vehicle's drag — its file's, or, when its file sets none, the
+    /// Crazyflie's rotor drag ([`AeroParams::FORSTER_ROTOR_DRAG`]), so that wind pushes.
+    /// With wind, vehicles are stepped one at a time (the four-lane RK4 has no air load).
+    pub fn set_wind(&mut self, wind: Option<&WindParams>, seed: u64) {
+        let dt = self.config.control_dt();
+        self.wind = wind.map(|p| SimWind {
+            params: vec![*p; self.vehicles.len()],
+            gusts: (0..self.vehicles.len())
+                .map(|i| Gusts::new(p, dt, component_rng(seed, &format!("wind/vehicle/{i}"))))
+                .collect(),
+            seed,
+            changes: 0,
+            air: self
+                .vehicles
+                .iter()
+                .map(|v| AirLoad {
+                    air_world_mps: p.mean_world_mps(),
+                    rotor_drag: if v.model.params().aero.has_drag() {
+                        [0.0; 3]
+                    } else {
+                        AeroParams::FORSTER_ROTOR_DRAG
+                    },
+                })
+                .collect(),
+        });
+    }
+
+    /// Vehicle `i`'s wind from now on (the others' unchanged; the first wind set makes the
+    /// others' still air). Its gusts start afresh from a stream of their own,
+    /// `(seed, "wind/vehicle/i/change/k")` at the k-th change, so a change never shifts another
+    /// vehicle's numbers.
+    pub fn set_vehicle_wind(&mut self, i: usize, p: &WindParams, seed: u64) {
+        if self.wind.is_none() {
+            let calm = WindParams { gust_mps: Some(0.0), ..WindParams::new(0.0, 0.0) };
+            self.set_wind(Some(&calm), seed);
+        }
+        let dt = self.config.control_dt();
+        if let Some(w) = &mut self.wind {
+            w.params[i] = *p;
+            w.changes += 1;
+            let tag = format!("wind/vehicle/{i}/change/{}", w.changes);
+            w.gusts[i] = Gusts::new(p, dt, component_rng(w.seed, &tag));
+        }
+    }
+
+    /// The wind of vehicle `i`, if any is set.
+    pub fn wind(&self, i: usize) -> Option<&WindParams> {
+        self.wind.as_ref().and_then(|w| w.params.get(i))
+    }
+
+    /// The velocity of the air at vehicle `i` over the last control period, world frame (m/s;
+    /// zero in still air).
+    pub fn air_velocity(&self, i: usize) -> Vec3 {
+        self.wind.as_ref().map_or(Vec3::zeros(), |w| w.air[i].air_world_mps)
     }
 
     /// Ground contact, off by default (the paper's experiments count any floor contact as a
@@ -320,16 +398,27 @@ impl Sim {
             near_cylinders(&self.world, &p, v.model.params().body.collision_radius_m, NEAR_MARGIN_M, &mut self.near[i]);
             self.near_at[i] = p;
         }
+        if let Some(w) = &mut self.wind {
+            for (a, g) in w.air.iter_mut().zip(&mut w.gusts) {
+                a.air_world_mps = g.step();
+            }
+        }
+        let lanes = self.lanes.as_ref().filter(|_| self.wind.is_none());
         for _ in 0..self.config.substeps() {
-            if let Some(lm) = &self.lanes {
+            if let Some(lm) = lanes {
                 step_flying_in_lanes(lm, &mut self.vehicles, dt);
             }
-            for v in self.vehicles.iter_mut() {
+            for (k, v) in self.vehicles.iter_mut().enumerate() {
+                let air = self.wind.as_ref().map(|w| &w.air[k]);
+                let step = |v: &SimVehicle| match air {
+                    Some(a) => v.model.step_in_air(&v.state, &v.rpm_target, dt, a),
+                    None => v.model.step(&v.state, &v.rpm_target, dt),
+                };
                 match v.status {
-                    VehicleStatus::Flying if self.lanes.is_some() => {}
-                    VehicleStatus::Flying => v.state = v.model.step(&v.state, &v.rpm_target, dt),
+                    VehicleStatus::Flying if lanes.is_some() => {}
+                    VehicleStatus::Flying => v.state = step(v),
                     VehicleStatus::Landed => {
-                        let next = v.model.step(&v.state, &v.rpm_target, dt);
+                        let next = step(v);
                         let r = v.model.params().body.collision_radius_m;
                         if next.position_m.z > rest_height(floor, r) && next.is_finite() {
                             v.state = next;
@@ -411,6 +500,36 @@ mod tests {
 
     fn spec(name: &str, start: [f64; 3]) -> VehicleSpec {
         VehicleSpec { name: name.into(), start_m: start, start_yaw_rad: 0.0, target_m: start, target_yaw_rad: 0.0 }
+    }
+
+    #[test]
+    fn wind_pushes_a_hovering_vehicle_downwind_through_the_rotor_drag_and_is_seeded() {
+        // GIVEN a vehicle holding hover thrust, in still air and in 2 m/s steady wind from the
+        // east (blowing towards -x)
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let w = World::new("t", vec![spec("a", [0.0, 0.0, 2.5])], vec![]);
+        let hover = MotorCommand::uniform_rpm(model.params().hover_rpm());
+        let fly = |wind: Option<WindParams>, seed: u64| {
+            let mut sim = Sim::new(w.clone(), &model, SimConfig::default());
+            sim.set_wind(wind.as_ref(), seed);
+            for _ in 0..50 {
+                sim.step(&[hover]);
+            }
+            *sim.vehicles()[0].state()
+        };
+        let still = fly(None, 0);
+        let steady = WindParams { gust_mps: Some(0.0), ..WindParams::new(2.0, 90.0) };
+        let pushed = fly(Some(steady), 0);
+        // WHEN it flies 1 s THEN the still one stays put and the other drifts west at the
+        // rotor drag's acceleration: k Σω v_air / m = 9.1785e-7 · 6060 rad/s · 2 / 0.027 ≈ 0.41 m/s²
+        assert!(still.velocity_mps.xy().norm() < 1e-9, "{:?}", still.velocity_mps);
+        let a = -pushed.velocity_mps.x / 1.0;
+        assert!(a > 0.3 && a < 0.45, "drift acceleration {a} m/s²");
+        assert!(pushed.velocity_mps.y.abs() < 1e-6);
+        // Gusts: the same seed flies the same, another seed another way.
+        let gusty = Some(WindParams::new(2.0, 90.0));
+        assert_eq!(format!("{:?}", fly(gusty, 3)), format!("{:?}", fly(gusty, 3)));
+        assert_ne!(format!("{:?}", fly(gusty, 3)), format!("{:?}", fly(gusty, 4)));
     }
 
     #[test]

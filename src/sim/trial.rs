@@ -4,11 +4,14 @@
 
 use super::{Sim, SimConfig, VehicleStatus};
 use crate::control::{Controller, PositionTarget};
+use crate::estimate::{Estimate, EstimateParams, Estimator};
 use crate::math::{Vec3, surely_beyond};
 use crate::rng::{ComponentRng, component_rng};
+use crate::sensors::seen_by_estimate;
 use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
 use crate::sim::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
 use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::wind::WindParams;
 use crate::world::{Hit, World, horizontal_clearance, shape_clearance_below};
 
 /// When a trial ends and what counts as reaching.
@@ -44,6 +47,78 @@ pub enum Sensing {
         /// Seed of the scanners' noise (vehicle i draws from `(seed, "scan/vehicle/i")`).
         seed: u64,
     },
+}
+
+/// What a trial adds to the paper's ideal world (issue #28): controllers that see an estimate
+/// instead of the truth, and wind. [`Realism::OFF`] (the truth in still air) is the paper's,
+/// bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Realism {
+    /// The estimate the controllers see.
+    pub estimate: EstimateParams,
+    /// Wind, if any.
+    pub wind: Option<WindParams>,
+}
+
+impl Realism {
+    /// The truth in still air.
+    pub const OFF: Self = Self { estimate: EstimateParams::TRUTH, wind: None };
+
+    /// True when nothing is added.
+    pub fn is_off(&self) -> bool {
+        self.estimate.is_truth() && self.wind.is_none()
+    }
+
+    /// The conditions a world file asks for (its `[environment]`).
+    ///
+    /// # Errors
+    /// [`crate::error::ConfigError`] naming a bad estimate spec or wind value.
+    pub fn of_environment(e: &crate::world::Environment) -> Result<Self, crate::error::ConfigError> {
+        let estimate = match &e.estimate {
+            Some(spec) => EstimateParams::parse(spec)?,
+            None => EstimateParams::TRUTH,
+        };
+        let wind = e
+            .wind_mps
+            .map(|v| WindParams { gust_mps: e.gusts_mps, ..WindParams::new(v, e.wind_from_deg.unwrap_or(0.0)) });
+        if let Some(w) = &wind {
+            w.validate()?;
+        }
+        Ok(Self { estimate, wind })
+    }
+
+    /// As a short text: `estimate px4-sih, wind 2 m/s from 90°, gusts σ 0.39 m/s`.
+    pub fn describe(&self) -> String {
+        let mut s = format!("estimate {}", self.estimate.spec());
+        if let Some(w) = &self.wind {
+            let ((_, _), (su, _)) = w.dryden();
+            s.push_str(&format!(", wind {} m/s from {}°, gusts σ {su:.2} m/s", w.speed_mps, w.from_deg));
+        }
+        s
+    }
+}
+
+/// Everything about a trial besides the world, the vehicle and the controllers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialSetup {
+    /// Control and physics rates.
+    pub config: SimConfig,
+    /// When it ends.
+    pub limits: TrialLimits,
+    /// What the sensing controllers are fed.
+    pub sensing: Sensing,
+    /// The estimate and the wind.
+    pub realism: Realism,
+    /// Seed of the estimate's noise and of the gusts: vehicle i draws from
+    /// `(seed, "estimate/vehicle/i")` and `(seed, "wind/vehicle/i")`.
+    pub realism_seed: u64,
+}
+
+impl TrialSetup {
+    /// The paper's: ideal proximity, the truth, still air.
+    pub fn new(config: SimConfig, limits: TrialLimits) -> Self {
+        Self { config, limits, sensing: Sensing::Ideal, realism: Realism::OFF, realism_seed: 0 }
+    }
 }
 
 /// How one vehicle's flight ended.
@@ -189,8 +264,28 @@ pub fn run_trial_sensed(
     limits: TrialLimits,
     sensing: &Sensing,
 ) -> TrialResult {
+    let setup = TrialSetup { sensing: sensing.clone(), ..TrialSetup::new(config, limits) };
+    run_trial_with(world, model, controllers, &setup)
+}
+
+/// [`run_trial`] with everything of [`TrialSetup`]: what the controllers sense, the estimate they
+/// see and the wind. With an estimate, every controller gets its vehicle's estimated state,
+/// and the obstacles it senses are measured from the true pose and placed in the world by the
+/// estimated one ([`seen_by_estimate`]; the scan's clusters from the estimated position and
+/// heading); collisions, reaching and every record are judged on the truth.
+///
+/// # Panics
+/// If there is not one controller per vehicle, or the scan configuration is invalid.
+pub fn run_trial_with(
+    world: &World,
+    model: &Quadrotor,
+    controllers: &mut [Box<dyn Controller>],
+    setup: &TrialSetup,
+) -> TrialResult {
+    let (config, limits, sensing) = (setup.config, setup.limits, &setup.sensing);
     assert_eq!(controllers.len(), world.vehicles.len(), "one controller per vehicle");
     let mut sim = Sim::new(world.clone(), model, config);
+    sim.set_wind(setup.realism.wind.as_ref(), setup.realism_seed);
     let n = world.vehicles.len();
     let targets: Vec<PositionTarget> =
         world.vehicles.iter().map(|v| PositionTarget::hold(Vec3::from(v.target_m), v.target_yaw_rad)).collect();
@@ -208,6 +303,15 @@ pub fn run_trial_sensed(
         Sensing::Ideal => Vec::new(),
         Sensing::Scan { seed, .. } => (0..n).map(|i| component_rng(*seed, &format!("scan/vehicle/{i}"))).collect(),
     };
+    let est_params = setup.realism.estimate;
+    let mut estimators: Vec<Estimator> = if est_params.is_truth() {
+        Vec::new()
+    } else {
+        (0..n)
+            .map(|i| Estimator::new(est_params, component_rng(setup.realism_seed, &format!("estimate/vehicle/{i}"))))
+            .collect()
+    };
+    let mut estimates: Vec<Estimate> = sim.vehicles().iter().map(|v| Estimate::truth(v.state())).collect();
     let mut steps = 0;
     let mut settle_left = limits.settle_steps;
     loop {
@@ -222,23 +326,41 @@ pub fn run_trial_sensed(
         }
         for i in 0..n {
             if sim.vehicles()[i].status() == VehicleStatus::Flying {
+                let truth = sim.vehicles()[i].state();
+                let seen = if estimators.is_empty() { truth } else { &estimates[i].state };
                 if let Some(range) = controllers[i].sensing_range_m() {
                     sim.others_2d(i, &mut others);
-                    let st = sim.vehicles()[i].state();
                     match sensing {
-                        Sensing::Ideal => ideal_proximity(sim.world(), &st.position_m, &others, range, &mut sensed),
+                        Sensing::Ideal => {
+                            ideal_proximity(sim.world(), &truth.position_m, &others, range, &mut sensed);
+                            if !estimators.is_empty() {
+                                for r in sensed.iter_mut() {
+                                    *r = seen_by_estimate(r, truth, seen);
+                                }
+                            }
+                        }
                         Sensing::Scan { config, cluster, .. } => {
-                            let yaw = st.attitude.euler_angles().2;
-                            let s = scan(sim.world(), &st.position_m, yaw, &others, config, &mut scan_rngs[i]);
-                            scan_obstacles(&s, &st.position_m, yaw, cluster, range, &mut sensed);
+                            let yaw = truth.attitude.euler_angles().2;
+                            let s = scan(sim.world(), &truth.position_m, yaw, &others, config, &mut scan_rngs[i]);
+                            scan_obstacles(
+                                &s,
+                                &seen.position_m,
+                                seen.attitude.euler_angles().2,
+                                cluster,
+                                range,
+                                &mut sensed,
+                            );
                         }
                     }
                     controllers[i].sense(&sensed);
                 }
-                commands[i] = controllers[i].update(sim.vehicles()[i].state(), &targets[i], dt);
+                commands[i] = controllers[i].update(seen, &targets[i], dt);
             }
         }
         sim.step(&commands);
+        for (i, e) in estimators.iter_mut().enumerate() {
+            estimates[i] = e.step(sim.vehicles()[i].state(), dt);
+        }
         steps += 1;
         for i in 0..n {
             let v = &sim.vehicles()[i];
@@ -276,4 +398,53 @@ pub fn run_trial_sensed(
         })
         .collect();
     TrialResult { vehicles, steps }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{ApfDrlController, DrlCascade};
+    use crate::estimate::EstimatePreset;
+    use crate::vehicle::VehicleParams;
+    use crate::world::scenario::{CrossingParams, crossing};
+
+    fn fly(realism: Realism, seed: u64) -> TrialResult {
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let w = crossing(&CrossingParams::paper(0.9, 9), 3).unwrap().only_vehicle(0);
+        let mut c: Vec<Box<dyn Controller>> = vec![Box::new(
+            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::apf::ApfParams::fieldpilot())
+                .unwrap(),
+        )];
+        let limits = TrialLimits { max_steps: 600, ..TrialLimits::default() };
+        let setup = TrialSetup { realism, realism_seed: seed, ..TrialSetup::new(SimConfig::default(), limits) };
+        run_trial_with(&w, &model, &mut c, &setup)
+    }
+
+    #[test]
+    fn realism_off_is_the_papers_trial_and_an_estimate_is_seeded() {
+        // The truth in still air: the same trial as the plain runner, bit for bit.
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let w = crossing(&CrossingParams::paper(0.9, 9), 3).unwrap().only_vehicle(0);
+        let mut c: Vec<Box<dyn Controller>> = vec![Box::new(
+            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::apf::ApfParams::fieldpilot())
+                .unwrap(),
+        )];
+        let plain = run_trial(
+            &w,
+            &model,
+            &mut c,
+            SimConfig::default(),
+            TrialLimits { max_steps: 600, ..TrialLimits::default() },
+        );
+        assert_eq!(fly(Realism::OFF, 9), plain);
+        // An estimate: the same seed gives the same flight, another seed another, and the
+        // flight is judged on the truth (its path is the true one, not the estimate's).
+        let uwb = Realism { estimate: EstimateParams::preset(EstimatePreset::Uwb), wind: None };
+        let (a, b, c) = (fly(uwb, 1), fly(uwb, 1), fly(uwb, 2));
+        assert_eq!(a, b);
+        assert_ne!(a.vehicles[0].path_m, c.vehicles[0].path_m);
+        assert_ne!(a.vehicles[0].path_m, plain.vehicles[0].path_m);
+        assert!(Realism::OFF.is_off() && !uwb.is_off());
+        assert!(uwb.describe().contains("uwb"));
+    }
 }

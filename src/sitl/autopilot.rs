@@ -18,6 +18,7 @@ use super::setpoints::{self, Offboard, Offered};
 use super::stats::SitlStats;
 use super::telemetry::{self, Status, Streams};
 use crate::control::{Controller, DrlCascade, Se3Controller};
+use crate::estimate::Estimate;
 use crate::math::Vec3;
 use crate::mission::Geo;
 use crate::mission::feasibility::{self, Verdict};
@@ -105,6 +106,10 @@ pub(super) struct Autopilot {
     /// MAV_CMD_INJECT_FAILURE(distance sensor, off) is in force: no proximity message is sent
     /// on any link until FAILURE_TYPE_OK.
     pub(super) proximity_failed: bool,
+    /// What the autopilot believes its state is (issue #28): the simulator's truth, or its
+    /// estimate; everything it does and reports about itself uses this, its proximity sensor
+    /// and FIELDPILOT_GROUND_TRUTH the truth.
+    pub(super) est: Estimate,
 }
 
 impl Autopilot {
@@ -155,6 +160,7 @@ impl Autopilot {
             gcs_heartbeat_s: None,
             gcs_lost: false,
             failsafe: false,
+            est: Estimate::truth(&RigidBodyState::at_rest(home, 0.0, 0.0)),
         }
     }
 
@@ -280,15 +286,16 @@ impl Autopilot {
         ev: &mut Vec<Event>,
     ) {
         let v = &sim.vehicles()[self.index];
-        let status = self.status(v.state(), v.status() == crate::sim::VehicleStatus::Landed);
-        telemetry::due(&mut self.streams, &mut self.mission.dirty, &status, self.index, sim, ctx, rng, ev);
+        let status = self.status(&self.est.state, v.status() == crate::sim::VehicleStatus::Landed);
+        let est = self.est;
+        telemetry::due(&mut self.streams, &mut self.mission.dirty, &status, self.index, sim, &est, ctx, rng, ev);
     }
 
     /// Message `id` built now (REQUEST_MESSAGE, lockstep publishing), or `None`.
     pub(super) fn build(&self, id: u32, sim: &Sim, origin: Geo, unix_boot_us: u64, t: f64) -> Option<Vec<Msg>> {
         let v = &sim.vehicles()[self.index];
-        let status = self.status(v.state(), v.status() == crate::sim::VehicleStatus::Landed);
-        telemetry::build(&status, self.index, id, sim, origin, unix_boot_us, t)
+        let status = self.status(&self.est.state, v.status() == crate::sim::VehicleStatus::Landed);
+        telemetry::build(&status, self.index, id, sim, &self.est, origin, unix_boot_us, t)
     }
 
     // ---------------------------------------------------------------- incoming messages
@@ -326,7 +333,7 @@ impl Autopilot {
                 self.offer_setpoint(setpoints::attitude(s), s.time_boot_ms, t, ev, st);
             }
             Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)) => {
-                let r = setpoints::position(s, sim.vehicles()[self.index].state(), self.home);
+                let r = setpoints::position(s, &self.est.state, self.home);
                 self.offer_setpoint(r, s.time_boot_ms, t, ev, st);
             }
             Msg::Own(own::MavMessage::FIELDPILOT_MOTOR_SETPOINT(s)) => {

@@ -183,7 +183,7 @@ impl Autopilot {
                 }
                 // PX4 `navigator/takeoff.cpp`: param7 AMSL if given, else MIS_TAKEOFF_ALT up;
                 // never down ("Already higher than takeoff altitude"); lat/lon from param5/6.
-                let here = sim.vehicles()[self.index].state().position_m;
+                let here = self.est.state.position_m;
                 let mut target = here;
                 if c.lat_lon.iter().all(|v| v.is_finite()) {
                     let g = Geo { lat_deg: c.lat_lon[0], lon_deg: c.lat_lon[1], alt_m: ctx.origin.alt_m };
@@ -278,7 +278,7 @@ impl Autopilot {
                 if !self.armed || landed {
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
-                let s = sim.vehicles()[self.index].state();
+                let s = &self.est.state.clone();
                 let cur = s.position_m;
                 let holding = self.nav.map_or(cur, |n| n.target);
                 let mut target = if c.lat_lon.iter().all(|v| v.is_finite()) {
@@ -301,7 +301,7 @@ impl Autopilot {
                 if !self.armed || landed {
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
-                let s = sim.vehicles()[self.index].state();
+                let s = &self.est.state.clone();
                 let holding = self.nav.map_or(s.position_m, |n| n.target);
                 let z = if p[0].is_finite() { f64::from(p[0]) - ctx.origin.alt_m } else { s.position_m.z };
                 self.reposition(Vec3::new(holding.x, holding.y, z), f32::NAN, f32::NAN, s, ev);

@@ -27,12 +27,14 @@ mod stats;
 mod telemetry;
 
 use crate::error::ConfigError;
+use crate::estimate::{Estimate, Estimator};
 use crate::math::Vec3;
 use crate::mission::{Geo, PX4_SITL_HOME};
 use crate::rng::{ComponentRng, component_rng};
 use crate::sensors::ScanConfig;
-use crate::sim::{Sim, SimConfig, VehicleStatus};
+use crate::sim::{Realism, Sim, SimConfig, VehicleStatus};
 use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::wind::WindParams;
 use crate::wire::Msg;
 use crate::wire::frame::Frame;
 use crate::world::World;
@@ -80,6 +82,10 @@ pub struct SitlConfig {
     pub inner_loop: InnerLoop,
     /// Start vehicles on the floor (PX4 SITL) rather than at their world start height.
     pub start_on_ground: bool,
+    /// The estimate each autopilot flies on and reports, and the wind (issue #28); the truth
+    /// in still air by default. The noise of vehicle i is drawn from `(seed, "estimate/vehicle/i")`,
+    /// its gusts from `(seed, "wind/vehicle/i")`.
+    pub realism: Realism,
 }
 
 impl SitlConfig {
@@ -93,6 +99,7 @@ impl SitlConfig {
             unix_boot_us: 0,
             inner_loop: InnerLoop::Drl,
             start_on_ground: true,
+            realism: Realism::OFF,
         }
     }
 }
@@ -128,6 +135,11 @@ pub struct Sitl {
     lockstep_msgs: Vec<Vec<Msg>>,
     /// Per vehicle: time_boot_ms of those messages.
     lockstep_ms: Vec<u32>,
+    /// Per vehicle: the estimator (none for the truth).
+    estimators: Vec<Estimator>,
+    /// Per vehicle: the wind its parameters last asked for (SIH_WIND_N, SIH_WIND_E, SIM_GUST).
+    wind_params: Vec<[f32; 3]>,
+    seed: u64,
 }
 
 impl Sitl {
@@ -142,11 +154,16 @@ impl Sitl {
         }
         let mut sim = Sim::new(cfg.world.clone(), &cfg.model, SimConfig::default());
         sim.set_ground_contact(Some(1.0));
+        sim.set_wind(cfg.realism.wind.as_ref(), cfg.seed);
         if cfg.start_on_ground {
             for i in 0..n {
                 sim.land(i);
             }
         }
+        let wind = cfg.realism.wind.map_or([0.0, 0.0, -1.0], |w| {
+            let b = w.from_deg.to_radians();
+            [(w.speed_mps * b.cos()) as f32, (w.speed_mps * b.sin()) as f32, w.gust_mps.map_or(-1.0, |g| g as f32)]
+        });
         let pilots = (0..n)
             .map(|i| {
                 let home = sim.vehicles()[i].state().position_m;
@@ -154,9 +171,19 @@ impl Sitl {
                 let mut a =
                     Autopilot::new(i, &cfg.model, cfg.inner_loop, home, cfg.world.room.ceiling_m, !cfg.start_on_ground);
                 a.unix_boot_us = cfg.unix_boot_us;
+                a.est = Estimate::truth(sim.vehicles()[i].state());
+                for (name, v) in ["SIH_WIND_N", "SIH_WIND_E", "SIM_GUST"].into_iter().zip(wind) {
+                    let _ = a.params.set(name, v);
+                }
                 a
             })
             .collect();
+        let est = cfg.realism.estimate;
+        let estimators = if est.is_truth() {
+            Vec::new()
+        } else {
+            (0..n).map(|i| Estimator::new(est, component_rng(cfg.seed, &format!("estimate/vehicle/{i}")))).collect()
+        };
         let scan_rngs = (0..n).map(|i| component_rng(cfg.seed, &format!("sitl/scan/{i}"))).collect();
         Ok(Self {
             sim,
@@ -168,6 +195,9 @@ impl Sitl {
             scan: ScanConfig::default(),
             lockstep_msgs: vec![Vec::new(); n],
             lockstep_ms: vec![0; n],
+            estimators,
+            wind_params: vec![wind; n],
+            seed: cfg.seed,
         })
     }
 
@@ -386,6 +416,23 @@ impl Sitl {
         }
     }
 
+    /// A vehicle whose SIH_WIND_N, SIH_WIND_E or SIM_GUST changed gets that wind from now on.
+    fn follow_wind_params(&mut self) {
+        for i in 0..self.pilots.len() {
+            let p = &self.pilots[i].params;
+            let now = [p.get("SIH_WIND_N"), p.get("SIH_WIND_E"), p.get("SIM_GUST")];
+            if now != self.wind_params[i] {
+                self.wind_params[i] = now;
+                let (n, e) = (f64::from(now[0]), f64::from(now[1]));
+                let w = WindParams {
+                    gust_mps: (now[2] >= 0.0).then_some(f64::from(now[2])),
+                    ..WindParams::new(n.hypot(e), e.atan2(n).to_degrees().rem_euclid(360.0))
+                };
+                self.sim.set_vehicle_wind(i, &w, self.seed);
+            }
+        }
+    }
+
     /// Advances one control period (20 ms): every autopilot computes its motor command from
     /// the state now, the physics steps, collisions are reported, then telemetry that is due
     /// goes out.
@@ -395,13 +442,22 @@ impl Sitl {
         let dt = self.sim.config().control_dt();
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(n);
         let mut events: Vec<Vec<Event>> = vec![Vec::new(); n];
+        self.follow_wind_params();
         for (i, ev) in events.iter_mut().enumerate() {
             let v = &self.sim.vehicles()[i];
             let landed = v.status() == VehicleStatus::Landed;
-            let tick = flight::Tick { state: v.state(), landed, time_s: t, dt_s: dt, origin: self.origin };
+            let believed = self.pilots[i].est.state;
+            let tick = flight::Tick { state: &believed, landed, time_s: t, dt_s: dt, origin: self.origin };
             commands.push(self.pilots[i].control(&tick, ev));
         }
         let hits = self.sim.step(&commands);
+        for i in 0..n {
+            let truth = self.sim.vehicles()[i].state();
+            self.pilots[i].est = match self.estimators.get_mut(i) {
+                Some(e) => e.step(truth, dt),
+                None => Estimate::truth(truth),
+            };
+        }
         for h in hits {
             self.pilots[h.vehicle].crashed(&h, &self.sim, &mut events[h.vehicle]);
         }

@@ -128,6 +128,14 @@ impl Params {
             int("SIM_CONTROLLER", 0.0, 0.0, 1.0),
             // Range noise of the simulated 72-sector proximity sensor (m, 1 sigma).
             real("SIM_PRX_NOISE", 0.0, 0.0, 0.5),
+            // PX4 SIH's wind (`simulator_sih/sih.cpp`: apparent velocity = v + (SIH_WIND_N,
+            // SIH_WIND_E, 0)): the speed of the wind blowing from the north and from the east
+            // (m/s); changed in flight, the wind changes (issue #28).
+            real("SIH_WIND_N", 0.0, -30.0, 30.0),
+            real("SIH_WIND_E", 0.0, -30.0, 30.0),
+            // fieldpilot's own: the Dryden gusts' rms along the wind, sigma_u (m/s); -1 = from
+            // the wind speed as MIL-HDBK-1797 has it (about 0.2 x the speed at 2.5 m).
+            real("SIM_GUST", -1.0, -1.0, 10.0),
         ];
         Self { table }
     }

@@ -4,6 +4,7 @@
 //! sent once per control period.
 
 use super::messages::Event;
+use crate::estimate::Estimate;
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned, flu_to_frd};
 use crate::math::Vec3;
 use crate::math::euler_zyx;
@@ -168,6 +169,7 @@ pub(super) fn due(
     p: &Status,
     i: usize,
     sim: &Sim,
+    est: &Estimate,
     ctx: &Ctx,
     rng: &mut ComponentRng,
     ev: &mut Vec<Event>,
@@ -188,7 +190,7 @@ pub(super) fn due(
                 // One scan per period, shared by both links.
                 obstacle.get_or_insert_with(|| vec![obstacle_distance(i, sim, ctx, noise, rng)]).clone()
             } else {
-                build(p, i, mid, sim, ctx.origin, ctx.unix_boot_us, ctx.time_s).unwrap_or_default()
+                build(p, i, mid, sim, est, ctx.origin, ctx.unix_boot_us, ctx.time_s).unwrap_or_default()
             };
             for msg in msgs {
                 ev.push(Event::Send { link: 2 * i + kind, msg });
@@ -249,18 +251,23 @@ fn obstacle_id(id: crate::sensors::ObstacleId, w: &crate::world::World) -> u16 {
 }
 
 /// Builds message `msg_id` for vehicle `i` now (several for OBSTACLE_DISTANCE_3D and
-/// DISTANCE_SENSOR), or `None` for ids this simulator does not produce.
+/// DISTANCE_SENSOR), or `None` for ids this simulator does not produce. The vehicle's own
+/// state comes from `est`, what the autopilot believes (issue #28); the proximity sensors and
+/// FIELDPILOT_GROUND_TRUTH measure the truth.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn build(
     p: &Status,
     i: usize,
     msg_id: u32,
     sim: &Sim,
+    est: &Estimate,
     origin: Geo,
     unix_boot_us: u64,
     t: f64,
 ) -> Option<Vec<Msg>> {
     let v = &sim.vehicles()[i];
-    let st = v.state();
+    let truth = v.state();
+    let st = &est.state;
     let boot_ms = (t * 1000.0).round() as u32;
     let rel = st.position_m - p.home;
     let ned = enu_to_ned(&rel);
@@ -378,13 +385,32 @@ pub(super) fn build(
         id::ODOMETRY => {
             // Velocity in the child frame (body FRD), as PX4 sends it.
             let v_body = q.inverse() * v_ned;
-            Some(vec![crate::wire::messages::odometry(
+            let mut msg = crate::wire::messages::odometry(
                 (t * 1e6).round() as u64,
                 [ned.x as f32, ned.y as f32, ned.z as f32],
                 qv,
                 [v_body.x as f32, v_body.y as f32, v_body.z as f32],
                 [rates.x as f32, rates.y as f32, rates.z as f32],
-            )])
+            );
+            if est.position_var_m2 != Vec3::zeros()
+                && let Msg::Std(m::MavMessage::ODOMETRY(o)) = &mut msg
+            {
+                use crate::estimate::EstimatePreset as E;
+                use m::MavEstimatorType as T;
+                let kind = match est.source {
+                    E::Mocap => T::MAV_ESTIMATOR_TYPE_MOCAP,
+                    E::Px4Sih => T::MAV_ESTIMATOR_TYPE_GPS_INS,
+                    E::Uwb | E::Truth => T::MAV_ESTIMATOR_TYPE_UNKNOWN,
+                };
+                crate::wire::messages::odometry_covariance(
+                    o,
+                    enu_to_ned(&est.position_var_m2).abs(),
+                    enu_to_ned(&est.velocity_var_m2ps2).abs(),
+                    (est.attitude_var_rad2, est.rate_var_radps2),
+                    kind,
+                );
+            }
+            Some(vec![msg])
         }
         id::GLOBAL_POSITION_INT => std(m::MavMessage::GLOBAL_POSITION_INT(m::GLOBAL_POSITION_INT_DATA {
             time_boot_ms: boot_ms,
@@ -479,15 +505,16 @@ pub(super) fn build(
             landed_state: p.landed_state,
         })),
         id::OBSTACLE_DISTANCE_3D => {
+            // The sensor measures from the true pose, in the body frame.
             let mut others = Vec::new();
             sim.others_2d(i, &mut others);
             let mut readings = Vec::new();
-            ideal_proximity(sim.world(), &st.position_m, &others, 2.0, &mut readings);
+            ideal_proximity(sim.world(), &truth.position_m, &others, 2.0, &mut readings);
             let out = readings
                 .iter()
                 .map(|r| {
-                    let d_world = r.closest_point_m - st.position_m;
-                    let d_body = flu_to_frd(&(st.attitude.inverse() * d_world));
+                    let d_world = r.closest_point_m - truth.position_m;
+                    let d_body = flu_to_frd(&(truth.attitude.inverse() * d_world));
                     let oid = obstacle_id(r.id, sim.world());
                     Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(m::OBSTACLE_DISTANCE_3D_DATA {
                         time_boot_ms: boot_ms,
@@ -510,10 +537,10 @@ pub(super) fn build(
             // above: YAW_90 faces right).
             let mut others = Vec::new();
             sim.others_2d(i, &mut others);
-            let yaw_enu = st.attitude.euler_angles().2;
+            let yaw_enu = truth.attitude.euler_angles().2;
             let sc = scan(
                 sim.world(),
-                &st.position_m,
+                &truth.position_m,
                 yaw_enu,
                 &others,
                 &ScanConfig::default(),
@@ -556,23 +583,114 @@ pub(super) fn build(
             Some(out)
         }
         id::FIELDPILOT_GROUND_TRUTH => {
+            let st = truth;
             let clearance = {
                 let r = v.model().params().body.collision_radius_m;
                 let cyl =
                     sim.world().cylinders.iter().map(|c| crate::world::horizontal_clearance(&st.position_m, c) - r);
                 crate::world::shape_clearance_below(sim.world(), &st.position_m, r, cyl.fold(f64::INFINITY, f64::min))
             };
+            let (ned, v_ned) = (enu_to_ned(&(st.position_m - p.home)), enu_to_ned(&st.velocity_mps));
+            let q = attitude_enu_flu_to_ned_frd(&st.attitude);
+            let rates = flu_to_frd(&st.body_rate_radps);
             Some(vec![Msg::Own(own::MavMessage::FIELDPILOT_GROUND_TRUTH(own::FIELDPILOT_GROUND_TRUTH_DATA {
                 time_boot_ms: boot_ms,
                 position: [ned.x as f32, ned.y as f32, ned.z as f32],
                 velocity: [v_ned.x as f32, v_ned.y as f32, v_ned.z as f32],
-                q: qv,
+                q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
                 body_rates: [rates.x as f32, rates.y as f32, rates.z as f32],
                 rotor_rpm: st.rotor_rpm.map(|w| w as f32),
                 min_clearance: clearance as f32,
             }))])
         }
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod realism_tests {
+    use crate::estimate::{EstimateParams, EstimatePreset};
+    use crate::sim::Realism;
+    use crate::sitl::{Sitl, SitlConfig};
+    use crate::vehicle::{Quadrotor, VehicleParams};
+    use crate::wire::Msg;
+    use crate::wire::dialect::{own, std_msgs as m};
+    use crate::world::{VehicleSpec, World};
+
+    fn sitl(realism: Realism) -> Sitl {
+        let v = VehicleSpec {
+            name: "a".into(),
+            start_m: [0.0, 0.0, 2.5],
+            start_yaw_rad: 0.0,
+            target_m: [0.0, 0.0, 2.5],
+            target_yaw_rad: 0.0,
+        };
+        let mut c = SitlConfig::new(World::new("t", vec![v], vec![]), Quadrotor::new(VehicleParams::cf2x()));
+        c.realism = realism;
+        c.start_on_ground = false;
+        Sitl::try_new(c).unwrap()
+    }
+
+    /// (ODOMETRY, GROUND_TRUTH) of the onboard link after `ticks` steps (both streamed).
+    fn run(s: &mut Sitl, ticks: usize) -> (m::ODOMETRY_DATA, own::FIELDPILOT_GROUND_TRUTH_DATA) {
+        let mut out = Vec::new();
+        let (mut odo, mut gt) = (None, None);
+        for _ in 0..ticks {
+            s.step(&mut out);
+            for o in out.drain(..).filter(|o| o.link == 0) {
+                match o.msg {
+                    Msg::Std(m::MavMessage::ODOMETRY(x)) => odo = Some(x),
+                    Msg::Own(own::MavMessage::FIELDPILOT_GROUND_TRUTH(x)) => gt = Some(x),
+                    _ => {}
+                }
+            }
+        }
+        (odo.expect("ODOMETRY"), gt.expect("GROUND_TRUTH"))
+    }
+
+    fn stream_truth(s: &mut Sitl) {
+        let mut out = Vec::new();
+        // Both every period, so the last of each is of the same tick.
+        for id in [crate::wire::ids::FIELDPILOT_GROUND_TRUTH, crate::wire::ids::ODOMETRY] {
+            s.pilots[0].streams[0].set_interval(id, 20_000.0, 0.0);
+        }
+        s.step(&mut out);
+    }
+
+    #[test]
+    fn the_sim_sends_its_estimate_with_its_covariance_and_the_truth_apart() {
+        // GIVEN the truth: ODOMETRY is the ground truth and carries no covariance (NaN first)
+        let mut t = sitl(Realism::OFF);
+        stream_truth(&mut t);
+        let (odo, gt) = run(&mut t, 60);
+        assert!(odo.pose_covariance[0].is_nan());
+        assert_eq!([odo.x, odo.y, odo.z], gt.position);
+        // WHEN the sim flies on PX4 SIH's estimate
+        let mut e = sitl(Realism { estimate: EstimateParams::preset(EstimatePreset::Px4Sih), wind: None });
+        stream_truth(&mut e);
+        let (odo, gt) = run(&mut e, 60);
+        // THEN ODOMETRY is the estimate, a few cm to decimetres off the truth, with the filter's
+        // variance on the diagonals (x north, y east, z down; about σ² of the 0.2 m fixes
+        // filtered), GPS+INS as its estimator
+        let off = ((odo.x - gt.position[0]).powi(2) + (odo.y - gt.position[1]).powi(2)).sqrt();
+        assert!(off > 1e-4 && off < 0.5, "estimate {off} m off");
+        let (vx, vy, vz) = (odo.pose_covariance[0], odo.pose_covariance[6], odo.pose_covariance[11]);
+        assert!(vx > 1e-4 && vx < 0.04 && (vx - vy).abs() < 1e-6 && vz > 0.0, "{vx} {vy} {vz}");
+        assert_eq!(odo.pose_covariance[1], 0.0);
+        assert_eq!(odo.estimator_type, m::MavEstimatorType::MAV_ESTIMATOR_TYPE_GPS_INS);
+    }
+
+    #[test]
+    fn sih_wind_parameters_start_a_wind_that_pushes_the_vehicle() {
+        // PX4 SIH's SIH_WIND_E = 2: the wind blows from the east, the hovering vehicle drifts west.
+        let mut s = sitl(Realism::OFF);
+        assert_eq!(s.pilots[0].params.get("SIH_WIND_E"), 0.0);
+        assert!(s.pilots[0].params.set("SIH_WIND_E", 2.0).is_ok());
+        assert!(s.pilots[0].params.set("SIM_GUST", 0.0).is_ok());
+        let mut out = Vec::new();
+        s.step(&mut out);
+        assert_eq!(s.sim().wind(0).map(|w| (w.speed_mps, w.from_deg)), Some((2.0, 90.0)));
+        assert!((s.sim().air_velocity(0) - crate::math::Vec3::new(-2.0, 0.0, 0.0)).norm() < 1e-12);
     }
 }
 

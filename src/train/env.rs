@@ -1,15 +1,42 @@
 //! The three training environments of the paper's §4.1, on this crate's vehicle model:
 //! angular (pitch as prototype), vertical, and horizontal (x as prototype, flown through
 //! the trained angular and vertical networks). Reward Eq. (16): `r_t = |e_t| − |e_{t+1}|`.
-//! No obstacles, no disturbances, free space (no floor).
+//! No obstacles, free space (no floor); no disturbances unless [`Randomize`] (issue #28,
+//! `fieldpilot train --randomize`) is on.
 
 use crate::control::drl::{
     C_R, C_T, DrlAttitude, angular_states, desired_roll_pitch, horizontal_state, vertical_force, vertical_state,
 };
+use crate::estimate::{EstimateParams, EstimatePreset, Estimator};
 use crate::math::{Vec3, rotation_from_euler_zyx};
 use crate::nn::Policy;
-use crate::rng::{ComponentRng, uniform};
-use crate::vehicle::{Quadrotor, RigidBodyState, Wrench};
+use crate::rng::{ComponentRng, component_rng, uniform};
+use crate::vehicle::{AeroParams, AirLoad, Quadrotor, RigidBodyState, Wrench};
+use crate::wind::{Gusts, WindParams};
+
+/// Domain randomisation of the training environments (issue #28): every episode flies a
+/// vehicle whose mass and motor time constant differ from the model's, in a wind, and observes
+/// its state through one of the estimate presets; the reward (Eq. 16) stays the true error's.
+/// The controllers being trained, and the cascade they fly through, keep the nominal model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Randomize {
+    /// Mass drawn uniform within ± this share of the model's (0.1 = ±10 %).
+    pub mass_share: f64,
+    /// Motor time constant T_m drawn uniform within these factors of the model's.
+    pub motor_factor: (f64, f64),
+    /// Mean wind speed drawn uniform in [0, this] (m/s), from any direction, with the
+    /// handbook's gusts.
+    pub wind_max_mps: f64,
+    /// The state observed through an estimate preset drawn among all four (else the truth).
+    pub estimates: bool,
+}
+
+impl Default for Randomize {
+    /// ±10 % mass, T_m × 0.5–1.5, winds up to 2 m/s, every estimate preset.
+    fn default() -> Self {
+        Self { mass_share: 0.1, motor_factor: (0.5, 1.5), wind_max_mps: 2.0, estimates: true }
+    }
+}
 
 /// One environment step's result.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,42 +68,94 @@ pub fn reward(e_now: f64, e_next: f64) -> f32 {
     (e_now.abs() - e_next.abs()) as f32
 }
 
-/// What every environment shares: the vehicle, its state and the control timing.
+/// What every environment shares: the vehicle (the plant, randomised or the model), its true
+/// state, what the controller sees of it, and the control timing.
 #[derive(Debug, Clone)]
 struct Body {
+    /// The model the controllers are trained for.
+    nominal: Quadrotor,
+    /// The vehicle flown this episode (the model unless randomised).
     model: Quadrotor,
     state: RigidBodyState,
+    /// What the controller observes (the truth unless randomised).
+    seen: RigidBodyState,
     control_dt: f64,
     substeps: u32,
     steps: usize,
+    randomize: Option<Randomize>,
+    air: Option<(Gusts, AirLoad)>,
+    estimator: Option<Estimator>,
 }
 
 impl Body {
     fn new(model: Quadrotor, control_dt: f64, substeps: u32) -> Self {
         let h = model.params().hover_rpm();
-        Self { state: RigidBodyState::at_rest(Vec3::zeros(), 0.0, h), model, control_dt, substeps, steps: 0 }
+        let s = RigidBodyState::at_rest(Vec3::zeros(), 0.0, h);
+        Self {
+            nominal: model.clone(),
+            state: s,
+            seen: s,
+            model,
+            control_dt,
+            substeps,
+            steps: 0,
+            randomize: None,
+            air: None,
+            estimator: None,
+        }
     }
 
-    fn reset(&mut self) {
+    /// A new episode: at rest at 10 m; with randomisation, this episode's vehicle, wind and
+    /// estimate drawn from `rng` first (nothing is drawn without it).
+    fn reset(&mut self, rng: &mut ComponentRng) {
+        if let Some(r) = self.randomize {
+            let mut p = self.nominal.params().clone();
+            p.body.mass_kg *= uniform(rng, 1.0 - r.mass_share, 1.0 + r.mass_share);
+            p.motor.time_constant_s *= uniform(rng, r.motor_factor.0, r.motor_factor.1);
+            self.model = Quadrotor::new(p);
+            let wind = WindParams::new(uniform(rng, 0.0, r.wind_max_mps), uniform(rng, 0.0, 360.0));
+            let seed = rand_core::Rng::next_u64(rng);
+            let drag = if self.model.params().aero.has_drag() { [0.0; 3] } else { AeroParams::FORSTER_ROTOR_DRAG };
+            self.air = Some((
+                Gusts::new(&wind, self.control_dt, component_rng(seed, "train/wind")),
+                AirLoad { air_world_mps: wind.mean_world_mps(), rotor_drag: drag },
+            ));
+            let preset = EstimatePreset::ALL[(uniform(rng, 0.0, 4.0) as usize).min(3)];
+            self.estimator = (r.estimates && preset != EstimatePreset::Truth)
+                .then(|| Estimator::new(EstimateParams::preset(preset), component_rng(seed, "train/estimate")));
+        }
         let h = self.model.params().hover_rpm();
         self.state = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 10.0), 0.0, h);
+        self.seen = self.state;
         self.steps = 0;
     }
 
-    /// Allocates the wrench (inverse Eq. 5, PWM range) and integrates one control step.
+    /// Allocates the wrench (inverse Eq. 5, PWM range) and integrates one control step; then
+    /// the controller's view of the new state.
     fn apply(&mut self, w: &Wrench) {
         let p = self.model.params();
         let (lo, hi) = p.pwm_rpm_range();
         let rpm = self.model.mixer().allocate(w, lo, hi);
         let dt = self.control_dt / f64::from(self.substeps);
-        for _ in 0..self.substeps {
-            self.state = self.model.step(&self.state, &rpm, dt);
+        if let Some((g, a)) = &mut self.air {
+            a.air_world_mps = g.step();
         }
+        for _ in 0..self.substeps {
+            self.state = match &self.air {
+                Some((_, a)) => self.model.step_in_air(&self.state, &rpm, dt, a),
+                None => self.model.step(&self.state, &rpm, dt),
+            };
+        }
+        self.seen = match &mut self.estimator {
+            Some(e) => e.step(&self.state, self.control_dt).state,
+            None => self.state,
+        };
         self.steps += 1;
     }
 
+    /// The weight of the model the controller believes in (N).
     fn hover_thrust(&self) -> f64 {
-        self.model.params().weight_n()
+        self.nominal.params().weight_n()
     }
 
     /// The step's result after `apply`: reward Eq. (16) from the error before (`e0`) and
@@ -106,11 +185,20 @@ impl AngularEnv {
     }
 
     fn observe(&mut self) -> Vec<f32> {
-        let r = *self.body.state.attitude.to_rotation_matrix().matrix();
         let rd = rotation_from_euler_zyx(0.0, self.target, 0.0);
-        let s = angular_states(&r, &rd, &self.body.state.body_rate_radps)[1];
-        self.error = f64::from(s[0]);
-        s.to_vec()
+        let state_of = |st: &RigidBodyState| {
+            angular_states(st.attitude.to_rotation_matrix().matrix(), &rd, &st.body_rate_radps)[1]
+        };
+        self.error = f64::from(state_of(&self.body.state)[0]);
+        state_of(&self.body.seen).to_vec()
+    }
+}
+
+impl AngularEnv {
+    /// The same environment with every episode randomised (or not: `None`).
+    pub fn randomized(mut self, r: Option<Randomize>) -> Self {
+        self.body.randomize = r;
+        self
     }
 }
 
@@ -124,7 +212,7 @@ impl Env for AngularEnv {
     }
 
     fn reset(&mut self, rng: &mut ComponentRng) -> Vec<f32> {
-        self.body.reset();
+        self.body.reset(rng);
         let half = std::f64::consts::FRAC_PI_2;
         self.target = uniform(rng, -half, half);
         self.observe()
@@ -132,7 +220,7 @@ impl Env for AngularEnv {
 
     fn step(&mut self, action: f32) -> Step {
         let e0 = self.error;
-        let j = self.body.model.inertia();
+        let j = self.body.nominal.inertia();
         let w = Wrench {
             thrust_n: self.body.hover_thrust(),
             torque_nm: Vec3::new(0.0, j.y * C_R * f64::from(action), 0.0),
@@ -159,9 +247,17 @@ impl VerticalEnv {
     }
 
     fn observe(&mut self) -> Vec<f32> {
-        let s = &self.body.state;
-        self.error = s.position_m.z - self.target_z;
-        vertical_state(self.error, s.velocity_mps.z).to_vec()
+        self.error = self.body.state.position_m.z - self.target_z;
+        let s = &self.body.seen;
+        vertical_state(s.position_m.z - self.target_z, s.velocity_mps.z).to_vec()
+    }
+}
+
+impl VerticalEnv {
+    /// The same environment with every episode randomised (or not: `None`).
+    pub fn randomized(mut self, r: Option<Randomize>) -> Self {
+        self.body.randomize = r;
+        self
     }
 }
 
@@ -175,14 +271,14 @@ impl Env for VerticalEnv {
     }
 
     fn reset(&mut self, rng: &mut ComponentRng) -> Vec<f32> {
-        self.body.reset();
+        self.body.reset(rng);
         self.target_z = self.body.state.position_m.z + uniform(rng, -5.0, 5.0);
         self.observe()
     }
 
     fn step(&mut self, action: f32) -> Step {
         let e0 = self.error;
-        let p = self.body.model.params();
+        let p = self.body.nominal.params();
         let thrust = p.body.mass_kg * (C_T * f64::from(action) + p.body.gravity_mps2);
         self.body.apply(&Wrench { thrust_n: thrust, torque_nm: Vec3::zeros() });
         let state = self.observe();
@@ -222,10 +318,18 @@ impl HorizontalEnv {
     }
 
     fn observe(&mut self) -> Vec<f32> {
-        let s = &self.body.state;
+        self.error = self.body.state.position_m.x - self.target.x;
+        let s = &self.body.seen;
         let e = s.position_m - self.target;
-        self.error = e.x;
         horizontal_state(s, &e, &s.velocity_mps, &Vec3::x()).to_vec()
+    }
+}
+
+impl HorizontalEnv {
+    /// The same environment with every episode randomised (or not: `None`).
+    pub fn randomized(mut self, r: Option<Randomize>) -> Self {
+        self.body.randomize = r;
+        self
     }
 }
 
@@ -239,7 +343,7 @@ impl Env for HorizontalEnv {
     }
 
     fn reset(&mut self, rng: &mut ComponentRng) -> Vec<f32> {
-        self.body.reset();
+        self.body.reset(rng);
         let p = self.body.state.position_m;
         self.target = Vec3::new(p.x + uniform(rng, -5.0, 5.0), p.y, p.z + uniform(rng, -2.5, 2.5));
         self.observe()
@@ -247,10 +351,10 @@ impl Env for HorizontalEnv {
 
     fn step(&mut self, action: f32) -> Step {
         let e0 = self.error;
-        let s = self.body.state;
-        let m = self.body.model.params().body.mass_kg;
+        let s = self.body.seen;
+        let m = self.body.nominal.params().body.mass_kg;
         let e = s.position_m - self.target;
-        let fz = vertical_force(&self.vertical, &self.body.model, e.z, s.velocity_mps.z);
+        let fz = vertical_force(&self.vertical, &self.body.nominal, e.z, s.velocity_mps.z);
         let f = Vec3::new(m * C_T * f64::from(action), 0.0, fz);
         let (roll, pitch) = desired_roll_pitch(&f, 0.0);
         let w = self.attitude.wrench(&s, &rotation_from_euler_zyx(roll, pitch, 0.0), fz);

@@ -84,6 +84,9 @@ pub struct TrainConfig {
     /// Cores [`train_selected`] may keep busy (1: one network after the other, no helper
     /// thread). Changes how long training takes, never what it computes.
     pub threads: usize,
+    /// Domain randomisation of every episode (issue #28; `None`, the default, is the paper's
+    /// training in still air on the exact model and state).
+    pub randomize: Option<env::Randomize>,
 }
 
 impl TrainConfig {
@@ -110,6 +113,7 @@ impl Default for TrainConfig {
             symmetric_actors: true,
             seed_overrides: [None; 3],
             threads: 1,
+            randomize: None,
         }
     }
 }
@@ -328,14 +332,14 @@ fn train_kind(
     let mut env: Box<dyn Env> = match kind {
         ControllerKind::Angular => {
             cfg.td3.odd_actor = cfg.symmetric_actors;
-            Box::new(AngularEnv::new(m, dt, sub))
+            Box::new(AngularEnv::new(m, dt, sub).randomized(cfg.randomize))
         }
-        ControllerKind::Vertical => Box::new(VerticalEnv::new(m, dt, sub)),
+        ControllerKind::Vertical => Box::new(VerticalEnv::new(m, dt, sub).randomized(cfg.randomize)),
         ControllerKind::Horizontal => {
             cfg.td3.exploration_noise = cfg.horizontal_exploration_noise;
             cfg.td3.odd_actor = cfg.symmetric_actors;
             let (a, v) = through.expect("the horizontal network is trained through two others");
-            Box::new(HorizontalEnv::new(m, dt, sub, a.clone(), v.clone()))
+            Box::new(HorizontalEnv::new(m, dt, sub, a.clone(), v.clone()).randomized(cfg.randomize))
         }
     };
     train_env_on(kind, env.as_mut(), &cfg, spare, progress)

@@ -52,6 +52,17 @@ struct Deriv {
     rpm: Vector4<f64>,
 }
 
+/// The air the vehicle flies through over a step (issue #28): the wind's velocity and the
+/// rotor drag it acts through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AirLoad {
+    /// Velocity of the air, world frame (m/s).
+    pub air_world_mps: Vec3,
+    /// Rotor drag coefficients, body frame (N per m/s per rad/s of summed rotor speed),
+    /// added to the vehicle file's (see [`super::AeroParams`]).
+    pub rotor_drag: [f64; 3],
+}
+
 /// The vehicle model: parameters plus the precomputed mixer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Quadrotor {
@@ -100,7 +111,8 @@ impl Quadrotor {
     /// Eq. (3) and (4): derivative of the state for steady-state rotor targets `rpm_ss`.
     ///
     /// - ṗ = v
-    /// - m v̇ = R F − m g, F = [0, 0, f] (+ optional body drag)
+    /// - m v̇ = R F − m g, F = [0, 0, f] (+ optional body drag; in `air`, of the airspeed
+    ///   v − w with the rotor drag −diag(k)(Σ Ω)·v_air,body too)
     /// - Ṙ = R ω̂, as q̇ = ½ q ⊗ (0, ω)
     /// - J ω̇ = −ω × Jω + τ   (the gyroscopic term is −ω × Jω)
     /// - T_m Ω̇ = Ω_ss − Ω    (Ω frozen at Ω_ss when T_m = 0)
@@ -108,22 +120,32 @@ impl Quadrotor {
     #[inline(always)]
     fn derivative(
         &self,
-        p: &Vec3,
         v: &Vec3,
         q: &Quaternion<f64>,
         w: &Vec3,
         rpm: &[f64; 4],
         rpm_ss: &[f64; 4],
+        air: Option<&AirLoad>,
     ) -> Deriv {
-        let _ = p;
         let body = &self.params.body;
         let wrench = self.mixer.wrench(rpm);
         let uq = UnitQuaternion::new_unchecked(*q);
         let mut force_body = Vec3::new(0.0, 0.0, wrench.thrust_n);
         let drag = &self.params.aero.linear_drag_n_per_mps;
-        if drag.iter().any(|k| *k != 0.0) {
-            let v_body = uq.inverse_transform_vector(v);
-            force_body -= Vec3::new(drag[0] * v_body.x, drag[1] * v_body.y, drag[2] * v_body.z);
+        match air {
+            None => {
+                if drag.iter().any(|k| *k != 0.0) {
+                    let v_body = uq.inverse_transform_vector(v);
+                    force_body -= Vec3::new(drag[0] * v_body.x, drag[1] * v_body.y, drag[2] * v_body.z);
+                }
+            }
+            Some(a) => {
+                let v_body = uq.inverse_transform_vector(&(v - a.air_world_mps));
+                let omega: f64 = rpm.iter().map(|r| r.abs()).sum::<f64>() * (std::f64::consts::TAU / 60.0);
+                let rd = &self.params.aero.rotor_drag_n_per_mps_per_radps;
+                let k = |i: usize| drag[i] + (rd[i] + a.rotor_drag[i]) * omega;
+                force_body -= Vec3::new(k(0) * v_body.x, k(1) * v_body.y, k(2) * v_body.z);
+            }
         }
         let acc = uq.transform_vector(&force_body) / body.mass_kg - Vec3::new(0.0, 0.0, body.gravity_mps2);
         let jw = self.inertia.component_mul(w);
@@ -142,35 +164,45 @@ impl Quadrotor {
     /// targets `rpm_ss` (rpm, already clamped) constant over the step. With T_m = 0 the rotors
     /// jump to `rpm_ss` at the start of the step. The quaternion is renormalised afterwards.
     pub fn step(&self, s: &RigidBodyState, rpm_ss: &[f64; 4], dt: f64) -> RigidBodyState {
+        self.rk4(s, rpm_ss, dt, None)
+    }
+
+    /// [`Self::step`] through moving air (issue #28: wind and drag).
+    pub fn step_in_air(&self, s: &RigidBodyState, rpm_ss: &[f64; 4], dt: f64, air: &AirLoad) -> RigidBodyState {
+        self.rk4(s, rpm_ss, dt, Some(air))
+    }
+
+    #[inline(always)]
+    fn rk4(&self, s: &RigidBodyState, rpm_ss: &[f64; 4], dt: f64, air: Option<&AirLoad>) -> RigidBodyState {
         let rpm0 = if self.params.motor.time_constant_s > 0.0 { s.rotor_rpm } else { *rpm_ss };
         let (p0, v0, q0, w0) = (s.position_m, s.velocity_mps, *s.attitude.quaternion(), s.body_rate_radps);
         let r0 = Vector4::from(rpm0);
         let arr = |r: Vector4<f64>| [r[0], r[1], r[2], r[3]];
-        let k1 = self.derivative(&p0, &v0, &q0, &w0, &rpm0, rpm_ss);
+        let k1 = self.derivative(&v0, &q0, &w0, &rpm0, rpm_ss, air);
         let h2 = dt * 0.5;
         let k2 = self.derivative(
-            &(p0 + k1.p * h2),
             &(v0 + k1.v * h2),
             &(q0 + k1.q * h2),
             &(w0 + k1.w * h2),
             &arr(r0 + k1.rpm * h2),
             rpm_ss,
+            air,
         );
         let k3 = self.derivative(
-            &(p0 + k2.p * h2),
             &(v0 + k2.v * h2),
             &(q0 + k2.q * h2),
             &(w0 + k2.w * h2),
             &arr(r0 + k2.rpm * h2),
             rpm_ss,
+            air,
         );
         let k4 = self.derivative(
-            &(p0 + k3.p * dt),
             &(v0 + k3.v * dt),
             &(q0 + k3.q * dt),
             &(w0 + k3.w * dt),
             &arr(r0 + k3.rpm * dt),
             rpm_ss,
+            air,
         );
         let h6 = dt / 6.0;
         let q = q0 + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * h6;
@@ -187,12 +219,12 @@ impl Quadrotor {
     /// state whose rotors spin at `rotor_rpm`: Eq. (3) evaluated once.
     pub fn accelerations(&self, s: &RigidBodyState) -> (Vec3, Vec3) {
         let d = self.derivative(
-            &s.position_m,
             &s.velocity_mps,
             s.attitude.quaternion(),
             &s.body_rate_radps,
             &s.rotor_rpm,
             &s.rotor_rpm,
+            None,
         );
         (d.v, d.w)
     }

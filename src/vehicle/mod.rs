@@ -8,7 +8,7 @@ mod mixer;
 mod motor;
 mod params;
 
-pub use dynamics::{Quadrotor, RigidBodyState};
+pub use dynamics::{AirLoad, Quadrotor, RigidBodyState};
 pub use mixer::{Mixer, Wrench};
 pub use motor::{MotorCommand, NonFiniteCommand, rotor_acceleration};
 pub use params::{AeroParams, BodyParams, CF2X_TOML, MotorParams, MotorPlacement, RotorParams, VehicleParams};

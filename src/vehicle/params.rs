@@ -68,6 +68,26 @@ pub struct AeroParams {
     /// Body-frame linear drag coefficients (N per m/s); force = −diag(k)·v_body. Default 0.
     #[serde(default)]
     pub linear_drag_n_per_mps: [f64; 3],
+    /// Body-frame rotor drag coefficients (N per m/s of airspeed per rad/s of summed rotor
+    /// speed): force = −diag(k)·(Σ Ω_i)·v_air,body, the induced drag of spinning rotors that
+    /// dominates a small quadrotor's. Default 0; the sim's wind (issue #28) uses
+    /// [`AeroParams::FORSTER_ROTOR_DRAG`] when the vehicle file sets no drag at all.
+    #[serde(default)]
+    pub rotor_drag_n_per_mps_per_radps: [f64; 3],
+}
+
+impl AeroParams {
+    /// The Crazyflie 2.0's rotor drag identified by J. Förster, *System Identification of the
+    /// Crazyflie 2.0 Nano Quadrocopter* (ETH Zurich, 2015), as gym-pybullet-drones carries it
+    /// (`DRAG_COEFF_XY`, `DRAG_COEFF_Z`): 9.1785e-7, 9.1785e-7, 10.311e-7 N·s/m per rad/s. At
+    /// hover (4 × 1515 rad/s) that is 5.6 mN per m/s of airspeed sideways: 2 m/s of wind pushes
+    /// the 27 g vehicle with 0.41 m/s².
+    pub const FORSTER_ROTOR_DRAG: [f64; 3] = [9.1785e-7, 9.1785e-7, 10.311e-7];
+
+    /// True when some drag is set.
+    pub fn has_drag(&self) -> bool {
+        self.linear_drag_n_per_mps.iter().chain(&self.rotor_drag_n_per_mps_per_radps).any(|k| *k != 0.0)
+    }
 }
 
 /// A quadrotor airframe: everything Eq. (3)–(5) need.
@@ -173,6 +193,9 @@ impl VehicleParams {
         }
         for (i, k) in self.aero.linear_drag_n_per_mps.iter().enumerate() {
             check_non_negative(&format!("aero.linear_drag_n_per_mps[{i}]"), *k)?;
+        }
+        for (i, k) in self.aero.rotor_drag_n_per_mps_per_radps.iter().enumerate() {
+            check_non_negative(&format!("aero.rotor_drag_n_per_mps_per_radps[{i}]"), *k)?;
         }
         if self.hover_rpm() > self.pwm_to_rpm(m.pwm_max).min(self.max_rpm()) {
             return Err("the vehicle cannot hover: hover rpm exceeds the top rotor speed".into());

@@ -124,6 +124,31 @@ pub fn odometry(
     }))
 }
 
+/// Fills ODOMETRY's covariances from an estimate's variances (NED, m², (m/s)², rad²): the
+/// diagonals of the upper-triangular 6 × 6 matrices (row-major: x, y, z, roll, pitch, yaw at
+/// indices 0, 6, 11, 15, 18, 20), zero off the diagonal. The velocity's are given in the world
+/// axes, which for a horizontally isotropic estimate are the body's too.
+pub fn odometry_covariance(
+    o: &mut std_msgs::ODOMETRY_DATA,
+    pos_var_ned: crate::math::Vec3,
+    vel_var_ned: crate::math::Vec3,
+    (att_var, rate_var): (f64, f64),
+    estimator_type: std_msgs::MavEstimatorType,
+) {
+    let fill = |c: &mut [f32; 21], a: crate::math::Vec3, b: f64| {
+        *c = [0.0; 21];
+        for (k, v) in [0usize, 6, 11].into_iter().zip(a.iter()) {
+            c[k] = *v as f32;
+        }
+        for k in [15usize, 18, 20] {
+            c[k] = b as f32;
+        }
+    };
+    fill(&mut o.pose_covariance, pos_var_ned, att_var);
+    fill(&mut o.velocity_covariance, vel_var_ned, rate_var);
+    o.estimator_type = estimator_type;
+}
+
 /// A PX4 quadrotor's HEARTBEAT with every field explicit (rust-mavlink's `Default` sets
 /// SAFETY_ARMED in base_mode): PX4's custom_mode (main mode in byte 2, sub mode in byte 3).
 pub fn px4_heartbeat(custom_mode: u32, base_mode: std_msgs::MavModeFlag, system_status: std_msgs::MavState) -> Msg {

@@ -79,6 +79,25 @@ pub struct VehicleSpec {
     pub target_yaw_rad: f64,
 }
 
+/// The conditions a world is flown in when the command line names none (issue #28): the state
+/// estimate the controllers see and the wind. Absent = the truth in still air.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Environment {
+    /// Estimate preset with overrides, as `--estimate` takes it (`"uwb:noise_m=0.2"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate: Option<String>,
+    /// Mean wind speed (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_mps: Option<f64>,
+    /// Where the wind blows from, clockwise from north (deg; default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_from_deg: Option<f64>,
+    /// The turbulence's rms along the wind σ_u (m/s; default: MIL-HDBK-1797's from the speed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gusts_mps: Option<f64>,
+}
+
 /// How a generated world was made (kept in the file so it can be made again).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +138,9 @@ pub struct World {
     /// Vertical prisms over polygon footprints (buildings); none in the paper's worlds.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub prisms: Vec<Prism>,
+    /// The conditions to fly it in by default (estimate, wind); none in the paper's worlds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub environment: Option<Environment>,
 }
 
 impl World {
@@ -134,6 +156,7 @@ impl World {
             cylinders,
             boxes: Vec::new(),
             prisms: Vec::new(),
+            environment: None,
         }
     }
 
@@ -205,6 +228,16 @@ impl World {
         }
         for (i, p) in self.prisms.iter().enumerate() {
             p.check().map_err(|e| format!("prisms[{i}]: {e}"))?;
+        }
+        if let Some(e) = &self.environment {
+            for (k, v) in [("wind_mps", e.wind_mps), ("wind_from_deg", e.wind_from_deg), ("gusts_mps", e.gusts_mps)] {
+                if let Some(v) = v {
+                    check_finite(&format!("environment.{k}"), v)?;
+                }
+            }
+            if e.wind_mps.is_none() && (e.wind_from_deg.is_some() || e.gusts_mps.is_some()) {
+                return Err("environment: wind_from_deg and gusts_mps need wind_mps".into());
+            }
         }
         for (i, v) in self.vehicles.iter().enumerate() {
             for (k, x) in v.start_m.iter().chain(v.target_m.iter()).enumerate() {
