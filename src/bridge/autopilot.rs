@@ -68,8 +68,15 @@ pub(super) struct Facts {
     pub(super) fieldpilot_sim: Option<bool>,
     /// ArduCopter's GUID_TIMEOUT (s), as last read.
     pub(super) guid_timeout_s: Option<f64>,
-    /// What GUID_TIMEOUT was before the bridge shortened it (said once).
+    /// What GUID_TIMEOUT was before the bridge shortened it (said once), to set back at the
+    /// stop: found here, or told by an earlier bridge that left it changed ([`Facts::left_behind`]).
     pub(super) guid_timeout_was_s: Option<f64>,
+    /// GUID_TIMEOUT is back at `guid_timeout_was_s` (the stop restored it).
+    guid_timeout_restored: bool,
+    /// The GUID_TIMEOUT change was said.
+    pub(super) guid_timeout_said: bool,
+    /// `guid_timeout_was_s` came from an earlier bridge's record, not from this one's change.
+    pub(super) left_behind_by_earlier: bool,
     /// The GUID_TIMEOUT wanted (s; 0 = none), from the configuration at the last [`Facts::ask`].
     guid_timeout_want_s: f64,
     last_ask_s: Option<f64>,
@@ -124,6 +131,32 @@ impl Facts {
         }
     }
 
+    /// The parameters the bridge changed, each with the value to set back (what it found).
+    pub(super) fn changed(&self) -> Vec<(String, f32)> {
+        match (self.guid_timeout_was_s, self.guid_timeout_s) {
+            (Some(was), Some(now)) if !self.guid_timeout_restored && (was - now).abs() > 1e-3 => {
+                vec![("GUID_TIMEOUT".into(), was as f32)]
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// `name` was set back (the stop confirmed it).
+    pub(super) fn restored(&mut self, name: &str) {
+        if name == "GUID_TIMEOUT" {
+            self.guid_timeout_restored = true;
+        }
+    }
+
+    /// An earlier bridge changed `name` from `original` and did not set it back (it was
+    /// killed): the value to set back at this bridge's stop.
+    pub(super) fn left_behind(&mut self, name: &str, original: f64) {
+        if name == "GUID_TIMEOUT" {
+            self.guid_timeout_was_s = Some(original);
+            self.left_behind_by_earlier = true;
+        }
+    }
+
     /// AUTOPILOT_VERSION from the autopilot.
     pub(super) fn on_version(&mut self, v: &m::AUTOPILOT_VERSION_DATA) {
         self.fieldpilot_sim = Some(&v.flight_custom_version == b"fieldplt");
@@ -158,7 +191,9 @@ impl Facts {
                     asked = true;
                 }
                 Some(t) if t > setpoint_timeout_s + 1e-3 => {
-                    self.guid_timeout_was_s.get_or_insert(t);
+                    if self.guid_timeout_was_s.is_none() {
+                        self.guid_timeout_was_s = Some(t);
+                    }
                     out.push(c.set_param("GUID_TIMEOUT", setpoint_timeout_s as f32));
                     asked = true;
                 }

@@ -96,6 +96,10 @@ pub struct BridgeConfig {
     pub stale_s: f64,
     /// No autopilot heartbeat for this long → stop commanding (s). Default 3 (MAVSDK's).
     pub heartbeat_timeout_s: f64,
+    /// How long a clean stop waits for the autopilot to confirm its mode (COMMAND_ACK and
+    /// HEARTBEAT), and then as long again for the parameters it sets back (s). Default 1.5:
+    /// a DO_SET_MODE retried every 0.25 s, then the HEARTBEAT asked for.
+    pub stop_timeout_s: f64,
     /// Largest commanded tilt (rad). Default 0.6.
     pub max_tilt_rad: f64,
     /// Distance that counts as reaching the goal (m). Default 0.1 (the paper's).
@@ -140,6 +144,7 @@ impl BridgeConfig {
             obstacles: ObstacleSource::Closest3d,
             stale_s: 0.5,
             heartbeat_timeout_s: 3.0,
+            stop_timeout_s: 1.5,
             max_tilt_rad: 0.6,
             reach_radius_m: 0.1,
             status_hz: 4.0,
@@ -160,6 +165,7 @@ impl BridgeConfig {
         for (n, v) in [
             ("stale_s", self.stale_s),
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("stop_timeout_s", self.stop_timeout_s),
             ("max_tilt_rad", self.max_tilt_rad),
             ("reach_radius_m", self.reach_radius_m),
             ("status_hz", self.status_hz),

@@ -42,7 +42,7 @@ pub enum Handover {
 
 impl Handover {
     /// The mode the autopilot shows once it has taken the vehicle back.
-    fn mode(self) -> FlightMode {
+    pub(super) fn mode(self) -> FlightMode {
         match self {
             Self::Land => FlightMode::Land,
             Self::ReturnToLaunch => FlightMode::ReturnToLaunch,

@@ -20,6 +20,7 @@
 mod autopilot;
 mod config;
 mod inputs;
+mod liveness;
 mod mission;
 mod notices;
 mod obstacles;
@@ -28,11 +29,13 @@ pub mod params;
 pub mod profile;
 mod progress;
 mod reference;
+mod stop;
 
 pub use autopilot::Blocker;
 pub use config::{BRIDGE_COMPID, BridgeConfig, ObstacleSource, Output};
 pub use mission::Handover;
 pub use obstacles::MAX_OBSTACLES;
+pub use stop::StopReport;
 
 use crate::control::{ApfDrlController, Controller, DrlCascade, PositionTarget};
 use crate::error::ConfigError;
@@ -146,6 +149,10 @@ pub struct Bridge {
     progress: progress::Progress,
     /// `Output::Position`: the model the cascade flies.
     reference: reference::Reference,
+    /// The clean stop under way ([`Bridge::begin_stop`]).
+    stop: Option<stop::Stop>,
+    /// The latest time the shell passed in (s).
+    now_s: f64,
 }
 
 impl Bridge {
@@ -192,6 +199,8 @@ impl Bridge {
             reference,
             last_attitude: None,
             outbox: Vec::new(),
+            stop: None,
+            now_s: 0.0,
         })
     }
 
@@ -319,6 +328,7 @@ impl Bridge {
     /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
     /// after appending what to send (setpoints are answered at once, on the state's time).
     pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
+        self.now_s = now_s;
         let from_autopilot = sys == self.cfg.target_system && comp == 1;
         // Proximity from the autopilot relaying a sensor, or from a sensor component of the
         // vehicle's own system (ArduPilot consumes proximity; it does not send it).
@@ -332,8 +342,25 @@ impl Bridge {
                 && (a.target_component == 0 || a.target_component == self.cfg.component_id)
         };
         match msg {
-            Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => self.on_heartbeat(h, now_s, out),
-            Msg::Std(m::MavMessage::PARAM_VALUE(v)) if from_autopilot => self.facts.on_param(v),
+            Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => {
+                self.on_heartbeat(h, now_s, out);
+                if let Some(s) = &mut self.stop {
+                    s.on_mode(self.vehicle.mode);
+                }
+            }
+            Msg::Std(m::MavMessage::PARAM_VALUE(v)) if from_autopilot => {
+                self.facts.on_param(v);
+                if let Some(s) = &mut self.stop {
+                    s.on_param(v.param_id.to_str().unwrap_or(""), v.param_value);
+                }
+            }
+            Msg::Std(m::MavMessage::COMMAND_ACK(a))
+                if ack_for_us(a) && a.command == m::MavCmd::MAV_CMD_DO_SET_MODE && self.stop.is_some() =>
+            {
+                if let Some(s) = &mut self.stop {
+                    s.on_ack(a.result);
+                }
+            }
             Msg::Std(m::MavMessage::AUTOPILOT_VERSION(v)) if from_autopilot => self.facts.on_version(v),
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_sensor => {
                 let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
@@ -502,8 +529,11 @@ impl Bridge {
             self.say_blocker(out);
             return;
         }
-        self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
-        self.say_setpoint_timeout(out);
+        if self.stop.is_none() {
+            // (A stopping bridge changes nothing more on the autopilot.)
+            self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
+            self.say_setpoint_timeout(out);
+        }
         // A heartbeat built just before the switch can come just after its ACK.
         let just_acked = self.offboard_acked_s.is_some_and(|t| now_s - t < 0.2);
         let v = &mut self.vehicle;
@@ -615,40 +645,16 @@ impl Bridge {
         self.state = State::Idle;
     }
 
-    /// The bridge is shutting down: if it is commanding the vehicle, tell the autopilot to
-    /// Hold now (instead of letting the last setpoint run for COM_OF_LOSS_T), or, in the
-    /// middle of a hand-back, what the mission asked for once more.
-    ///
-    /// ArduCopter holds the last attitude setpoint for GUID_TIMEOUT (3 s): a level setpoint at
-    /// hover thrust goes out first, so that what stays in force until BRAKE is taken is never
-    /// tilted (issue #14: 29–33° of roll for 3 s, 25–30 m travelled).
+    /// The first burst of a clean stop at the latest time seen ([`Bridge::begin_stop`]).
     pub fn release(&mut self, out: &mut Vec<Msg>) {
-        if !self.in_offboard() {
-            return;
-        }
-        if self.cmd.profile == Profile::ArduPilot
-            && let Some(e) = self.estimate.as_ref()
-        {
-            let hover = self.facts.hover_thrust.unwrap_or(0.5);
-            let yaw = e.state.attitude.euler_angles().2;
-            out.extend(offboard::level_hover(yaw, hover, e.boot_ms, self.cfg.target_system));
-        }
-        if let (State::HandingBack, Some(h)) = (self.state, self.mission.handback) {
-            out.push(h.how.command(&self.cmd));
-            out.extend(statustext(
-                m::MavSeverity::MAV_SEVERITY_WARNING,
-                &format!("fieldpilot: bridge stopping, {}", h.how.name()),
-            ));
-        } else if matches!(self.state, State::Flying | State::Reached | State::Waiting | State::Holding) {
-            out.extend(self.cmd.set_mode(FlightMode::Hold));
-            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: bridge stopping, holding"));
-        }
+        self.begin_stop(self.now_s, out);
     }
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        self.now_s = now_s;
         out.append(&mut self.outbox);
-        if self.vehicle.heartbeat_rx_s.is_some() {
+        if self.vehicle.heartbeat_rx_s.is_some() && self.stop.is_none() {
             self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
             self.say_setpoint_timeout(out);
         }
@@ -685,34 +691,6 @@ impl Bridge {
         }
     }
 
-    /// State or proximity older than `stale_s`: by the bridge's clock, and proximity also by
-    /// the autopilot's (its newest state against the one the sensor last spoke at).
-    fn stale(&self, now_s: f64) -> bool {
-        let old = |t: Option<f64>| t.is_none_or(|t| now_s - t > self.cfg.stale_s);
-        let silent = self.obstacles.rx_s.is_none();
-        let old_on_board = match (self.obstacles.rx_boot_ms, self.autopilot_ms()) {
-            (Some(rx), Some(now)) => f64::from(now.saturating_sub(rx)) * 1e-3 > self.cfg.stale_s,
-            _ => false,
-        };
-        let obstacles_old = (old(self.obstacles.rx_s) || old_on_board) && !(self.cfg.no_proximity_ok && silent);
-        old(self.estimate.as_ref().map(|e| e.rx_s)) || obstacles_old
-    }
-
-    /// Stale input while the bridge has the vehicle (or is about to): tell the autopilot to
-    /// Hold, and keep telling it until it does.
-    fn hold_on_stale(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        if matches!(self.state, State::Flying | State::Reached | State::Waiting)
-            && self.goal.is_some()
-            && self.vehicle.heartbeat_rx_s.is_some()
-            && (self.state != State::Waiting || self.in_offboard())
-        {
-            self.set_state(State::Holding, out);
-        }
-        if self.state == State::Holding {
-            self.hold(now_s, out);
-        }
-    }
-
     /// One mission step: the item's goal, and the hand-back at the end.
     fn mission_step(&mut self, e: &Estimate, now_s: f64, out: &mut Vec<Msg>) {
         let input = StepInput {
@@ -739,6 +717,10 @@ impl Bridge {
     }
 
     fn control(&mut self, now_s: f64, out: &mut Vec<Msg>) {
+        if self.stop.is_some() {
+            self.stop_setpoint(out);
+            return;
+        }
         if self.mission.active()
             && let Some(e) = self.estimate.clone()
         {

@@ -24,11 +24,18 @@ impl Bridge {
     pub(super) fn say_setpoint_timeout(&mut self, out: &mut Vec<Msg>) {
         if let (Some(was), Some(now)) = (self.facts.guid_timeout_was_s, self.facts.guid_timeout_s)
             && now <= self.cfg.setpoint_timeout_s + 1e-3
+            && !self.facts.guid_timeout_said
         {
-            self.facts.guid_timeout_was_s = None;
-            let text = format!(
-                "fieldpilot: GUID_TIMEOUT {was:.1} -> {now:.1} s: a lost bridge's last setpoint holds {now:.1} s (FP_AP_SP_TIMEOUT)"
-            );
+            self.facts.guid_timeout_said = true;
+            let text = if self.facts.left_behind_by_earlier {
+                format!(
+                    "fieldpilot: GUID_TIMEOUT is {now:.1} s, left so by an earlier bridge that did not stop cleanly (it was {was:.1} s): set back to {was:.1} s when this bridge stops"
+                )
+            } else {
+                format!(
+                    "fieldpilot: GUID_TIMEOUT {was:.1} -> {now:.1} s: a lost bridge's last setpoint holds {now:.1} s (FP_AP_SP_TIMEOUT); set back when the bridge stops"
+                )
+            };
             tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
             out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &text));
         }

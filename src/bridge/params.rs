@@ -126,6 +126,7 @@ pub const PARAMS: &[Param] = &[
     Param { name: "FP_PRX_NONE_OK", toml: ("bridge", "no_proximity_ok"), kind: Kind::Bool, unit: "", help: "fly with no proximity data at all (nothing is avoided); off: a goal waits for proximity and says so", get: |c| f64::from(u8::from(c.no_proximity_ok)), set: |c, v| c.no_proximity_ok = v >= 0.5, },
     real!("FP_TILT_RATE", ("bridge", "tilt_rate_radps"), "rad/s", tilt_rate_radps, "fastest change of the commanded attitude, so setpoints do not chatter at the control rate; 0 = unbounded, -1 = the autopilot's default (ArduPilot: 2.5, PX4: unbounded)"),
     real!("FP_AP_SP_TIMEOUT", ("bridge", "setpoint_timeout_s"), "s", setpoint_timeout_s, "ArduCopter's GUID_TIMEOUT is set to this when longer, so a dead bridge's last setpoint holds no longer; 0 = leave it; 0.5"),
+    real!("FP_STOP_TIMEOUT", ("bridge", "stop_timeout_s"), "s", stop_timeout_s, "the clean stop repeats its Hold / BRAKE until acknowledged and seen for at most this long, then the parameters it set back as long again; 1.5"),
     Param { name: "FP_TAKE_OVER", toml: ("bridge", "take_over_missions"), kind: Kind::Bool, unit: "", help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode", get: |c| f64::from(u8::from(c.take_over_missions)), set: |c, v| c.take_over_missions = v >= 0.5, },
 ];
 

@@ -111,6 +111,11 @@ pub(crate) struct BridgeArgs {
     /// Print every bridge parameter (MAVLink name, TOML key, value, unit, meaning) and exit.
     #[arg(long)]
     list_params: bool,
+    /// Where the bridge records the autopilot parameters it changed and has not set back yet
+    /// (so that the next bridge undoes what a killed one left; `none` = no record). Default
+    /// $XDG_STATE_HOME/fieldpilot, or ~/.local/state/fieldpilot.
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<String>,
     #[command(flatten)]
     opts: BridgeOpts,
 }
@@ -196,7 +201,9 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
                     flag.store(true, std::sync::atomic::Ordering::Relaxed);
                 });
             }
-            let link = LinkOptions { tlog: a.tlog.clone(), ..LinkOptions::new(endpoint, a.sysid, a.compid) };
+            let state_file = state_file(a.state_dir.as_deref(), a.sysid);
+            let link =
+                LinkOptions { tlog: a.tlog.clone(), state_file, ..LinkOptions::new(endpoint, a.sysid, a.compid) };
             run_bridge(b, link, stop.clone(), |link| {
                 println!("fieldpilot bridge: vehicle {} via {} ({link}), component {}", a.sysid, a.autopilot, a.compid);
                 let _ = std::io::stdout().flush();
@@ -219,5 +226,22 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
         summary.rx.rejected(),
         summary.tx
     );
+    if let Some(r) = &summary.stop {
+        println!("fieldpilot bridge: clean stop: {r}");
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The record of changed parameters for vehicle `sysid` (`--state-dir`).
+fn state_file(dir: Option<&str>, sysid: u8) -> Option<PathBuf> {
+    let dir = match dir {
+        Some("none") => return None,
+        Some(d) => PathBuf::from(d),
+        None => match (std::env::var_os("XDG_STATE_HOME"), std::env::var_os("HOME")) {
+            (Some(x), _) if !x.is_empty() => PathBuf::from(x).join("fieldpilot"),
+            (_, Some(h)) => PathBuf::from(h).join(".local/state/fieldpilot"),
+            _ => return None,
+        },
+    };
+    Some(dir.join(format!("bridge-sys{sysid}-changed-params")))
 }

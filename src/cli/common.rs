@@ -457,7 +457,8 @@ pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_current_thread().enable_all().build()?)
 }
 
-/// A stop flag set by Ctrl-C (SIGINT), for the shells' clean stops.
+/// A stop flag set by Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and
+/// container runtimes send), for the shells' clean stops.
 pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = stop.clone();
@@ -466,6 +467,17 @@ pub(crate) fn stop_on_ctrl_c() -> std::sync::Arc<std::sync::atomic::AtomicBool> 
             flag.store(true, std::sync::atomic::Ordering::Relaxed);
         }
     });
+    #[cfg(unix)]
+    {
+        let flag = stop.clone();
+        tokio::spawn(async move {
+            if let Ok(mut term) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                && term.recv().await.is_some()
+            {
+                flag.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        });
+    }
     stop
 }
 

@@ -5,7 +5,7 @@
 //! whoever writes — PX4 SITL's onboard link sends to 14540), `udpout://IP:PORT` (send to the
 //! autopilot's port first), and `udp://:PORT` (= udpin, MAVSDK's deprecated form).
 
-use crate::bridge::{Bridge, BridgeStats, State};
+use crate::bridge::{Bridge, BridgeStats, State, StopReport};
 use crate::wire::Msg;
 use crate::wire::frame::{self, Frame, RxStats};
 use mavlink::MavHeader;
@@ -59,7 +59,7 @@ pub fn parse_endpoint(url: &str) -> Result<Endpoint, String> {
 }
 
 /// What a bridge run did.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct BridgeSummary {
     /// Frames received / rejected.
     pub rx: RxStats,
@@ -71,6 +71,8 @@ pub struct BridgeSummary {
     pub state: Option<State>,
     /// Times a stream link closed and was reopened (or is being).
     pub reconnects: u32,
+    /// How the clean stop went (issue #31: a handshake, not fire-and-forget).
+    pub stop: Option<StopReport>,
 }
 
 /// Messages made while the link is down or its peer is not known yet (a UDP `udpin` link
@@ -116,14 +118,65 @@ pub struct LinkOptions {
     /// Record every frame received and sent on the link here (a `.tlog`, as MAVProxy and
     /// QGroundControl write them), flushed every second so a killed bridge leaves it readable.
     pub tlog: Option<std::path::PathBuf>,
+    /// Where the bridge records the autopilot parameters it has changed and not yet set back
+    /// (`NAME VALUE` lines, the values to set back): written when they change, removed when
+    /// the stop has set them all back, and read at the next start, so that a bridge killed
+    /// before its stop is noticed and undone by the next one.
+    pub state_file: Option<std::path::PathBuf>,
 }
 
 impl LinkOptions {
-    /// `endpoint`, sending as `system_id`/`component_id`, no tlog.
+    /// `endpoint`, sending as `system_id`/`component_id`, no tlog, no state file.
     pub fn new(endpoint: Endpoint, system_id: u8, component_id: u8) -> Self {
-        Self { endpoint, system_id, component_id, tlog: None }
+        Self { endpoint, system_id, component_id, tlog: None, state_file: None }
     }
 }
+
+/// The record of the parameters a bridge changed ([`LinkOptions::state_file`]).
+struct ChangedParams {
+    path: Option<std::path::PathBuf>,
+    written: Vec<(String, f32)>,
+}
+
+impl ChangedParams {
+    /// Opens the record at `path`: what an earlier bridge left behind goes to `bridge`.
+    fn open(path: Option<std::path::PathBuf>, bridge: &mut Bridge) -> Self {
+        let mut written = Vec::new();
+        if let Some(text) = path.as_ref().and_then(|p| std::fs::read_to_string(p).ok()) {
+            for line in text.lines() {
+                let mut w = line.split_whitespace();
+                if let (Some(name), Some(Ok(v))) = (w.next(), w.next().map(str::parse::<f32>)) {
+                    tracing::warn!(target: "fieldpilot::link", "an earlier bridge left {name} changed (it was {v}): it is set back at this one's stop");
+                    bridge.left_behind(name, v);
+                    written.push((name.to_string(), v));
+                }
+            }
+        }
+        Self { path, written }
+    }
+
+    /// Writes the record when `bridge`'s changes differ from it (removes it when none are left).
+    fn update(&mut self, bridge: &Bridge) {
+        let Some(path) = &self.path else { return };
+        let now = bridge.changed_params();
+        if now == self.written {
+            return;
+        }
+        let ok = if now.is_empty() {
+            std::fs::remove_file(path).or_else(|e| if e.kind() == std::io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
+        } else {
+            let text: String = now.iter().map(|(n, v)| format!("{n} {v}\n")).collect();
+            path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|()| std::fs::write(path, text))
+        };
+        match ok {
+            Ok(()) => self.written = now,
+            Err(e) => tracing::warn!(target: "fieldpilot::link", "cannot record the changed parameters in {}: {e}", path.display()),
+        }
+    }
+}
+
+/// Period of the clean stop's receive slices (s).
+const STOP_SLICE: Duration = Duration::from_millis(20);
 
 /// The link's tlog, if one was asked for: frames with their UNIX time.
 struct Tlog {
@@ -190,25 +243,29 @@ pub async fn run_bridge(
     stop: Arc<AtomicBool>,
     on_link: impl FnMut(&str),
 ) -> std::io::Result<BridgeSummary> {
+    let mut bridge = bridge;
     let ids = (link.system_id, link.component_id);
     let tlog = Tlog::open(link.tlog.as_deref())?;
+    let changed = ChangedParams::open(link.state_file.clone(), &mut bridge);
     match link.endpoint {
-        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, stop, on_link).await,
-        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, stop, on_link).await,
+        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, changed, stop, on_link).await,
+        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, changed, stop, on_link).await,
         Endpoint::Out(a) => {
             let bind = SocketAddr::new(if a.ip().is_loopback() { a.ip() } else { [0, 0, 0, 0].into() }, 0);
-            run_bridge_udp(bridge, bind, Some(a), ids, tlog, stop, on_link).await
+            run_bridge_udp(bridge, bind, Some(a), ids, tlog, changed, stop, on_link).await
         }
     }
 }
 
 /// Over UDP: bound at `bind`, sending to `out_to` (udpout) or to whoever wrote last (udpin).
+#[allow(clippy::too_many_arguments)]
 async fn run_bridge_udp(
     mut bridge: Bridge,
     bind: SocketAddr,
     out_to: Option<SocketAddr>,
     (system_id, component_id): (u8, u8),
     mut tlog: Tlog,
+    mut changed: ChangedParams,
     stop: Arc<AtomicBool>,
     mut on_link: impl FnMut(&str),
 ) -> std::io::Result<BridgeSummary> {
@@ -254,6 +311,7 @@ async fn run_bridge_udp(
         if now >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
             send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+            changed.update(&bridge);
             next_tick = now + TICK;
         }
         let r = tokio::time::timeout_at(next_tick.into(), sock.recv_from(&mut buf)).await;
@@ -276,12 +334,28 @@ async fn run_bridge_udp(
         }
         send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
     }
-    // A clean stop while commanding: what the autopilot's profile says a clean stop sends
-    // (PX4: Hold; ArduPilot: a level hover setpoint, then BRAKE), rather than let the last
-    // setpoint run until the autopilot's own timeout.
+    // The clean stop, a handshake (issue #31): the profile's stop mode repeated until the
+    // autopilot acknowledges it and shows it, the parameters set back, all bounded.
     out.clear();
-    bridge.release(&mut out);
-    send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+    bridge.begin_stop(start.elapsed().as_secs_f64(), &mut out);
+    loop {
+        send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+        if let Some(r) = bridge.stop_step(start.elapsed().as_secs_f64(), &mut out) {
+            send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+            summary.stop = Some(r);
+            break;
+        }
+        if let Ok(Ok((n, _))) = tokio::time::timeout(STOP_SLICE, sock.recv_from(&mut buf)).await {
+            frames.clear();
+            summary.rx.add(&frame::decode(&buf[..n], &mut frames));
+            let t = start.elapsed().as_secs_f64();
+            for f in &frames {
+                tlog.record_msg(f.header, &f.msg);
+                bridge.handle(&f.msg, f.header.system_id as u8, f.header.component_id, t, &mut out);
+            }
+        }
+    }
+    changed.update(&bridge);
     tlog.flush();
     summary.bridge = bridge.stats();
     summary.state = Some(bridge.state());
@@ -296,7 +370,7 @@ struct Stream {
     reader: tokio::task::JoinHandle<u64>,
 }
 
-async fn open_stream(url: &str, stop: &Arc<AtomicBool>) -> std::io::Result<Stream> {
+async fn open_stream(url: &str) -> std::io::Result<Stream> {
     use mavlink::AsyncMavConnection as _;
     let mut conn = tokio::time::timeout(Duration::from_secs(5), mavlink::connect_async::<Msg>(url))
         .await
@@ -306,10 +380,11 @@ async fn open_stream(url: &str, stop: &Arc<AtomicBool>) -> std::io::Result<Strea
     let (tx, rx) = tokio::sync::mpsc::channel::<(MavHeader, Msg)>(1024);
     let reader = {
         let conn = conn.clone();
-        let stop = stop.clone();
+        // The reader runs until the stream closes or the shell aborts it, not until the stop
+        // flag: the clean stop still reads the autopilot's answers (issue #31).
         tokio::spawn(async move {
             let mut rejected = 0u64;
-            while !stop.load(Ordering::Relaxed) {
+            loop {
                 match conn.recv().await {
                     Ok(m) => {
                         if tx.send(m).await.is_err() {
@@ -334,6 +409,7 @@ async fn run_bridge_stream(
     url: &str,
     (system_id, component_id): (u8, u8),
     mut tlog: Tlog,
+    mut changed: ChangedParams,
     stop: Arc<AtomicBool>,
     mut on_link: impl FnMut(&str),
 ) -> std::io::Result<BridgeSummary> {
@@ -349,7 +425,7 @@ async fn run_bridge_stream(
     let mut failures = 0u32;
     while !stop.load(Ordering::Relaxed) {
         if stream.is_none() && Instant::now() >= reopen_at {
-            match open_stream(url, &stop).await {
+            match open_stream(url).await {
                 Ok(s) => {
                     if failures > 0 || summary.reconnects > 0 {
                         tracing::info!(target: "fieldpilot::link", "{url}: link open again");
@@ -373,6 +449,7 @@ async fn run_bridge_stream(
         }
         if Instant::now() >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
+            changed.update(&bridge);
             next_tick = Instant::now() + TICK;
         } else if let Some(s) = stream.as_mut() {
             match tokio::time::timeout_at(next_tick.into(), s.rx.recv()).await {
@@ -406,9 +483,42 @@ async fn run_bridge_stream(
         )
         .await;
     }
-    bridge.release(&mut out);
-    send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, (system_id, component_id), &mut seq, &mut summary.tx)
-        .await;
+    // The clean stop, a handshake (issue #31): over TCP ArduCopter read a stop sent just
+    // before the socket closed only when the next client connected.
+    bridge.begin_stop(start.elapsed().as_secs_f64(), &mut out);
+    loop {
+        let ids = (system_id, component_id);
+        send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, ids, &mut seq, &mut summary.tx).await;
+        if let Some(r) = bridge.stop_step(start.elapsed().as_secs_f64(), &mut out) {
+            send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, ids, &mut seq, &mut summary.tx).await;
+            summary.stop = Some(r);
+            break;
+        }
+        match stream.as_mut() {
+            Some(s) => {
+                match tokio::time::timeout(STOP_SLICE, s.rx.recv()).await {
+                    Ok(Some((h, msg))) => {
+                        summary.rx.frames += 1;
+                        tlog.record_msg(h, &msg);
+                        bridge.handle(&msg, h.system_id as u8, h.component_id, start.elapsed().as_secs_f64(), &mut out);
+                    }
+                    // The link closed under the stop: nothing more can be confirmed, and
+                    // the report says what was.
+                    Ok(None) => {
+                        summary.stop = bridge.end_stop(start.elapsed().as_secs_f64());
+                        break;
+                    }
+                    Err(_) => {}
+                }
+            }
+            // No link: nothing can be sent or confirmed.
+            None => {
+                summary.stop = bridge.end_stop(start.elapsed().as_secs_f64());
+                break;
+            }
+        }
+    }
+    changed.update(&bridge);
     if let Some(s) = stream {
         s.reader.abort();
         summary.rx.parse_errors += s.reader.await.unwrap_or(0);

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+pub mod copter;
 pub mod gcs;
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
