@@ -229,7 +229,7 @@ def run(a, report):
                     report["outcome"] = "handed_back"
                     print(f"run_mission: handed back; reached {sorted(reached)} of {len(items)}", file=sys.stderr)
                     return 1
-                if stale_sent and "stale data, holding" in msg.text:
+                if stale_sent and "stale data" in msg.text and "holding" in msg.text:
                     hb = fpmav.wait(gcs, "HEARTBEAT", timeout=10,
                                     cond=lambda h: h.get_srcComponent() == 1 and h.custom_mode == (4 << 16) | (3 << 24))
                     print("run_mission: hold commanded on stale input" if hb else "run_mission: no hold")

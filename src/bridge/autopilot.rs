@@ -4,7 +4,8 @@
 //! command protocols until answered, and whether that lets the bridge command it: a reason
 //! it may not ([`Blocker`]) is said once as a STATUSTEXT and a log line, never silently.
 
-use super::config::Output;
+use super::config::{BridgeConfig, Output};
+use super::kill_safe::{LossFacts, LossReaction};
 use super::profile::{Commander, GUID_OPTIONS_THRUST, Profile};
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
@@ -80,6 +81,35 @@ pub(super) struct Facts {
     /// The GUID_TIMEOUT wanted (s; 0 = none), from the configuration at the last [`Facts::ask`].
     guid_timeout_want_s: f64,
     last_ask_s: Option<f64>,
+    /// What the autopilot does when setpoints stop, and its waypoint radius.
+    pub(super) limits: Limits,
+}
+
+/// What the autopilot flies by when left alone: its reaction to lost setpoints
+/// (`kill_safe.rs`) and the radius at which it counts a waypoint reached (PX4 NAV_ACC_RAD,
+/// ArduCopter WPNAV_RADIUS in cm).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Limits {
+    pub(super) loss: LossFacts,
+    pub(super) waypoint_radius_m: Option<f64>,
+    /// AUTOPILOT_VERSION asked for this many times without an answer.
+    pub(super) version_asks: u32,
+    /// The settings by profile were chosen and said (`defaults.rs`).
+    pub(super) chosen: bool,
+    /// What the kill-safe bound and the missions fly by was said.
+    pub(super) limits_said: bool,
+}
+
+/// AUTOPILOT_VERSION asked for this many times (once a second) without an answer: the
+/// autopilot is taken not to be `fieldpilot sim` (which always answers), and said so.
+const VERSION_ASKS: u32 = 5;
+
+/// The waypoint radius parameter of `profile`, and its unit in metres.
+fn waypoint_radius_param(profile: Profile) -> (&'static str, f64) {
+    match profile {
+        Profile::Px4 => ("NAV_ACC_RAD", 1.0),
+        Profile::ArduPilot => ("WPNAV_RADIUS", 0.01),
+    }
 }
 
 impl Facts {
@@ -128,7 +158,32 @@ impl Facts {
                 // Set it at the next ask, not a second later.
                 self.last_ask_s = None;
             }
+        } else if name == waypoint_radius_param(p).0 && value.is_finite() && value > 0.0 {
+            self.limits.waypoint_radius_m = Some(value * waypoint_radius_param(p).1);
+        } else {
+            self.limits.loss.on_param(p, name, value);
         }
+    }
+
+    /// The autopilot is a real PX4 or ArduPilot (AUTOPILOT_VERSION answered, not `fieldpilot
+    /// sim`, or never answered).
+    pub(super) fn real_autopilot(&self) -> bool {
+        self.fieldpilot_sim == Some(false)
+    }
+
+    /// The kill-safe bound is wanted with `cfg` and this autopilot (known to be real).
+    pub(super) fn kill_safe_wanted(&self, cfg: &BridgeConfig) -> bool {
+        cfg.kill_safe && cfg.output == Output::Position && self.profile.is_some()
+    }
+
+    /// The autopilot's reaction to lost setpoints once read (`None`: not wanted, or not
+    /// known; `Some(Err)`: it does not brake, and why).
+    pub(super) fn loss_reaction(&self, cfg: &BridgeConfig) -> Option<Result<LossReaction, String>> {
+        let p = self.profile?;
+        if !(self.kill_safe_wanted(cfg) && self.real_autopilot()) {
+            return None;
+        }
+        self.limits.loss.reaction(p, self.guid_timeout_s)
     }
 
     /// The parameters the bridge changed, each with the value to set back (what it found).
@@ -162,19 +217,16 @@ impl Facts {
         self.fieldpilot_sim = Some(&v.flight_custom_version == b"fieldplt");
     }
 
-    /// What is still unknown and needed, asked again every [`ASK_AGAIN_S`]; on ArduCopter,
-    /// GUID_TIMEOUT set to `setpoint_timeout_s` when it is longer (0 = left alone): how long
-    /// the last attitude setpoint stays in force when the bridge dies (issue #14: 3 s of a
-    /// tilted setpoint, 1.3 m of altitude lost after a SIGKILL in ArduCopter SITL).
-    pub(super) fn ask(
-        &mut self,
-        c: &Commander,
-        output: Output,
-        setpoint_timeout_s: f64,
-        now_s: f64,
-        out: &mut Vec<Msg>,
-    ) {
+    /// What is still unknown and needed by `cfg`, asked again every [`ASK_AGAIN_S`]; on
+    /// ArduCopter, GUID_TIMEOUT set to `cfg.setpoint_timeout_s` when it is longer (0 = left
+    /// alone): how long the last attitude setpoint stays in force when the bridge dies (issue
+    /// #14: 3 s of a tilted setpoint, 1.3 m of altitude lost after a SIGKILL in ArduCopter
+    /// SITL). AUTOPILOT_VERSION when the settings depend on whether this is `fieldpilot sim`;
+    /// on a real autopilot, the parameters of its loss reaction (kill-safe) and its waypoint
+    /// radius (the settings by profile).
+    pub(super) fn ask(&mut self, c: &Commander, cfg: &BridgeConfig, now_s: f64, out: &mut Vec<Msg>) {
         let Some(p) = self.profile else { return };
+        let (output, setpoint_timeout_s) = (cfg.output, cfg.setpoint_timeout_s);
         // ArduCopter holds an attitude target, and moves a position target on with its
         // velocity, for GUID_TIMEOUT after the last one (`mode_guided.cpp`
         // `angle_control_run`, `posvelaccel_control_run`).
@@ -208,9 +260,29 @@ impl Facts {
             out.push(c.read_param("GUID_OPTIONS"));
             asked = true;
         }
-        if self.fieldpilot_sim.is_none() && output == Output::Actuators {
-            out.push(c.request_message(ids::AUTOPILOT_VERSION));
-            asked = true;
+        let version_needed = output == Output::Actuators || cfg.by_profile || self.kill_safe_wanted(cfg);
+        if self.fieldpilot_sim.is_none() && version_needed {
+            if self.limits.version_asks >= VERSION_ASKS {
+                // PX4 and ArduPilot answer it, and so does `fieldpilot sim`: an autopilot that
+                // does not is not the sim.
+                self.fieldpilot_sim = Some(false);
+            } else {
+                self.limits.version_asks += 1;
+                out.push(c.request_message(ids::AUTOPILOT_VERSION));
+                asked = true;
+            }
+        }
+        if self.real_autopilot() {
+            if self.kill_safe_wanted(cfg) {
+                for name in self.limits.loss.missing(p) {
+                    out.push(c.read_param(name));
+                    asked = true;
+                }
+            }
+            if cfg.by_profile && self.limits.waypoint_radius_m.is_none() {
+                out.push(c.read_param(waypoint_radius_param(p).0));
+                asked = true;
+            }
         }
         if asked {
             self.last_ask_s = Some(now_s);
@@ -222,12 +294,27 @@ impl Facts {
         self.guid_timeout_want_s > 0.0 && self.guid_timeout_s.is_none_or(|t| t > self.guid_timeout_want_s + 1e-3)
     }
 
-    /// Why the bridge may not command with `output`, or `None` when it may.
-    pub(super) fn blocker(&self, output: Output) -> Option<Blocker> {
+    /// Why the bridge may not command with `cfg`, or `None` when it may.
+    pub(super) fn blocker(&self, cfg: &BridgeConfig) -> Option<Blocker> {
         let Some(p) = self.profile else {
             return Some(self.unknown.map_or(Blocker::NoAutopilot, Blocker::UnknownAutopilot));
         };
-        match output {
+        let unchosen = cfg.by_profile && !self.limits.chosen;
+        if unchosen || (self.kill_safe_wanted(cfg) && self.fieldpilot_sim.is_none()) {
+            return Some(Blocker::Asking("AUTOPILOT_VERSION"));
+        }
+        if self.kill_safe_wanted(cfg) && self.real_autopilot() {
+            if let Some(&name) = self.limits.loss.missing(p).first() {
+                return Some(Blocker::Asking(name));
+            }
+            if p == Profile::ArduPilot && self.guid_timeout_s.is_none() {
+                return Some(Blocker::Asking("GUID_TIMEOUT"));
+            }
+        }
+        if cfg.by_profile && self.real_autopilot() && self.limits.waypoint_radius_m.is_none() {
+            return Some(Blocker::Asking(waypoint_radius_param(p).0));
+        }
+        match cfg.output {
             Output::Actuators => match self.fieldpilot_sim {
                 None => Some(Blocker::Asking("AUTOPILOT_VERSION")),
                 Some(false) => Some(Blocker::NoActuators(p)),
@@ -252,6 +339,11 @@ impl Facts {
 mod tests {
     use super::*;
 
+    /// The configuration of the older tests: `output`, no kill-safe bound, nothing by profile.
+    fn out(output: Output) -> BridgeConfig {
+        BridgeConfig { output, kill_safe: false, ..BridgeConfig::new(1) }
+    }
+
     fn param(name: &str, value: f32, ty: m::MavParamType) -> m::PARAM_VALUE_DATA {
         let mut id = [0u8; 16];
         id[..name.len()].copy_from_slice(name.as_bytes());
@@ -263,40 +355,40 @@ mod tests {
         // Issue #14: with GUID_OPTIONS = 0 (the default) ArduCopter read the bridge's thrust
         // as a climb rate: bang-bang 0.22 / 0.67, ±0.35 m in altitude.
         let mut f = Facts::new(None);
-        assert_eq!(f.blocker(Output::Attitude), Some(Blocker::NoAutopilot));
+        assert_eq!(f.blocker(&out(Output::Attitude)), Some(Blocker::NoAutopilot));
         assert!(f.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA));
         let c = Commander { target_system: 1, profile: Profile::ArduPilot };
-        let mut out = Vec::new();
-        f.ask(&c, Output::Attitude, 0.0, 0.0, &mut out);
-        assert_eq!(out.len(), 2, "MOT_THST_HOVER and GUID_OPTIONS");
-        assert_eq!(f.blocker(Output::Attitude), Some(Blocker::Asking("GUID_OPTIONS")));
+        let mut sent = Vec::new();
+        f.ask(&c, &BridgeConfig { setpoint_timeout_s: 0.0, ..out(Output::Attitude) }, 0.0, &mut sent);
+        assert_eq!(sent.len(), 2, "MOT_THST_HOVER and GUID_OPTIONS");
+        assert_eq!(f.blocker(&out(Output::Attitude)), Some(Blocker::Asking("GUID_OPTIONS")));
         f.on_param(&param("GUID_OPTIONS", 0.0, m::MavParamType::MAV_PARAM_TYPE_INT32));
-        let b = f.blocker(Output::Attitude).unwrap();
+        let b = f.blocker(&out(Output::Attitude)).unwrap();
         assert!(b.is_final() && b.text().contains("add 8"), "{}", b.text());
         f.on_param(&param("GUID_OPTIONS", 8.0, m::MavParamType::MAV_PARAM_TYPE_INT32));
         f.on_param(&param("MOT_THST_HOVER", 0.39, m::MavParamType::MAV_PARAM_TYPE_REAL32));
-        assert_eq!(f.blocker(Output::Attitude), None);
+        assert_eq!(f.blocker(&out(Output::Attitude)), None);
         assert!((f.hover_thrust.unwrap() - 0.39).abs() < 1e-6);
         // --output actuators: only on fieldpilot sim.
-        assert_eq!(f.blocker(Output::Actuators), Some(Blocker::Asking("AUTOPILOT_VERSION")));
+        assert_eq!(f.blocker(&out(Output::Actuators)), Some(Blocker::Asking("AUTOPILOT_VERSION")));
         f.fieldpilot_sim = Some(false);
-        assert_eq!(f.blocker(Output::Actuators), Some(Blocker::NoActuators(Profile::ArduPilot)));
+        assert_eq!(f.blocker(&out(Output::Actuators)), Some(Blocker::NoActuators(Profile::ArduPilot)));
         // PX4 sends integers bytewise.
         let mut p = Facts::new(Some(Profile::Px4));
         p.on_param(&param("MPC_THR_HOVER", 0.5, m::MavParamType::MAV_PARAM_TYPE_REAL32));
         assert_eq!(p.hover_thrust, Some(0.5));
         let mut u = Facts::new(None);
         assert!(!u.on_heartbeat(m::MavAutopilot::MAV_AUTOPILOT_GENERIC));
-        assert!(u.blocker(Output::Attitude).unwrap().is_final());
+        assert!(u.blocker(&out(Output::Attitude)).unwrap().is_final());
     }
 
     #[test]
     fn position_output_on_ardupilot_needs_no_guid_options_but_a_short_guid_timeout() {
         let mut f = Facts::new(Some(Profile::ArduPilot));
         let c = Commander { target_system: 1, profile: Profile::ArduPilot };
-        let mut out = Vec::new();
-        f.ask(&c, Output::Position, 0.5, 0.0, &mut out);
-        let asked: Vec<String> = out
+        let mut sent = Vec::new();
+        f.ask(&c, &out(Output::Position), 0.0, &mut sent);
+        let asked: Vec<String> = sent
             .iter()
             .filter_map(|m| match m {
                 Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) => r.param_id.to_str().ok().map(str::to_owned),
@@ -304,9 +396,56 @@ mod tests {
             })
             .collect();
         assert_eq!(asked, ["GUID_TIMEOUT", "MOT_THST_HOVER"], "GUID_OPTIONS is not asked");
-        assert_eq!(f.blocker(Output::Position), Some(Blocker::Asking("GUID_TIMEOUT")));
+        assert_eq!(f.blocker(&out(Output::Position)), Some(Blocker::Asking("GUID_TIMEOUT")));
         f.on_param(&param("GUID_TIMEOUT", 0.5, m::MavParamType::MAV_PARAM_TYPE_REAL32));
-        assert_eq!(f.blocker(Output::Position), None);
-        assert_eq!(Facts::new(Some(Profile::Px4)).blocker(Output::Position), None);
+        assert_eq!(f.blocker(&out(Output::Position)), None);
+        assert_eq!(Facts::new(Some(Profile::Px4)).blocker(&out(Output::Position)), None);
+    }
+
+    fn reads(sent: &[Msg]) -> Vec<String> {
+        sent.iter()
+            .filter_map(|m| match m {
+                Msg::Std(m::MavMessage::PARAM_REQUEST_READ(r)) => r.param_id.to_str().ok().map(str::to_owned),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_kill_safe_bound_waits_for_the_autopilots_loss_reaction_and_never_asks_the_sim() {
+        // GIVEN the position output with the bound on (the default) on PX4
+        let cfg = BridgeConfig { output: Output::Position, ..BridgeConfig::new(1) };
+        let c = Commander { target_system: 1, profile: Profile::Px4 };
+        let mut f = Facts::new(Some(Profile::Px4));
+        let mut sent = Vec::new();
+        f.ask(&c, &cfg, 0.0, &mut sent);
+        // THEN it asks what the autopilot is first, and waits for it
+        assert!(sent.iter().any(|m| matches!(m, Msg::Std(m::MavMessage::COMMAND_LONG(c)) if c.param1 == 148.0)));
+        assert_eq!(f.blocker(&cfg), Some(Blocker::Asking("AUTOPILOT_VERSION")));
+        // WHEN it is fieldpilot sim THEN nothing more is asked and the bridge flies
+        let mut sim = f.clone();
+        sim.fieldpilot_sim = Some(true);
+        sent.clear();
+        sim.ask(&c, &cfg, 2.0, &mut sent);
+        assert!(reads(&sent).iter().all(|n| n == "MPC_THR_HOVER"), "{:?}", reads(&sent));
+        assert_eq!(sim.blocker(&cfg), None);
+        assert_eq!(sim.loss_reaction(&cfg), None, "no bound on the sim");
+        // WHEN it is a real PX4 THEN COM_OF_LOSS_T, COM_OBL_RC_ACT, MPC_ACC_HOR are read first
+        f.fieldpilot_sim = Some(false);
+        sent.clear();
+        f.ask(&c, &cfg, 2.0, &mut sent);
+        assert_eq!(reads(&sent), ["MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "MPC_ACC_HOR"]);
+        assert_eq!(f.blocker(&cfg), Some(Blocker::Asking("COM_OF_LOSS_T")));
+        f.limits.loss.on_param(Profile::Px4, "COM_OF_LOSS_T", 1.0);
+        f.limits.loss.on_param(Profile::Px4, "COM_OBL_RC_ACT", 5.0);
+        f.limits.loss.on_param(Profile::Px4, "MPC_ACC_HOR", 3.0);
+        assert_eq!(f.blocker(&cfg), None);
+        assert!(matches!(f.loss_reaction(&cfg), Some(Ok(r)) if r.delay_s == 1.0 && r.accel_mps2 == 3.0));
+        // An autopilot that never answers AUTOPILOT_VERSION is not the sim (after 5 asks).
+        let mut quiet = Facts::new(Some(Profile::ArduPilot));
+        for k in 0..6 {
+            quiet.ask(&c, &cfg, f64::from(k) * 1.5, &mut sent);
+        }
+        assert_eq!(quiet.fieldpilot_sim, Some(false));
     }
 }

@@ -24,6 +24,17 @@ pub enum Output {
     Position,
 }
 
+impl Output {
+    /// Its name on the command line (`--output`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Attitude => "attitude",
+            Self::Actuators => "actuators",
+            Self::Position => "position",
+        }
+    }
+}
+
 /// Where obstacles come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ObstacleSource {
@@ -83,6 +94,19 @@ pub struct BridgeConfig {
     pub stall_hold_t_s: f64,
     /// Output kind.
     pub output: Output,
+    /// Choose the output, the kill-safe bound, the acceleration feed-forward and the missions'
+    /// reach radius by the autopilot once it is known (`defaults.rs`): `fieldpilot bridge`'s
+    /// default (`--output auto`); off, the settings are used as they are.
+    pub by_profile: bool,
+    /// `Output::Position` on PX4 and ArduPilot: bound the speed so that the autopilot's own
+    /// reaction to lost setpoints stops the vehicle short of every obstacle seen
+    /// (`kill_safe.rs`); never on `fieldpilot sim`.
+    pub kill_safe: bool,
+    /// The room the kill-safe bound keeps free beyond the reaction's travel (m).
+    pub kill_margin_m: f64,
+    /// `Output::Position`: send the model's acceleration as the feed-forward (PX4 and
+    /// ArduCopter take it; `fieldpilot sim` refuses a target with acceleration).
+    pub accel_feed_forward: bool,
     /// `Output::Position`: how far the vehicle may be from the model the cascade flies before
     /// the model starts again from the vehicle's state (m). Default 0.5.
     pub reference_resync_m: f64,
@@ -141,6 +165,10 @@ impl BridgeConfig {
             stall_t_s: 2.0,
             stall_hold_t_s: 60.0,
             output: Output::Attitude,
+            by_profile: false,
+            kill_safe: true,
+            kill_margin_m: 0.2,
+            accel_feed_forward: false,
             obstacles: ObstacleSource::Closest3d,
             stale_s: 0.5,
             heartbeat_timeout_s: 3.0,
@@ -213,6 +241,9 @@ impl BridgeConfig {
                 "bridge.obstacle_hold_s must be within 0..stale_s (got {})",
                 self.obstacle_hold_s
             )));
+        }
+        if !(self.kill_margin_m.is_finite() && (0.0..=5.0).contains(&self.kill_margin_m)) {
+            return Err(ConfigError(format!("bridge.kill_margin_m must be within 0..5 m (got {})", self.kill_margin_m)));
         }
         for (n, v) in [("stall_t_s", self.stall_t_s), ("stall_hold_t_s", self.stall_hold_t_s)] {
             if !(v.is_finite() && v >= 0.0) {

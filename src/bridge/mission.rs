@@ -150,6 +150,9 @@ pub(super) struct StepInput<'a> {
     pub(super) here: &'a RigidBodyState,
     pub(super) goal: Option<(Vec3, f64)>,
     pub(super) reach_radius_m: f64,
+    /// The autopilot's own waypoint radius (NAV_ACC_RAD, WPNAV_RADIUS) for waypoints without
+    /// param2, when the settings go by profile; else `reach_radius_m`.
+    pub(super) waypoint_radius_m: Option<f64>,
     pub(super) cmd: &'a Commander,
     pub(super) now_s: f64,
 }
@@ -491,10 +494,10 @@ impl MissionClient {
         }
         let yaw = i.goal.map_or(i.here.attitude.euler_angles().2, |g| g.1);
         let new_goal = i.goal.is_none_or(|(g, _)| (g - goal).norm() > 1e-6);
-        let radius = if it.command == mcmd::NAV_WAYPOINT && it.params[1] > 0.0 {
-            f64::from(it.params[1])
-        } else {
-            i.reach_radius_m.max(0.1)
+        let radius = match (it.command == mcmd::NAV_WAYPOINT, i.waypoint_radius_m) {
+            (true, _) if it.params[1] > 0.0 => f64::from(it.params[1]),
+            (true, Some(r)) => r,
+            _ => i.reach_radius_m.max(0.1),
         };
         let close = if it.command == mcmd::NAV_LAND {
             (here - goal).xy().norm() <= radius

@@ -19,7 +19,9 @@
 
 mod autopilot;
 mod config;
+pub mod defaults;
 mod inputs;
+pub mod kill_safe;
 mod liveness;
 mod mission;
 mod notices;
@@ -136,6 +138,8 @@ pub struct Bridge {
     facts: Facts,
     /// The reason last given for not commanding, so it is said once.
     blocked: Option<Blocker>,
+    /// Lines for the operator not yet taken ([`Bridge::take_notes`]).
+    notes: Vec<String>,
     /// When the first state with a goal came and no proximity reading has been seen (s).
     no_proximity_since_s: Option<f64>,
     /// The no-proximity warning was given (for this goal).
@@ -193,6 +197,7 @@ impl Bridge {
             offboard_acked_s: None,
             facts,
             blocked: None,
+            notes: Vec::new(),
             no_proximity_since_s: None,
             no_proximity_said: false,
             progress: progress::Progress::default(),
@@ -216,7 +221,7 @@ impl Bridge {
 
     /// Why the bridge is not commanding the autopilot, if it is not allowed to.
     pub fn blocker(&self) -> Option<Blocker> {
-        self.facts.blocker(self.cfg.output)
+        self.facts.blocker(&self.cfg)
     }
 
     /// Queues messages to go out with the next [`Bridge::tick`] (e.g. what [`Bridge::set_goal`]
@@ -272,6 +277,11 @@ impl Bridge {
     }
 
     fn set_state(&mut self, s: State, out: &mut Vec<Msg>) {
+        self.set_state_why(s, "stale data", out);
+    }
+
+    /// [`Self::set_state`], with why for Holding.
+    fn set_state_why(&mut self, s: State, why: &str, out: &mut Vec<Msg>) {
         if self.state == s {
             return;
         }
@@ -285,7 +295,7 @@ impl Bridge {
             State::Waiting => "fieldpilot: goal set, waiting for offboard".to_string(),
             State::Flying => "fieldpilot: flying with avoidance".to_string(),
             State::Reached => "fieldpilot: goal reached".to_string(),
-            State::Holding => "fieldpilot: stale data, holding".to_string(),
+            State::Holding => format!("fieldpilot: holding, {why}"),
             State::Lost => "fieldpilot: autopilot heartbeat lost, not commanding".to_string(),
             State::Preempted => {
                 format!(
@@ -361,7 +371,10 @@ impl Bridge {
                     s.on_ack(a.result);
                 }
             }
-            Msg::Std(m::MavMessage::AUTOPILOT_VERSION(v)) if from_autopilot => self.facts.on_version(v),
+            Msg::Std(m::MavMessage::AUTOPILOT_VERSION(v)) if from_autopilot => {
+                self.facts.on_version(v);
+                self.choose_by_profile();
+            }
             Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_sensor => {
                 let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
                 self.obstacles.on_scan(d, at.map(|e| &e.state), self.cfg.apf.sensing_range_m, now_s);
@@ -531,7 +544,9 @@ impl Bridge {
         }
         if self.stop.is_none() {
             // (A stopping bridge changes nothing more on the autopilot.)
-            self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
+            self.facts.ask(&self.cmd, &self.cfg, now_s, out);
+            self.choose_by_profile();
+            self.say_limits();
             self.say_setpoint_timeout(out);
         }
         // A heartbeat built just before the switch can come just after its ACK.
@@ -655,7 +670,9 @@ impl Bridge {
         self.now_s = now_s;
         out.append(&mut self.outbox);
         if self.vehicle.heartbeat_rx_s.is_some() && self.stop.is_none() {
-            self.facts.ask(&self.cmd, self.cfg.output, self.cfg.setpoint_timeout_s, now_s, out);
+            self.facts.ask(&self.cmd, &self.cfg, now_s, out);
+            self.choose_by_profile();
+            self.say_limits();
             self.say_setpoint_timeout(out);
         }
         if self.state == State::HandingBack {
@@ -680,8 +697,8 @@ impl Bridge {
             self.set_state(State::Lost, out);
         }
         self.mission.tick_download(&self.cmd, now_s, out);
-        if self.stale(now_s) {
-            self.hold_on_stale(now_s, out);
+        if let Some(why) = self.stale(now_s) {
+            self.hold_on_stale(why, now_s, out);
         }
         if now_s - self.last_status_tx_s >= 1.0 / self.cfg.status_hz {
             self.last_status_tx_s = now_s;
@@ -698,6 +715,7 @@ impl Bridge {
             here: &e.state,
             goal: self.goal,
             reach_radius_m: self.cfg.reach_radius_m,
+            waypoint_radius_m: self.facts.limits.waypoint_radius_m.filter(|_| self.cfg.by_profile),
             cmd: &self.cmd,
             now_s,
         };
@@ -745,7 +763,7 @@ impl Bridge {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
             return;
         }
-        if self.facts.blocker(self.cfg.output).is_some() {
+        if self.facts.blocker(&self.cfg).is_some() {
             self.say_blocker(out);
             return;
         }
@@ -753,8 +771,8 @@ impl Bridge {
         if self.waiting_for_proximity(now_s, out) {
             return;
         }
-        if self.stale(now_s) {
-            self.hold_on_stale(now_s, out);
+        if let Some(why) = self.stale(now_s) {
+            self.hold_on_stale(why, now_s, out);
             return;
         }
         if self.state == State::Holding {
@@ -775,7 +793,7 @@ impl Bridge {
         let sp = self.setpoint(&e, &target, dt);
         let Some(sp) = sp else {
             self.stats.withheld += 1;
-            self.set_state(State::Holding, out);
+            self.set_state_why(State::Holding, "no finite setpoint", out);
             self.hold(now_s, out);
             return;
         };

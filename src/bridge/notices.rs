@@ -6,7 +6,7 @@ use super::*;
 impl Bridge {
     /// Says why the bridge is not commanding, once per reason (a STATUSTEXT and a log line).
     pub(super) fn say_blocker(&mut self, out: &mut Vec<Msg>) {
-        let b = self.facts.blocker(self.cfg.output);
+        let b = self.facts.blocker(&self.cfg);
         if b == self.blocked {
             return;
         }

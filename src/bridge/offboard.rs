@@ -6,6 +6,7 @@
 
 use super::config::Output;
 use super::inputs::Estimate;
+use super::reference::SpeedBound;
 use crate::control::PositionTarget;
 use crate::control::apf::{ApfOutput, ApfParams, ApfVariant};
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned};
@@ -186,16 +187,22 @@ pub(super) fn apf_status(
 pub(super) fn position_target(
     p_enu: &Vec3,
     v_enu: &Vec3,
+    accel_enu: Option<&Vec3>,
     yaw_enu: f64,
     boot_ms: u32,
     target_system: u8,
 ) -> Option<Msg> {
     let (p, v) = (enu_to_ned(p_enu), enu_to_ned(v_enu));
+    let a = accel_enu.map(enu_to_ned);
     let yaw = crate::frames::yaw_enu_to_ned(yaw_enu);
-    if !(p.iter().chain(v.iter()).all(|x| x.is_finite()) && yaw.is_finite()) {
+    let finite = p.iter().chain(v.iter()).chain(a.iter().flat_map(|a| a.iter())).all(|x| x.is_finite());
+    if !(finite && yaw.is_finite()) {
         return None;
     }
     use m::PositionTargetTypemask as T;
+    let accel_ignored =
+        T::POSITION_TARGET_TYPEMASK_AX_IGNORE | T::POSITION_TARGET_TYPEMASK_AY_IGNORE | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE;
+    let a = a.unwrap_or_else(Vec3::zeros);
     Some(Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(m::SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: boot_ms,
         x: p.x as f32,
@@ -204,14 +211,12 @@ pub(super) fn position_target(
         vx: v.x as f32,
         vy: v.y as f32,
         vz: v.z as f32,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
+        afx: a.x as f32,
+        afy: a.y as f32,
+        afz: a.z as f32,
         yaw: yaw as f32,
         yaw_rate: 0.0,
-        type_mask: T::POSITION_TARGET_TYPEMASK_AX_IGNORE
-            | T::POSITION_TARGET_TYPEMASK_AY_IGNORE
-            | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+        type_mask: if accel_enu.is_some() { T::empty() } else { accel_ignored }
             | T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
         target_system,
         target_component: 1,
@@ -244,10 +249,20 @@ impl super::Bridge {
                     self.reference.reset();
                 }
                 let (resync, trim) = (self.cfg.reference_resync_m, self.cfg.reference_trim_s);
+                let bound = match self.facts.loss_reaction(&self.cfg) {
+                    Some(Ok(reaction)) => Some(SpeedBound {
+                        reaction,
+                        margin_m: self.cfg.kill_margin_m,
+                        range_m: self.cfg.apf.sensing_range_m,
+                    }),
+                    _ => None,
+                };
                 let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
-                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync, trim);
+                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync, trim, bound.as_ref());
+                let ff = self.cfg.accel_feed_forward;
                 r.and_then(|s| {
-                    position_target(&s.position_m, &s.velocity_mps, target.yaw_rad, e.boot_ms, self.cfg.target_system)
+                    let a = ff.then_some(&s.accel_mps2);
+                    position_target(&s.position_m, &s.velocity_mps, a, target.yaw_rad, e.boot_ms, self.cfg.target_system)
                 })
             }
             Output::Actuators => {

@@ -78,7 +78,7 @@ impl Param {
     }
 }
 
-const OUTPUTS: &[&str] = &["attitude", "actuators", "position"];
+const OUTPUTS: &[&str] = &["attitude", "actuators", "position", "auto"];
 const SENSORS: &[&str] = &["closest", "scan"];
 const AUTOPILOTS: &[&str] = &["auto", "px4", "ardupilot"];
 
@@ -111,7 +111,10 @@ pub const PARAMS: &[Param] = &[
     Param { name: "FP_HESSIAN", toml: ("apf", "hessian"), kind: Kind::Bool, unit: "", help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan", get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)), set: |c, v| { c.apf.target_velocity = if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference } }, },
     real!("FP_VORTEX", ("apf", "vortex_gain"), "", apf.vortex_gain, "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off"),
     real!("FP_GNRON_RAD", ("apf", "gnron_radius_m"), "m", apf.gnron_radius_m, "beyond the paper: damp the repulsion within this distance of the goal; 0 = off"),
-    Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT), 2 position (SET_POSITION_TARGET_LOCAL_NED: the autopilot tracks a CF2X model the cascade flies)", get: |c| match c.output { Output::Attitude => 0.0, Output::Actuators => 1.0, Output::Position => 2.0 }, set: |c, v| c.output = match v.round() as u8 { 1 => Output::Actuators, 2 => Output::Position, _ => Output::Attitude }, },
+    Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT), 2 position (SET_POSITION_TARGET_LOCAL_NED: the autopilot tracks a CF2X model the cascade flies), 3 auto (by the autopilot found: position on PX4 and ArduPilot, attitude on fieldpilot sim)", get: |c| if c.by_profile { 3.0 } else { match c.output { Output::Attitude => 0.0, Output::Actuators => 1.0, Output::Position => 2.0 } }, set: |c, v| { let k = v.round() as u8; c.by_profile = k == 3; if k != 3 { c.output = match k { 1 => Output::Actuators, 2 => Output::Position, _ => Output::Attitude } } }, },
+    Param { name: "FP_KILL_SAFE", toml: ("bridge", "kill_safe"), kind: Kind::Bool, unit: "", help: "position output on PX4 and ArduPilot: bound the speed so that the autopilot's own reaction to lost setpoints (read from it) stops short of what is seen ahead; never on fieldpilot sim", get: |c| f64::from(u8::from(c.kill_safe)), set: |c, v| c.kill_safe = v >= 0.5, },
+    real!("FP_KILL_MARGIN", ("bridge", "kill_margin_m"), "m", kill_margin_m, "the room the kill-safe bound keeps beyond the loss reaction's travel; 0.2"),
+    Param { name: "FP_ACCEL_FF", toml: ("bridge", "accel_feed_forward"), kind: Kind::Bool, unit: "", help: "position output: send the model's acceleration as feed-forward (PX4, ArduCopter; fieldpilot sim refuses it); by profile with FP_OUTPUT 3", get: |c| f64::from(u8::from(c.accel_feed_forward)), set: |c, v| c.accel_feed_forward = v >= 0.5, },
     Param { name: "FP_REF_RESYNC", toml: ("bridge", "reference_resync_m"), kind: Kind::Real, unit: "m", help: "output position: the model the cascade flies starts again from the vehicle when they are this far apart", get: |c| c.reference_resync_m, set: |c, v| c.reference_resync_m = v, },
     Param { name: "FP_REF_TRIM_T", toml: ("bridge", "reference_trim_s"), kind: Kind::Real, unit: "s", help: "output position: time constant of the trim that takes out a steady offset between the model and the vehicle holding it; 0 = off", get: |c| c.reference_trim_s, set: |c, v| c.reference_trim_s = v, },
     real!("FP_STALE_S", ("bridge", "stale_s"), "s", stale_s, "state or proximity older than this is stale and the vehicle is told to Hold; 0.5 = PX4's and ArduPilot's proximity timeout"),

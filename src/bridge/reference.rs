@@ -30,10 +30,12 @@
 //!
 //! Pure and deterministic.
 
+use super::kill_safe::{LossReaction, room_ahead_m};
 use crate::control::{ApfDrlController, Controller, PositionTarget};
 use crate::math::Vec3;
 use crate::sensors::{ProximityReading, nearer_by, seen_from};
 use crate::vehicle::{Quadrotor, RigidBodyState};
+use std::collections::VecDeque;
 
 /// Physics steps per control period (1 kHz at the 50 Hz control rate, as the bundled
 /// simulator and the paper integrate).
@@ -51,11 +53,39 @@ const TRIM_VEHICLE_BELOW_MPS: f64 = 0.15;
 /// The largest trim (m): a steady offset, not a path.
 const TRIM_MAX_M: f64 = 0.25;
 
-/// What the autopilot is sent: the model's position moved by the trim, and its velocity.
+/// What the autopilot is sent: the model's position moved by the trim, its velocity and its
+/// acceleration (the feed-forward PX4's `trajectory_setpoint` and ArduCopter's
+/// `set_destination_posvelaccel` take).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Setpoint {
     pub(super) position_m: Vec3,
     pub(super) velocity_mps: Vec3,
+    pub(super) accel_mps2: Vec3,
+}
+
+/// The kill-safe speed bound (`kill_safe.rs`): what the autopilot does when the setpoints stop
+/// and the room it must leave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SpeedBound {
+    pub(super) reaction: LossReaction,
+    /// Kept free beyond the reaction's travel (m).
+    pub(super) margin_m: f64,
+    /// The sensing range (m): nothing is known beyond it, so the room ahead is never more —
+    /// an obstacle that comes into view there is one the vehicle can still stop short of.
+    pub(super) range_m: f64,
+}
+
+/// How fast the playback may speed up again after a bound let go (1/s: from stopped to the
+/// model's own speed in 0.5 s).
+const PLAYBACK_SPEED_UP_PER_S: f64 = 2.0;
+
+/// One state of the model, at its own time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sample {
+    t_s: f64,
+    position_m: Vec3,
+    velocity_mps: Vec3,
+    accel_mps2: Vec3,
 }
 
 /// The reference the autopilot tracks.
@@ -69,13 +99,33 @@ pub(super) struct Reference {
     trim: Vec3,
     /// How long the model has been slower than `TRIM_BELOW_MPS` (s).
     still_s: f64,
+    /// The model's path (its own time), from just before the playback time to its newest
+    /// state: played back at `rate` ≤ 1 when a speed bound holds it back.
+    path: VecDeque<Sample>,
+    /// The time the setpoint is taken at, on the model's clock (s).
+    play_s: f64,
+    /// The playback rate (model seconds per second).
+    rate: f64,
     /// Times the model started again from the vehicle's state.
     pub(super) resyncs: u64,
+    /// The lowest playback rate the speed bound has asked for (1 = never held back).
+    pub(super) slowest_rate: f64,
 }
 
 impl Reference {
     pub(super) fn new(model: Quadrotor) -> Self {
-        Self { model, model_state: None, readings: Vec::new(), trim: Vec3::zeros(), still_s: 0.0, resyncs: 0 }
+        Self {
+            model,
+            model_state: None,
+            readings: Vec::new(),
+            trim: Vec3::zeros(),
+            still_s: 0.0,
+            path: VecDeque::new(),
+            play_s: 0.0,
+            rate: 1.0,
+            resyncs: 0,
+            slowest_rate: 1.0,
+        }
     }
 
     /// Forgets the model: the next step starts it from the vehicle.
@@ -95,11 +145,32 @@ impl Reference {
         self.trim
     }
 
+    /// The model's state where the setpoint is taken: the newest sample, or between two.
+    fn played(&self) -> Option<Sample> {
+        let i = self.path.iter().position(|s| s.t_s >= self.play_s)?;
+        let b = self.path[i];
+        if i == 0 || b.t_s == self.play_s {
+            return Some(b);
+        }
+        let a = self.path[i - 1];
+        let k = (self.play_s - a.t_s) / (b.t_s - a.t_s);
+        Some(Sample {
+            t_s: self.play_s,
+            position_m: a.position_m.lerp(&b.position_m, k),
+            velocity_mps: a.velocity_mps.lerp(&b.velocity_mps, k),
+            accel_mps2: a.accel_mps2.lerp(&b.accel_mps2, k),
+        })
+    }
+
     /// One control period of `dt_s`: the model starts from `here` if it has not started or
     /// is more than `resync_m` away, then the cascade (`ctrl`, chasing `target`, the vehicle's
     /// `readings` seen from the model) flies it for the period; the trim (time constant
-    /// `trim_s`, 0 = none) learns the vehicle's offset from the still model. Returns the
-    /// setpoint, or `None` (and forgets the model) if it left the finite numbers.
+    /// `trim_s`, 0 = none) learns the vehicle's offset from the still model. With a `bound`,
+    /// the model's path is played back slower wherever its speed would let a vehicle whose
+    /// bridge died run into an obstacle (`kill_safe.rs`): the setpoint is the path at the
+    /// playback time, its velocity and acceleration scaled by the playback rate (and its
+    /// square). Returns the setpoint, or `None` (and forgets the model) if it left the finite
+    /// numbers.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
@@ -110,8 +181,10 @@ impl Reference {
         dt_s: f64,
         resync_m: f64,
         trim_s: f64,
+        bound: Option<&SpeedBound>,
     ) -> Option<Setpoint> {
-        let apart = self.model_state.as_ref().is_none_or(|s| (s.position_m - here.position_m).norm() > resync_m);
+        let shown = self.played().filter(|_| self.model_state.is_some()).map(|p| p.position_m);
+        let apart = shown.is_none_or(|p| (p - here.position_m).norm() > resync_m);
         if apart {
             if self.model_state.is_some() {
                 self.resyncs += 1;
@@ -121,7 +194,65 @@ impl Reference {
             // The autopilot does not report rotor speeds: hovering ones.
             s.rotor_rpm = [self.model.params().hover_rpm(); 4];
             self.model_state = Some(s);
+            self.path.clear();
+            self.path.push_back(Sample {
+                t_s: 0.0,
+                position_m: s.position_m,
+                velocity_mps: s.velocity_mps,
+                accel_mps2: Vec3::zeros(),
+            });
+            self.play_s = 0.0;
+            self.rate = 1.0;
         }
+        // The playback rate: the model's own speed unless the bound holds it back.
+        let wanted = match (bound, self.played()) {
+            (Some(b), Some(now)) => {
+                let sent = now.position_m + self.trim;
+                let v = now.velocity_mps.xy().norm();
+                self.readings.clear();
+                self.readings.extend(readings.iter().map(|r| seen_from(r, &here.position_m, &sent)));
+                let room = room_ahead_m(&self.readings, &sent, &now.velocity_mps).min(b.range_m) - b.margin_m;
+                let allowed = b.reaction.max_speed_mps(room);
+                if v > 1e-6 { (allowed / v).min(1.0) } else { 1.0 }
+            }
+            _ => 1.0,
+        };
+        self.rate = wanted.min(self.rate + PLAYBACK_SPEED_UP_PER_S * dt_s);
+        self.slowest_rate = self.slowest_rate.min(self.rate);
+        self.play_s += self.rate * dt_s;
+        let newest = self.path.back().map_or(0.0, |s| s.t_s);
+        if newest < self.play_s - 1e-9 {
+            self.fly_model(ctrl, here, readings, target, dt_s, resync_m)?;
+        }
+        while self.path.len() > 2 && self.path[1].t_s <= self.play_s {
+            self.path.pop_front();
+        }
+        let p = self.played()?;
+        let v_still = p.velocity_mps.norm() < TRIM_BELOW_MPS;
+        self.still_s = if v_still { self.still_s + dt_s } else { 0.0 };
+        if trim_s > 0.0 && self.still_s >= TRIM_AFTER_S && here.velocity_mps.norm() < TRIM_VEHICLE_BELOW_MPS {
+            let learnt = self.trim + (p.position_m - here.position_m) * (dt_s / trim_s);
+            if learnt.iter().all(|x| x.is_finite()) {
+                self.trim = learnt.cap_magnitude(TRIM_MAX_M);
+            }
+        }
+        Some(Setpoint {
+            position_m: p.position_m + self.trim,
+            velocity_mps: p.velocity_mps * self.rate,
+            accel_mps2: p.accel_mps2 * (self.rate * self.rate),
+        })
+    }
+
+    /// One control period of the model, at its own clock: appended to the path.
+    fn fly_model(
+        &mut self,
+        ctrl: &mut ApfDrlController,
+        here: &RigidBodyState,
+        readings: &[ProximityReading],
+        target: &PositionTarget,
+        dt_s: f64,
+        resync_m: f64,
+    ) -> Option<()> {
         let mut s = self.model_state.take()?;
         self.readings.clear();
         // The vehicle is within `lag` of the model: the model keeps that much more clearance.
@@ -133,22 +264,20 @@ impl Reference {
         let (_, w) = ctrl.attitude_target(&s, target, dt_s);
         let rpm = ctrl.cascade().attitude().motor_command(&w).steady_state_rpm(self.model.params()).ok()?;
         let h = dt_s / SUBSTEPS as f64;
+        let before = s.velocity_mps;
         for _ in 0..SUBSTEPS {
             s = self.model.step(&s, &rpm, h);
         }
         if !s.is_finite() {
             self.forget_trim();
+            self.path.clear();
             return None;
         }
-        self.still_s = if s.velocity_mps.norm() < TRIM_BELOW_MPS { self.still_s + dt_s } else { 0.0 };
-        if trim_s > 0.0 && self.still_s >= TRIM_AFTER_S && here.velocity_mps.norm() < TRIM_VEHICLE_BELOW_MPS {
-            let learnt = self.trim + (s.position_m - here.position_m) * (dt_s / trim_s);
-            if learnt.iter().all(|x| x.is_finite()) {
-                self.trim = learnt.cap_magnitude(TRIM_MAX_M);
-            }
-        }
+        let t_s = self.path.back().map_or(0.0, |p| p.t_s) + dt_s;
+        let accel_mps2 = (s.velocity_mps - before) / dt_s;
+        self.path.push_back(Sample { t_s, position_m: s.position_m, velocity_mps: s.velocity_mps, accel_mps2 });
         self.model_state = Some(s);
-        Some(Setpoint { position_m: s.position_m + self.trim, velocity_mps: s.velocity_mps })
+        Some(())
     }
 }
 
@@ -177,7 +306,7 @@ mod tests {
         let mut trail = std::collections::VecDeque::new();
         let mut speed_max: f64 = 0.0;
         for _ in 0..500 {
-            let s = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 0.0).unwrap();
+            let s = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 0.0, None).unwrap();
             speed_max = speed_max.max(s.velocity_mps.norm());
             trail.push_back(RigidBodyState { position_m: s.position_m, velocity_mps: s.velocity_mps, ..here });
             if trail.len() > 5 {
@@ -201,7 +330,7 @@ mod tests {
         let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
         let mut trim_in_flight: f64 = 0.0;
         for _ in 0..steps {
-            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, trim_s).unwrap();
+            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, trim_s, None).unwrap();
             if sp.velocity_mps.norm() > TRIM_BELOW_MPS {
                 trim_in_flight = trim_in_flight.max(r.trim().norm());
             }
@@ -243,7 +372,7 @@ mod tests {
         let mut sent = std::collections::VecDeque::new();
         let mut trim_max: f64 = 0.0;
         for _ in 0..1500 {
-            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 2.0).unwrap();
+            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 2.0, None).unwrap();
             sent.push_back(sp);
             if sent.len() > 20 {
                 let old = sent.pop_front().unwrap();
@@ -262,9 +391,86 @@ mod tests {
         let mut r = Reference::new(model.clone());
         let stuck = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
         for _ in 0..200 {
-            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5, 2.0).unwrap();
+            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5, 2.0, None).unwrap();
             assert!((s.position_m - stuck.position_m).norm() < 0.6);
         }
         assert!(r.resyncs > 0);
+    }
+
+    /// Where a target left at `sp` ends when ArduCopter's loss reaction takes it: on with its
+    /// velocity for `delay_s`, then stopped along it by a jerk-limited profile (acceleration
+    /// ≤ `accel`, jerk ≤ `jerk`), integrated in 1 ms steps — an implementation of
+    /// `AC_PosControl`'s shaping for a straight stop, apart from the formula it is judged with.
+    fn stopped_at(sp: &Setpoint, delay_s: f64, accel: f64, jerk: f64) -> Vec3 {
+        let v0 = sp.velocity_mps.xy().norm();
+        let mut p = sp.position_m + Vec3::new(sp.velocity_mps.x, sp.velocity_mps.y, 0.0) * delay_s;
+        if v0 < 1e-9 {
+            return p;
+        }
+        let u = Vec3::new(sp.velocity_mps.x / v0, sp.velocity_mps.y / v0, 0.0);
+        let (mut v, mut a, h) = (v0, 0.0f64, 1e-3);
+        while v > 0.0 {
+            // Decelerate harder until the speed left is what easing off the deceleration at
+            // the jerk limit runs down (a²/2j), then ease off.
+            a = if v > a * a / (2.0 * jerk) { (a + jerk * h).min(accel) } else { (a - jerk * h).max(jerk * h) };
+            v -= a * h;
+            p += u * (v.max(0.0) * h);
+        }
+        p
+    }
+
+    #[test]
+    fn with_the_bound_a_bridge_killed_at_any_instant_stops_short_of_the_cylinder() {
+        use crate::control::apf::ApfParams;
+        use crate::world::{Cylinder, World};
+        // A cylinder 0.3 m in radius on the way from (0, 0) to (6, 0), just off the line, flown
+        // by the paper's controller 1 (which passes closer than fieldpilot's method).
+        let world = World::new("t", vec![], vec![Cylinder { x_m: 3.0, y_m: 0.05, radius_m: 0.3, height_m: 5.0 }]);
+        let target = PositionTarget::hold(Vec3::new(6.0, 0.0, 2.5), 0.0);
+        // A PX4-like reaction, COM_OF_LOSS_T set to 2 s (PX4's default 1 s leaves this path
+        // clear at the model's 0.8 m/s), MPC_ACC_HOR 3 m/s², 0.6 s to build up (a jerk of
+        // 2.5 m/s³ in the straight stop below).
+        let (delay, accel, jerk) = (2.0, 3.0, 2.5);
+        let reaction = LossReaction { delay_s: delay, accel_mps2: accel, ramp_s: accel / (2.0 * jerk) };
+        let bound = SpeedBound { reaction, margin_m: 0.2, range_m: 2.0 };
+        let fly = |bound: Option<&SpeedBound>| {
+            let model = Quadrotor::new(VehicleParams::cf2x());
+            let mut k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), ApfParams::default()).unwrap();
+            let mut r = Reference::new(model);
+            let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
+            let mut trail = std::collections::VecDeque::new();
+            let mut readings = Vec::new();
+            // The deepest a kill's end gets inside the cylinder, and the most the travel after
+            // a kill exceeds the room ahead less 0.1 m (the target).
+            let (mut deepest, mut excess): (f64, f64) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            let c = Vec3::new(3.0, 0.05, 2.5);
+            for _ in 0..2000 {
+                crate::sensors::ideal_proximity(&world, &here.position_m, &[], 2.0, &mut readings);
+                let sp = r.step(&mut k, &here, &readings, &target, 0.02, 0.5, 0.0, bound).unwrap();
+                let end = stopped_at(&sp, delay, accel, jerk);
+                deepest = deepest.max(0.3 - (end - c).xy().norm());
+                let mut seen = Vec::new();
+                crate::sensors::ideal_proximity(&world, &sp.position_m, &[], 2.0, &mut seen);
+                let room = room_ahead_m(&seen, &sp.position_m, &sp.velocity_mps);
+                if room.is_finite() {
+                    excess = excess.max((end - sp.position_m).xy().norm() - (room - 0.1));
+                }
+                trail.push_back(RigidBodyState { position_m: sp.position_m, velocity_mps: sp.velocity_mps, ..here });
+                if trail.len() > 5 {
+                    here = trail.pop_front().unwrap();
+                }
+            }
+            (deepest, excess, (here.position_m - target.position_m).norm(), r.slowest_rate)
+        };
+        let (deepest, excess, off, slowest) = fly(Some(&bound));
+        let free = fly(None);
+        eprintln!("bound: deepest {deepest:.3} excess {excess:.3} off {off:.3} slowest {slowest:.3}; free: {free:?}");
+        assert!(deepest < 0.0, "a kill ends {deepest:.3} m inside the cylinder");
+        assert!(excess <= 1e-3, "travel after a kill exceeds the room ahead less 0.1 m by {excess:.3} m");
+        assert!(slowest < 0.9, "the bound slowed the model: rate down to {slowest:.2}");
+        assert!(off < 0.1, "and it still arrives: {off:.3} m off the goal");
+        // Without it, killed at the wrong instant the target runs into the cylinder.
+        assert!(free.0 > 0.0 && free.1 > 0.0, "the case is one the bound matters in: {free:?}");
+        assert_eq!(free.3, 1.0);
     }
 }

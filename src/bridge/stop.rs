@@ -261,6 +261,7 @@ impl super::Bridge {
             super::Output::Position => super::offboard::position_target(
                 &e.state.position_m,
                 &crate::math::Vec3::zeros(),
+                None,
                 yaw,
                 e.boot_ms,
                 self.cfg.target_system,

@@ -39,9 +39,12 @@ fn sim_version() -> Msg {
     }))
 }
 
+/// A bridge with `output` and without the kill-safe bound (which waits for AUTOPILOT_VERSION
+/// and the loss reaction's parameters; `autopilot.rs` and `kill_safe.rs` test it).
 fn bridge(output: Output) -> Bridge {
     let mut c = BridgeConfig::new(1);
     c.output = output;
+    c.kill_safe = false;
     Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap()
 }
 

@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::bridge::profile::Profile;
 use fieldpilot::bridge::{Bridge, BridgeConfig, ObstacleSource, Output, params};
-use fieldpilot::link::bridge_server::{LinkOptions, parse_endpoint, run_bridge};
+use fieldpilot::link::bridge_server::{LinkOptions, ShellEvent, parse_endpoint, run_bridge};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -13,6 +13,9 @@ use std::process::ExitCode;
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum OutputArg {
+    /// By the autopilot found (AUTOPILOT_VERSION): position on PX4 and ArduPilot, attitude on
+    /// `fieldpilot sim`; said at start-up with the reason.
+    Auto,
     /// SET_ATTITUDE_TARGET (attitude + normalised thrust): PX4 OFFBOARD, ArduPilot GUIDED.
     Attitude,
     /// FIELDPILOT_MOTOR_SETPOINT: per-motor commands, the whole cascade in the bridge.
@@ -49,7 +52,7 @@ pub(crate) struct BridgeOpts {
     #[arg(long, alias = "variant", default_value = "fieldpilot")]
     pub(crate) controller: String,
     /// What to send.
-    #[arg(long, value_enum, default_value_t = OutputArg::Attitude)]
+    #[arg(long, value_enum, default_value_t = OutputArg::Auto)]
     pub(crate) output: OutputArg,
     /// Where obstacles come from.
     #[arg(long, value_enum, default_value_t = SensorArg::Closest)]
@@ -133,10 +136,11 @@ pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<Bri
         c.stall_t_s = fp.stall_time_s;
     }
     c.output = match o.output {
-        OutputArg::Attitude => Output::Attitude,
+        OutputArg::Attitude | OutputArg::Auto => Output::Attitude,
         OutputArg::Actuators => Output::Actuators,
         OutputArg::Position => Output::Position,
     };
+    c.by_profile = o.output == OutputArg::Auto;
     c.obstacles = match o.sensor {
         SensorArg::Closest => ObstacleSource::Closest3d,
         SensorArg::Scan => ObstacleSource::Scan,
@@ -204,14 +208,20 @@ pub(crate) fn bridge(a: BridgeArgs) -> Result<ExitCode> {
             let state_file = state_file(a.state_dir.as_deref(), a.sysid);
             let link =
                 LinkOptions { tlog: a.tlog.clone(), state_file, ..LinkOptions::new(endpoint, a.sysid, a.compid) };
-            run_bridge(b, link, stop.clone(), |link| {
-                println!("fieldpilot bridge: vehicle {} via {} ({link}), component {}", a.sysid, a.autopilot, a.compid);
+            run_bridge(b, link, stop.clone(), |event| {
+                match event {
+                    ShellEvent::Link(link) => println!(
+                        "fieldpilot bridge: vehicle {} via {} ({link}), component {}",
+                        a.sysid, a.autopilot, a.compid
+                    ),
+                    ShellEvent::Note(note) => println!("fieldpilot bridge: {note}"),
+                }
                 let _ = std::io::stdout().flush();
             })
             .await
         })
         .with_context(|| format!("cannot open the autopilot link {}", a.autopilot))?;
-    let resyncs = if a.opts.output == OutputArg::Position {
+    let resyncs = if a.opts.output == OutputArg::Position || summary.bridge.reference_resyncs > 0 {
         format!(", {} model restarts", summary.bridge.reference_resyncs)
     } else {
         String::new()

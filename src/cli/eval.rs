@@ -363,12 +363,13 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
             std::fs::rename(&tmp, dir.join(format!("{name}_trials.jsonl")))?;
             let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
             let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
-            let svg = fieldpilot::eval::plot::bar_chart(
-                &format!("{name}: success rate per vehicle ({} trials per cell)", e.trials),
-                "SCR",
-                &groups,
-                &[("SCR".into(), sums.iter().map(|m| m.scr()).collect())],
-            );
+            let scr: Vec<f64> = sums.iter().map(|m| m.scr()).collect();
+            let title = format!("{name}: success rate per vehicle ({} trials per cell)", e.trials);
+            let grid = (table == Table::World).then(|| fieldpilot::eval::tables::world_grid(&scr)).flatten();
+            let svg = match grid {
+                Some((rows, columns, panels)) => fieldpilot::eval::plot::heat_grid(&title, &rows, &columns, &panels),
+                None => fieldpilot::eval::plot::bar_chart(&title, "SCR", &groups, &[("SCR".into(), scr)]),
+            };
             std::fs::write(dir.join(format!("{name}_scr.svg")), svg)?;
         }
     }

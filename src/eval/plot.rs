@@ -1,5 +1,5 @@
 //! Minimal SVG charts (no dependencies): line charts (learning curves, step responses),
-//! grouped bar charts (the tables) and top views of trials (the paper's Figs. 7, 10, 11).
+//! grouped bar charts (the tables), heat grids (tables of rows × columns) and top views of trials (the paper's Figs. 7, 10, 11).
 
 use crate::world::World;
 use std::fmt::Write as _;
@@ -96,6 +96,70 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, panels: &[(String, 
                 top + 16.0 + 14.0 * j as f64,
                 esc(&ser.name)
             );
+        }
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// A grid of values in 0..=1 (success rates): one panel per `(title, values[row][column])`, side
+/// by side, each cell shaded from white (0) to blue (1) with its value written in it, for
+/// tables whose cells are rows × columns × panels (the `world` table: family × estimate and
+/// wind × controller). NaN cells are grey and blank.
+pub fn heat_grid(title: &str, rows: &[String], columns: &[String], panels: &[(String, Vec<Vec<f64>>)]) -> String {
+    let (cw, ch) = (52.0, 24.0);
+    let label_w = 8.0 + 7.0 * rows.iter().map(|r| r.chars().count()).max().unwrap_or(0) as f64;
+    let head_h = 12.0 + 6.5 * columns.iter().map(|c| c.chars().count()).max().unwrap_or(0) as f64;
+    let panel_w = cw * columns.len() as f64;
+    let gap = 24.0;
+    let (mt, mb) = (44.0 + head_h, 16.0);
+    let w = label_w + panels.len() as f64 * (panel_w + gap);
+    let h = mt + ch * rows.len() as f64 + mb;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" font-family="sans-serif" font-size="11"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    let _ = writeln!(s, r#"<text x="{:.1}" y="20" font-size="14" text-anchor="middle">{}</text>"#, w / 2.0, esc(title));
+    for (r, label) in rows.iter().enumerate() {
+        let y = mt + (r as f64 + 0.5) * ch + 4.0;
+        let _ = writeln!(s, r#"<text x="{:.1}" y="{y:.1}" text-anchor="end">{}</text>"#, label_w - 6.0, esc(label));
+    }
+    for (p, (name, values)) in panels.iter().enumerate() {
+        let x0 = label_w + p as f64 * (panel_w + gap);
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="38" font-size="13" text-anchor="middle">{}</text>"#,
+            x0 + panel_w / 2.0,
+            esc(name)
+        );
+        for (c, label) in columns.iter().enumerate() {
+            let x = x0 + (c as f64 + 0.5) * cw;
+            let y = mt - 6.0;
+            let _ = writeln!(
+                s,
+                r#"<text x="{x:.1}" y="{y:.1}" transform="rotate(-60 {x:.1} {y:.1})">{}</text>"#,
+                esc(label)
+            );
+        }
+        for (r, row) in values.iter().enumerate() {
+            for (c, &v) in row.iter().enumerate() {
+                let (x, y) = (x0 + c as f64 * cw, mt + r as f64 * ch);
+                let (fill, text) = if v.is_finite() {
+                    let t = v.clamp(0.0, 1.0);
+                    let mix = |a: f64, b: f64| (a + (b - a) * t).round() as u8;
+                    (format!("#{:02x}{:02x}{:02x}", mix(255.0, 31.0), mix(255.0, 119.0), mix(255.0, 180.0)), format!("{v:.2}"))
+                } else {
+                    ("#ddd".to_string(), String::new())
+                };
+                let ink = if v.is_finite() && v > 0.55 { "white" } else { "black" };
+                let _ = writeln!(
+                    s,
+                    r#"<rect x="{x:.1}" y="{y:.1}" width="{cw}" height="{ch}" fill="{fill}" stroke="white"/><text x="{:.1}" y="{:.1}" text-anchor="middle" fill="{ink}">{text}</text>"#,
+                    x + cw / 2.0,
+                    y + ch / 2.0 + 4.0
+                );
+            }
         }
     }
     s.push_str("</svg>\n");
@@ -353,6 +417,21 @@ mod tests {
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
         assert!(svg.contains("a&lt;b"));
         assert!(svg.contains("M70.0,") && !svg.contains("NaN"));
+    }
+
+    #[test]
+    fn heat_grid_is_well_formed_with_one_cell_per_value() {
+        let g = heat_grid(
+            "t",
+            &["a".into(), "b<".into()],
+            &["x".into(), "y".into(), "z".into()],
+            &[("c1".into(), vec![vec![0.0, 0.5, 1.0], vec![f64::NAN, 0.25, 0.75]]), ("fp".into(), vec![vec![1.0; 3]; 2])],
+        );
+        assert!(g.starts_with("<svg") && g.trim_end().ends_with("</svg>"));
+        assert_eq!(g.matches("<rect x=").count(), 12, "2 panels x 2 rows x 3 columns");
+        assert!(g.contains("b&lt;") && g.contains(">0.50<") && g.contains("fill=\"#ddd\""));
+        assert!(g.contains("fill=\"#1f77b4\""), "1.0 is the full blue");
+        assert!(!g.contains("NaN"));
     }
 
     #[test]

@@ -336,6 +336,23 @@ pub fn world_conditions() -> Vec<(String, Realism)> {
     out
 }
 
+/// The `world` table's success rates as a grid: rows the families, columns the conditions
+/// ([`world_conditions`]), one panel per controller (the paper's controller 1, fieldpilot's
+/// method), from `scr` in the order [`cells`] makes them; `None` when the table was restricted
+/// (`--env`, `--controller`) and the cells no longer fill the grid.
+#[allow(clippy::type_complexity)]
+pub fn world_grid(scr: &[f64]) -> Option<(Vec<String>, Vec<String>, Vec<(String, Vec<Vec<f64>>)>)> {
+    let families: Vec<String> = Family::defaults().iter().map(|f| f.label()).collect();
+    let conditions: Vec<String> = world_conditions().into_iter().map(|(l, _)| l).collect();
+    let (nf, nc) = (families.len(), conditions.len());
+    if scr.len() != nf * nc * 2 {
+        return None;
+    }
+    let panel = |k: usize| (0..nf).map(|f| (0..nc).map(|c| scr[(f * nc + c) * 2 + k]).collect()).collect();
+    let panels = vec![("controller 1 (the paper)".to_string(), panel(0)), ("fieldpilot".to_string(), panel(1))];
+    Some((families, conditions, panels))
+}
+
 /// The cells of the `files` table: each controller (default: the paper's controller 1 and
 /// fieldpilot's method) on the world files `files`, in `realism`.
 pub fn files_cells(

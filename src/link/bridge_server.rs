@@ -227,8 +227,18 @@ const TICK: Duration = Duration::from_millis(50);
 const REOPEN_FIRST: Duration = Duration::from_millis(500);
 const REOPEN_MAX: Duration = Duration::from_secs(8);
 
-/// Runs one bridge over `link` until `stop` is set. `on_link` is told each time the link is
-/// up: "local ADDR" for UDP, "connected" (or "connected again") for a stream.
+/// What a bridge's shell tells its caller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShellEvent<'a> {
+    /// The link is up: "local ADDR" for UDP, "connected" (or "connected again") for a stream.
+    Link(&'a str),
+    /// A line for the operator from the bridge ([`Bridge::take_notes`]): the settings it chose
+    /// for the autopilot it found, and why.
+    Note(&'a str),
+}
+
+/// Runs one bridge over `link` until `stop` is set, telling `on_event` when the link is up
+/// and what the bridge has to say to its operator ([`ShellEvent`]).
 ///
 /// A stream link (TCP, serial) that closes or cannot be opened is reopened with back-off
 /// (0.5 s doubling to 8 s), each attempt reported as a warning; the bridge keeps ticking
@@ -241,18 +251,18 @@ pub async fn run_bridge(
     bridge: Bridge,
     link: LinkOptions,
     stop: Arc<AtomicBool>,
-    on_link: impl FnMut(&str),
+    on_event: impl FnMut(ShellEvent<'_>),
 ) -> std::io::Result<BridgeSummary> {
     let mut bridge = bridge;
     let ids = (link.system_id, link.component_id);
     let tlog = Tlog::open(link.tlog.as_deref())?;
     let changed = ChangedParams::open(link.state_file.clone(), &mut bridge);
     match link.endpoint {
-        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, changed, stop, on_link).await,
-        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, changed, stop, on_link).await,
+        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, changed, stop, on_event).await,
+        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, changed, stop, on_event).await,
         Endpoint::Out(a) => {
             let bind = SocketAddr::new(if a.ip().is_loopback() { a.ip() } else { [0, 0, 0, 0].into() }, 0);
-            run_bridge_udp(bridge, bind, Some(a), ids, tlog, changed, stop, on_link).await
+            run_bridge_udp(bridge, bind, Some(a), ids, tlog, changed, stop, on_event).await
         }
     }
 }
@@ -267,7 +277,7 @@ async fn run_bridge_udp(
     mut tlog: Tlog,
     mut changed: ChangedParams,
     stop: Arc<AtomicBool>,
-    mut on_link: impl FnMut(&str),
+    mut on_event: impl FnMut(ShellEvent<'_>),
 ) -> std::io::Result<BridgeSummary> {
     let mut peer = out_to;
     let sock = UdpSocket::bind(bind).await?;
@@ -275,7 +285,7 @@ async fn run_bridge_udp(
     // `try_send_to` says WouldBlock, and the first tick's heartbeat and requests were
     // dropped, so an autopilot on udpout heard the bridge only at its next heartbeat, 1 s on.
     sock.writable().await?;
-    on_link(&format!("local {}", sock.local_addr()?));
+    on_event(ShellEvent::Link(&format!("local {}", sock.local_addr()?)));
     let start = Instant::now();
     let mut summary = BridgeSummary::default();
     let mut buf = vec![0u8; 65536];
@@ -310,6 +320,9 @@ async fn run_bridge_udp(
         let now = Instant::now();
         if now >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
+            for note in bridge.take_notes() {
+                on_event(ShellEvent::Note(&note));
+            }
             send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
             changed.update(&bridge);
             next_tick = now + TICK;
@@ -411,7 +424,7 @@ async fn run_bridge_stream(
     mut tlog: Tlog,
     mut changed: ChangedParams,
     stop: Arc<AtomicBool>,
-    mut on_link: impl FnMut(&str),
+    mut on_event: impl FnMut(ShellEvent<'_>),
 ) -> std::io::Result<BridgeSummary> {
     let start = Instant::now();
     let mut summary = BridgeSummary::default();
@@ -430,7 +443,7 @@ async fn run_bridge_stream(
                     if failures > 0 || summary.reconnects > 0 {
                         tracing::info!(target: "fieldpilot::link", "{url}: link open again");
                     }
-                    on_link(if summary.reconnects == 0 { "connected" } else { "connected again" });
+                    on_event(ShellEvent::Link(if summary.reconnects == 0 { "connected" } else { "connected again" }));
                     stream = Some(s);
                     failures = 0;
                     backoff = REOPEN_FIRST;
@@ -449,6 +462,9 @@ async fn run_bridge_stream(
         }
         if Instant::now() >= next_tick {
             bridge.tick(start.elapsed().as_secs_f64(), &mut out);
+            for note in bridge.take_notes() {
+                on_event(ShellEvent::Note(&note));
+            }
             changed.update(&bridge);
             next_tick = Instant::now() + TICK;
         } else if let Some(s) = stream.as_mut() {

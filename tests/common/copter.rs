@@ -139,6 +139,15 @@ impl FakeCopter {
                 self.last_hb_s = f64::NEG_INFINITY;
                 m::MavResult::MAV_RESULT_ACCEPTED
             }
+            // ... and AUTOPILOT_VERSION, before its ACK (GCS_Common.cpp send_autopilot_version).
+            C::MAV_CMD_REQUEST_MESSAGE if c.param1 as u32 == ids::AUTOPILOT_VERSION => {
+                out.push(Msg::Std(m::MavMessage::AUTOPILOT_VERSION(m::AUTOPILOT_VERSION_DATA {
+                    flight_sw_version: 0x0407_00ff,
+                    capabilities: m::MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                    ..Default::default()
+                })));
+                m::MavResult::MAV_RESULT_ACCEPTED
+            }
             _ => m::MavResult::MAV_RESULT_UNSUPPORTED,
         };
         if self.foreign_acks {
@@ -166,6 +175,11 @@ impl FakeCopter {
                     "GUID_OPTIONS" => self.guid_options,
                     "GUID_TIMEOUT" => self.guid_timeout_s,
                     "MOT_THST_HOVER" => self.hover as f32,
+                    // The defaults: AC_WPNav.h WPNAV_ACCELERATION (cm/s²), AC_PosControl.h
+                    // POSCONTROL_JERK_NE_MSSS (m/s³), AC_WPNav.cpp WPNAV_WP_RADIUS_CM (cm).
+                    "WPNAV_ACCEL" => 250.0,
+                    "PSC_JERK_XY" => 5.0,
+                    "WPNAV_RADIUS" => 200.0,
                     _ => return,
                 };
                 out.push(Msg::Std(m::MavMessage::PARAM_VALUE(m::PARAM_VALUE_DATA {
