@@ -297,7 +297,7 @@ fn regress_14_8_an_ack_addressed_to_another_client_is_not_taken_as_the_bridges()
         })
         .collect();
     let want: Vec<u32> = fieldpilot::bridge::profile::Profile::ArduPilot
-        .streams(ids::OBSTACLE_DISTANCE_3D)
+        .streams(Some(ids::OBSTACLE_DISTANCE_3D))
         .into_iter()
         .map(|(id, _)| id)
         .collect();

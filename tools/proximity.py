@@ -13,11 +13,25 @@ vehicle's system (158, MAV_COMP_ID_PERIPHERAL by default), what a real companion
   = nothing in that sector, as the MAVLink spec says), at 10 Hz: it keeps proximity fresh when
   nothing is in range, and ArduPilot's proximity library (PRX1_TYPE = 2) reads it too.
 
-Usage (ArduCopter started with `--serial2 udpclient:127.0.0.1:14560`, the bridge on
-`udpin:0.0.0.0:14540`):
+Over UDP (ArduCopter started with `--serial2 udpclient:127.0.0.1:14560`, the bridge on
+`udpin:0.0.0.0:14540`), publishing straight to the bridge:
 
     python3 tools/proximity.py --autopilot udpin:127.0.0.1:14560 \\
         --to udpout:127.0.0.1:14540 --cylinder 2.0,0.05,0.15
+
+Over TCP (ArduCopter SITL's default serial ports: SERIAL0 tcp:5760, SERIAL1 5762, SERIAL2
+5763, plus 10 per `-I` instance), publishing on the autopilot's own link (`--to same`): ArduPilot
+forwards a message without a target system to every other link it has heard from
+(`libraries/GCS_MAVLink/MAVLink_routing.cpp`, rule 2a), so the bridge on SERIAL0 receives it as
+component 158 of system 1. A SITL serial port takes one TCP client: the sensor needs a port of
+its own.
+
+    arducopter --model x --defaults fp.parm -w ...          # SERIAL0..2 listen on 5760, 5762, 5763
+    fieldpilot bridge --autopilot tcpout:127.0.0.1:5760 --proximity-compid 158 --goto 4,0,-2.5
+    python3 tools/proximity.py --autopilot tcp:127.0.0.1:5762 --to same --cylinder 2.0,0.05,0.15
+
+PX4 SITL has no TCP MAVLink link: use its UDP ports (the payload link 14280 -> 14030 for this
+tool's state, the onboard link 14580 -> 14540 for the bridge).
 
 `--cylinder N,E,RADIUS` (metres, the autopilot's local NED frame) may be repeated.
 """
@@ -99,7 +113,9 @@ def scan(p, yaw, cylinders, min_cm, max_cm):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--autopilot", required=True, help="pymavlink URL of the autopilot link to read the state from")
-    ap.add_argument("--to", required=True, help="pymavlink URL to publish to (the bridge's link, or the autopilot's)")
+    ap.add_argument("--to", required=True,
+                    help="pymavlink URL to publish to (the bridge's link), or `same`: on the autopilot link, "
+                         "which ArduPilot routes to its other links")
     ap.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (the autopilot's)")
     ap.add_argument("--compid", type=int, default=158, help="this sensor's component id")
     ap.add_argument("--cylinder", action="append", default=[], help="N,E,RADIUS in metres (local NED); repeatable")
@@ -117,8 +133,13 @@ def main(argv=None):
         if not (r > 0 and all(math.isfinite(v) for v in (n, e, r))):
             ap.error(f"--cylinder {c!r}: a finite position and a positive radius")
         cylinders.append((n, e, r))
-    src = mavutil.mavlink_connection(args.autopilot, source_system=255, source_component=args.compid)
-    dst = mavutil.mavlink_connection(args.to, source_system=args.sysid, source_component=args.compid)
+    if args.to == "same":
+        # One link both ways, everything sent as the sensor component of the vehicle's system.
+        src = mavutil.mavlink_connection(args.autopilot, source_system=args.sysid, source_component=args.compid)
+        dst = src
+    else:
+        src = mavutil.mavlink_connection(args.autopilot, source_system=255, source_component=args.compid)
+        dst = mavutil.mavlink_connection(args.to, source_system=args.sysid, source_component=args.compid)
     start = time.time()
     asked = 0.0
     q = None

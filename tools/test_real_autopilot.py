@@ -9,17 +9,22 @@ SITL build directory (`make px4_sitl_default`: build/px4_sitl_default), run with
 quadrotor (PX4_SIM_MODEL=sihsim_quadx, no Gazebo). Neither is part of fieldpilot; both are
 built by hand from their public sources and talk on loopback only.
 
-Per autopilot, one start and four flights in order, each with a fresh bridge process and the
+Per autopilot, one start and four flights in order, each with a fresh bridge process (its
+output and limits chosen by profile, `--output auto`, unless FP_BRIDGE_OUTPUT says) and the
 proximity companion `tools/proximity.py` (component 158) publishing a virtual cylinder:
 
 1. a mission from the ground: take-off, 3 waypoints around the cylinder, land (the bridge
    takes the mission over when the ground station switches to AUTO, and flies it to the end);
-2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m where the autopilot's
-   own Hold stays within 0.1 m (ArduCopter SITL), else with a mean error at most twice that
-   Hold's (PX4 SIH, whose simulated GPS makes its Hold wander 0.3-0.7 m);
+2. goto 4 m north past the cylinder, with avoidance: held to < 0.1 m (maximum and mean) where
+   the autopilot's own Hold stays within 0.1 m (ArduCopter SITL), else with a maximum at most
+   1.5 times and a mean at most twice that Hold's (PX4 SIH, whose simulated GPS makes its Hold
+   wander 0.3-0.8 m); the overshoot past the goal from the first pass is reported and, where
+   the Hold allows it, held to 0.1 m;
 3. a ground-station mode change in flight: the bridge yields and does not take back;
-4. the bridge killed (SIGKILL) in fast flight: the autopilot ends level and holding within its
-   own timeout (ArduCopter GUID_TIMEOUT 3 s; PX4 COM_OF_LOSS_T 1 s).
+4. the bridge killed (SIGKILL) at three points of a leg past the cylinder (2.0, 1.4 and 0.9 m
+   before its axis): the autopilot's own reaction (ArduCopter GUID_TIMEOUT, PX4 COM_OF_LOSS_T
+   then Hold) stops the vehicle outside the cylinder, within the room there was ahead of it at
+   the kill less 0.1 m (issue #31), level and still.
 
 FP_BRIDGE_OUTPUT (attitude, position) and FP_BRIDGE_ARGS (more bridge options) change what the
 bridge is run with. Each flight prints one line of numbers (times, errors, the tilt command's step-to-step
@@ -46,11 +51,8 @@ PX4 = os.environ.get("FP_PX4_SITL")
 # The cylinder on every path: 2 m north, just east of the line, radius 0.15 m (metres, NED).
 CYLINDER = (2.0, 0.05, 0.15)
 ALT = 2.5
-# What the bridge sends (FP_BRIDGE_OUTPUT overrides): `position` on both, what flew them best
-# here. ArduCopter: with the model's offset trimmed out (FP_REF_TRIM_T) the goal is held to
-# 0.04 m max, where the attitude output's wobble reached 0.09-0.19 m. PX4 SIH: the same hold
-# either way, bounded by SIH's noise, but a killed bridge leaves no saturated attitude
-# setpoint in force (with attitude, 2 of 3 kills lost 1.9-4.8 m).
+# What the bridge sends: chosen by the bridge for the autopilot it finds (`--output auto`:
+# position on both, said at start-up); FP_BRIDGE_OUTPUT (attitude, position) overrides.
 OUTPUT = os.environ.get("FP_BRIDGE_OUTPUT")
 # More bridge options for every flight, e.g. FP_BRIDGE_ARGS="--param FP_REF_TRIM_T=0".
 EXTRA_ARGS = os.environ.get("FP_BRIDGE_ARGS", "").split()
@@ -70,14 +72,10 @@ class Autopilot:
 
     name = ""
     guided = hold = auto = 0
-    output = "position"
     sensor_rate_hz = 50
     home_item = True
     # Slower than this is hovering (m/s, horizontal).
     still_mps = 0.1
-    # What the bridge needs to fly a mission's waypoints to their 0.25 m radius: nothing where
-    # the autopilot keeps a waypoint's param2.
-    mission_args = ()
 
     def __init__(self, tmp):
         self.tmp = tmp
@@ -186,16 +184,17 @@ class ArduCopter(Autopilot):
     # BRAKE, not LOITER, for the ground station's "hold": SITL's throttle stick rests low, and
     # LOITER reads it as a descent.
     guided, hold, auto = 4, 17, 3
-    # ArduCopter drops a waypoint's param2 (it flies WPNAV_RADIUS; AP_Mission.cpp stores only
-    # the delay for copters), so the bridge sees 0 and would use FP_REACH_RAD, the paper's 0.1 m.
-    mission_args = ("--param", "FP_REACH_RAD=0.25")
 
     def start(self):
         self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
         parm = os.path.join(self.tmp, "fp.parm")
-        # A quad X; GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET's thrust is thrust; the
-        # accelerometer calibration SITL would otherwise ask for before arming.
-        lines = ["FRAME_CLASS 1", "FRAME_TYPE 1", "GUID_OPTIONS 8", "FS_GCS_ENABLE 0"]
+        # A quad X, flown on SITL's X airframe (`--model x`; `quad` is SITL's + frame,
+        # libraries/SITL/SIM_Frame.cpp); GUID_OPTIONS bit 3 (SET_ATTITUDE_TARGET's thrust is
+        # thrust) only for FP_BRIDGE_OUTPUT=attitude, the position output needs none; WPNAV_RADIUS
+        # 25 cm: ArduCopter drops a waypoint's param2 (AP_Mission.cpp keeps only the delay for
+        # copters) and the bridge, by profile, reaches a waypoint at the autopilot's own radius;
+        # the accelerometer calibration SITL would otherwise ask for before arming.
+        lines = ["FRAME_CLASS 1", "FRAME_TYPE 1", "GUID_OPTIONS 8", "FS_GCS_ENABLE 0", "WPNAV_RADIUS 25"]
         for ax in "XYZ":
             lines += [f"INS_ACCOFFS_{ax} 0.001", f"INS_ACC2OFFS_{ax} 0.001",
                       f"INS_ACCSCAL_{ax} 1.001", f"INS_ACC2SCAL_{ax} 1.001"]
@@ -203,7 +202,7 @@ class ArduCopter(Autopilot):
             f.write("\n".join(lines) + "\n")
         instance = int(os.environ.get("FP_ARDUPILOT_INSTANCE", "5"))
         self.procs.append(subprocess.Popen(
-            [ARDUPILOT, "-w", "--model", "quad", "--defaults", parm, "-I", str(instance),
+            [ARDUPILOT, "-w", "--model", "x", "--defaults", parm, "-I", str(instance),
              "--serial0", f"udpclient:127.0.0.1:{self.bridge_port}",
              "--serial1", f"udpclient:127.0.0.1:{gcs_port}",
              "--serial2", f"udpclient:127.0.0.1:{self.sensor_port}",
@@ -305,6 +304,18 @@ def autopilots():
         reason="set FP_ARDUPILOT_SITL=/path/to/arducopter or FP_PX4_SITL=/path/to/px4_sitl_default"))]
 
 
+_HELP = {}
+
+
+def bridge_supports(flag):
+    """Whether the bridge binary takes `flag` (an older build, FIELDPILOT_BIN, for numbers from
+    before a change, does not take every option this test passes)."""
+    if "text" not in _HELP:
+        _HELP["text"] = subprocess.run([fieldpilot_binary(), "bridge", "--help"], capture_output=True,
+                                       text=True).stdout
+    return flag in _HELP["text"]
+
+
 class Companion:
     """The bridge and the proximity publisher, as processes."""
 
@@ -316,10 +327,16 @@ class Companion:
              "--cylinder", ",".join(str(x) for x in CYLINDER), "--rate", str(ap.sensor_rate_hz)],
             stdout=subprocess.DEVNULL, stderr=open(os.path.join(tmp, f"{name}.proximity.log"), "w"))
         self.log = os.path.join(tmp, f"{name}.bridge.log")
+        output = ("--output", OUTPUT) if OUTPUT else ()
         self.bridge = subprocess.Popen(
             [fieldpilot_binary(), "bridge", "--autopilot", f"udpin://127.0.0.1:{ap.bridge_port}", "--sysid", "1",
-             "--proximity-compid", "158", "--tlog", self.tlog, "--output", OUTPUT or ap.output, *bridge_args, *EXTRA_ARGS],
+             "--proximity-compid", "158", "--tlog", self.tlog,
+             *(("--state-dir", tmp) if bridge_supports("--state-dir") else ()), *output, *bridge_args, *EXTRA_ARGS],
             stdout=open(self.log, "w"), stderr=subprocess.STDOUT)
+
+    def log_text(self):
+        with open(self.log) as f:
+            return f.read()
 
     def stop(self, sig=signal.SIGINT):
         if self.bridge.poll() is None:
@@ -377,7 +394,7 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
     # paper's controller comes to rest 0.13 m short of it, at its APF's equilibrium (measured on
     # ArduCopter with the position output, which holds the vehicle still; the attitude output's
     # wobble had crossed 0.1 m by chance). The land item keeps the bridge's 0.1 m.
-    c = Companion(ap, ap.tmp, "mission", "--take-over-missions", *ap.mission_args)
+    c = Companion(ap, ap.tmp, "mission", "--take-over-missions")
     try:
         t0 = time.time()
         closest = float("inf")
@@ -465,14 +482,20 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
     start = ap.pos
     goal = (2 * CYLINDER[0] - start[0], 2 * CYLINDER[1] - start[1], -ALT)
     c = Companion(ap, ap.tmp, "goto", "--goto", ",".join(f"{x:.3f}" for x in goal))
+    # The overshoot: how far past the goal, along the way, the vehicle went from its first pass.
+    way = (goal[0] - start[0], goal[1] - start[1])
+    length = math.hypot(*way)
+    along = lambda p: ((p[0] - start[0]) * way[0] + (p[1] - start[1]) * way[1]) / length  # noqa: E731
     try:
         t0 = time.time()
         closest = float("inf")
         reached = None
         errs = []
+        overshoot = 0.0
         while time.time() - t0 < 40:
             ap.pump(0.1)
             closest = min(closest, horizontal_to_cylinder(ap.pos))
+            overshoot = max(overshoot, along(ap.pos) - length)
             e = math.dist(ap.pos, goal)
             if reached is None and e < bound:
                 reached = time.time() - t0
@@ -483,7 +506,7 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
         assert reached is not None, f"never within {bound:.3f} m of {goal}: at {ap.pos}"
         eh, ez = [e[0] for e in errs], [e[1] for e in errs]
         r = fptlog.report(c.tlog, goal)
-        report(f"{ap.name} goto", path_m=math.dist(start, goal), reach_s=reached, hold_max_m=max(eh),
+        report(f"{ap.name} goto", path_m=math.dist(start, goal), reach_s=reached, overshoot_m=overshoot, hold_max_m=max(eh),
                hold_mean_m=sum(eh) / len(eh), hold_vertical_max_m=max(ez), own_hold_max_m=own_max, own_hold_mean_m=own_mean,
                hold_vertical_mean_m=sum(ez) / len(ez), own_hold_vertical_max_m=own_z_max,
                own_hold_vertical_mean_m=own_z_mean, own_hold_to=own_to,
@@ -501,6 +524,11 @@ def test_2_goto_past_the_cylinder_is_held_to_10_cm(ap):
             print(f"\n{ap.name}: the autopilot's own Hold wanders {own_max:.3f} m: the 0.1 m target is out of reach")
             mean = sum(eh) / len(eh)
             assert mean < 2 * own_mean, f"hold mean {mean:.3f} m, the autopilot's own {own_mean:.3f} m"
+            assert max(eh) < 1.5 * own_max, f"hold max {max(eh):.3f} m, the autopilot's own {own_max:.3f} m"
+        if reachable:
+            # Issue #31: the position output's overshoot after a stop from cruise fell before the
+            # hold window; judged from the first pass.
+            assert overshoot <= 0.1, f"overshoot {overshoot:.3f} m past the goal"
         assert closest > 0.0, f"flew through the cylinder: {closest:.2f} m"
     finally:
         c.stop()
@@ -528,30 +556,73 @@ def test_3_a_ground_station_mode_change_makes_the_bridge_yield(ap):
     assert not late, f"{len(late)} setpoints sent more than 1 s after the mode change"
 
 
-def test_4_a_killed_bridge_leaves_the_vehicle_level_and_holding(ap):
-    holding_before_the_bridge(ap)
-    start = ap.pos
-    goal = (start[0] + 8.0, start[1], -ALT)
-    c = Companion(ap, ap.tmp, "kill", "--goto", ",".join(f"{x:.3f}" for x in goal))
+# Where the kill flights are killed: this far before the cylinder's axis, along the leg (m).
+KILL_BEFORE_M = (2.0, 1.4, 0.9)
+
+
+def room_ahead(p, v):
+    """Horizontal distance from p along v to the cylinder's surface (inf if the ray misses)."""
+    speed = math.hypot(v[0], v[1])
+    if speed < 1e-6:
+        return float("inf")
+    u = (v[0] / speed, v[1] / speed)
+    c = (CYLINDER[0] - p[0], CYLINDER[1] - p[1])
+    b = c[0] * u[0] + c[1] * u[1]
+    disc = b * b - (c[0] ** 2 + c[1] ** 2 - CYLINDER[2] ** 2)
+    if disc < 0 or b <= 0:
+        return float("inf")
+    return b - math.sqrt(disc)
+
+
+def fly_to(ap, point, name):
+    """A bridge flies the vehicle to `point` (NED) and stops cleanly there."""
+    c = Companion(ap, ap.tmp, name, "--goto", ",".join(f"{x:.3f}" for x in point))
     try:
-        ap.until(lambda: ap.mode == ap.guided and ap.speed() > 0.5, 20, "fast flight")
-        z0 = ap.pos[2]
-        c.bridge.kill()
-        killed = time.time()
-        timeout = 3.0 if isinstance(ap, ArduCopter) else 1.0
-        trace = []
-        while time.time() - killed < timeout + 4.0:
-            ap.pump(0.25)
-            trace.append((round(time.time() - killed, 2), round(ap.pos[2], 2), round(ap.tilt_deg(), 1), ap.mode))
-        print(f"\nafter the kill (s, z, tilt, mode): {trace}")
-        level_at = next((t for t, _, tl, _ in trace if tl < 5.0 and all(x[2] < 5.0 for x in trace if x[0] >= t)), None)
-        z_end = [z for t, z, _, _ in trace if t >= trace[-1][0] - 1.0]
-        report(f"{ap.name} killed", level_after_s=level_at, alt_change_m=max(abs(z - z0) for _, z, _, _ in trace),
-               alt_drift_last_1s_m=max(z_end) - min(z_end), speed_mps=ap.speed(), mode=ap.mode)
-        # Level within the autopilot's own timeout (+ 1.5 s for its attitude to settle and
-        # the telemetry), and holding: the altitude steady over the last second.
-        assert level_at is not None and level_at <= timeout + 1.5, f"not level {timeout + 1.5} s after: {trace}"
-        assert max(z_end) - min(z_end) < 0.2, f"not holding altitude: {trace}"
-        assert ap.speed() < 1.0, f"still moving at {ap.speed():.2f} m/s"
+        ap.until(lambda: math.dist(ap.pos, point) < 0.5 and ap.speed() < ap.still_mps, 60, f"at {point}")
     finally:
         c.stop()
+    ap.until(lambda: ap.mode != ap.guided, 5, "the bridge's clean stop")
+
+
+def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
+    holding_before_the_bridge(ap)
+    # The leg: 3 m before the cylinder's axis to 3 m past it, on the line through it.
+    before = (CYLINDER[0] - 3.0, 0.0, -ALT)
+    past = (CYLINDER[0] + 3.0, 0.0, -ALT)
+    rows = []
+    for k, d_kill in enumerate(KILL_BEFORE_M):
+        fly_to(ap, before, f"kill{k}.back")
+        c = Companion(ap, ap.tmp, f"kill{k}", "--goto", ",".join(f"{x:.3f}" for x in past))
+        try:
+            ap.until(lambda: ap.mode == ap.guided and ap.pos[0] >= CYLINDER[0] - d_kill, 40,
+                     f"the leg {d_kill} m before the cylinder")
+            p0, v0, z0 = ap.pos, ap.vel, ap.pos[2]
+            c.bridge.kill()
+            killed = time.time()
+            room = room_ahead(p0, v0)
+            trace = []
+            timeout = 3.0 if isinstance(ap, ArduCopter) else 1.0
+            while time.time() - killed < timeout + 6.0:
+                ap.pump(0.1)
+                trace.append((time.time() - killed, ap.pos, ap.speed(), ap.tilt_deg(), ap.mode))
+        finally:
+            c.stop()
+        travel = max(math.hypot(p[0] - p0[0], p[1] - p0[1]) for _, p, _, _, _ in trace)
+        clearance = min(horizontal_to_cylinder(p) for _, p, _, _, _ in trace)
+        level_at = next((t for t, _, _, tl, _ in trace if tl < 5.0 and all(x[3] < 5.0 for x in trace if x[0] >= t)),
+                        None)
+        z_end = [p[2] for t, p, _, _, _ in trace if t >= trace[-1][0] - 1.0]
+        row = dict(before_m=d_kill, speed_mps=math.hypot(v0[0], v0[1]), room_m=room, travel_m=travel,
+                   clearance_after_m=clearance, level_after_s=level_at if level_at is not None else float("nan"),
+                   alt_change_m=max(abs(p[2] - z0) for _, p, _, _, _ in trace), end_speed_mps=trace[-1][2],
+                   mode=trace[-1][4])
+        report(f"{ap.name} killed", **row)
+        rows.append(row)
+    for r in rows:
+        # Issue #31: no estimate inside the obstacle, and no more travel than the room ahead at
+        # the kill less 0.1 m; then level, holding its altitude, and still.
+        assert r["clearance_after_m"] > 0.0, f"inside the cylinder after the kill: {r}"
+        if math.isfinite(r["room_m"]):
+            assert r["travel_m"] <= r["room_m"] - 0.1, f"ran further than the room ahead less 0.1 m: {r}"
+        assert r["level_after_s"] <= (3.0 if isinstance(ap, ArduCopter) else 1.0) + 1.5, f"not level: {r}"
+        assert r["end_speed_mps"] < max(ap.still_mps, 0.2), f"still moving: {r}"

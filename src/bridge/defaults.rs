@@ -136,7 +136,7 @@ impl Bridge {
     }
 
     /// A line for the operator (and the log).
-    fn note(&mut self, text: String) {
+    pub(super) fn note(&mut self, text: String) {
         tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
         self.notes.push(text);
     }

@@ -457,7 +457,15 @@ impl Bridge {
                     && !self.streams_todo.is_empty() =>
             {
                 let (id, hz) = self.streams_todo.remove(0);
-                if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
+                if a.result != m::MavResult::MAV_RESULT_ACCEPTED && id == self.cfg.obstacles.message_id() {
+                    // Not an autopilot that relays proximity (PX4 has no OBSTACLE_DISTANCE_3D
+                    // stream): the readings come from a sensor component, or not at all, and
+                    // the liveness rule says which.
+                    self.note(format!(
+                        "the autopilot does not stream message {id} ({:?}): proximity from a sensor component only",
+                        a.result
+                    ));
+                } else if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
                     let text = format!("fieldpilot: autopilot refused message {id} at {hz} Hz ({:?})", a.result);
                     tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
                     out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
@@ -590,7 +598,11 @@ impl Bridge {
         if !self.streams_requested {
             // The state closes a tick; the obstacles must come every tick too.
             self.streams_requested = true;
-            self.streams_todo = self.cmd.profile.streams(self.cfg.obstacles.message_id());
+            // The proximity message is asked of the autopilot only when it may be the one
+            // that sends it (FP_PRX_COMP 0 or 1): a sensor companion's never passes through
+            // the autopilot's streams (PX4 refused 11037 at every start, issue #31).
+            let from_autopilot = matches!(self.cfg.proximity_component, 0 | 1);
+            self.streams_todo = self.cmd.profile.streams(from_autopilot.then(|| self.cfg.obstacles.message_id()));
         }
         if let Some(&(id, hz)) = self.streams_todo.first() {
             out.push(self.cmd.set_interval(id, hz));

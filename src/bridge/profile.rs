@@ -206,10 +206,11 @@ impl Profile {
     /// The streams the bridge asks for, with their rates (Hz), in order: what closes a control
     /// tick first (the state at the control rate, and on PX4 the proximity message the
     /// autopilot relays), then what the mission and the safety rules read.
-    /// `obstacles` is the proximity message read ([`super::ObstacleSource::message_id`]).
-    pub fn streams(self, obstacles: u32) -> Vec<(u32, f32)> {
+    /// `obstacles` is the proximity message read ([`super::ObstacleSource::message_id`]) when
+    /// the autopilot may be what sends it (`None`: a sensor component does).
+    pub fn streams(self, obstacles: Option<u32>) -> Vec<(u32, f32)> {
         match self {
-            Self::Px4 => vec![(ids::ODOMETRY, 50.0), (obstacles, 50.0)],
+            Self::Px4 => std::iter::once((ids::ODOMETRY, 50.0)).chain(obstacles.map(|id| (id, 50.0))).collect(),
             // ArduPilot streams nothing of this by default and has no ODOMETRY stream; it
             // consumes proximity, it does not send it (a sensor component does).
             Self::ArduPilot => vec![
@@ -347,7 +348,8 @@ mod tests {
         assert_eq!(p.set_mode_params(FlightMode::Offboard), Some([1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
         assert_eq!(p.set_mode_params(FlightMode::Hold), Some([1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0]));
         assert_eq!(p.mode_name(p.mode_of(Px4Mode::Loiter.custom_mode())), "Hold");
-        assert_eq!(p.streams(ids::OBSTACLE_DISTANCE), vec![(331, 50.0), (330, 50.0)]);
+        assert_eq!(p.streams(Some(ids::OBSTACLE_DISTANCE)), vec![(331, 50.0), (330, 50.0)]);
+        assert_eq!(p.streams(None), vec![(331, 50.0)], "a sensor companion's proximity is not asked of PX4");
         assert_eq!(p.first_item(), 0);
     }
 
@@ -367,7 +369,7 @@ mod tests {
         assert_eq!(p.mode_of(0).kind, FlightMode::Other, "STABILIZE");
         assert_eq!(p.mode_name(p.mode_of(17)), "BRAKE");
         // No ODOMETRY (ArduPilot refuses its interval); the state and what missions need.
-        let s: Vec<u32> = p.streams(ids::OBSTACLE_DISTANCE_3D).iter().map(|x| x.0).collect();
+        let s: Vec<u32> = p.streams(Some(ids::OBSTACLE_DISTANCE_3D)).iter().map(|x| x.0).collect();
         assert_eq!(s, vec![31, 32, 245, 42, 242]);
         assert_eq!(p.first_item(), 1, "item 0 is home");
         let c = Commander { target_system: 1, profile: p };
