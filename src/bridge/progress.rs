@@ -26,7 +26,15 @@ pub(super) struct Progress {
     said: bool,
     /// The bridge gave up on this goal (`FP_STALL_HOLD_T`) and handed the vehicle back.
     pub(super) gave_up: bool,
+    /// The vehicle (or, with the position output, the model it tracks) has been within
+    /// [`ARRIVED_M`] of this goal: holding it is not a stall, whatever the estimate's wander
+    /// (issue #31: PX4 SIH's GPS noise set off "no progress" 0.2 m from the goal).
+    arrived: bool,
 }
+
+/// Within this distance of the goal the vehicle is arriving, not stalled (m): fieldpilot's
+/// `near_goal_m`, the same rule as its escapes' arrival memory.
+pub(super) const ARRIVED_M: f64 = 0.5;
 
 impl Progress {
     /// Seconds without progress at autopilot time `now_ms`.
@@ -43,7 +51,13 @@ impl Bridge {
         if self.progress.goal != Some(*goal) {
             self.progress = Progress { goal: Some(*goal), ..Progress::default() };
         }
+        let near = self.cfg.apf.fieldpilot.map_or(ARRIVED_M, |f| f.near_goal_m);
+        let model_d = self.reference.position().map_or(f64::INFINITY, |m| (m - goal).norm());
         let p = &mut self.progress;
+        p.arrived |= d.min(model_d) <= near;
+        if p.arrived {
+            return;
+        }
         match p.best {
             Some((best, _)) if d >= best - PROGRESS_M => {}
             _ => {
@@ -61,8 +75,11 @@ impl Bridge {
         let stalled = p.stalled_s(boot_ms);
         if self.cfg.stall_t_s > 0.0 && stalled >= self.cfg.stall_t_s && !p.said {
             p.said = true;
-            let what = if self.cfg.apf.fieldpilot.is_some() {
+            let escaping = self.ctrl.last_output().and_then(|o| o.shape).is_some_and(|s| s.escaping);
+            let what = if escaping {
                 "escaping to the freer side"
+            } else if self.cfg.apf.fieldpilot.is_some() {
+                "the controller does not escape (what it flies has not stalled)"
             } else {
                 "the paper's controller does not escape (FP_VARIANT 4 does)"
             };

@@ -139,6 +139,13 @@ impl Reference {
         self.still_s = 0.0;
     }
 
+    /// Where the model the vehicle tracks is now (what the last setpoint was taken from, less
+    /// the trim), when it is flying.
+    pub(super) fn position(&self) -> Option<Vec3> {
+        self.model_state?;
+        self.played().map(|s| s.position_m)
+    }
+
     /// The trim now added to the model's position (m).
     #[cfg(test)]
     pub(super) fn trim(&self) -> Vec3 {

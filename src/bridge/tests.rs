@@ -477,3 +477,34 @@ fn no_progress_for_fp_stall_t_is_said_and_after_fp_stall_hold_t_the_vehicle_is_h
     assert!((5000..=5100).contains(&held), "held at {held} ms");
     assert!(status_stalled >= 2.0, "FIELDPILOT_APF_STATUS.stalled_time {status_stalled}");
 }
+
+#[test]
+fn regress_31_6_a_vehicle_holding_near_its_goal_is_not_stalled_whatever_its_estimate_does() {
+    // PX4 SIH: the estimate wanders 0.3-0.8 m about a held goal; the bridge said "no progress
+    // ... escaping" 0.2 m from it and, after FP_STALL_HOLD_T, would have handed the vehicle back.
+    let mut c = params::assign(&BridgeConfig::new(1), "FP_VARIANT=4").unwrap();
+    c.stall_hold_t_s = 5.0;
+    let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
+    let mut out = Vec::new();
+    b.handle(&hb(6, true), 1, 1, 0.0, &mut out);
+    // The vehicle sits 0.3 m from the goal, never closer: arrived, not stalled.
+    b.set_goal(Vec3::new(0.0, 0.3, 2.5), 0.0, &mut out);
+    for k in 1..=400u32 {
+        let (t_ms, now_s) = (20 * k, 0.02 * f64::from(k));
+        if k % 50 == 0 {
+            b.handle(&hb(6, true), 1, 1, now_s, &mut out);
+        }
+        b.handle(&scan_msg(), 1, 1, now_s, &mut out);
+        b.handle(&odometry(t_ms, -2.5), 1, 1, now_s, &mut out);
+        b.tick(now_s, &mut out);
+    }
+    let texts: Vec<String> = out
+        .iter()
+        .filter_map(|m| match m {
+            Msg::Std(m::MavMessage::STATUSTEXT(t)) => t.text.to_str().ok().map(str::to_owned),
+            _ => None,
+        })
+        .collect();
+    assert!(!texts.iter().any(|t| t.contains("no progress")), "{texts:?}");
+    assert_ne!(b.state(), State::HandingBack);
+}
