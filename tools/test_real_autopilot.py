@@ -602,19 +602,30 @@ def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
             room = room_ahead(p0, v0)
             trace = []
             timeout = 3.0 if isinstance(ap, ArduCopter) else 1.0
+            ap.stream(85, 10)  # POSITION_TARGET_LOCAL_NED: where the autopilot's reaction goes
             while time.time() - killed < timeout + 6.0:
                 ap.pump(0.1)
-                trace.append((time.time() - killed, ap.pos, ap.speed(), ap.tilt_deg(), ap.mode))
+                trace.append((time.time() - killed, ap.pos, ap.speed(), ap.tilt_deg(), ap.mode, ap.target))
         finally:
             c.stop()
-        travel = max(math.hypot(p[0] - p0[0], p[1] - p0[1]) for _, p, _, _, _ in trace)
-        clearance = min(horizontal_to_cylinder(p) for _, p, _, _, _ in trace)
-        level_at = next((t for t, _, _, tl, _ in trace if tl < 5.0 and all(x[3] < 5.0 for x in trace if x[0] >= t)),
+        print(f"\nafter the kill at {p0[0]:.2f}, {p0[1]:.2f} (s: north east speed mode | target): " + "; ".join(
+            f"{t:.1f}: {p[0]:.2f} {p[1]:.2f} {v:.2f} {m} | {tg[0]:.2f} {tg[1]:.2f}" if tg else f"{t:.1f}: {p[0]:.2f} {p[1]:.2f} {v:.2f} {m}"
+            for t, p, v, _, m, tg in trace[::5]))
+        travel = max(math.hypot(p[0] - p0[0], p[1] - p0[1]) for _, p, _, _, _, _ in trace)
+        clearance = min(horizontal_to_cylinder(p) for _, p, _, _, _, _ in trace)
+        level_at = next((t for t, _, _, tl, _, _ in trace if tl < 5.0 and all(x[3] < 5.0 for x in trace if x[0] >= t)),
                         None)
-        z_end = [p[2] for t, p, _, _, _ in trace if t >= trace[-1][0] - 1.0]
+        # Where the autopilot's own reaction meant to stop (its last POSITION_TARGET_LOCAL_NED):
+        # what the bridge's speed bound decides; the estimate may wander from it as the
+        # autopilot's own hold does.
+        targets = [tg for _, _, _, _, _, tg in trace if tg]
+        stop_at = targets[-1] if targets else None
+        stop_travel = math.hypot(stop_at[0] - p0[0], stop_at[1] - p0[1]) if stop_at else float("nan")
         row = dict(before_m=d_kill, speed_mps=math.hypot(v0[0], v0[1]), room_m=room, travel_m=travel,
+                   stop_point_travel_m=stop_travel,
+                   stop_point_clearance_m=horizontal_to_cylinder(stop_at) if stop_at else float("nan"),
                    clearance_after_m=clearance, level_after_s=level_at if level_at is not None else float("nan"),
-                   alt_change_m=max(abs(p[2] - z0) for _, p, _, _, _ in trace), end_speed_mps=trace[-1][2],
+                   alt_change_m=max(abs(p[2] - z0) for _, p, _, _, _, _ in trace), end_speed_mps=trace[-1][2],
                    mode=trace[-1][4])
         report(f"{ap.name} killed", **row)
         rows.append(row)

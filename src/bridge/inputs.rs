@@ -28,6 +28,17 @@ pub(super) struct Estimate {
     pub(super) boot_ms: u32,
     /// The bridge's time of arrival (s).
     pub(super) rx_s: f64,
+    /// The autopilot's own horizontal position uncertainty (1 σ, m), from ODOMETRY's pose
+    /// covariance when it gives one.
+    pub(super) position_std_m: Option<f64>,
+}
+
+/// The horizontal position σ (m) of an ODOMETRY's pose covariance (the upper triangle of its
+/// 6 × 6 matrix, row by row: x variance at 0, y at 6), or `None` when unknown (NaN first, as
+/// the MAVLink spec says) or not a variance.
+pub(super) fn position_std_of_odometry(o: &m::ODOMETRY_DATA) -> Option<f64> {
+    let (xx, yy) = (f64::from(o.pose_covariance[0]), f64::from(o.pose_covariance[6]));
+    (xx.is_finite() && yy.is_finite() && xx >= 0.0 && yy >= 0.0).then(|| xx.max(yy).sqrt())
 }
 
 /// What a state of time `boot_ms` is, next to the last one.
@@ -164,7 +175,7 @@ mod tests {
     use super::*;
 
     fn estimate(boot_ms: u32) -> Estimate {
-        Estimate { state: RigidBodyState::at_rest(Vec3::zeros(), 0.0, 0.0), boot_ms, rx_s: 0.0 }
+        Estimate { state: RigidBodyState::at_rest(Vec3::zeros(), 0.0, 0.0), boot_ms, rx_s: 0.0, position_std_m: None }
     }
 
     #[test]

@@ -398,13 +398,14 @@ impl Bridge {
                     return;
                 }
                 if let Some(st) = self.att.and_then(|att| inputs::state_of_local_position(l, att)) {
-                    self.on_state(st, l.time_boot_ms, now_s, out);
+                    self.on_state(st, l.time_boot_ms, None, now_s, out);
                 }
             }
             Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
                 let Some(st) = inputs::state_of_odometry(o) else { return };
                 self.odometry_rx_s = Some(now_s);
-                self.on_state(st, (o.time_usec / 1000) as u32, now_s, out);
+                let std = inputs::position_std_of_odometry(o);
+                self.on_state(st, (o.time_usec / 1000) as u32, std, now_s, out);
             }
             Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => {
                 self.vehicle.landed = Some(x.landed_state);
@@ -618,7 +619,7 @@ impl Bridge {
     }
 
     /// A state of time `boot_ms` closes a tick: answered with a setpoint unless it is old.
-    fn on_state(&mut self, st: RigidBodyState, boot_ms: u32, now_s: f64, out: &mut Vec<Msg>) {
+    fn on_state(&mut self, st: RigidBodyState, boot_ms: u32, std: Option<f64>, now_s: f64, out: &mut Vec<Msg>) {
         let dt = match inputs::arrival(self.estimate.as_ref(), boot_ms) {
             Arrival::New { dt_s } => dt_s,
             Arrival::Rebooted => {
@@ -649,7 +650,7 @@ impl Bridge {
             self.obstacles.rx_boot_ms = Some(boot_ms);
         }
         let (p, q) = (st.position_m, st.attitude);
-        self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s });
+        self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s, position_std_m: std });
         if self.cfg.obstacles == ObstacleSource::Closest3d {
             self.obstacles.place(boot_ms, p, q, self.cfg.obstacle_hold_s);
         }

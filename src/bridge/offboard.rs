@@ -6,7 +6,7 @@
 
 use super::config::Output;
 use super::inputs::Estimate;
-use super::reference::SpeedBound;
+use super::reference::{SpeedBound, StepInput};
 use crate::control::PositionTarget;
 use crate::control::apf::{ApfOutput, ApfParams, ApfVariant};
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned};
@@ -257,8 +257,17 @@ impl super::Bridge {
                     }),
                     _ => None,
                 };
-                let (ctrl, readings) = (&mut self.ctrl, &self.obstacles.readings);
-                let r = self.reference.step(ctrl, &e.state, readings, target, dt, resync, trim, bound.as_ref());
+                let input = StepInput {
+                    here: &e.state,
+                    readings: &self.obstacles.readings,
+                    target,
+                    dt_s: dt,
+                    resync_m: resync,
+                    trim_s: trim,
+                    bound: bound.as_ref(),
+                    position_std_m: e.position_std_m,
+                };
+                let r = self.reference.step(&mut self.ctrl, &input);
                 let ff = self.cfg.accel_feed_forward;
                 r.and_then(|s| {
                     let a = ff.then_some(&s.accel_mps2);

@@ -75,6 +75,29 @@ pub(super) struct SpeedBound {
     pub(super) range_m: f64,
 }
 
+/// What one control period of the reference needs.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct StepInput<'a> {
+    /// The vehicle's estimate.
+    pub(super) here: &'a RigidBodyState,
+    /// Its obstacle readings, seen from `here`.
+    pub(super) readings: &'a [ProximityReading],
+    pub(super) target: &'a PositionTarget,
+    pub(super) dt_s: f64,
+    /// The model starts again from the vehicle when they are this far apart (m).
+    pub(super) resync_m: f64,
+    /// The trim's time constant (s; 0 = none).
+    pub(super) trim_s: f64,
+    /// The kill-safe bound, when it holds.
+    pub(super) bound: Option<&'a SpeedBound>,
+    /// The autopilot's own horizontal position σ (m), when it says.
+    pub(super) position_std_m: Option<f64>,
+}
+
+/// How long the tracking wander's peak takes to decay by e (s): the autopilot's position loop
+/// is judged by its worst recent error, forgotten over tens of seconds.
+const WANDER_DECAY_S: f64 = 10.0;
+
 /// How fast the playback may speed up again after a bound let go (1/s: from stopped to the
 /// model's own speed in 0.5 s).
 const PLAYBACK_SPEED_UP_PER_S: f64 = 2.0;
@@ -110,6 +133,13 @@ pub(super) struct Reference {
     pub(super) resyncs: u64,
     /// The lowest playback rate the speed bound has asked for (1 = never held back).
     pub(super) slowest_rate: f64,
+    /// The last setpoint's position and velocity, to measure how far the vehicle is from what
+    /// it was sent.
+    last_sent: Option<(Vec3, Vec3)>,
+    /// The decaying peak of the vehicle's horizontal distance from its last setpoint (m): how
+    /// closely the autopilot tracks, and so how far from its own stop point its own hold may
+    /// leave the vehicle (PX4 SIH's Hold wandered 1.1 m from its setpoint after a kill).
+    pub(super) wander_m: f64,
 }
 
 impl Reference {
@@ -125,7 +155,15 @@ impl Reference {
             rate: 1.0,
             resyncs: 0,
             slowest_rate: 1.0,
+            last_sent: None,
+            wander_m: 0.0,
         }
+    }
+
+    /// How far from the model the vehicle may be (m): the tracking wander plus the estimate's
+    /// own σ.
+    pub(super) fn uncertainty_m(&self, position_std_m: Option<f64>) -> f64 {
+        self.wander_m + position_std_m.unwrap_or(0.0)
     }
 
     /// Forgets the model: the next step starts it from the vehicle.
@@ -178,18 +216,20 @@ impl Reference {
     /// playback time, its velocity and acceleration scaled by the playback rate (and its
     /// square). Returns the setpoint, or `None` (and forgets the model) if it left the finite
     /// numbers.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn step(
-        &mut self,
-        ctrl: &mut ApfDrlController,
-        here: &RigidBodyState,
-        readings: &[ProximityReading],
-        target: &PositionTarget,
-        dt_s: f64,
-        resync_m: f64,
-        trim_s: f64,
-        bound: Option<&SpeedBound>,
-    ) -> Option<Setpoint> {
+    pub(super) fn step(&mut self, ctrl: &mut ApfDrlController, i: &StepInput<'_>) -> Option<Setpoint> {
+        let StepInput { here, readings, target, dt_s, resync_m, trim_s, bound, position_std_m } = *i;
+        if let Some((sent, v)) = self.last_sent {
+            // Off the setpoint: all of it while the setpoint is still, across the way while it
+            // moves (a position loop's lag along the way is not wander: the vehicle behind its
+            // target stops short of where the target stops).
+            let d = (sent - here.position_m).xy();
+            let v = v.xy();
+            let off = if v.norm() < TRIM_BELOW_MPS { d.norm() } else { (d.x * v.y - d.y * v.x).abs() / v.norm() };
+            if off.is_finite() {
+                self.wander_m = off.max(self.wander_m * (-dt_s / WANDER_DECAY_S).exp());
+            }
+        }
+        let uncertainty = self.uncertainty_m(position_std_m);
         let shown = self.played().filter(|_| self.model_state.is_some()).map(|p| p.position_m);
         let apart = shown.is_none_or(|p| (p - here.position_m).norm() > resync_m);
         if apart {
@@ -218,7 +258,9 @@ impl Reference {
                 let v = now.velocity_mps.xy().norm();
                 self.readings.clear();
                 self.readings.extend(readings.iter().map(|r| seen_from(r, &here.position_m, &sent)));
-                let room = room_ahead_m(&self.readings, &sent, &now.velocity_mps).min(b.range_m) - b.margin_m;
+                // The autopilot's own stop may end as far from its stop point as it tracks, and
+                // the estimate is only as good as its σ: both are room the vehicle needs.
+                let room = room_ahead_m(&self.readings, &sent, &now.velocity_mps).min(b.range_m) - b.margin_m - uncertainty;
                 let allowed = b.reaction.max_speed_mps(room);
                 if v > 1e-6 { (allowed / v).min(1.0) } else { 1.0 }
             }
@@ -229,7 +271,7 @@ impl Reference {
         self.play_s += self.rate * dt_s;
         let newest = self.path.back().map_or(0.0, |s| s.t_s);
         if newest < self.play_s - 1e-9 {
-            self.fly_model(ctrl, here, readings, target, dt_s, resync_m)?;
+            self.fly_model(ctrl, here, readings, target, dt_s, resync_m, uncertainty)?;
         }
         while self.path.len() > 2 && self.path[1].t_s <= self.play_s {
             self.path.pop_front();
@@ -243,14 +285,18 @@ impl Reference {
                 self.trim = learnt.cap_magnitude(TRIM_MAX_M);
             }
         }
-        Some(Setpoint {
+        let sp = Setpoint {
             position_m: p.position_m + self.trim,
             velocity_mps: p.velocity_mps * self.rate,
             accel_mps2: p.accel_mps2 * (self.rate * self.rate),
-        })
+        };
+        self.last_sent = Some((sp.position_m, sp.velocity_mps));
+        Some(sp)
     }
 
-    /// One control period of the model, at its own clock: appended to the path.
+    /// One control period of the model, at its own clock: appended to the path. The model
+    /// keeps `uncertainty_m` more clearance, up to `resync_m` (the vehicle is further away).
+    #[allow(clippy::too_many_arguments)]
     fn fly_model(
         &mut self,
         ctrl: &mut ApfDrlController,
@@ -259,11 +305,13 @@ impl Reference {
         target: &PositionTarget,
         dt_s: f64,
         resync_m: f64,
+        uncertainty_m: f64,
     ) -> Option<()> {
         let mut s = self.model_state.take()?;
         self.readings.clear();
-        // The vehicle is within `lag` of the model: the model keeps that much more clearance.
-        let lag = (s.position_m - here.position_m).xy().norm().min(resync_m);
+        // The vehicle is within `lag` of the model (and may wander `uncertainty_m` from what it
+        // is sent): the model keeps that much more clearance.
+        let lag = (s.position_m - here.position_m).xy().norm().max(uncertainty_m).min(resync_m);
         self.readings.extend(
             readings.iter().map(|r| nearer_by(&seen_from(r, &here.position_m, &s.position_m), &s.position_m, lag)),
         );
@@ -296,6 +344,17 @@ mod tests {
     use crate::math::Vec3;
     use crate::vehicle::VehicleParams;
 
+    /// A control period of 20 ms, resync at 0.5 m, no σ from the autopilot.
+    fn input<'a>(
+        here: &'a RigidBodyState,
+        readings: &'a [ProximityReading],
+        target: &'a PositionTarget,
+        trim_s: f64,
+        bound: Option<&'a SpeedBound>,
+    ) -> StepInput<'a> {
+        StepInput { here, readings, target, dt_s: 0.02, resync_m: 0.5, trim_s, bound, position_std_m: None }
+    }
+
     fn ctrl() -> (ApfDrlController, Quadrotor) {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), ApfParams::default()).unwrap();
@@ -313,7 +372,7 @@ mod tests {
         let mut trail = std::collections::VecDeque::new();
         let mut speed_max: f64 = 0.0;
         for _ in 0..500 {
-            let s = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 0.0, None).unwrap();
+            let s = r.step(&mut k, &input(&here, &[], &target, 0.0, None)).unwrap();
             speed_max = speed_max.max(s.velocity_mps.norm());
             trail.push_back(RigidBodyState { position_m: s.position_m, velocity_mps: s.velocity_mps, ..here });
             if trail.len() > 5 {
@@ -337,7 +396,7 @@ mod tests {
         let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
         let mut trim_in_flight: f64 = 0.0;
         for _ in 0..steps {
-            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, trim_s, None).unwrap();
+            let sp = r.step(&mut k, &input(&here, &[], &target, trim_s, None)).unwrap();
             if sp.velocity_mps.norm() > TRIM_BELOW_MPS {
                 trim_in_flight = trim_in_flight.max(r.trim().norm());
             }
@@ -379,7 +438,7 @@ mod tests {
         let mut sent = std::collections::VecDeque::new();
         let mut trim_max: f64 = 0.0;
         for _ in 0..1500 {
-            let sp = r.step(&mut k, &here, &[], &target, 0.02, 0.5, 2.0, None).unwrap();
+            let sp = r.step(&mut k, &input(&here, &[], &target, 2.0, None)).unwrap();
             sent.push_back(sp);
             if sent.len() > 20 {
                 let old = sent.pop_front().unwrap();
@@ -398,7 +457,7 @@ mod tests {
         let mut r = Reference::new(model.clone());
         let stuck = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
         for _ in 0..200 {
-            let s = r.step(&mut k, &stuck, &[], &target, 0.02, 0.5, 2.0, None).unwrap();
+            let s = r.step(&mut k, &input(&stuck, &[], &target, 2.0, None)).unwrap();
             assert!((s.position_m - stuck.position_m).norm() < 0.6);
         }
         assert!(r.resyncs > 0);
@@ -453,7 +512,7 @@ mod tests {
             let c = Vec3::new(3.0, 0.05, 2.5);
             for _ in 0..2000 {
                 crate::sensors::ideal_proximity(&world, &here.position_m, &[], 2.0, &mut readings);
-                let sp = r.step(&mut k, &here, &readings, &target, 0.02, 0.5, 0.0, bound).unwrap();
+                let sp = r.step(&mut k, &input(&here, &readings, &target, 0.0, bound)).unwrap();
                 let end = stopped_at(&sp, delay, accel, jerk);
                 deepest = deepest.max(0.3 - (end - c).xy().norm());
                 let mut seen = Vec::new();
@@ -479,5 +538,28 @@ mod tests {
         // Without it, killed at the wrong instant the target runs into the cylinder.
         assert!(free.0 > 0.0 && free.1 > 0.0, "the case is one the bound matters in: {free:?}");
         assert_eq!(free.3, 1.0);
+    }
+
+    #[test]
+    fn the_wander_is_the_recent_worst_off_the_setpoint_across_the_way_and_decays() {
+        let (mut k, model) = ctrl();
+        let goal = Vec3::new(0.0, 0.0, 2.5);
+        let target = PositionTarget::hold(goal, 0.0);
+        let mut r = Reference::new(model);
+        // A vehicle holding 0.3 m beside a still setpoint (as PX4 SIH's Hold wanders).
+        let beside = RigidBodyState::at_rest(Vec3::new(0.0, 0.3, 2.5), 0.0, 0.0);
+        for _ in 0..100 {
+            r.step(&mut k, &StepInput { resync_m: 1.0, ..input(&beside, &[], &target, 0.0, None) }).unwrap();
+        }
+        // (0.3 m and the model's own overshoot as it settles on the goal, from the vehicle.)
+        assert!((0.28..0.4).contains(&r.wander_m), "{}", r.wander_m);
+        assert!((r.uncertainty_m(Some(0.2)) - r.wander_m - 0.2).abs() < 1e-12);
+        // Back on it: the peak fades with its 10 s time constant.
+        let on = RigidBodyState::at_rest(r.position().unwrap(), 0.0, 0.0);
+        for _ in 0..500 {
+            r.step(&mut k, &StepInput { resync_m: 1.0, ..input(&on, &[], &target, 0.0, None) }).unwrap();
+        }
+        let peak = 0.4f64;
+        assert!(r.wander_m < peak * (-1.0f64).exp(), "{}", r.wander_m);
     }
 }
