@@ -586,6 +586,13 @@ def fly_to(ap, point, name):
 
 def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
     holding_before_the_bridge(ap)
+    # The autopilot's own Hold, 5 s of it: how still "still" is here (PX4 SIH's Hold moves the
+    # vehicle's estimate at 0.3-0.4 m/s with its GPS noise; ArduCopter's is at 0.02 m/s).
+    speeds = []
+    while len(speeds) < 50:
+        ap.pump(0.1)
+        speeds.append(ap.speed())
+    own_still = sorted(speeds)[int(0.9 * (len(speeds) - 1))]
     # The leg: 3 m before the cylinder's axis to 3 m past it, on the line through it.
     before = (CYLINDER[0] - 3.0, 0.0, -ALT)
     past = (CYLINDER[0] + 3.0, 0.0, -ALT)
@@ -625,9 +632,12 @@ def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
                    stop_point_travel_m=stop_travel,
                    stop_point_clearance_m=horizontal_to_cylinder(stop_at) if stop_at else float("nan"),
                    clearance_after_m=clearance, level_after_s=level_at if level_at is not None else float("nan"),
-                   alt_change_m=max(abs(p[2] - z0) for _, p, _, _, _, _ in trace), end_speed_mps=trace[-1][2],
+                   alt_change_m=max(abs(p[2] - z0) for _, p, _, _, _, _ in trace),
+                   # The median over the last 2 s: PX4 SIH's velocity estimate alone swings 0.3 m/s.
+                   end_speed_mps=sorted(v for t, _, v, _, _, _ in trace if t >= trace[-1][0] - 2.0)[
+                       len([t for t, *_ in trace if t >= trace[-1][0] - 2.0]) // 2],
                    mode=trace[-1][4])
-        report(f"{ap.name} killed", **row)
+        report(f"{ap.name} killed", **row, own_hold_speed_p90_mps=own_still)
         rows.append(row)
     for r in rows:
         # Issue #31: no estimate inside the obstacle, and no more travel than the room ahead at
@@ -636,4 +646,4 @@ def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
         if math.isfinite(r["room_m"]):
             assert r["travel_m"] <= r["room_m"] - 0.1, f"ran further than the room ahead less 0.1 m: {r}"
         assert r["level_after_s"] <= (3.0 if isinstance(ap, ArduCopter) else 1.0) + 1.5, f"not level: {r}"
-        assert r["end_speed_mps"] < max(ap.still_mps, 0.2), f"still moving: {r}"
+        assert r["end_speed_mps"] < max(ap.still_mps, 1.5 * own_still), f"still moving (own Hold p90 {own_still:.2f} m/s): {r}"

@@ -295,7 +295,10 @@ impl Reference {
     }
 
     /// One control period of the model, at its own clock: appended to the path. The model
-    /// keeps `uncertainty_m` more clearance, up to `resync_m` (the vehicle is further away).
+    /// keeps more clearance by how far the vehicle is from it or may wander from it
+    /// (`uncertainty_m`), up to `resync_m`: beyond, readings of a thin obstacle fall to
+    /// distance 0 around the model and the field has no direction left (measured on PX4 SIH,
+    /// whose 0.6 m wander + 0.2 m σ uncapped sent the model through a 0.15 m cylinder).
     #[allow(clippy::too_many_arguments)]
     fn fly_model(
         &mut self,
