@@ -133,6 +133,7 @@ fn main() {
         black_box(wall.nearest(black_box(0.3), black_box(-0.7)));
     });
     report_target(m, 1.0, 30.0, true, "box distance ≤");
+    planner_benches();
     let warehouse =
         fieldpilot::world::World::from_toml_str(include_str!("../missions/worlds/warehouse.toml"), "warehouse.toml")
             .unwrap();
@@ -259,7 +260,7 @@ fn main() {
     // The paper's controller per vehicle and control step (issue #4's µs/vehicle step).
     let mut apf = fieldpilot::control::ApfDrlController::try_new(
         fieldpilot::control::DrlCascade::shipped(model.clone()),
-        fieldpilot::control::apf::ApfParams::default(),
+        fieldpilot::control::AvoidParams::default(),
     )
     .unwrap();
     let mut sensed = Vec::new();
@@ -274,7 +275,7 @@ fn main() {
     // fieldpilot's method (issue #15: at most 1 µs more than controller 1), side by side.
     let mut fp = fieldpilot::control::ApfDrlController::try_new(
         fieldpilot::control::DrlCascade::shipped(model.clone()),
-        fieldpilot::control::apf::ApfParams::fieldpilot(),
+        fieldpilot::control::AvoidParams::fieldpilot(),
     )
     .unwrap();
     for round in 1..=2 {
@@ -337,7 +338,7 @@ fn main() {
     use fieldpilot::eval::experiment::{Experiment, run};
     use fieldpilot::eval::tables::{Table, cells};
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-    let c = cells(Table::Crossing, &fieldpilot::control::apf::ApfParams::default(), &[(0.7, 12)], &[]);
+    let c = cells(Table::Crossing, &fieldpilot::control::AvoidParams::default(), &[(0.7, 12)], &[]);
     let c1 = vec![c[0].clone()];
     for threads in [1, 2].into_iter().filter(|t| selected(&format!("crossing trials, {t} thread(s)"))) {
         let e = Experiment { cells: c1.clone(), trials: 8, seed: 1, threads };
@@ -363,6 +364,44 @@ fn main() {
 }
 
 /// Per-call timings (ns) → (median, p99).
+/// Issue #29: the planning layer's step while the field makes progress (the map only), and a
+/// search on every call, stalled 0.6 m in front of a wall of which 6 m are known (its foot
+/// points gathered as the ideal proximity shows them along it); the goal 6 m beyond.
+fn planner_benches() {
+    use fieldpilot::control::planner::{PlanParams, Planner};
+    use fieldpilot::sensors::{ObstacleId, ProximityReading};
+    let flat = |x: f64, y: f64| ProximityReading {
+        id: ObstacleId::Box(0),
+        closest_point_m: Vec3::new(x, y, 2.5),
+        horizontal_distance_m: 0.6,
+        surface_radius_m: f64::INFINITY,
+    };
+    let goal = Vec3::new(6.0, 0.0, 2.5);
+    // (Never stalled: the map's update and the progress watch alone.)
+    let mut p = Planner::try_new(PlanParams { stall_s: 1e9, ..PlanParams::default() }).unwrap();
+    let r = [flat(0.6, 0.0)];
+    let mut k = 0u32;
+    bench("planner step, field progressing (map update only)", 31, 20_000, || {
+        k += 1;
+        let at = Vec3::new(f64::from(k % 1000) * 1e-3, 0.0, 2.5);
+        black_box(p.step(black_box(&at), &r, 0.0, 2.0, &goal, 0.02));
+    });
+    let every = PlanParams { replan_s: 0.02, ..PlanParams::default() };
+    let mut p = Planner::try_new(every).unwrap();
+    let here = Vec3::new(0.0, 0.0, 2.5);
+    for y in -30..=30 {
+        let y = f64::from(y) * 0.1;
+        p.step(&Vec3::new(0.0, y, 2.5), &[flat(0.6, y)], 0.0, 2.0, &goal, 0.02);
+    }
+    for _ in 0..250 {
+        p.step(&here, &r, 0.0, 2.0, &goal, 0.02);
+    }
+    let m = bench("planner search (A*, 0.2 m cells) at every step, stalled at a wall", 31, 200, || {
+        black_box(p.step(black_box(&here), &r, 0.0, 2.0, &goal, 0.02));
+    });
+    report_target(m, 1.0, 200_000.0, true, "worst control step ≤");
+}
+
 fn percentiles(mut ns: Vec<f64>) -> (f64, f64) {
     ns.sort_by(f64::total_cmp);
     (ns[ns.len() / 2], ns[ns.len() * 99 / 100])

@@ -75,6 +75,10 @@
       <extensions/>
       <field type="float" name="stalled_time" units="s">Time without progress towards the goal (the distance not shrinking by 0.2 m); 0 while progressing.</field>
       <field type="uint8_t" name="escaping">1 while fieldpilot's method escapes a stall to the freer side.</field>
+      <field type="uint8_t" name="plan_mode">The planning layer above the method: 0 off, 1 direct (the goal itself), 2 detour (a subgoal over the local map).</field>
+      <field type="float[3]" name="subgoal" units="m">The point the APF layer flies to, LOCAL_NED: the goal, or the planner's subgoal on a detour; NaN with the planner off.</field>
+      <field type="uint16_t" name="map_cells">Occupied cells of the planner's local map (0.1 m); 0 with the planner off.</field>
+      <field type="uint16_t" name="replans">Searches the planner has run since the goal was set (saturates at 65535).</field>
     </message>
     <message id="52502" name="FIELDPILOT_GROUND_TRUTH">
       <description>The simulator's true state of one vehicle (no estimation error), LOCAL_NED about the vehicle's home, body FRD. Sent by fieldpilot sim for evaluation and logging; a real autopilot does not send it.</description>

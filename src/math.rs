@@ -103,6 +103,15 @@ pub fn surely_within(dx: f64, dy: f64, reach: f64) -> bool {
     r > 0.0 && dx * dx + dy * dy < r * r
 }
 
+/// Eq. (17): `h = e_h / |e_h|` and `T(h) = h × [0, 0, −1]` for the horizontal error
+/// `e_h` (position − target). At the target (|e_h| < 1 µm) h falls back to world x.
+pub fn radial_tangential(e: &Vec3) -> (Vec3, Vec3) {
+    let n = e.x.hypot(e.y);
+    let h = if n > 1e-6 { Vec3::new(e.x / n, e.y / n, 0.0) } else { Vec3::x() };
+    let t = h.cross(&Vec3::new(0.0, 0.0, -1.0));
+    (h, t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -132,8 +132,13 @@ fn regress_14_9_a_closed_tcp_link_is_reopened_with_back_off_and_the_goal_text_re
         let link = LinkOptions::new(Endpoint::Stream(format!("tcpout:127.0.0.1:{port}")), 1, 196);
         let t0 = std::time::Instant::now();
         let cpu0 = cpu_time_s();
-        let summary =
-            rt.block_on(run_bridge(b, link, stop2, move |e| if let fieldpilot::link::bridge_server::ShellEvent::Link(l) = e { lines2.lock().unwrap().push(l.to_string()) })).unwrap();
+        let summary = rt
+            .block_on(run_bridge(b, link, stop2, move |e| {
+                if let fieldpilot::link::bridge_server::ShellEvent::Link(l) = e {
+                    lines2.lock().unwrap().push(l.to_string())
+                }
+            }))
+            .unwrap();
         (summary, cpu_time_s().zip(cpu0).map(|(a, b)| a - b), t0.elapsed().as_secs_f64())
     });
     // First connection: the held goal text arrives; then the autopilot closes the link.

@@ -3,9 +3,9 @@
 //! gets all three through without a collision. World seed 1434932655048627015 is trial 2 of
 //! `fieldpilot eval --table 2 --env 0.7,15 --controller 1 --controller fieldpilot` (seed 1).
 
-use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, ApfVariant};
-use fieldpilot::control::fieldpilot::FieldpilotParams;
+use fieldpilot::control::shaping::ShapingParams;
+use fieldpilot::control::{AvoidParams, DrlCascade};
 use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly, records_of};
 use fieldpilot::sim::{Outcome, SimConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -17,11 +17,11 @@ const WORLD_SEED: u64 = 1434932655048627015;
 /// the other side of the gap at 1.9 m/s.
 const REBOUND_SEED: u64 = 3357280363461350603;
 
-fn outcomes(params: ApfParams) -> Vec<(Outcome, f64)> {
+fn outcomes(params: AvoidParams) -> Vec<(Outcome, f64)> {
     outcomes_in(WORLD_SEED, params)
 }
 
-fn outcomes_in(seed: u64, params: ApfParams) -> Vec<(Outcome, f64)> {
+fn outcomes_in(seed: u64, params: AvoidParams) -> Vec<(Outcome, f64)> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
     let scenario = Scenario::Crossing { d_min_m: 0.7, n: 15 };
@@ -40,12 +40,12 @@ fn outcomes_in(seed: u64, params: ApfParams) -> Vec<(Outcome, f64)> {
 
 #[test]
 fn controller_1_stalls_all_three_vehicles_and_fieldpilots_method_gets_them_through() {
-    let paper = outcomes(ApfParams { variant: ApfVariant::Full, ..ApfParams::default() });
+    let paper = outcomes(AvoidParams::paper(ApfParams { variant: ApfVariant::Full, ..ApfParams::default() }));
     for (k, (o, speed)) in paper.iter().enumerate() {
         assert!(matches!(o, Outcome::TimedOut), "controller 1, vehicle {k}: {o:?}");
         assert!(*speed < 0.05, "controller 1, vehicle {k} stands still ({speed} m/s)");
     }
-    let ours = outcomes(ApfParams::fieldpilot());
+    let ours = outcomes(AvoidParams::fieldpilot());
     for (k, (o, _)) in ours.iter().enumerate() {
         assert!(o.is_success(), "fieldpilot, vehicle {k}: {o:?}");
     }
@@ -53,8 +53,8 @@ fn controller_1_stalls_all_three_vehicles_and_fieldpilots_method_gets_them_throu
 
 #[test]
 fn rule_6_the_bound_stops_a_rebound_across_a_gap() {
-    let unbounded = ApfParams {
-        fieldpilot: ApfParams::fieldpilot().fieldpilot.map(|fp| FieldpilotParams {
+    let unbounded = AvoidParams {
+        shaping: AvoidParams::fieldpilot().shaping.map(|fp| ShapingParams {
             bound_share: 0.0,
             target_speed_max_mps: 0.0,
             brake_max_share: 1.0,
@@ -62,11 +62,11 @@ fn rule_6_the_bound_stops_a_rebound_across_a_gap() {
             side_gain: 0.5,
             ..fp
         }),
-        ..ApfParams::fieldpilot()
+        ..AvoidParams::fieldpilot()
     };
     let before = outcomes_in(REBOUND_SEED, unbounded);
     assert!(matches!(before[0].0, Outcome::Collided { .. }), "without the bound vehicle 0 rebounds: {:?}", before[0]);
-    let ours = outcomes_in(REBOUND_SEED, ApfParams::fieldpilot());
+    let ours = outcomes_in(REBOUND_SEED, AvoidParams::fieldpilot());
     for (k, (o, _)) in ours.iter().enumerate() {
         assert!(o.is_success(), "fieldpilot, vehicle {k}: {o:?}");
     }

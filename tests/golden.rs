@@ -13,6 +13,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
+use fieldpilot::control::AvoidParams;
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, ApfVariant};
 use fieldpilot::eval::experiment::{Experiment, cell_config, run, to_jsonl};
@@ -61,7 +62,7 @@ fn golden_fly_default_run_in_process() {
         .map(|(i, v)| {
             // The paper's controller 1, pinned whatever the bridge's default (fieldpilot's
             // method is a parameter away, issue #15): this digest guards the reproduction.
-            let c = BridgeConfig { apf: ApfParams::default(), ..BridgeConfig::new((i + 1) as u8) };
+            let c = BridgeConfig { apf: ApfParams::default(), shaping: None, ..BridgeConfig::new((i + 1) as u8) };
             let mut b = Bridge::try_new(c, model.clone()).unwrap();
             let home = Vec3::new(v.start_m[0], v.start_m[1], world.room.floor_m);
             b.set_goal(Vec3::from(v.target_m) - home, v.target_yaw_rad, &mut Vec::new());
@@ -102,7 +103,7 @@ fn golden_table2_cell() {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
     let cells =
-        cells(Table::Crossing, &ApfParams::default(), &[(0.7, 12)], &[TableController::Paper(ApfVariant::Full)]);
+        cells(Table::Crossing, &AvoidParams::default(), &[(0.7, 12)], &[TableController::Paper(ApfVariant::Full)]);
     let e = Experiment { cells, trials: 20, seed: 1, threads: 2 };
     let records = run(&model, &cascade, &e, &|_, _| {});
     let jsonl = to_jsonl(&e, &records);

@@ -234,9 +234,10 @@ fn regress_31_1_over_tcp_the_autopilot_has_taken_hold_before_the_link_closes() {
     let stop2 = stop.clone();
     let bridge = std::thread::spawn(move || {
         let c = BridgeConfig { autopilot: Some(fieldpilot::bridge::profile::Profile::Px4), ..cfg(Output::Attitude) };
-        let mut b = fieldpilot::bridge::Bridge::try_new(c, fieldpilot::vehicle::Quadrotor::new(
-            fieldpilot::vehicle::VehicleParams::cf2x(),
-        ))
+        let mut b = fieldpilot::bridge::Bridge::try_new(
+            c,
+            fieldpilot::vehicle::Quadrotor::new(fieldpilot::vehicle::VehicleParams::cf2x()),
+        )
         .unwrap();
         b.set_goal(Vec3::new(0.0, 2.0, 2.5), 0.0, &mut Vec::new());
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();

@@ -30,7 +30,7 @@ const GOAL_NED: [f64; 3] = [-3.0, 0.0, -2.5];
 fn bridge() -> Bridge {
     // The paper's controller 1, as when the log and its digest were made, pinned whatever
     // the bridge's default.
-    let c = BridgeConfig { apf: fieldpilot::control::apf::ApfParams::default(), ..BridgeConfig::new(1) };
+    let c = BridgeConfig { apf: fieldpilot::control::apf::ApfParams::default(), shaping: None, ..BridgeConfig::new(1) };
     let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
     b.set_goal(fieldpilot::frames::ned_to_enu(&Vec3::from(GOAL_NED)), 0.0, &mut Vec::new());
     b

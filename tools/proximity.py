@@ -149,8 +149,15 @@ def main(argv=None):
         now = time.time()
         if now - asked > 2.0 and src.target_system:
             asked = now
-            for msg_id in (31, 32):  # ATTITUDE_QUATERNION, LOCAL_POSITION_NED at 50 Hz
+            for msg_id in (31, 32):  # ATTITUDE_QUATERNION, LOCAL_POSITION_NED at --rate
                 src.mav.command_long_send(src.target_system, 1, 511, 0, msg_id, 1e6 / args.rate, 0, 0, 0, 0, 0)
+            # What this link streams unasked and this sensor does not read, off (interval -1):
+            # PX4 SITL's payload link (14280 -> 14030, 4000 B/s, onboard mode) is full of
+            # ODOMETRY, HIGHRES_IMU, ATTITUDE, GPS_RAW_INT and GLOBAL_POSITION_INT, and carried
+            # LOCAL_POSITION_NED at 3-4 Hz: the sensor's readings came 0.3-0.55 s apart and the
+            # bridge held on stale proximity (issue #31). Only this link's streams change.
+            for msg_id in (331, 105, 30, 24, 33):
+                src.mav.command_long_send(src.target_system, 1, 511, 0, msg_id, -1, 0, 0, 0, 0, 0)
         m = src.recv_match(type=["HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"], blocking=True, timeout=0.5)
         if m is None:
             continue

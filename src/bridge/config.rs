@@ -2,7 +2,9 @@
 //! parameter table ([`super::params`]) and the TOML file change them through the same check.
 
 use super::profile::Profile;
+use crate::control::AvoidParams;
 use crate::control::apf::ApfParams;
+use crate::control::shaping::ShapingParams;
 use crate::error::ConfigError;
 
 /// MAV_COMP_ID_OBSTACLE_AVOIDANCE.
@@ -85,6 +87,12 @@ pub struct BridgeConfig {
     /// it neither stalls in front of gaps nor collides as often as the paper's controller 1
     /// (docs/fieldpilot.md); the paper's controllers are `FP_VARIANT` 1, 2, 3.
     pub apf: ApfParams,
+    /// fieldpilot's force shaping on top of the paper's APF (`None`: the paper's controller
+    /// `apf.variant` as it is). FP_VARIANT 4.
+    pub shaping: Option<ShapingParams>,
+    /// The planning layer above the method (issue #29; `None`: off, the default for now).
+    /// FP_PLAN.
+    pub plan: Option<crate::control::planner::PlanParams>,
     /// No progress towards the goal for this long (s of the autopilot's time) is a stall:
     /// said in a STATUSTEXT and in FIELDPILOT_APF_STATUS, and fieldpilot's method escapes.
     /// 0 = not watched. Default 2.
@@ -150,7 +158,12 @@ impl BridgeConfig {
         if self.tilt_rate_radps >= 0.0 { self.tilt_rate_radps } else { profile.tilt_rate_radps() }
     }
 
-    /// The paper's controller 1 for system `sysid`, attitude output, closest-point obstacles.
+    /// The avoidance the bridge flies: the paper's APF and, for fieldpilot's method, its shaping.
+    pub fn avoid(&self) -> AvoidParams {
+        AvoidParams { apf: self.apf, shaping: self.shaping, plan: self.plan }
+    }
+
+    /// fieldpilot's method for system `sysid`, attitude output, closest-point obstacles.
     pub fn new(sysid: u8) -> Self {
         Self {
             target_system: sysid,
@@ -161,7 +174,9 @@ impl BridgeConfig {
             no_proximity_ok: false,
             tilt_rate_radps: -1.0,
             setpoint_timeout_s: 0.5,
-            apf: ApfParams::fieldpilot(),
+            apf: ApfParams::default(),
+            shaping: Some(ShapingParams::default()),
+            plan: None,
             stall_t_s: 2.0,
             stall_hold_t_s: 60.0,
             output: Output::Attitude,
@@ -189,7 +204,7 @@ impl BridgeConfig {
     /// # Errors
     /// [`ConfigError`] naming the bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.apf.validate()?;
+        self.avoid().validate()?;
         for (n, v) in [
             ("stale_s", self.stale_s),
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
@@ -243,14 +258,17 @@ impl BridgeConfig {
             )));
         }
         if !(self.kill_margin_m.is_finite() && (0.0..=5.0).contains(&self.kill_margin_m)) {
-            return Err(ConfigError(format!("bridge.kill_margin_m must be within 0..5 m (got {})", self.kill_margin_m)));
+            return Err(ConfigError(format!(
+                "bridge.kill_margin_m must be within 0..5 m (got {})",
+                self.kill_margin_m
+            )));
         }
         for (n, v) in [("stall_t_s", self.stall_t_s), ("stall_hold_t_s", self.stall_hold_t_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError(format!("bridge.{n} must be finite and >= 0 (got {v})")));
             }
         }
-        if let Some(fp) = &self.apf.fieldpilot
+        if let Some(fp) = &self.shaping
             && fp.stall_time_s != self.stall_t_s
         {
             return Err(ConfigError("apf: fieldpilot's stall time must be bridge.stall_t_s".into()));

@@ -131,7 +131,9 @@ impl Bridge {
             }
         }
         if let Some(r) = self.facts.limits.waypoint_radius_m.filter(|_| self.cfg.by_profile) {
-            self.note(format!("{name}: mission waypoints without an acceptance radius are reached at {r:.2} m, as the autopilot would"));
+            self.note(format!(
+                "{name}: mission waypoints without an acceptance radius are reached at {r:.2} m, as the autopilot would"
+            ));
         }
     }
 

@@ -182,7 +182,11 @@ impl LossFacts {
     /// The reaction of `profile`'s autopilot when its setpoints stop, with ArduCopter's
     /// GUID_TIMEOUT `guid_timeout_s` as last read: `Ok` once every parameter is known, `Err`
     /// with why the reaction does not stop the vehicle (a PX4 COM_OBL_RC_ACT that flies on).
-    pub(super) fn reaction(&self, profile: Profile, guid_timeout_s: Option<f64>) -> Option<Result<LossReaction, String>> {
+    pub(super) fn reaction(
+        &self,
+        profile: Profile,
+        guid_timeout_s: Option<f64>,
+    ) -> Option<Result<LossReaction, String>> {
         match profile {
             Profile::Px4 => {
                 let (delay, action, accel) = (self.offboard_loss_s?, self.offboard_loss_action?, self.px4_accel?);

@@ -20,6 +20,7 @@
 mod autopilot;
 mod config;
 pub mod defaults;
+mod handle;
 mod inputs;
 pub mod kill_safe;
 mod liveness;
@@ -41,7 +42,6 @@ pub use stop::StopReport;
 
 use crate::control::{ApfDrlController, Controller, DrlCascade, PositionTarget};
 use crate::error::ConfigError;
-use crate::frames::ned_to_enu;
 use crate::math::Vec3;
 use crate::vehicle::{Quadrotor, RigidBodyState};
 use crate::wire::Msg;
@@ -166,7 +166,7 @@ impl Bridge {
     /// [`ConfigError`] for bad settings.
     pub fn try_new(cfg: BridgeConfig, model: Quadrotor) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.apf)?;
+        let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.avoid())?;
         let reference = reference::Reference::new(model.clone());
         let cmd = Commander { target_system: cfg.target_system, profile: cfg.autopilot.unwrap_or(Profile::Px4) };
         let facts = Facts::new(cfg.autopilot);
@@ -333,289 +333,6 @@ impl Bridge {
 
     fn autopilot_ms(&self) -> Option<u32> {
         self.estimate.as_ref().map(|e| e.boot_ms)
-    }
-
-    /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
-    /// after appending what to send (setpoints are answered at once, on the state's time).
-    pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
-        self.now_s = now_s;
-        let from_autopilot = sys == self.cfg.target_system && comp == 1;
-        // Proximity from the autopilot relaying a sensor, or from a sensor component of the
-        // vehicle's own system (ArduPilot consumes proximity; it does not send it).
-        let from_sensor = sys == self.cfg.target_system
-            && (self.cfg.proximity_component == 0 || comp == self.cfg.proximity_component);
-        let for_us = |target_component: u8| target_component == self.cfg.component_id;
-        // A COMMAND_ACK answers this bridge only when addressed to it (or to nobody).
-        let ack_for_us = |a: &m::COMMAND_ACK_DATA| {
-            from_autopilot
-                && (a.target_system == 0 || a.target_system == self.cfg.source_system)
-                && (a.target_component == 0 || a.target_component == self.cfg.component_id)
-        };
-        match msg {
-            Msg::Std(m::MavMessage::HEARTBEAT(h)) if from_autopilot => {
-                self.on_heartbeat(h, now_s, out);
-                if let Some(s) = &mut self.stop {
-                    s.on_mode(self.vehicle.mode);
-                }
-            }
-            Msg::Std(m::MavMessage::PARAM_VALUE(v)) if from_autopilot => {
-                self.facts.on_param(v);
-                if let Some(s) = &mut self.stop {
-                    s.on_param(v.param_id.to_str().unwrap_or(""), v.param_value);
-                }
-            }
-            Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if ack_for_us(a) && a.command == m::MavCmd::MAV_CMD_DO_SET_MODE && self.stop.is_some() =>
-            {
-                if let Some(s) = &mut self.stop {
-                    s.on_ack(a.result);
-                }
-            }
-            Msg::Std(m::MavMessage::AUTOPILOT_VERSION(v)) if from_autopilot => {
-                self.facts.on_version(v);
-                self.choose_by_profile();
-            }
-            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE(d)) if from_sensor => {
-                let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
-                self.obstacles.on_scan(d, at.map(|e| &e.state), self.cfg.apf.sensing_range_m, now_s);
-                self.obstacles.heard_since_state = true;
-            }
-            Msg::Std(m::MavMessage::OBSTACLE_DISTANCE_3D(d))
-                if from_sensor && self.cfg.obstacles == ObstacleSource::Closest3d =>
-            {
-                self.obstacles.on_closest_point(d, now_s);
-                self.obstacles.heard_since_state = true;
-            }
-            Msg::Std(m::MavMessage::ATTITUDE_QUATERNION(a)) if from_autopilot => {
-                if let Some(att) = inputs::attitude_of(a) {
-                    self.att = Some(att);
-                }
-            }
-            Msg::Std(m::MavMessage::LOCAL_POSITION_NED(l)) if from_autopilot => {
-                // Without ODOMETRY (ArduPilot streams LOCAL_POSITION_NED + ATTITUDE_QUATERNION),
-                // the estimate is their combination and LOCAL_POSITION_NED closes the tick.
-                if self.odometry_rx_s.is_some_and(|t| now_s - t <= self.cfg.stale_s) {
-                    return;
-                }
-                if let Some(st) = self.att.and_then(|att| inputs::state_of_local_position(l, att)) {
-                    self.on_state(st, l.time_boot_ms, None, now_s, out);
-                }
-            }
-            Msg::Std(m::MavMessage::ODOMETRY(o)) if from_autopilot => {
-                let Some(st) = inputs::state_of_odometry(o) else { return };
-                self.odometry_rx_s = Some(now_s);
-                let std = inputs::position_std_of_odometry(o);
-                self.on_state(st, (o.time_usec / 1000) as u32, std, now_s, out);
-            }
-            Msg::Std(m::MavMessage::EXTENDED_SYS_STATE(x)) if from_autopilot => {
-                self.vehicle.landed = Some(x.landed_state);
-                self.mission.on_landed(&self.vehicle, out);
-            }
-            Msg::Std(m::MavMessage::MISSION_CURRENT(c)) if from_autopilot => self.vehicle.current_item = Some(c.seq),
-            Msg::Std(m::MavMessage::GLOBAL_POSITION_INT(g))
-                if self.cfg.peer_radius_m > 0.0 && sys != self.cfg.target_system && comp == 1 =>
-            {
-                self.obstacles.on_peer(sys, g, now_s);
-                if self.vehicle.home.is_none() && now_s - self.last_home_request_s > 1.0 {
-                    self.last_home_request_s = now_s;
-                    out.push(self.cmd.request_message(crate::wire::ids::HOME_POSITION));
-                }
-            }
-            Msg::Std(m::MavMessage::HOME_POSITION(h)) if from_autopilot => {
-                // Kept while a mission flies: PX4 SIH re-sends home with its altitude
-                // wandering ±0.6 m (issue #14), which moved every waypoint with it.
-                if let Some(home) = Vehicle::home_of(h)
-                    && !(self.mission.flying() && self.vehicle.home.is_some())
-                {
-                    self.vehicle.home = Some(home);
-                }
-            }
-            Msg::Std(m::MavMessage::MISSION_COUNT(c)) if from_autopilot && for_us(c.target_component) => {
-                self.mission.on_count(c.count, &self.cmd, now_s, out);
-            }
-            Msg::Std(m::MavMessage::MISSION_ITEM_INT(it)) if from_autopilot && for_us(it.target_component) => {
-                self.mission.on_item(it, &self.cmd, now_s, out);
-            }
-            Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if ack_for_us(a) && self.mission.handback_ack(a.command, a.result, out) => {}
-            Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if ack_for_us(a)
-                    && a.command == m::MavCmd::MAV_CMD_DO_SET_MODE
-                    && a.result == m::MavResult::MAV_RESULT_ACCEPTED
-                    && self.offboard_asked_s.is_some_and(|t| now_s - t < 2.0)
-                    && matches!(self.state, State::Waiting | State::Flying | State::Reached) =>
-            {
-                self.offboard_asked_s = None;
-                self.took_over = true;
-                self.offboard_acked_s = Some(now_s);
-                if let Some(cm) = self.cmd.profile.custom_mode(FlightMode::Offboard) {
-                    self.vehicle.mode = self.cmd.profile.mode_of(cm);
-                }
-            }
-            Msg::Std(m::MavMessage::COMMAND_ACK(a))
-                if ack_for_us(a)
-                    && a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
-                    && !self.streams_todo.is_empty() =>
-            {
-                let (id, hz) = self.streams_todo.remove(0);
-                if a.result != m::MavResult::MAV_RESULT_ACCEPTED && id == self.cfg.obstacles.message_id() {
-                    // Not an autopilot that relays proximity (PX4 has no OBSTACLE_DISTANCE_3D
-                    // stream): the readings come from a sensor component, or not at all, and
-                    // the liveness rule says which.
-                    self.note(format!(
-                        "the autopilot does not stream message {id} ({:?}): proximity from a sensor component only",
-                        a.result
-                    ));
-                } else if a.result != m::MavResult::MAV_RESULT_ACCEPTED {
-                    let text = format!("fieldpilot: autopilot refused message {id} at {hz} Hz ({:?})", a.result);
-                    tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
-                    out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
-                }
-                if let Some(&(next, hz)) = self.streams_todo.first() {
-                    out.push(self.cmd.set_interval(next, hz));
-                }
-            }
-            Msg::Std(m::MavMessage::COMMAND_LONG(c))
-                if for_us(c.target_component)
-                    && (c.target_system == self.cfg.target_system || c.target_system == 0) =>
-            {
-                let result = match c.command {
-                    m::MavCmd::MAV_CMD_MISSION_START => {
-                        self.start_download(now_s, out);
-                        m::MavResult::MAV_RESULT_ACCEPTED
-                    }
-                    _ => m::MavResult::MAV_RESULT_UNSUPPORTED,
-                };
-                out.push(Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
-                    command: c.command,
-                    result,
-                    progress: 0,
-                    result_param2: 0,
-                    target_system: sys,
-                    target_component: comp,
-                })));
-            }
-            Msg::Std(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA { target_component, .. }))
-            | Msg::Std(m::MavMessage::PARAM_REQUEST_READ(m::PARAM_REQUEST_READ_DATA { target_component, .. }))
-            | Msg::Std(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA { target_component, .. }))
-                if for_us(*target_component) =>
-            {
-                let model = self.model.clone();
-                let accept = |c: &BridgeConfig| {
-                    ApfDrlController::try_new(DrlCascade::shipped(model.clone()), c.apf)
-                        .map(|_| ())
-                        .map_err(|e| e.to_string())
-                };
-                if let Some(c) = params::service(&self.cfg, msg, accept, out)
-                    && let Ok(k) = ApfDrlController::try_new(DrlCascade::shipped(self.model.clone()), c.apf)
-                {
-                    if c.autopilot.is_some() && c.autopilot != self.cfg.autopilot {
-                        // FP_AUTOPILOT forced now: its conventions from here on.
-                        self.facts = Facts::new(c.autopilot);
-                        self.cmd.profile = c.autopilot.unwrap_or_default();
-                        self.streams_requested = false;
-                    }
-                    self.cfg = c;
-                    self.ctrl = k;
-                }
-            }
-            Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(t))
-                if t.target_system == self.cfg.target_system
-                    && for_us(t.target_component)
-                    && t.coordinate_frame == m::MavFrame::MAV_FRAME_LOCAL_NED =>
-            {
-                let p = ned_to_enu(&Vec3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)));
-                let yaw = if t.yaw.is_finite() {
-                    crate::frames::yaw_ned_to_enu(f64::from(t.yaw))
-                } else {
-                    self.goal.map_or(0.0, |g| g.1)
-                };
-                if p.iter().all(|x| x.is_finite()) {
-                    self.set_goal(p, yaw, out);
-                }
-            }
-            _ => {}
-        }
-    }
-
-    fn on_heartbeat(&mut self, h: &m::HEARTBEAT_DATA, now_s: f64, out: &mut Vec<Msg>) {
-        if self.facts.on_heartbeat(h.autopilot) {
-            let p = self.facts.profile.unwrap_or_default();
-            self.cmd.profile = p;
-            let text = format!("fieldpilot: {} autopilot, system {}", p.name(), self.cfg.target_system);
-            tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, autopilot = p.name(), "{text}");
-            out.extend(statustext(m::MavSeverity::MAV_SEVERITY_INFO, &text));
-        }
-        if self.facts.profile.is_none() {
-            // Not an autopilot the bridge knows the conventions of: say so, never command.
-            self.say_blocker(out);
-            return;
-        }
-        if self.stop.is_none() {
-            // (A stopping bridge changes nothing more on the autopilot.)
-            self.facts.ask(&self.cmd, &self.cfg, now_s, out);
-            self.choose_by_profile();
-            self.say_limits();
-            self.say_setpoint_timeout(out);
-        }
-        // A heartbeat built just before the switch can come just after its ACK.
-        let just_acked = self.offboard_acked_s.is_some_and(|t| now_s - t < 0.2);
-        let v = &mut self.vehicle;
-        v.heartbeat_rx_s = Some(now_s);
-        let seen = self.cmd.profile.mode_of(h.custom_mode);
-        if !(just_acked && seen.kind != FlightMode::Offboard) {
-            v.mode = seen;
-        }
-        v.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-        v.failsafe = h.system_status == m::MavState::MAV_STATE_CRITICAL;
-        self.mission.on_landed(&self.vehicle, out);
-        if self.state == State::HandingBack {
-            let name = self.cmd.profile.mode_name(self.vehicle.mode);
-            let end = self.mission.handback_progress(&self.vehicle, &name, &self.cmd, self.autopilot_ms(), now_s, out);
-            if end.is_some() {
-                self.goal = None;
-                self.state = State::Idle;
-            }
-        }
-        if matches!(self.state, State::Waiting | State::Flying | State::Reached) {
-            if self.in_offboard() {
-                self.took_over = true;
-            } else if self.took_over {
-                // Someone else chose the mode: never fight a pilot, a ground station or a
-                // failsafe for the vehicle.
-                self.took_over = false;
-                self.goal = None;
-                self.mission.drop_run();
-                self.set_state(State::Preempted, out);
-            }
-        }
-        if self.cfg.take_over_missions
-            && self.vehicle.mode.kind == FlightMode::Mission
-            && !self.mission.downloading()
-            && !self.mission.flying()
-        {
-            self.start_download(now_s, out);
-        }
-        if !self.streams_requested {
-            // The state closes a tick; the obstacles must come every tick too.
-            self.streams_requested = true;
-            // The proximity message is asked of the autopilot only when it may be the one
-            // that sends it (FP_PRX_COMP 0 or 1): a sensor companion's never passes through
-            // the autopilot's streams (PX4 refused 11037 at every start, issue #31).
-            let from_autopilot = matches!(self.cfg.proximity_component, 0 | 1);
-            self.streams_todo = self.cmd.profile.streams(from_autopilot.then(|| self.cfg.obstacles.message_id()));
-        }
-        if let Some(&(id, hz)) = self.streams_todo.first() {
-            out.push(self.cmd.set_interval(id, hz));
-        }
-    }
-
-    fn start_download(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        self.mission.start_download(&self.cmd, now_s, out);
-        if self.state == State::Preempted {
-            // MISSION_START after a preemption: the mission may take over again.
-            self.state = State::Idle;
-        }
     }
 
     /// A state of time `boot_ms` closes a tick: answered with a setpoint unless it is old.
@@ -801,6 +518,7 @@ impl Bridge {
             self.obstacles.add_peers(&e.state, home, self.cfg.peer_radius_m, range, self.cfg.stale_s, now_s);
         }
         self.ctrl.sense(&self.obstacles.readings);
+        self.ctrl.set_position_std(e.position_std_m.unwrap_or(0.0));
         let target = PositionTarget::hold(goal, yaw);
         let dt = self.state_dt_s;
         let sp = self.setpoint(&e, &target, dt);
@@ -844,7 +562,14 @@ impl Bridge {
         let (goal, _) = self.goal?;
         let n = self.obstacles.readings.len();
         let stalled_s = self.progress.stalled_s(e.boot_ms);
-        Some(offboard::apf_status(e.boot_ms, goal, o, self.obstacles.nearest_m(), n, &self.cfg.apf, stalled_s))
+        let mut msg =
+            offboard::apf_status(e.boot_ms, goal, o, self.obstacles.nearest_m(), n, &self.cfg.avoid(), stalled_s);
+        if let (Some(plan), Msg::Own(crate::wire::dialect::own::MavMessage::FIELDPILOT_APF_STATUS(d))) =
+            (self.ctrl.plan_info(), &mut msg)
+        {
+            offboard::plan_status(d, plan, o);
+        }
+        Some(msg)
     }
 }
 

@@ -7,8 +7,11 @@
 use super::config::Output;
 use super::inputs::Estimate;
 use super::reference::{SpeedBound, StepInput};
+use crate::control::AvoidParams;
 use crate::control::PositionTarget;
-use crate::control::apf::{ApfOutput, ApfParams, ApfVariant};
+use crate::control::apf::ApfVariant;
+use crate::control::avoidance::AvoidOutput;
+use crate::control::planner::{PlanInfo, PlanMode};
 use crate::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned};
 use crate::math::Vec3;
 use crate::vehicle::{MotorCommand, Quadrotor, Wrench};
@@ -150,19 +153,20 @@ pub(super) fn motor_setpoint(cmd: MotorCommand, model: &Quadrotor, boot_ms: u32,
 pub(super) fn apf_status(
     boot_ms: u32,
     goal: Vec3,
-    o: &ApfOutput,
+    o: &AvoidOutput,
     nearest_m: f64,
     obstacle_count: usize,
-    apf: &ApfParams,
+    avoid: &AvoidParams,
     stalled_s: f64,
 ) -> Msg {
+    let (apf, shape, o) = (&avoid.apf, o.shape, &o.apf);
     let pushed = goal + Vec3::new(o.repulsive_force.x, o.repulsive_force.y, 0.0);
     let ned = |v: Vec3| {
         let n = enu_to_ned(&v);
         [n.x as f32, n.y as f32, n.z as f32]
     };
     let variant = match apf.variant {
-        _ if apf.fieldpilot.is_some() => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FIELDPILOT,
+        _ if avoid.shaping.is_some() => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FIELDPILOT,
         ApfVariant::Full => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_FULL,
         ApfVariant::NoRadialCancellation => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_RADIAL_CANCELLATION,
         ApfVariant::NoVelocity => own::FieldpilotApfVariant::FIELDPILOT_APF_VARIANT_NO_VELOCITY,
@@ -176,14 +180,37 @@ pub(super) fn apf_status(
         obstacle_count: obstacle_count.min(255) as u8,
         variant,
         stalled_time: stalled_s as f32,
-        escaping: u8::from(o.shape.is_some_and(|s| s.escaping)),
+        escaping: u8::from(shape.is_some_and(|s| s.escaping)),
+        plan_mode: 0,
+        subgoal: [f32::NAN; 3],
+        map_cells: 0,
+        replans: 0,
     }))
+}
+
+/// The planning layer's part of FIELDPILOT_APF_STATUS (issue #29): its mode, the subgoal
+/// (and the pushed target about it, not about the goal), the map's size and the searches run.
+pub(super) fn plan_status(d: &mut own::FIELDPILOT_APF_STATUS_DATA, plan: &PlanInfo, o: &AvoidOutput) {
+    let ned = |v: Vec3| {
+        let n = enu_to_ned(&v);
+        [n.x as f32, n.y as f32, n.z as f32]
+    };
+    d.plan_mode = match plan.mode {
+        PlanMode::Direct => 1,
+        PlanMode::Detour => 2,
+    };
+    d.subgoal = ned(plan.subgoal_m);
+    let f = o.apf.repulsive_force;
+    d.pushed_target = ned(plan.subgoal_m + Vec3::new(f.x, f.y, 0.0));
+    d.map_cells = plan.map_cells.min(usize::from(u16::MAX)) as u16;
+    d.replans = plan.replans.min(u32::from(u16::MAX)) as u16;
 }
 
 /// SET_POSITION_TARGET_LOCAL_NED for position `p_enu` and velocity `v_enu` (the local frame
 /// of the autopilot's LOCAL_POSITION_NED; the velocity a feed-forward, as PX4's and
-/// ArduCopter's position controllers take it) and heading `yaw_enu`: acceleration and yaw
-/// rate ignored, stamped with the state's time; `None` when a value is not finite.
+/// ArduCopter's position controllers take it), the acceleration feed-forward `accel_enu` (or
+/// none: ignored) and heading `yaw_enu`: yaw rate ignored, stamped with the state's time;
+/// `None` when a value is not finite.
 pub(super) fn position_target(
     p_enu: &Vec3,
     v_enu: &Vec3,
@@ -200,8 +227,9 @@ pub(super) fn position_target(
         return None;
     }
     use m::PositionTargetTypemask as T;
-    let accel_ignored =
-        T::POSITION_TARGET_TYPEMASK_AX_IGNORE | T::POSITION_TARGET_TYPEMASK_AY_IGNORE | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE;
+    let accel_ignored = T::POSITION_TARGET_TYPEMASK_AX_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_AY_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE;
     let a = a.unwrap_or_else(Vec3::zeros);
     Some(Msg::Std(m::MavMessage::SET_POSITION_TARGET_LOCAL_NED(m::SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: boot_ms,
@@ -271,7 +299,14 @@ impl super::Bridge {
                 let ff = self.cfg.accel_feed_forward;
                 r.and_then(|s| {
                     let a = ff.then_some(&s.accel_mps2);
-                    position_target(&s.position_m, &s.velocity_mps, a, target.yaw_rad, e.boot_ms, self.cfg.target_system)
+                    position_target(
+                        &s.position_m,
+                        &s.velocity_mps,
+                        a,
+                        target.yaw_rad,
+                        e.boot_ms,
+                        self.cfg.target_system,
+                    )
                 })
             }
             Output::Actuators => {

@@ -7,7 +7,7 @@
 use super::config::{BridgeConfig, ObstacleSource, Output};
 use super::profile::Profile;
 use crate::control::apf::{ApfVariant, TargetVelocityMethod};
-use crate::control::fieldpilot::FieldpilotParams;
+use crate::control::shaping::ShapingParams;
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::messages::statustext;
@@ -105,13 +105,14 @@ pub const PARAMS: &[Param] = &[
     real!("FP_CLIP", ("apf", "clip_m"), "m", apf.clip_m, "clipping bound d_c of the radial error, Eq. (19)/(21); the paper's 0.5"),
     real!("FP_V_BAR", ("apf", "v_bar_mps"), "m/s", apf.v_bar_mps, "v-bar, the test-time velocity bound of Eq. (18); the paper's 2"),
     real!("FP_V_TILDE", ("apf", "v_tilde_mps"), "m/s", apf.v_tilde_mps, "v-tilde of Eq. (18), the networks' natural velocity; the paper's 1.5"),
-    Param { name: "FP_VARIANT", toml: ("apf", "variant"), kind: Kind::Choice { names: &["1", "2", "3", "fieldpilot"], first: 1 }, unit: "", help: "the controller: the paper's 1 full, 2 no radial cancellation, 3 no velocity terms; 4 fieldpilot's method, the default (1 with the force shaped against stalls and rebounds)", get: |c| match c.apf.variant { _ if c.apf.fieldpilot.is_some() => 4.0, ApfVariant::Full => 1.0, ApfVariant::NoRadialCancellation => 2.0, ApfVariant::NoVelocity => 3.0, }, set: |c, v| { c.apf.variant = match v as u8 { 2 => ApfVariant::NoRadialCancellation, 3 => ApfVariant::NoVelocity, _ => ApfVariant::Full, }; c.apf.fieldpilot = (v as u8 == 4).then(|| FieldpilotParams { stall_time_s: c.stall_t_s, ..c.apf.fieldpilot.unwrap_or_default() }) }, },
-    Param { name: "FP_STALL_T", toml: ("bridge", "stall_t_s"), kind: Kind::Real, unit: "s", help: "no progress towards the goal for this long is a stall: said, and fieldpilot's method escapes to the freer side; 0 = not watched; 2", get: |c| c.stall_t_s, set: |c, v| { c.stall_t_s = v; if let Some(fp) = c.apf.fieldpilot.as_mut() { fp.stall_time_s = v } } },
+    Param { name: "FP_VARIANT", toml: ("apf", "variant"), kind: Kind::Choice { names: &["1", "2", "3", "fieldpilot"], first: 1 }, unit: "", help: "the controller: the paper's 1 full, 2 no radial cancellation, 3 no velocity terms; 4 fieldpilot's method, the default (1 with the force shaped against stalls and rebounds)", get: |c| match c.apf.variant { _ if c.shaping.is_some() => 4.0, ApfVariant::Full => 1.0, ApfVariant::NoRadialCancellation => 2.0, ApfVariant::NoVelocity => 3.0, }, set: |c, v| { c.apf.variant = match v as u8 { 2 => ApfVariant::NoRadialCancellation, 3 => ApfVariant::NoVelocity, _ => ApfVariant::Full, }; c.shaping = (v as u8 == 4).then(|| ShapingParams { stall_time_s: c.stall_t_s, ..c.shaping.unwrap_or_default() }) }, },
+    Param { name: "FP_STALL_T", toml: ("bridge", "stall_t_s"), kind: Kind::Real, unit: "s", help: "no progress towards the goal for this long is a stall: said, and fieldpilot's method escapes to the freer side; 0 = not watched; 2", get: |c| c.stall_t_s, set: |c, v| { c.stall_t_s = v; if let Some(fp) = c.shaping.as_mut() { fp.stall_time_s = v } } },
     real!("FP_STALL_HOLD_T", ("bridge", "stall_hold_t_s"), "s", stall_hold_t_s, "a stall this long hands the vehicle back in Hold and says why; 0 = never; 60"),
     Param { name: "FP_HESSIAN", toml: ("apf", "hessian"), kind: Kind::Bool, unit: "", help: "target velocity (Eq. 22) by the analytic Hessian instead of the time difference; use with the scan", get: |c| f64::from(u8::from(c.apf.target_velocity == TargetVelocityMethod::Hessian)), set: |c, v| { c.apf.target_velocity = if v >= 0.5 { TargetVelocityMethod::Hessian } else { TargetVelocityMethod::TimeDifference } }, },
     real!("FP_VORTEX", ("apf", "vortex_gain"), "", apf.vortex_gain, "beyond the paper: vortex gain, each push-back also turned 90 deg; 0 = off"),
     real!("FP_GNRON_RAD", ("apf", "gnron_radius_m"), "m", apf.gnron_radius_m, "beyond the paper: damp the repulsion within this distance of the goal; 0 = off"),
     Param { name: "FP_OUTPUT", toml: ("bridge", "output"), kind: Kind::Choice { names: OUTPUTS, first: 0 }, unit: "", help: "what is sent: 0 attitude (SET_ATTITUDE_TARGET), 1 actuators (FIELDPILOT_MOTOR_SETPOINT), 2 position (SET_POSITION_TARGET_LOCAL_NED: the autopilot tracks a CF2X model the cascade flies), 3 auto (by the autopilot found: position on PX4 and ArduPilot, attitude on fieldpilot sim)", get: |c| if c.by_profile { 3.0 } else { match c.output { Output::Attitude => 0.0, Output::Actuators => 1.0, Output::Position => 2.0 } }, set: |c, v| { let k = v.round() as u8; c.by_profile = k == 3; if k != 3 { c.output = match k { 1 => Output::Actuators, 2 => Output::Position, _ => Output::Attitude } } }, },
+    Param { name: "FP_PLAN", toml: ("bridge", "plan"), kind: Kind::Bool, unit: "", help: "the planning layer above the method (issue #29): a local map of what proximity showed, and a detour over it when the field stalls; off by default for now", get: |c| f64::from(u8::from(c.plan.is_some())), set: |c, v| c.plan = (v >= 0.5).then(crate::control::planner::PlanParams::default), },
     Param { name: "FP_KILL_SAFE", toml: ("bridge", "kill_safe"), kind: Kind::Bool, unit: "", help: "position output on PX4 and ArduPilot: bound the speed so that the autopilot's own reaction to lost setpoints (read from it) stops short of what is seen ahead; never on fieldpilot sim", get: |c| f64::from(u8::from(c.kill_safe)), set: |c, v| c.kill_safe = v >= 0.5, },
     real!("FP_KILL_MARGIN", ("bridge", "kill_margin_m"), "m", kill_margin_m, "the room the kill-safe bound keeps beyond the loss reaction's travel; 0.2"),
     Param { name: "FP_ACCEL_FF", toml: ("bridge", "accel_feed_forward"), kind: Kind::Bool, unit: "", help: "position output: send the model's acceleration as feed-forward (PX4, ArduCopter; fieldpilot sim refuses it); by profile with FP_OUTPUT 3", get: |c| f64::from(u8::from(c.accel_feed_forward)), set: |c, v| c.accel_feed_forward = v >= 0.5, },
@@ -331,16 +332,19 @@ mod tests {
         assert!(set(&c, "FP_LAMBDA", -1.0).unwrap_err().contains("lambda"));
         // fieldpilot's method is 4 (the default); the paper's 1..3 switch its shaping off.
         assert_eq!(get(&c, "FP_VARIANT"), Some(4.0));
-        assert!(c.apf.fieldpilot.is_some());
+        assert!(c.shaping.is_some());
         let paper = set(&c, "FP_VARIANT", 1.0).unwrap();
-        assert!(paper.apf.fieldpilot.is_none());
+        assert!(paper.shaping.is_none());
         let ours = set(&paper, "FP_VARIANT", 4.0).unwrap();
-        assert!(ours.apf.fieldpilot.is_some());
+        assert!(ours.shaping.is_some());
         let paper = set(&ours, "FP_VARIANT", 1.0).unwrap();
-        assert!(paper.apf.fieldpilot.is_none());
+        assert!(paper.shaping.is_none());
         let back = set(&set(&paper, "FP_STALL_T", 3.0).unwrap(), "FP_VARIANT", 4.0).unwrap();
-        assert_eq!(back.apf.fieldpilot.map(|f| f.stall_time_s), Some(3.0), "FP_STALL_T kept for the method");
+        assert_eq!(back.shaping.map(|f| f.stall_time_s), Some(3.0), "FP_STALL_T kept for the method");
         assert!(set(&c, "FP_VARIANT", 5.0).is_err());
+        let planned = set(&c, "FP_PLAN", 1.0).unwrap();
+        assert!(planned.plan.is_some() && planned.avoid().plan.is_some(), "FP_PLAN 1 flies the planner");
+        assert!(set(&planned, "FP_PLAN", 0.0).unwrap().plan.is_none());
         assert!(set(&c, "FP_STALL_T", -1.0).is_err());
         assert!(set(&c, "FP_MAX_TILT", 2.0).unwrap_err().contains("max_tilt"));
         assert!(set(&c, "FP_STALE_S", f64::NAN).is_err());

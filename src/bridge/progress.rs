@@ -51,7 +51,7 @@ impl Bridge {
         if self.progress.goal != Some(*goal) {
             self.progress = Progress { goal: Some(*goal), ..Progress::default() };
         }
-        let near = self.cfg.apf.fieldpilot.map_or(ARRIVED_M, |f| f.near_goal_m);
+        let near = self.cfg.shaping.map_or(ARRIVED_M, |f| f.near_goal_m);
         let model_d = self.reference.position().map_or(f64::INFINITY, |m| (m - goal).norm());
         let p = &mut self.progress;
         p.arrived |= d.min(model_d) <= near;
@@ -78,7 +78,7 @@ impl Bridge {
             let escaping = self.ctrl.last_output().and_then(|o| o.shape).is_some_and(|s| s.escaping);
             let what = if escaping {
                 "escaping to the freer side"
-            } else if self.cfg.apf.fieldpilot.is_some() {
+            } else if self.cfg.shaping.is_some() {
                 "the controller does not escape (what it flies has not stalled)"
             } else {
                 "the paper's controller does not escape (FP_VARIANT 4 does)"

@@ -260,7 +260,8 @@ impl Reference {
                 self.readings.extend(readings.iter().map(|r| seen_from(r, &here.position_m, &sent)));
                 // The autopilot's own stop may end as far from its stop point as it tracks, and
                 // the estimate is only as good as its σ: both are room the vehicle needs.
-                let room = room_ahead_m(&self.readings, &sent, &now.velocity_mps).min(b.range_m) - b.margin_m - uncertainty;
+                let room =
+                    room_ahead_m(&self.readings, &sent, &now.velocity_mps).min(b.range_m) - b.margin_m - uncertainty;
                 let allowed = b.reaction.max_speed_mps(room);
                 if v > 1e-6 { (allowed / v).min(1.0) } else { 1.0 }
             }
@@ -342,8 +343,7 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::DrlCascade;
-    use crate::control::apf::ApfParams;
+    use crate::control::{AvoidParams, DrlCascade};
     use crate::math::Vec3;
     use crate::vehicle::VehicleParams;
 
@@ -360,7 +360,7 @@ mod tests {
 
     fn ctrl() -> (ApfDrlController, Quadrotor) {
         let model = Quadrotor::new(VehicleParams::cf2x());
-        let k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), ApfParams::default()).unwrap();
+        let k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), AvoidParams::default()).unwrap();
         (k, model)
     }
 
@@ -490,7 +490,6 @@ mod tests {
 
     #[test]
     fn with_the_bound_a_bridge_killed_at_any_instant_stops_short_of_the_cylinder() {
-        use crate::control::apf::ApfParams;
         use crate::world::{Cylinder, World};
         // A cylinder 0.3 m in radius on the way from (0, 0) to (6, 0), just off the line, flown
         // by the paper's controller 1 (which passes closer than fieldpilot's method).
@@ -504,7 +503,7 @@ mod tests {
         let bound = SpeedBound { reaction, margin_m: 0.2, range_m: 2.0 };
         let fly = |bound: Option<&SpeedBound>| {
             let model = Quadrotor::new(VehicleParams::cf2x());
-            let mut k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), ApfParams::default()).unwrap();
+            let mut k = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), AvoidParams::default()).unwrap();
             let mut r = Reference::new(model);
             let mut here = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 2.5), 0.0, 0.0);
             let mut trail = std::collections::VecDeque::new();

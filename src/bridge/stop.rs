@@ -224,7 +224,7 @@ impl super::Bridge {
         self.facts.left_behind(name, f64::from(original));
     }
 
-    /// The clean stop's work at `now_s` (see [`Stop::due`]): `Some` once it is over.
+    /// The clean stop's work at `now_s` (the stop's own timing): `Some` once it is over.
     pub fn stop_step(&mut self, now_s: f64, out: &mut Vec<Msg>) -> Option<StopReport> {
         self.now_s = now_s;
         let cmd = self.cmd;

@@ -394,7 +394,7 @@ fn another_vehicle_from_its_telemetry_repels_when_the_sensor_does_not_see_it() {
     );
     b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
     b.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
-    let f = b.ctrl.last_output().unwrap().repulsive_force;
+    let f = b.ctrl.last_output().unwrap().apf.repulsive_force;
     assert!(f.y < -0.01, "pushed away from the vehicle 1 m north: {f}");
 }
 
@@ -434,7 +434,7 @@ fn regress_7_an_autopilot_reboot_left_the_bridge_holding_for_ever() {
 fn no_progress_for_fp_stall_t_is_said_and_after_fp_stall_hold_t_the_vehicle_is_handed_back_in_hold() {
     let mut c = params::assign(&BridgeConfig::new(1), "FP_VARIANT=4").unwrap();
     c.stall_hold_t_s = 5.0;
-    assert_eq!(c.apf.fieldpilot.map(|f| f.stall_time_s), Some(c.stall_t_s));
+    assert_eq!(c.shaping.map(|f| f.stall_time_s), Some(c.stall_t_s));
     let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
     let mut out = Vec::new();
     b.handle(&hb(6, true), 1, 1, 0.0, &mut out);

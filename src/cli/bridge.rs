@@ -131,8 +131,9 @@ pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<Bri
         .ok_or_else(|| anyhow::anyhow!("--controller {}: expected fieldpilot or the paper's 1, 2, 3", o.controller))?;
     let mut c = BridgeConfig::new(sysid);
     c.component_id = compid;
-    c.apf = controller.params(&base);
-    if let Some(fp) = c.apf.fieldpilot {
+    let avoid = controller.params(&base);
+    (c.apf, c.shaping, c.plan) = (avoid.apf, avoid.shaping, avoid.plan);
+    if let Some(fp) = c.shaping {
         c.stall_t_s = fp.stall_time_s;
     }
     c.output = match o.output {

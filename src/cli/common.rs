@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use fieldpilot::control::AvoidParams;
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, TargetVelocityMethod};
 use fieldpilot::estimate::EstimateParams;
@@ -346,7 +347,7 @@ pub(crate) struct ApfArgs {
 }
 
 /// fieldpilot's method (`--controller fieldpilot`): its rules and their settings, for the
-/// ablation (defaults: `fieldpilot::control::fieldpilot::FieldpilotParams::default()`).
+/// ablation (defaults: `fieldpilot::control::shaping::ShapingParams::default()`).
 #[derive(Args, Debug)]
 pub(crate) struct FieldpilotArgs {
     /// Corridor half-width (m): collision radius plus margin.
@@ -382,15 +383,50 @@ pub(crate) struct FieldpilotArgs {
     /// Rule 6: the target velocity (Eq. 22) at most this fast (m/s; 0 = unbounded).
     #[arg(long)]
     pub(crate) fp_vtar_max: Option<f64>,
+    /// The planning layer above the method (issue #29, not yet the default): a local map of
+    /// what proximity showed and a detour over it to the goal.
+    #[arg(long)]
+    pub(crate) fp_plan: bool,
+    /// The planner's clearance from mapped cells (m).
+    #[arg(long, requires = "fp_plan")]
+    pub(crate) fp_plan_inflate: Option<f64>,
+    /// The planner's search cell (m).
+    #[arg(long, requires = "fp_plan")]
+    pub(crate) fp_plan_cell: Option<f64>,
+    /// The planner takes over when the distance to the goal has not shrunk for this long (s).
+    #[arg(long, requires = "fp_plan")]
+    pub(crate) fp_plan_stall: Option<f64>,
+    /// How far along the path the subgoal may be (m).
+    #[arg(long, requires = "fp_plan")]
+    pub(crate) fp_plan_lookahead: Option<f64>,
+    /// A flat reading's segment either side of its closest point (m).
+    #[arg(long, requires = "fp_plan")]
+    pub(crate) fp_plan_flat: Option<f64>,
 }
 
 impl FieldpilotArgs {
+    /// The planning layer's settings, with `--fp-plan`.
+    pub(crate) fn plan_params(&self) -> Option<fieldpilot::control::planner::PlanParams> {
+        let d = fieldpilot::control::planner::PlanParams::default();
+        self.fp_plan.then(|| fieldpilot::control::planner::PlanParams {
+            inflate_m: self.fp_plan_inflate.unwrap_or(d.inflate_m),
+            cell_m: self.fp_plan_cell.unwrap_or(d.cell_m),
+            stall_s: self.fp_plan_stall.unwrap_or(d.stall_s),
+            lookahead_m: self.fp_plan_lookahead.unwrap_or(d.lookahead_m),
+            map: fieldpilot::control::local_map::MapParams {
+                flat_half_m: self.fp_plan_flat.unwrap_or(d.map.flat_half_m),
+                ..d.map
+            },
+            ..d
+        })
+    }
+
     /// The parameters: the method's defaults with the options given. Only
     /// `--controller fieldpilot` flies with them (`TableController::params` drops them for the
     /// paper's controllers).
-    pub(crate) fn params(&self) -> fieldpilot::control::fieldpilot::FieldpilotParams {
-        let d = fieldpilot::control::fieldpilot::FieldpilotParams::default();
-        fieldpilot::control::fieldpilot::FieldpilotParams {
+    pub(crate) fn params(&self) -> fieldpilot::control::shaping::ShapingParams {
+        let d = fieldpilot::control::shaping::ShapingParams::default();
+        fieldpilot::control::shaping::ShapingParams {
             half_width_m: self.fp_half_width.unwrap_or(d.half_width_m),
             corridor: !self.fp_no_corridor,
             side_gain: self.fp_side.unwrap_or(d.side_gain),
@@ -409,7 +445,7 @@ impl FieldpilotArgs {
 
 impl ApfArgs {
     /// The parameters, checked (`--v-tilde measured` is measured on `cascade`).
-    pub(crate) fn params(&self, cascade: &DrlCascade) -> Result<ApfParams> {
+    pub(crate) fn params(&self, cascade: &DrlCascade) -> Result<AvoidParams> {
         let v_tilde_mps = if self.v_tilde == "measured" {
             fieldpilot::control::natural_velocity(cascade, self.clip).ok_or_else(|| {
                 anyhow::anyhow!("--v-tilde measured: the network never decelerates at d_c = {}", self.clip)
@@ -432,10 +468,11 @@ impl ApfArgs {
             },
             gnron_radius_m: self.gnron_radius,
             vortex_gain: self.vortex,
-            // Only `--controller fieldpilot` flies with it (the paper's controllers drop it).
-            fieldpilot: Some(self.fp.params()),
             ..ApfParams::default()
         };
+        // Only `--controller fieldpilot` flies with the shaping (the paper's controllers drop it).
+        let plan = self.fp.plan_params();
+        let p = AvoidParams { apf: p, shaping: Some(self.fp.params()), plan };
         p.validate()?;
         Ok(p)
     }

@@ -7,7 +7,6 @@
 //! for the time difference. Horizontal geometry only, as in the paper (cylinders are
 //! vertical; d_i is the horizontal distance).
 
-use super::fieldpilot::{FieldpilotParams, Repulsion, ShapeInfo, Shaper};
 use crate::error::ConfigError;
 use crate::math::Vec3;
 use crate::sensors::ProximityReading;
@@ -65,9 +64,6 @@ pub struct ApfParams {
     /// counter-clockwise (seen from above, ENU), so the vehicle slides round obstacles and out
     /// of U-shaped traps instead of stalling head-on. 0 = off (the paper's method).
     pub vortex_gain: f64,
-    /// Beyond the paper — fieldpilot's force shaping (corridor, chosen side, escape; see
-    /// [`crate::control::fieldpilot`]). `None` = the paper's Eq. (23).
-    pub fieldpilot: Option<FieldpilotParams>,
 }
 
 impl Default for ApfParams {
@@ -83,7 +79,6 @@ impl Default for ApfParams {
             min_distance_m: 1e-3,
             gnron_radius_m: 0.0,
             vortex_gain: 0.0,
-            fieldpilot: None,
         }
     }
 }
@@ -111,38 +106,15 @@ impl ApfParams {
                 return Err(ConfigError(format!("apf.{n} must be finite and >= 0 (got {v})")));
             }
         }
-        if let Some(fp) = &self.fieldpilot {
-            fp.validate()?;
-        }
         if self.min_distance_m >= self.sensing_range_m {
             return Err(ConfigError("apf.min_distance_m must be below apf.sensing_range_m".into()));
         }
         Ok(())
     }
 
-    /// fieldpilot's method (issue #15): controller 1 (Eq. 22–25 with the radial cancellation)
-    /// with fieldpilot's force shaping at its defaults.
-    pub fn fieldpilot() -> Self {
-        Self { fieldpilot: Some(FieldpilotParams::default()), ..Self::default() }
-    }
-
     /// The velocity scale ṽ/v̄ of Eq. (18).
     pub fn velocity_scale(&self) -> f64 {
         self.v_tilde_mps / self.v_bar_mps
-    }
-}
-
-impl Repulsion for ApfParams {
-    fn force_of(&self, p: &Vec3, r: &ProximityReading) -> Vec3 {
-        repulsive_force_of(p, r, self)
-    }
-
-    fn rate_of(&self, p: &Vec3, v: &Vec3, r: &ProximityReading) -> Vec3 {
-        repulsive_force_rate_of(p, v, r, self)
-    }
-
-    fn clip_m(&self) -> f64 {
-        self.clip_m
     }
 }
 
@@ -177,7 +149,7 @@ pub fn shaped_force(p: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], a: &Ap
     if a.vortex_gain == 0.0 && a.gnron_radius_m == 0.0 {
         return repulsive_force(p, obstacles, a);
     }
-    let (h, _) = crate::control::drl::radial_tangential(e_d);
+    let (h, _) = crate::math::radial_tangential(e_d);
     let mut f = Vec3::zeros();
     for r in obstacles {
         let fi = repulsive_force_of(p, r, a);
@@ -241,7 +213,7 @@ pub struct PushedErrors {
 
 /// Eq. (17) and (21) for the error e_d = p − p_d (world) and the repulsive force.
 pub fn pushed_errors(e_d: &Vec3, f_rep: &Vec3, clip_m: f64) -> PushedErrors {
-    let (h, t) = crate::control::drl::radial_tangential(e_d);
+    let (h, t) = crate::math::radial_tangential(e_d);
     PushedErrors { h, t, e_rad: e_d.dot(&h).clamp(0.0, clip_m) - f_rep.dot(&h), e_tan: -f_rep.dot(&t) }
 }
 
@@ -278,8 +250,6 @@ pub struct ApfOutput {
     pub velocity_rad: f64,
     /// See `velocity_rad`.
     pub velocity_tan: f64,
-    /// fieldpilot's shaping, when on.
-    pub shape: Option<ShapeInfo>,
 }
 
 /// The APF layer of one vehicle: remembers the previous F_rep for the time difference.
@@ -287,7 +257,6 @@ pub struct ApfOutput {
 pub struct Apf {
     params: ApfParams,
     previous_force: Option<Vec3>,
-    shaper: Option<Shaper>,
 }
 
 impl Apf {
@@ -297,7 +266,7 @@ impl Apf {
     /// [`ConfigError`] for invalid parameters.
     pub fn try_new(params: ApfParams) -> Result<Self, ConfigError> {
         params.validate()?;
-        Ok(Self { params, previous_force: None, shaper: params.fieldpilot.map(Shaper::new) })
+        Ok(Self { params, previous_force: None })
     }
 
     /// The parameters.
@@ -308,27 +277,34 @@ impl Apf {
     /// Forgets the previous force (start of a flight).
     pub fn reset(&mut self) {
         self.previous_force = None;
-        if let Some(s) = &mut self.shaper {
-            s.reset();
-        }
     }
 
     /// One control step at position `p`, velocity `v`, error `e_d = p − p_d`, with the
     /// obstacles sensed now; `dt` is the control period. The first step after a reset has
     /// no previous force, so its time-difference target velocity is zero.
     pub fn step(&mut self, p: &Vec3, v: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], dt: f64) -> ApfOutput {
+        let f = shaped_force(p, e_d, obstacles, &self.params);
+        self.step_with(p, v, e_d, obstacles, f, None, dt)
+    }
+
+    /// [`Self::step`] with the force `f` that pushes the target given (a layer above that
+    /// shapes Eq. 23's sum, `control::avoidance`), and its own rate `rate` as the target
+    /// velocity when it has one (its decisions move no obstacle); Eq. (21)–(25) as the paper.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with(
+        &mut self,
+        p: &Vec3,
+        v: &Vec3,
+        e_d: &Vec3,
+        obstacles: &[ProximityReading],
+        f: Vec3,
+        rate: Option<Vec3>,
+        dt: f64,
+    ) -> ApfOutput {
         let a = &self.params;
-        let (f, shape, shaped_rate) = match &mut self.shaper {
-            Some(s) => {
-                let (f, rate, info) = s.force(p, v, e_d, obstacles, a, dt);
-                (f, Some(info), Some(rate))
-            }
-            None => (shaped_force(p, e_d, obstacles, a), None, None),
-        };
         let v_tar = match (a.variant, a.target_velocity) {
             (ApfVariant::NoVelocity, _) => Vec3::zeros(),
-            // fieldpilot's shaping: its own analytic rate (its decisions move no target).
-            _ if shaped_rate.is_some() => shaped_rate.unwrap_or_default(),
+            _ if rate.is_some() => rate.unwrap_or_default(),
             // The Hessian is that of Eq. (23); with the extras on it covers their Eq. 23 part.
             (_, TargetVelocityMethod::Hessian) => repulsive_force_rate(p, v, obstacles, a) * gnron_damping(e_d, a),
             (_, TargetVelocityMethod::TimeDifference) => self.previous_force.map_or(Vec3::zeros(), |f0| (f - f0) / dt),
@@ -336,7 +312,7 @@ impl Apf {
         self.previous_force = Some(f);
         let errors = pushed_errors(e_d, &f, a.clip_m);
         let (velocity_rad, velocity_tan) = velocity_entries(v, &v_tar, &errors, a);
-        ApfOutput { repulsive_force: f, target_velocity: v_tar, errors, velocity_rad, velocity_tan, shape }
+        ApfOutput { repulsive_force: f, target_velocity: v_tar, errors, velocity_rad, velocity_tan }
     }
 }
 

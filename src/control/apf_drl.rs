@@ -1,8 +1,9 @@
-//! The paper's full controller: the APF layer (Eq. 17–25) feeding the DRL cascade
-//! (Eq. 10–15), in the variants 1, 2, 3 of §5.2.
+//! The paper's full controller: the avoidance layer (the APF of Eq. 17–25, shaped for
+//! fieldpilot's method) feeding the DRL cascade (Eq. 10–15), in the variants 1, 2, 3 of §5.2.
 
-use super::apf::{Apf, ApfOutput, ApfParams};
+use super::avoidance::{AvoidOutput, AvoidParams, Avoidance};
 use super::drl::{C_T, DrlCascade, horizontal_state_from, tilt_towards};
+use super::planner::{PlanInfo, Planner};
 use super::{Controller, PositionTarget};
 use crate::error::ConfigError;
 use crate::math::Vec3;
@@ -14,23 +15,50 @@ use nalgebra::Matrix3;
 #[derive(Debug, Clone)]
 pub struct ApfDrlController {
     cascade: DrlCascade,
-    apf: Apf,
+    avoid: Avoidance,
+    planner: Option<Planner>,
+    position_std_m: f64,
     obstacles: Vec<ProximityReading>,
-    last: Option<ApfOutput>,
+    last: Option<AvoidOutput>,
 }
 
 impl ApfDrlController {
-    /// The controller with APF parameters (variant, λ, d, d_c, v̄, ṽ).
+    /// The controller with its avoidance's parameters (the APF's variant, λ, d, d_c, v̄, ṽ;
+    /// the shaping, for fieldpilot's method).
     ///
     /// # Errors
-    /// [`ConfigError`] for invalid APF parameters.
-    pub fn try_new(cascade: DrlCascade, params: ApfParams) -> Result<Self, ConfigError> {
-        Ok(Self { cascade, apf: Apf::try_new(params)?, obstacles: Vec::new(), last: None })
+    /// [`ConfigError`] for invalid parameters.
+    pub fn try_new(cascade: DrlCascade, params: AvoidParams) -> Result<Self, ConfigError> {
+        let planner = params.plan.map(Planner::try_new).transpose()?;
+        Ok(Self {
+            cascade,
+            avoid: Avoidance::try_new(params)?,
+            planner,
+            position_std_m: 0.0,
+            obstacles: Vec::new(),
+            last: None,
+        })
     }
 
-    /// What the APF layer computed on the last update (for status messages and plots).
-    pub fn last_output(&self) -> Option<&ApfOutput> {
+    /// What the avoidance computed on the last update (for status messages and plots).
+    pub fn last_output(&self) -> Option<&AvoidOutput> {
         self.last.as_ref()
+    }
+
+    /// What the planning layer decided on the last update, when on.
+    pub fn plan_info(&self) -> Option<&PlanInfo> {
+        self.planner.as_ref().and_then(Planner::last)
+    }
+
+    /// The estimate's horizontal position σ (m) from now on, when it is known (ODOMETRY's
+    /// covariance): the planner's map keeps that much more clearance.
+    pub fn set_position_std(&mut self, std_m: f64) {
+        self.position_std_m = if std_m.is_finite() { std_m.max(0.0) } else { 0.0 };
+    }
+
+    /// The avoidance's parameters.
+    pub fn params(&self) -> &AvoidParams {
+        self.avoid.params()
     }
 }
 
@@ -67,13 +95,21 @@ impl ApfDrlController {
     pub fn attitude_target(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> (Matrix3<f64>, Wrench) {
         let p = s.position_m;
         let v = s.velocity_mps;
-        let e_d = p - target.position_m;
-        let out = self.apf.step(&p, &v, &e_d, &self.obstacles, dt);
-        let e = &out.errors;
+        // The planner, when on, picks the subgoal the avoidance flies to (issue #29).
+        let goal = match &mut self.planner {
+            Some(pl) => {
+                let range = self.avoid.params().apf.sensing_range_m;
+                pl.step(&p, &self.obstacles, self.position_std_m, range, &target.position_m, dt)
+            }
+            None => target.position_m,
+        };
+        let e_d = p - goal;
+        let out = self.avoid.step(&p, &v, &e_d, &self.obstacles, dt);
+        let e = &out.apf.errors;
         let (tilt_h, rate_h) = tilt_towards(s, &e.h);
         let (tilt_t, rate_t) = tilt_towards(s, &e.t);
-        let s_rad = horizontal_state_from(e.e_rad, out.velocity_rad, e_d.z, v.z, tilt_h, rate_h);
-        let s_tan = horizontal_state_from(e.e_tan, out.velocity_tan, e_d.z, v.z, tilt_t, rate_t);
+        let s_rad = horizontal_state_from(e.e_rad, out.apf.velocity_rad, e_d.z, v.z, tilt_h, rate_h);
+        let s_tan = horizontal_state_from(e.e_tan, out.apf.velocity_tan, e_d.z, v.z, tilt_t, rate_t);
         let m = self.cascade.attitude().model().params().body.mass_kg;
         let (mu_rad, mu_tan) = self.cascade.horizontal_pair(&s_rad, &s_tan);
         let f_h = (e.h * mu_rad + e.t * mu_tan) * (m * C_T);
@@ -96,13 +132,16 @@ impl Controller for ApfDrlController {
     }
 
     fn reset(&mut self) {
-        self.apf.reset();
+        self.avoid.reset();
+        if let Some(pl) = &mut self.planner {
+            pl.reset();
+        }
         self.obstacles.clear();
         self.last = None;
     }
 
     fn sensing_range_m(&self) -> Option<f64> {
-        Some(self.apf.params().sensing_range_m)
+        Some(self.avoid.params().apf.sensing_range_m)
     }
 
     fn sense(&mut self, obstacles: &[ProximityReading]) {

@@ -8,7 +8,7 @@
 
 use super::{Controller, PositionTarget};
 use crate::error::DataError;
-use crate::math::{Vec3, attitude_error, rotation_from_euler_zyx};
+use crate::math::{Vec3, attitude_error, radial_tangential, rotation_from_euler_zyx};
 use crate::nn::{Policy, PolicyFile};
 use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState, Wrench};
 use nalgebra::Matrix3;
@@ -327,15 +327,6 @@ impl DrlCascade {
     pub fn vertical_force(&self, e_z: f64, v_z: f64) -> f64 {
         vertical_force(&self.vertical, &self.attitude.model, e_z, v_z)
     }
-}
-
-/// Eq. (17): `h = e_h / |e_h|` and `T(h) = h × [0, 0, −1]` for the horizontal error
-/// `e_h` (position − target). At the target (|e_h| < 1 µm) h falls back to world x.
-pub fn radial_tangential(e: &Vec3) -> (Vec3, Vec3) {
-    let n = e.x.hypot(e.y);
-    let h = if n > 1e-6 { Vec3::new(e.x / n, e.y / n, 0.0) } else { Vec3::x() };
-    let t = h.cross(&Vec3::new(0.0, 0.0, -1.0));
-    (h, t)
 }
 
 /// `f^z = m (c_t μ_v([e^z, v^z]) + g)` of Eq. (13) (N).

@@ -1,51 +1,30 @@
 //! Controllers: pure structs that turn a state and a target into motor commands.
 //!
 //! Every controller implements [`Controller`]; the simulator, the trainer, the evaluator
-//! and (later) the companion bridge all drive them the same way, once per control step.
+//! and the companion bridge all drive them the same way, once per control step.
+//!
+//! The avoidance controllers stack as the paper's hierarchy, with fieldpilot's method as a
+//! wrapper, never inside the paper's pieces:
+//!
+//! - [`apf`]: the paper's APF layer (Eq. 17–25), variants 1–3 and its §6.1 extras;
+//! - [`shaping`]: fieldpilot's force shaping (issue #15), one function per rule;
+//! - [`avoidance`]: the two put together ([`avoidance::AvoidParams`]);
+//! - [`planner`]: the planning layer above them (issue #29): a [`local_map`] of what
+//!   proximity has shown, and the subgoal the avoidance flies to;
+//! - [`drl`]: the trained cascade (Eq. 10–15); [`ApfDrlController`]: avoidance + cascade.
 
 pub mod apf;
 mod apf_drl;
+pub mod avoidance;
 pub mod drl;
-pub mod fieldpilot;
+pub mod local_map;
+pub mod planner;
 mod se3;
+pub mod shaping;
+mod target;
 
 pub use apf_drl::{ApfDrlController, natural_velocity};
+pub use avoidance::AvoidParams;
 pub use drl::{DrlAttitude, DrlCascade, DrlPolicies, HorizontalFrame};
 pub use se3::{Se3Controller, Se3Gains};
-
-use crate::math::Vec3;
-use crate::vehicle::{MotorCommand, RigidBodyState};
-
-/// Where a position controller should go.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PositionTarget {
-    /// Target position, world frame (m).
-    pub position_m: Vec3,
-    /// Feed-forward target velocity, world frame (m/s); zero for a fixed point.
-    pub velocity_mps: Vec3,
-    /// Target heading (rad, world, counter-clockwise from +x).
-    pub yaw_rad: f64,
-}
-
-impl PositionTarget {
-    /// A fixed point with a heading.
-    pub fn hold(position_m: Vec3, yaw_rad: f64) -> Self {
-        Self { position_m, velocity_mps: Vec3::zeros(), yaw_rad }
-    }
-}
-
-/// A position + yaw controller producing motor commands.
-pub trait Controller {
-    /// One control step: `dt` (s) is the control period. Must return finite commands for
-    /// finite inputs.
-    fn update(&mut self, state: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand;
-    /// Forgets internal state (integrators, filters) before a new flight.
-    fn reset(&mut self);
-    /// The range within which this controller wants obstacles reported (m), or `None` if
-    /// it does not use them. Runners that sense call [`Self::sense`] before each update.
-    fn sensing_range_m(&self) -> Option<f64> {
-        None
-    }
-    /// The obstacles sensed for the coming update.
-    fn sense(&mut self, _obstacles: &[crate::sensors::ProximityReading]) {}
-}
+pub use target::{Controller, PositionTarget};

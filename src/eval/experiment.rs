@@ -6,7 +6,7 @@
 //! the scenario, so controllers are compared on identical forests. Results come back in job
 //! order whatever the thread count, so an experiment is bitwise reproducible from its seed.
 
-use crate::control::apf::ApfParams;
+use crate::control::AvoidParams;
 use crate::control::{ApfDrlController, Controller, DrlCascade, Se3Controller};
 use crate::eval::astar::{PathFollower, PlannerParams, VoxelGrid, astar};
 use crate::math::Vec3;
@@ -128,7 +128,7 @@ impl Scenario {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Method {
     /// APF + DRL (the paper's controllers 1–3 and the beyond-the-paper switches).
-    Apf(ApfParams),
+    Apf(AvoidParams),
     /// A* on voxels of the known map + SE(3) tracking (Table 6's baseline).
     AstarSe3(PlannerParams),
 }
@@ -246,7 +246,7 @@ pub fn sensing(sensor: &SensorChoice, method: &Method, world_seed: u64) -> Sensi
     match (sensor, method) {
         (SensorChoice::Scan { noise_std_m }, Method::Apf(a)) => Sensing::Scan {
             config: ScanConfig {
-                max_distance_m: a.sensing_range_m,
+                max_distance_m: a.apf.sensing_range_m,
                 noise_std_m: *noise_std_m,
                 ..ScanConfig::default()
             },
@@ -706,7 +706,7 @@ mod tests {
     fn records_round_trip_through_json_lines_and_a_resumed_run_redoes_nothing() {
         let model = Quadrotor::new(crate::vehicle::VehicleParams::cf2x());
         let cascade = DrlCascade::shipped(model.clone());
-        let c = cells(Table::Crossing, &crate::control::apf::ApfParams::default(), &[(0.9, 9)], &[]);
+        let c = cells(Table::Crossing, &AvoidParams::default(), &[(0.9, 9)], &[]);
         let e = Experiment { cells: c, trials: 2, seed: 3, threads: 2 };
         let all = run(&model, &cascade, &e, &|_, _| {});
         let text = to_jsonl(&e, &all);
@@ -735,7 +735,7 @@ mod tests {
 
     #[test]
     fn trials_flown_with_other_options_or_other_cells_are_never_resumed_into_a_run() {
-        let apf = crate::control::apf::ApfParams::default();
+        let apf = AvoidParams::default();
         let e = Experiment { cells: cells(Table::Crossing, &apf, &[(0.9, 9)], &[]), trials: 2, seed: 3, threads: 1 };
         let seed0 = trial_world_seed(3, &e.cells[0].scenario, 0);
         let rec = |cell| TrialRecord { cell, trial: 0, world_seed: seed0, vehicles: Vec::new(), error: None };
@@ -749,7 +749,8 @@ mod tests {
         assert_eq!((r.foreign.len(), r.records.len(), r.unreadable), (1, 0, 0), "{r:?}");
         // Another APF parameter, another cell; a file from before `config` matches by label.
         let mut other = e.clone();
-        other.cells[0].method = Method::Apf(crate::control::apf::ApfParams { lambda: 0.2, ..apf });
+        other.cells[0].method =
+            Method::Apf(AvoidParams::paper(crate::control::apf::ApfParams { lambda: 0.2, ..apf.apf }));
         assert!(read_jsonl(&other, &line).foreign[0].contains("other options"));
         let missing = Experiment { cells: e.cells[1..].to_vec(), ..e.clone() };
         assert!(read_jsonl(&missing, &line).foreign[0].contains("not in this run"));

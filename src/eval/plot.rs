@@ -148,7 +148,10 @@ pub fn heat_grid(title: &str, rows: &[String], columns: &[String], panels: &[(St
                 let (fill, text) = if v.is_finite() {
                     let t = v.clamp(0.0, 1.0);
                     let mix = |a: f64, b: f64| (a + (b - a) * t).round() as u8;
-                    (format!("#{:02x}{:02x}{:02x}", mix(255.0, 31.0), mix(255.0, 119.0), mix(255.0, 180.0)), format!("{v:.2}"))
+                    (
+                        format!("#{:02x}{:02x}{:02x}", mix(255.0, 31.0), mix(255.0, 119.0), mix(255.0, 180.0)),
+                        format!("{v:.2}"),
+                    )
                 } else {
                     ("#ddd".to_string(), String::new())
                 };
@@ -425,7 +428,10 @@ mod tests {
             "t",
             &["a".into(), "b<".into()],
             &["x".into(), "y".into(), "z".into()],
-            &[("c1".into(), vec![vec![0.0, 0.5, 1.0], vec![f64::NAN, 0.25, 0.75]]), ("fp".into(), vec![vec![1.0; 3]; 2])],
+            &[
+                ("c1".into(), vec![vec![0.0, 0.5, 1.0], vec![f64::NAN, 0.25, 0.75]]),
+                ("fp".into(), vec![vec![1.0; 3]; 2]),
+            ],
         );
         assert!(g.starts_with("<svg") && g.trim_end().ends_with("</svg>"));
         assert_eq!(g.matches("<rect x=").count(), 12, "2 panels x 2 rows x 3 columns");

@@ -9,6 +9,7 @@
 use super::experiment::{
     Cell, Experiment, Method, Scenario, SensorChoice, Summary, TrialRecord, WorldFiles, summarize,
 };
+use crate::control::AvoidParams;
 use crate::control::apf::{ApfParams, ApfVariant, TargetVelocityMethod};
 use crate::estimate::{EstimateParams, EstimatePreset};
 use crate::eval::astar::PlannerParams;
@@ -123,7 +124,7 @@ pub fn variant_number(v: ApfVariant) -> usize {
 pub enum TableController {
     /// The paper's controller 1, 2 or 3.
     Paper(ApfVariant),
-    /// fieldpilot's method (controller 1 with [`crate::control::fieldpilot`]'s shaping): the
+    /// fieldpilot's method (controller 1 with [`crate::control::shaping`]'s shaping): the
     /// base's settings of it, or its defaults.
     Fieldpilot,
 }
@@ -137,23 +138,27 @@ impl TableController {
         }
     }
 
-    /// Its APF parameters on top of `base` (λ, d, d_c, v̄, ṽ and the switches).
-    pub fn params(self, base: &ApfParams) -> ApfParams {
+    /// Its avoidance's parameters on top of `base` (λ, d, d_c, v̄, ṽ and the switches; the
+    /// shaping only for fieldpilot's method).
+    pub fn params(self, base: &AvoidParams) -> AvoidParams {
         match self {
-            Self::Paper(v) => ApfParams { variant: v, fieldpilot: None, ..*base },
-            Self::Fieldpilot => {
-                ApfParams { variant: ApfVariant::Full, fieldpilot: Some(base.fieldpilot.unwrap_or_default()), ..*base }
-            }
+            Self::Paper(v) => AvoidParams::paper(ApfParams { variant: v, ..base.apf }),
+            Self::Fieldpilot => AvoidParams {
+                apf: ApfParams { variant: ApfVariant::Full, ..base.apf },
+                shaping: Some(base.shaping.unwrap_or_default()),
+                plan: base.plan,
+            },
         }
     }
 }
 
 /// The name of a cell's controller in the tables, and the paper's controller its row is
 /// compared with (fieldpilot's method: controller 1, which it builds on).
-fn controller_of(a: &ApfParams) -> (String, usize) {
-    match a.fieldpilot {
+fn controller_of(a: &AvoidParams) -> (String, usize) {
+    match a.shaping {
+        Some(_) if a.plan.is_some() => ("fieldpilot+plan".into(), 1),
         Some(_) => ("fieldpilot".into(), 1),
-        None => (variant_number(a.variant).to_string(), variant_number(a.variant)),
+        None => (variant_number(a.apf.variant).to_string(), variant_number(a.apf.variant)),
     }
 }
 
@@ -169,7 +174,7 @@ pub fn variant_of(k: usize) -> Option<ApfVariant> {
 
 const VARIANTS: [ApfVariant; 3] = [ApfVariant::Full, ApfVariant::NoRadialCancellation, ApfVariant::NoVelocity];
 
-fn apf_cell(label: String, scenario: Scenario, a: ApfParams) -> Cell {
+fn apf_cell(label: String, scenario: Scenario, a: AvoidParams) -> Cell {
     Cell {
         label,
         scenario,
@@ -182,14 +187,14 @@ fn apf_cell(label: String, scenario: Scenario, a: ApfParams) -> Cell {
 
 /// The cells of a table. `base` carries λ, d, d_c, v̄, ṽ and options; `envs` and
 /// `variants` restrict the crossing table (empty = the paper's).
-pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers: &[TableController]) -> Vec<Cell> {
+pub fn cells(table: Table, base: &AvoidParams, envs: &[(f64, usize)], controllers: &[TableController]) -> Vec<Cell> {
     let envs = if envs.is_empty() { PAPER_ENVIRONMENTS.to_vec() } else { envs.to_vec() };
     let variants: Vec<TableController> = if controllers.is_empty() {
         VARIANTS.iter().map(|&v| TableController::Paper(v)).collect()
     } else {
         controllers.to_vec()
     };
-    let with = |v: ApfVariant| ApfParams { variant: v, fieldpilot: None, ..*base };
+    let with = |v: ApfVariant| AvoidParams::paper(ApfParams { variant: v, ..base.apf });
     // Cell labels (in the CSV and JSON lines): `c1`…`c3` for the paper's, `fieldpilot`.
     let label = |c: TableController| match c {
         TableController::Paper(v) => format!("c{}", variant_number(v)),
@@ -218,7 +223,7 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
                 ..apf_cell(
                     format!("d_c {clip_m}"),
                     Scenario::Crossing { d_min_m: 0.7, n: 12 },
-                    ApfParams { clip_m, ..with(ApfVariant::Full) },
+                    AvoidParams::paper(ApfParams { clip_m, ..with(ApfVariant::Full).apf }),
                 )
             })
             .collect(),
@@ -293,19 +298,21 @@ pub fn cells(table: Table, base: &ApfParams, envs: &[(f64, usize)], controllers:
                 out.push(apf_cell(
                     format!("{l} + GNRON damping"),
                     scenario.clone(),
-                    ApfParams { gnron_radius_m: 1.0, ..full },
+                    AvoidParams::paper(ApfParams { gnron_radius_m: 1.0, ..full.apf }),
                 ));
                 out.push(apf_cell(
                     format!("{l} + Hessian v_tar"),
                     scenario.clone(),
-                    ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full },
+                    AvoidParams::paper(ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full.apf }),
                 ));
-                out.push(apf_cell(format!("{l} + vortex"), scenario.clone(), ApfParams { vortex_gain: 1.0, ..full }));
-                let hessian = ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full };
+                let vortex = AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..full.apf });
+                out.push(apf_cell(format!("{l} + vortex"), scenario.clone(), vortex));
+                let hessian =
+                    AvoidParams::paper(ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full.apf });
                 out.push(apf_cell(
                     format!("{l} + vortex + Hessian"),
                     scenario.clone(),
-                    ApfParams { vortex_gain: 1.0, ..hessian },
+                    AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..hessian.apf }),
                 ));
                 let scan = |noise_std_m: f64| SensorChoice::Scan { noise_std_m };
                 out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan 72×5°"), scenario.clone(), full) });
@@ -357,7 +364,7 @@ pub fn world_grid(scr: &[f64]) -> Option<(Vec<String>, Vec<String>, Vec<(String,
 /// fieldpilot's method) on the world files `files`, in `realism`.
 pub fn files_cells(
     files: &WorldFiles,
-    base: &ApfParams,
+    base: &AvoidParams,
     controllers: &[TableController],
     realism: Realism,
 ) -> Vec<Cell> {
@@ -504,7 +511,7 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         Table::ClipSweep => {
             s.push_str("**Table 5** — clipping bound d_c, controller 1 in (0.7, 12); d_c ≤ 0.4 allowed 5000 steps\n\n| d_c m | SCR (paper) | ART s (paper) | collided | timed out |\n|---|---|---|---|---|\n");
             for (c, m) in e.cells.iter().zip(&sums) {
-                let clip = if let Method::Apf(a) = c.method { a.clip_m } else { f64::NAN };
+                let clip = if let Method::Apf(a) = c.method { a.apf.clip_m } else { f64::NAN };
                 let p = PAPER_TABLE5.iter().find(|p| p.0 == clip);
                 let _ = writeln!(
                     s,
@@ -678,7 +685,7 @@ mod tests {
     fn every_table_runs_and_is_bitwise_deterministic_per_seed_and_thread_count() {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let cascade = DrlCascade::shipped(model.clone());
-        let base = ApfParams::default();
+        let base = AvoidParams::default();
         for (table, expect_cells) in [
             (Table::Crossing, 2),
             (Table::Trap, 2),
@@ -714,8 +721,8 @@ mod tests {
     fn a_seeded_a_star_and_scan_cell_fly() {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let cascade = DrlCascade::shipped(model.clone());
-        let single = cells(Table::Single, &ApfParams::default(), &[], &[]);
-        let extras = cells(Table::Extras, &ApfParams::default(), &[], &[]);
+        let single = cells(Table::Single, &AvoidParams::default(), &[], &[]);
+        let extras = cells(Table::Extras, &AvoidParams::default(), &[], &[]);
         let scan = extras.iter().find(|c| matches!(c.sensor, SensorChoice::Scan { .. })).unwrap().clone();
         let astar = single.iter().find(|c| matches!(c.method, Method::AstarSe3(_))).unwrap().clone();
         let e = Experiment { cells: vec![astar, scan], trials: 1, seed: 2, threads: 2 };

@@ -163,14 +163,17 @@ impl ChangedParams {
             return;
         }
         let ok = if now.is_empty() {
-            std::fs::remove_file(path).or_else(|e| if e.kind() == std::io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
+            std::fs::remove_file(path)
+                .or_else(|e| if e.kind() == std::io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
         } else {
             let text: String = now.iter().map(|(n, v)| format!("{n} {v}\n")).collect();
             path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|()| std::fs::write(path, text))
         };
         match ok {
             Ok(()) => self.written = now,
-            Err(e) => tracing::warn!(target: "fieldpilot::link", "cannot record the changed parameters in {}: {e}", path.display()),
+            Err(e) => {
+                tracing::warn!(target: "fieldpilot::link", "cannot record the changed parameters in {}: {e}", path.display())
+            }
         }
     }
 }

@@ -412,7 +412,7 @@ mod tests {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let w = crossing(&CrossingParams::paper(0.9, 9), 3).unwrap().only_vehicle(0);
         let mut c: Vec<Box<dyn Controller>> = vec![Box::new(
-            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::apf::ApfParams::fieldpilot())
+            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::AvoidParams::fieldpilot())
                 .unwrap(),
         )];
         let limits = TrialLimits { max_steps: 600, ..TrialLimits::default() };
@@ -426,7 +426,7 @@ mod tests {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let w = crossing(&CrossingParams::paper(0.9, 9), 3).unwrap().only_vehicle(0);
         let mut c: Vec<Box<dyn Controller>> = vec![Box::new(
-            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::apf::ApfParams::fieldpilot())
+            ApfDrlController::try_new(DrlCascade::shipped(model.clone()), crate::control::AvoidParams::fieldpilot())
                 .unwrap(),
         )];
         let plain = run_trial(

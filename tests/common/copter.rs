@@ -161,9 +161,7 @@ impl FakeCopter {
         self.rx.push(msg.clone());
         match msg {
             Msg::Std(m::MavMessage::COMMAND_LONG(c))
-                if c.target_system == 1
-                    && c.command == m::MavCmd::MAV_CMD_DO_SET_MODE
-                    && self.drop_set_modes > 0 =>
+                if c.target_system == 1 && c.command == m::MavCmd::MAV_CMD_DO_SET_MODE && self.drop_set_modes > 0 =>
             {
                 // Lost on the way (issue #31's worst case): no mode change, no ACK.
                 self.drop_set_modes -= 1;
@@ -498,4 +496,3 @@ impl Loop {
         self.sent.iter().filter(|(_, msg)| matches!(msg, Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(_)))).count()
     }
 }
-

@@ -1,0 +1,472 @@
+//! A planning layer above the paper's hierarchy (issue #29, item 2): it picks the subgoal the
+//! APF + DRL layer flies to, from the [`LocalMap`] and the goal.
+//!
+//! The design is the free-space assumption of D* / TangentBug-style planners: what has not
+//! been sensed is free, so the shortest path over the map goes around what is known, and the
+//! vehicle learns the rest on the way; in a finite world with a way through, it is never
+//! trapped (each replan removes a way that was not there). Concretely, every `replan_s` (and
+//! whenever the map changed under the path):
+//!
+//! 1. **Direct** while the field makes progress (the distance to the goal shrank by
+//!    `progress_m` within the last `stall_s`) or the goal is within `near_goal_m`: the subgoal
+//!    is the goal itself — the method as it was, to the bit, wherever it does not stall (the
+//!    paper's forests).
+//! 2. **Detour** once it stalls: an 8-connected A* over `cell_m` cells, keeping `inflate_m`
+//!    (plus the cells' σ) from the map, and the subgoal is the farthest point of the path
+//!    within `lookahead_m` that the vehicle sees in a straight line. A wall's door, the way
+//!    out of a pocket, the way around a building.
+//! 3. **Commitment**: a detour is kept while it stays free, unless a new one is shorter by
+//!    `switch_gain_m`; so the vehicle does not dither between two ways round of about the same
+//!    length. A detour ends, as a Bug algorithm leaves a boundary, once the vehicle is nearer
+//!    the goal than it ever was before the detour and the straight way is free.
+//!
+//! With no path within `max_nodes` (the goal enclosed in what is known, or too far), the
+//! layer goes Direct: the field alone is what it was before.
+
+use super::local_map::{LocalMap, MapParams};
+use crate::error::ConfigError;
+use crate::math::Vec3;
+use crate::sensors::ProximityReading;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, DefaultHasher};
+
+/// The planner's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanParams {
+    /// The local map's.
+    pub map: MapParams,
+    /// Search cell edge (m).
+    pub cell_m: f64,
+    /// Clearance a path keeps from mapped cells (m), beyond the cells' σ × `k_std`.
+    pub inflate_m: f64,
+    /// Multiple of a cell's σ added to its clearance.
+    pub k_std: f64,
+    /// How far along the path the subgoal may be (m).
+    pub lookahead_m: f64,
+    /// Replan period (s).
+    pub replan_s: f64,
+    /// The field stalls when the distance to the goal has not shrunk by `progress_m` for this
+    /// long (s).
+    pub stall_s: f64,
+    /// Progress that counts (m).
+    pub progress_m: f64,
+    /// Within this of the goal, the field alone (m).
+    pub near_goal_m: f64,
+    /// A new detour replaces a free one only when shorter by this much (m).
+    pub switch_gain_m: f64,
+    /// Free space searched beyond the vehicle and the goal (m).
+    pub margin_m: f64,
+    /// At most this many cells expanded per search.
+    pub max_nodes: usize,
+}
+
+impl Default for PlanParams {
+    fn default() -> Self {
+        Self {
+            map: MapParams::default(),
+            cell_m: 0.2,
+            inflate_m: 0.3,
+            k_std: 2.0,
+            lookahead_m: 1.5,
+            replan_s: 0.5,
+            stall_s: 4.0,
+            progress_m: 0.25,
+            near_goal_m: 1.0,
+            switch_gain_m: 1.0,
+            margin_m: 4.0,
+            max_nodes: 60_000,
+        }
+    }
+}
+
+impl PlanParams {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the bad parameter.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::error::{check_non_negative, check_positive};
+        let pos = |name: &str, v: f64| check_positive(name, v).map_err(ConfigError);
+        let non_neg = |name: &str, v: f64| check_non_negative(name, v).map_err(ConfigError);
+        pos("plan cell_m", self.cell_m)?;
+        pos("plan map cell_m", self.map.cell_m)?;
+        pos("plan forget_s", self.map.forget_s)?;
+        pos("plan lookahead_m", self.lookahead_m)?;
+        pos("plan replan_s", self.replan_s)?;
+        non_neg("plan inflate_m", self.inflate_m)?;
+        non_neg("plan k_std", self.k_std)?;
+        pos("plan stall_s", self.stall_s)?;
+        non_neg("plan progress_m", self.progress_m)?;
+        non_neg("plan near_goal_m", self.near_goal_m)?;
+        non_neg("plan switch_gain_m", self.switch_gain_m)?;
+        non_neg("plan margin_m", self.margin_m)?;
+        if self.max_nodes == 0 || self.map.window < 8 {
+            return Err(ConfigError("plan max_nodes must be > 0 and the map's window ≥ 8 cells".into()));
+        }
+        Ok(())
+    }
+}
+
+/// What the planner is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanMode {
+    /// Flying at the goal itself (the field alone).
+    Direct,
+    /// Following a detour over the map.
+    Detour,
+}
+
+/// The planner's state for status messages and plots.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanInfo {
+    /// Direct or detour.
+    pub mode: PlanMode,
+    /// The subgoal flown to (world frame).
+    pub subgoal_m: Vec3,
+    /// Occupied map cells.
+    pub map_cells: usize,
+    /// Searches run since the start.
+    pub replans: u32,
+    /// Detours adopted since the start (a first one or a switch).
+    pub detours: u32,
+}
+
+/// The planner of one vehicle.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    params: PlanParams,
+    map: LocalMap,
+    path: Vec<(f64, f64)>,
+    along: usize,
+    mode: PlanMode,
+    time_s: f64,
+    next_plan_s: f64,
+    planned_revision: u64,
+    replans: u32,
+    detours: u32,
+    /// The nearest the vehicle has been to the goal since the field last flew alone (m), and when.
+    best_m: f64,
+    best_s: f64,
+    /// A detour ends nearer the goal than this (m).
+    leave_m: f64,
+    last: Option<PlanInfo>,
+}
+
+impl Planner {
+    /// A planner with validated settings.
+    ///
+    /// # Errors
+    /// [`ConfigError`] for invalid settings.
+    pub fn try_new(params: PlanParams) -> Result<Self, ConfigError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            map: LocalMap::new(params.map),
+            path: Vec::new(),
+            along: 0,
+            mode: PlanMode::Direct,
+            time_s: 0.0,
+            next_plan_s: 0.0,
+            planned_revision: u64::MAX,
+            replans: 0,
+            detours: 0,
+            best_m: f64::INFINITY,
+            best_s: 0.0,
+            leave_m: 0.0,
+            last: None,
+        })
+    }
+
+    /// Forgets the map and the path (start of a flight).
+    pub fn reset(&mut self) {
+        *self = Self::try_new(self.params).expect("validated at construction");
+    }
+
+    /// The map.
+    pub fn map(&self) -> &LocalMap {
+        &self.map
+    }
+
+    /// The state after the last step.
+    pub fn last(&self) -> Option<&PlanInfo> {
+        self.last.as_ref()
+    }
+
+    /// One control step at estimated position `p` (σ `std_m`) with the readings sensed now
+    /// by a sensor of range `range_m` that reports every obstacle within it: the subgoal to
+    /// fly to instead of `goal`.
+    pub fn step(
+        &mut self,
+        p: &Vec3,
+        readings: &[ProximityReading],
+        std_m: f64,
+        range_m: f64,
+        goal: &Vec3,
+        dt: f64,
+    ) -> Vec3 {
+        self.time_s += dt;
+        // Nothing is nearer than the nearest reading: free (less a cell, so the reading's own
+        // cell stays).
+        let nearest = readings
+            .iter()
+            .filter(|r| !matches!(r.id, crate::sensors::ObstacleId::Vehicle(_)))
+            .map(|r| r.horizontal_distance_m)
+            .fold(range_m, f64::min);
+        self.map.clear_disk(p.x, p.y, nearest - 1.5 * self.params.map.cell_m);
+        self.map.insert(p, readings, std_m, self.time_s);
+        let dist = (goal.x - p.x).hypot(goal.y - p.y);
+        if dist < self.best_m - self.params.progress_m || !self.best_m.is_finite() {
+            self.best_m = dist;
+            self.best_s = self.time_s;
+        }
+        let changed = self.map.revision() != self.planned_revision;
+        if self.time_s >= self.next_plan_s || (changed && self.mode == PlanMode::Detour && !self.path_free(p)) {
+            self.plan(p, goal);
+        }
+        let sub = match self.mode {
+            PlanMode::Direct => *goal,
+            PlanMode::Detour => self.subgoal(p, goal),
+        };
+        self.last = Some(PlanInfo {
+            mode: self.mode,
+            subgoal_m: sub,
+            map_cells: self.map.len(),
+            replans: self.replans,
+            detours: self.detours,
+        });
+        sub
+    }
+
+    fn blocked(&self, x: f64, y: f64) -> bool {
+        self.map.occupied_within(x, y, self.params.inflate_m, self.params.k_std)
+    }
+
+    /// Whether the straight segment from `a` to `b` keeps `r_m` (plus the cells' σ) from
+    /// the map, but for its part within the clearance of `a`, where the field, not the
+    /// planner, keeps the vehicle off what it is near.
+    fn clear(&self, a: (f64, f64), b: (f64, f64), r_m: f64) -> bool {
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let skip = self.params.inflate_m;
+        let n = (len / (0.5 * self.params.map.cell_m)).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let t = k as f64 / n as f64;
+            let r = if t * len < skip { HARD_M } else { r_m };
+            !self.map.occupied_within(a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1), r, self.params.k_std)
+        })
+    }
+
+    /// Whether the path ahead still keeps its clearance (but for its points within the
+    /// clearance of `p`, which may be near what the vehicle passes).
+    fn path_free(&self, p: &Vec3) -> bool {
+        let near = self.params.inflate_m + self.params.cell_m;
+        self.path[self.along.min(self.path.len())..]
+            .iter()
+            .all(|&(x, y)| (x - p.x).hypot(y - p.y) <= near || !self.blocked(x, y))
+    }
+
+    fn remaining_m(&self, p: &Vec3) -> f64 {
+        let Some(&first) = self.path.get(self.along) else { return f64::INFINITY };
+        let mut len = (first.0 - p.x).hypot(first.1 - p.y);
+        for w in self.path[self.along..].windows(2) {
+            len += (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1);
+        }
+        len
+    }
+
+    fn plan(&mut self, p: &Vec3, goal: &Vec3) {
+        self.next_plan_s = self.time_s + self.params.replan_s;
+        self.planned_revision = self.map.revision();
+        let (a, b) = ((p.x, p.y), (goal.x, goal.y));
+        let dist = (b.0 - a.0).hypot(b.1 - a.1);
+        match self.mode {
+            PlanMode::Direct => {
+                let stalled = self.time_s - self.best_s >= self.params.stall_s && dist > self.params.near_goal_m;
+                // Nothing known on the straight way: nothing to plan around.
+                if !stalled || self.clear(a, b, self.params.inflate_m) {
+                    return;
+                }
+                self.replans += 1;
+                if let Some(path) = self.search(a, b) {
+                    self.leave_m = self.best_m - self.params.progress_m;
+                    self.adopt(path);
+                }
+            }
+            PlanMode::Detour => {
+                if (dist < self.leave_m && self.clear(a, b, self.params.inflate_m)) || dist <= self.params.near_goal_m {
+                    self.go_direct(dist);
+                    return;
+                }
+                self.replans += 1;
+                match self.search(a, b) {
+                    None if self.path_free(p) => {}
+                    None => self.go_direct(dist),
+                    Some(path) => {
+                        let keep =
+                            self.path_free(p) && self.remaining_m(p) <= length(a, &path) + self.params.switch_gain_m;
+                        if !keep {
+                            self.adopt(path);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn adopt(&mut self, path: Vec<(f64, f64)>) {
+        self.mode = PlanMode::Detour;
+        self.detours += 1;
+        self.path = path;
+        self.along = 0;
+    }
+
+    /// Back to the field alone, its progress measured afresh from here.
+    fn go_direct(&mut self, dist: f64) {
+        self.mode = PlanMode::Direct;
+        self.path.clear();
+        self.along = 0;
+        self.best_m = dist;
+        self.best_s = self.time_s;
+    }
+
+    /// The farthest point of the path within the lookahead that is in sight (at least the
+    /// nearest one ahead); the goal itself once that is the path's end.
+    fn subgoal(&mut self, p: &Vec3, goal: &Vec3) -> Vec3 {
+        let a = (p.x, p.y);
+        // Progress along the path: the nearest point from the current one on.
+        let mut best = (self.along, f64::INFINITY);
+        for (k, q) in self.path.iter().enumerate().skip(self.along) {
+            let d = (q.0 - a.0).hypot(q.1 - a.1);
+            if d < best.1 {
+                best = (k, d);
+            }
+            if d > best.1 + 2.0 * self.params.lookahead_m {
+                break;
+            }
+        }
+        self.along = best.0;
+        let Some(&first) = self.path.get((self.along + 1).min(self.path.len().saturating_sub(1))) else {
+            return *goal;
+        };
+        // The farthest in sight, tried from the far end (usually the first tried is in sight).
+        let ahead = self.path[self.along..]
+            .iter()
+            .take_while(|q| (q.0 - a.0).hypot(q.1 - a.1) <= self.params.lookahead_m)
+            .count();
+        let pick = self.path[self.along..self.along + ahead]
+            .iter()
+            .rev()
+            .find(|q| self.clear(a, **q, 0.5 * self.params.inflate_m))
+            .copied()
+            .unwrap_or(first);
+        if self.path.last() == Some(&pick) { *goal } else { Vec3::new(pick.0, pick.1, goal.z) }
+    }
+
+    /// A* over `cell_m` cells from `a` to `b`, unknown cells free; the start's and the
+    /// goal's own cells are free whatever the map says (the field keeps the vehicle off the
+    /// obstacle it is near). The path is of cell centres, the goal last.
+    fn search(&self, a: (f64, f64), b: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+        let c = self.params.cell_m;
+        let key = |x: f64, y: f64| ((x / c).round() as i32, (y / c).round() as i32);
+        let at = |k: (i32, i32)| (f64::from(k.0) * c, f64::from(k.1) * c);
+        let (s, g) = (key(a.0, a.1), key(b.0, b.1));
+        let m = (self.params.margin_m / c).ceil() as i32;
+        let lo = (s.0.min(g.0) - m, s.1.min(g.1) - m);
+        let hi = (s.0.max(g.0) + m, s.1.max(g.1) + m);
+        let h = |k: (i32, i32)| octile(k, g) * c;
+        type Fast<K, V> = HashMap<K, V, BuildHasherDefault<DefaultHasher>>;
+        let mut cost: Fast<(i32, i32), f64> = Fast::default();
+        let mut from: Fast<(i32, i32), (i32, i32)> = Fast::default();
+        let mut blocked: Fast<(i32, i32), bool> = Fast::default();
+        // Near the start the vehicle may already be within the clearance: it may leave.
+        let escape = ((self.params.inflate_m + c) / c).ceil() as i32;
+        let mut open = BinaryHeap::new();
+        cost.insert(s, 0.0);
+        open.push(Reverse((Ord64(h(s)), s)));
+        let mut expanded = 0;
+        while let Some(Reverse((_, k))) = open.pop() {
+            if k == g {
+                let mut path = vec![b];
+                let mut cur = k;
+                while let Some(&prev) = from.get(&cur) {
+                    if prev != s {
+                        path.push(at(prev));
+                    }
+                    cur = prev;
+                }
+                path.reverse();
+                return Some(path);
+            }
+            expanded += 1;
+            if expanded > self.params.max_nodes {
+                return None;
+            }
+            let ck = cost[&k];
+            for (dx, dy) in NEIGHBOURS {
+                let n = (k.0 + dx, k.1 + dy);
+                if n.0 < lo.0 || n.1 < lo.1 || n.0 > hi.0 || n.1 > hi.1 {
+                    continue;
+                }
+                let near_start = (n.0 - s.0).abs().max((n.1 - s.1).abs()) <= escape;
+                if n != g {
+                    let (x, y) = at(n);
+                    // Near the start only what is within HARD_M stops a move (never through a
+                    // wall); elsewhere the whole clearance.
+                    let hard = |x, y| self.map.occupied_within(x, y, HARD_M, 0.0);
+                    let stop =
+                        if near_start { hard(x, y) } else { *blocked.entry(n).or_insert_with(|| self.blocked(x, y)) };
+                    if stop {
+                        continue;
+                    }
+                }
+                let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * c;
+                let nc = ck + step;
+                if cost.get(&n).is_none_or(|&old| nc < old - 1e-12) {
+                    cost.insert(n, nc);
+                    from.insert(n, k);
+                    open.push(Reverse((Ord64(nc + h(n)), n)));
+                }
+            }
+        }
+        None
+    }
+}
+
+/// What no path may pass however near the vehicle is (m): a thin wall's cells are 0.1 m
+/// apart, so nothing passes between them.
+const HARD_M: f64 = 0.15;
+
+const NEIGHBOURS: [(i32, i32); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+
+fn octile(a: (i32, i32), b: (i32, i32)) -> f64 {
+    let (dx, dy) = (f64::from((a.0 - b.0).abs()), f64::from((a.1 - b.1).abs()));
+    dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)
+}
+
+fn length(a: (f64, f64), path: &[(f64, f64)]) -> f64 {
+    let mut prev = a;
+    let mut len = 0.0;
+    for q in path {
+        len += (q.0 - prev.0).hypot(q.1 - prev.1);
+        prev = *q;
+    }
+    len
+}
+
+/// A total order on finite costs, for the heap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Ord64(f64);
+impl Eq for Ord64 {}
+impl PartialOrd for Ord64 {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Ord64 {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&o.0)
+    }
+}
+
+#[cfg(test)]
+mod tests;

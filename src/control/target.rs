@@ -1,0 +1,38 @@
+//! What every controller is driven with: a target, and one trait.
+
+use crate::math::Vec3;
+use crate::vehicle::{MotorCommand, RigidBodyState};
+
+/// Where a position controller should go.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionTarget {
+    /// Target position, world frame (m).
+    pub position_m: Vec3,
+    /// Feed-forward target velocity, world frame (m/s); zero for a fixed point.
+    pub velocity_mps: Vec3,
+    /// Target heading (rad, world, counter-clockwise from +x).
+    pub yaw_rad: f64,
+}
+
+impl PositionTarget {
+    /// A fixed point with a heading.
+    pub fn hold(position_m: Vec3, yaw_rad: f64) -> Self {
+        Self { position_m, velocity_mps: Vec3::zeros(), yaw_rad }
+    }
+}
+
+/// A position + yaw controller producing motor commands.
+pub trait Controller {
+    /// One control step: `dt` (s) is the control period. Must return finite commands for
+    /// finite inputs.
+    fn update(&mut self, state: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand;
+    /// Forgets internal state (integrators, filters) before a new flight.
+    fn reset(&mut self);
+    /// The range within which this controller wants obstacles reported (m), or `None` if
+    /// it does not use them. Runners that sense call [`Self::sense`] before each update.
+    fn sensing_range_m(&self) -> Option<f64> {
+        None
+    }
+    /// The obstacles sensed for the coming update.
+    fn sense(&mut self, _obstacles: &[crate::sensors::ProximityReading]) {}
+}

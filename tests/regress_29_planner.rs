@@ -1,0 +1,56 @@
+//! Issue #29: worlds fieldpilot's method alone fails and the planning layer above it passes —
+//! a wall across the way with its one door out of sensing range of where the vehicle meets
+//! the wall, and U and L pockets open towards the vehicle. The worlds are the families' own
+//! (`fieldpilot world --scenario wall --doors 1 --seed 102`, `--scenario pocket --pocket u
+//! --seed 101`, `--pocket l --seed 103`), flown in-process on the ideal proximity, truth, 60 s.
+
+use fieldpilot::control::planner::PlanParams;
+use fieldpilot::control::{AvoidParams, DrlCascade};
+use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly, records_of};
+use fieldpilot::sim::{Outcome, SimConfig};
+use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::world::families::{Family, PocketShape};
+
+fn outcome(family: Family, seed: u64, params: AvoidParams) -> (Outcome, f64) {
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = DrlCascade::shipped(model.clone());
+    let world = family.world(seed).expect("the world generates");
+    let cell = Cell {
+        label: "t".into(),
+        scenario: Scenario::Family(family),
+        method: Method::Apf(params),
+        sensor: SensorChoice::Ideal,
+        max_steps: 3000,
+        realism: fieldpilot::sim::Realism::OFF,
+    };
+    let r = fly(&model, &cascade, &cell, &world, seed).expect("APF needs no path");
+    let v = records_of(&world, &r, SimConfig::default().control_dt());
+    (v[0].outcome, v[0].min_clearance_m)
+}
+
+fn planned() -> AvoidParams {
+    AvoidParams { plan: Some(PlanParams::default()), ..AvoidParams::fieldpilot() }
+}
+
+fn check(family: Family, seed: u64) {
+    let (alone, _) = outcome(family, seed, AvoidParams::fieldpilot());
+    assert!(matches!(alone, Outcome::TimedOut), "{family:?} seed {seed}: the method alone: {alone:?}");
+    let (with, clearance) = outcome(family, seed, planned());
+    assert!(with.is_success(), "{family:?} seed {seed}: with the planner: {with:?}");
+    assert!(clearance > 0.1, "{family:?} seed {seed}: clearance {clearance} m");
+}
+
+#[test]
+fn the_door_of_a_wall_is_found() {
+    check(Family::Wall { doors: 1 }, 102);
+}
+
+#[test]
+fn a_u_pocket_is_backed_out_of() {
+    check(Family::Pocket { shape: PocketShape::U }, 101);
+}
+
+#[test]
+fn an_l_pocket_is_backed_out_of() {
+    check(Family::Pocket { shape: PocketShape::L }, 103);
+}
