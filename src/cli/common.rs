@@ -405,6 +405,40 @@ pub(crate) struct FieldpilotArgs {
 }
 
 impl FieldpilotArgs {
+    /// The options given, as they would be typed (for the command a table records it was made
+    /// by).
+    pub(crate) fn flags(&self) -> String {
+        let num = |list: &[(&str, Option<f64>)]| -> String {
+            list.iter().filter_map(|(name, v)| v.map(|v| format!(" --{name} {v}"))).collect()
+        };
+        let mut out = num(&[
+            ("fp-half-width", self.fp_half_width),
+            ("fp-side", self.fp_side),
+            ("fp-stall-t", self.fp_stall_t),
+            ("fp-escape-push", self.fp_escape_push),
+            ("fp-escape-t", self.fp_escape_t),
+            ("fp-brake", self.fp_brake),
+            ("fp-brake-gain", self.fp_brake_gain),
+            ("fp-brake-max", self.fp_brake_max),
+            ("fp-bound", self.fp_bound),
+            ("fp-vtar-max", self.fp_vtar_max),
+        ]);
+        if self.fp_no_corridor {
+            out.push_str(" --fp-no-corridor");
+        }
+        if self.fp_plan {
+            out.push_str(" --fp-plan");
+            out.push_str(&num(&[
+                ("fp-plan-inflate", self.fp_plan_inflate),
+                ("fp-plan-cell", self.fp_plan_cell),
+                ("fp-plan-stall", self.fp_plan_stall),
+                ("fp-plan-lookahead", self.fp_plan_lookahead),
+                ("fp-plan-flat", self.fp_plan_flat),
+            ]));
+        }
+        out
+    }
+
     /// The planning layer's settings, with `--fp-plan`.
     pub(crate) fn plan_params(&self) -> Option<fieldpilot::control::planner::PlanParams> {
         let d = fieldpilot::control::planner::PlanParams::default();

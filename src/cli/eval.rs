@@ -291,6 +291,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 }
             }
         };
+        let kept = done.len();
         let records =
             fieldpilot::eval::experiment::run_resumable(&model, &cascade, &e, done, &on_record, &|done, total| {
                 let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
@@ -340,21 +341,27 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                 )
             };
             let cmd = format!(
-                "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}",
+                "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}{}",
                 name.strip_prefix("table").unwrap_or(name),
                 trials,
                 a.seed,
                 a.worlds.iter().map(|w| format!(" --worlds '{w}'")).collect::<String>(),
                 a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
                 sensor.map(|_| format!(" --sensor scan --scan-noise {}", a.scan_noise)).unwrap_or_default(),
+                a.apf.fp.flags(),
                 if a.envs.is_empty() && a.controllers.is_empty() {
                     ""
                 } else {
                     " (restricted: see --env/--controller)"
                 }
             );
-            let doc =
-                format!("<!-- made by `{cmd}`; {total} trials in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
+            // A resumed run says what it flew itself: the time is for those trials only.
+            let flown = if kept > 0 {
+                format!("{total} trials, {kept} kept from an earlier run and {} flown", total - kept)
+            } else {
+                format!("{total} trials")
+            };
+            let doc = format!("<!-- made by `{cmd}`; {flown} in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
             std::fs::write(dir.join(format!("{name}.md")), doc)?;
             std::fs::write(dir.join(format!("{name}_trials.csv")), to_csv(&e, &records))?;
             // The complete, ordered file (written beside, then renamed over the incremental one).
@@ -425,7 +432,9 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
         })
         .collect();
     let extra = if realism.is_off() { String::new() } else { format!(", {}", realism.describe()) };
-    let title = format!("{} — controller {}{}{extra}", world.name, a.controller, if a.scan { ", scan" } else { "" });
+    let plan = if a.apf.fp.fp_plan && a.controller == "fieldpilot" { "+plan" } else { "" };
+    let title =
+        format!("{} — controller {}{plan}{}{extra}", world.name, a.controller, if a.scan { ", scan" } else { "" });
     std::fs::write(&a.out, top_view(&title, &world, &tracks))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for v in &r.vehicles {

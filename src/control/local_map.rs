@@ -67,6 +67,22 @@ struct Slot {
 
 const FREE: Slot = Slot { seen_s: f32::NAN, std_m: 0.0 };
 
+/// How long a circle drawn into the map is not drawn again while its obstacle is seen where it
+/// was (s): its cells' "seen" times are that much older than they could be, nothing against
+/// `forget_s`, and a forest's control step no longer redraws every cylinder in range.
+const REDRAW_S: f64 = 0.5;
+
+/// A circle drawn recently: obstacle, centre, radius and σ, and when.
+#[derive(Debug, Clone, Copy)]
+struct Drawn {
+    id: ObstacleId,
+    cx: f64,
+    cy: f64,
+    rad: f64,
+    std_m: f64,
+    at_s: f64,
+}
+
 /// The local map.
 #[derive(Debug, Clone)]
 pub struct LocalMap {
@@ -83,6 +99,9 @@ pub struct LocalMap {
     now_s: f64,
     /// When expired cells were last swept out.
     swept_s: f64,
+    /// The circles drawn within the last [`REDRAW_S`] (emptied whenever cells are dropped, so
+    /// a circle whose cells went is drawn again at once).
+    drawn: Vec<Drawn>,
 }
 
 impl LocalMap {
@@ -100,6 +119,7 @@ impl LocalMap {
             max_std_m: 0.0,
             now_s: 0.0,
             swept_s: 0.0,
+            drawn: Vec::new(),
         }
     }
 
@@ -109,6 +129,7 @@ impl LocalMap {
         self.set = 0;
         self.revision += 1;
         self.max_std_m = 0.0;
+        self.drawn.clear();
     }
 
     /// The settings.
@@ -180,6 +201,7 @@ impl LocalMap {
         }
         self.slots = slots;
         self.origin = origin;
+        self.drawn.clear();
         self.set = self.slots.iter().filter(|s| !s.seen_s.is_nan()).count();
         self.revision += 1;
     }
@@ -219,10 +241,16 @@ impl LocalMap {
                     continue;
                 }
                 let (cx, cy) = (o.x + rad * dx / d, o.y + rad * dy / d);
+                if self.drawn_recently(r.id, cx, cy, rad, std_m, now_s) {
+                    continue;
+                }
                 let n = ((std::f64::consts::TAU * rad / (0.5 * self.params.cell_m)).ceil() as usize).clamp(8, 4096);
-                for k in 0..n {
-                    let a = std::f64::consts::TAU * k as f64 / n as f64;
-                    self.mark(cx + rad * a.cos(), cy + rad * a.sin(), now_s, std_m);
+                // The points by rotation: one sin_cos per circle, not per point.
+                let (s, c) = (std::f64::consts::TAU / n as f64).sin_cos();
+                let (mut ux, mut uy) = (rad, 0.0);
+                for _ in 0..n {
+                    self.mark(cx + ux, cy + uy, now_s, std_m);
+                    (ux, uy) = (ux * c - uy * s, ux * s + uy * c);
                 }
             } else {
                 let h = self.params.flat_half_m;
@@ -239,6 +267,25 @@ impl LocalMap {
             }
         }
         self.forget(now_s);
+    }
+
+    /// Whether obstacle `id`'s circle (centre, radius, σ) was drawn within [`REDRAW_S`] of
+    /// `now_s` where it is now; if not, it is recorded as drawn now (the caller draws it).
+    fn drawn_recently(&mut self, id: ObstacleId, cx: f64, cy: f64, rad: f64, std_m: f64, now_s: f64) -> bool {
+        let tol = 0.25 * self.params.cell_m;
+        self.drawn.retain(|d| (0.0..REDRAW_S).contains(&(now_s - d.at_s)));
+        let same = |d: &Drawn| {
+            d.id == id
+                && (d.cx - cx).hypot(d.cy - cy) < tol
+                && (d.rad - rad).abs() < tol
+                && (d.std_m - std_m).abs() < tol
+        };
+        if self.drawn.iter().any(same) {
+            return true;
+        }
+        self.drawn.retain(|d| d.id != id);
+        self.drawn.push(Drawn { id, cx, cy, rad, std_m, at_s: now_s });
+        false
     }
 
     /// Frees the cells whose centres are within `r_m` of (x, y): what the sensor shows empty.
@@ -281,6 +328,7 @@ impl LocalMap {
             }
         }
         if dropped {
+            self.drawn.clear();
             self.revision += 1;
         }
     }
@@ -374,6 +422,42 @@ mod tests {
         assert!(m.occupied_within(3.5, 0.0, 0.1, 0.0));
         assert!(m.occupied_within(3.0, 0.5, 0.1, 0.0));
         assert!(!m.occupied_within(3.0, 0.0, 0.3, 0.0), "the boundary, not the inside");
+    }
+
+    #[test]
+    fn a_circle_seen_where_it_was_is_not_drawn_again_until_its_cells_go_or_it_moves() {
+        let mut m = LocalMap::new(MapParams::default());
+        let c = |x: f64| ProximityReading {
+            id: ObstacleId::Cylinder(3),
+            closest_point_m: Vec3::new(x, 0.0, 1.0),
+            horizontal_distance_m: x,
+            surface_radius_m: 0.5,
+        };
+        let p = Vec3::new(0.0, 0.0, 1.0);
+        m.insert(&p, &[c(2.5)], 0.0, 0.0);
+        let (n, r) = (m.len(), m.revision());
+        assert!(n > 20);
+        // Seen again where it was: nothing changes (the cells keep their time).
+        m.insert(&p, &[c(2.5)], 0.0, 0.2);
+        assert_eq!((m.len(), m.revision()), (n, r));
+        // The free disk takes a cell of it: it is drawn again at once, whole.
+        m.clear_disk(2.5, 0.0, 0.12);
+        assert!(m.len() < n);
+        m.insert(&p, &[c(2.5)], 0.0, 0.3);
+        assert_eq!(m.len(), n);
+        assert!(m.occupied_within(2.5, 0.0, 0.1, 0.0));
+        // Seen 1 m farther (the estimate jumped): the new circle is drawn.
+        m.insert(&p, &[c(3.5)], 0.0, 0.35);
+        assert!(m.occupied_within(4.5, 0.0, 0.1, 0.0));
+        // After REDRAW_S the cells' time is refreshed: at forget_s after the first sighting the
+        // circle seen all along is still there.
+        let f = m.params().forget_s;
+        let mut t = 0.4;
+        while t < f + 1.0 {
+            m.insert(&p, &[c(3.5)], 0.0, t);
+            t += 0.1;
+        }
+        assert!(m.occupied_within(4.5, 0.0, 0.1, 0.0));
     }
 
     #[test]

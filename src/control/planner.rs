@@ -150,8 +150,15 @@ pub struct Planner {
     best_s: f64,
     /// A detour ends nearer the goal than this (m).
     leave_m: f64,
+    /// When the sensed-free disk was last cleared (s).
+    cleared_s: f64,
     last: Option<PlanInfo>,
 }
+
+/// How often what the sensor shows empty is freed in the map (s): 10 Hz, a range sensor's
+/// rate; every 50 Hz step it was a fifth of the cost of a forest trial with the planner
+/// (`perf`, Table 2), for cells that live at most this long more.
+const CLEAR_PERIOD_S: f64 = 0.1;
 
 impl Planner {
     /// A planner with validated settings.
@@ -174,6 +181,7 @@ impl Planner {
             best_m: f64::INFINITY,
             best_s: 0.0,
             leave_m: 0.0,
+            cleared_s: f64::NEG_INFINITY,
             last: None,
         })
     }
@@ -213,7 +221,10 @@ impl Planner {
             .filter(|r| !matches!(r.id, crate::sensors::ObstacleId::Vehicle(_)))
             .map(|r| r.horizontal_distance_m)
             .fold(range_m, f64::min);
-        self.map.clear_disk(p.x, p.y, nearest - 1.5 * self.params.map.cell_m);
+        if self.time_s - self.cleared_s >= CLEAR_PERIOD_S - 1e-9 {
+            self.map.clear_disk(p.x, p.y, nearest - 1.5 * self.params.map.cell_m);
+            self.cleared_s = self.time_s;
+        }
         self.map.insert(p, readings, std_m, self.time_s);
         let dist = (goal.x - p.x).hypot(goal.y - p.y);
         if dist < self.best_m - self.params.progress_m || !self.best_m.is_finite() {

@@ -436,6 +436,10 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         "{} trials per cell, master seed {}; success = within 0.1 m, no collision, within the step limit (0.02 s steps). Paper values in parentheses.\n",
         e.trials, e.seed
     );
+    // The second controller of the beyond and world tables: the method, with or without the
+    // planning layer.
+    let fp_name = e.cells.get(1).map_or_else(|| "fieldpilot".to_string(), |c| variant_of_cell(c).0);
+    let plan_said = if fp_name == "fieldpilot+plan" { " with its planning layer (`--fp-plan`)" } else { "" };
     let failed: usize = sums.iter().map(|m| m.failed_trials).sum();
     if failed > 0 {
         let _ = writeln!(
@@ -548,7 +552,10 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
         }
         Table::Beyond => {
-            s.push_str("**fieldpilot's method beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR fieldpilot | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n");
+            let _ = write!(
+                s,
+                "**fieldpilot's method{plan_said} beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR {fp_name} | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n"
+            );
             for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
                 let [c1, _] = pair else { continue };
                 let [a, b] = m else { continue };
@@ -589,7 +596,10 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             }
         }
         Table::World => {
-            s.push_str("**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR fieldpilot | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n");
+            let _ = write!(
+                s,
+                "**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method{plan_said}, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR {fp_name} | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n"
+            );
             for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
                 let [c1, _] = pair else { continue };
                 let [a, b] = m else { continue };
