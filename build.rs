@@ -4,7 +4,7 @@
 //!
 //! The XML includes upstream `common.xml` for pymavlink's mavgen, which resolves it from its
 //! own copy. The standard messages in Rust come from the `mavlink` crate, so the include is
-//! dropped before generation and the result holds our messages only; `src/link/dialect.rs`
+//! dropped before generation and the result holds our messages only; `src/wire/dialect.rs`
 //! joins the two into one message type.
 
 use std::path::PathBuf;
@@ -31,7 +31,7 @@ fn main() {
         Ok(g) => g,
         Err(e) => panic!("mavlink-bindgen failed on {}: {e}", xml.display()),
     };
-    // A module file with an absolute #[path], so `src/link/dialect.rs` can include! it (the
+    // A module file with an absolute #[path], so `src/wire/dialect.rs` can include! it (the
     // generated file starts with inner attributes, which include! alone does not allow).
     let Some(binding) = generated.bindings.first() else { panic!("mavlink-bindgen produced no module") };
     let wrapper = format!(

@@ -7,15 +7,16 @@ Layers, lowest first (a module may use only modules of lower layers and itself):
 
     0  math, rng, error, cpu         units and Eq. (1)/(2)/(12), seeded randomness, errors,
                                      the run-time CPU check of the vector kernels
-    1  frames, wind                  ENU/FLU <-> NED/FRD, the only place; the Dryden gusts
-    2  vehicle, world, nn            the airframe, the world, the networks
+    1  frames, wind, wire            ENU/FLU <-> NED/FRD, the only place; the Dryden gusts;
+                                     MAVLink types + codec
+    2  vehicle, world, nn, mission   the airframe, the world, the networks; mission items,
+                                     geodesy, plan files (on wire's MAVLink types)
     3  sensors, estimate             ideal proximity, the scan, clustering; the state estimate
     4  control                       SE(3), the DRL cascade, the APF
     5  sim, train                    stepping and trials; TD3
-    6  eval, wire                    the paper's experiments, A*, plots; MAVLink types + codec
-    7  mission                       mission items, geodesy, plan files
-    8  sitl, bridge                  the simulated autopilot; the companion computer
-    9  link                          the socket shells and fly's orchestration
+    6  eval                          the paper's experiments, A*, plots
+    7  sitl, bridge                  the simulated autopilot; the companion computer
+    8  link                          the socket shells and fly's orchestration
 
 Test code (`#[cfg(test)]` blocks and tests.rs files) may use anything. Run from the
 repository root: `python3 tools/check_layers.py`; exits 1 with the offending imports.
@@ -26,15 +27,14 @@ import sys
 
 LAYERS = {
     "math": 0, "rng": 0, "error": 0, "cpu": 0,
-    "frames": 1, "wind": 1,
-    "vehicle": 2, "world": 2, "nn": 2,
+    "frames": 1, "wind": 1, "wire": 1,
+    "vehicle": 2, "world": 2, "nn": 2, "mission": 2,
     "sensors": 3, "estimate": 3,
     "control": 4,
     "sim": 5, "train": 5,
-    "eval": 6, "wire": 6,
-    "mission": 7,
-    "sitl": 8, "bridge": 8,
-    "link": 9,
+    "eval": 6,
+    "sitl": 7, "bridge": 7,
+    "link": 8,
 }
 MAX_LINES = 800
 SRC = "src"

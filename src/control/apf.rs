@@ -237,6 +237,17 @@ pub fn velocity_entries(v: &Vec3, v_tar: &Vec3, e: &PushedErrors, a: &ApfParams)
     (k * (vh - v_rad).dot(&e.h), k * (vh - v_t).dot(&e.t))
 }
 
+/// What pushes the target in a step: Eq. (23)'s force or a layer's shaping of it, and the
+/// target velocity that layer gives with it (its own rate: its decisions move no obstacle), or
+/// `None` for the paper's (Eq. 22, by time difference or Hessian).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Push {
+    /// The force (m).
+    pub force: Vec3,
+    /// Its rate, when the layer above knows it (m/s).
+    pub rate: Option<Vec3>,
+}
+
 /// What the APF layer computed for one control step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ApfOutput {
@@ -283,24 +294,22 @@ impl Apf {
     /// obstacles sensed now; `dt` is the control period. The first step after a reset has
     /// no previous force, so its time-difference target velocity is zero.
     pub fn step(&mut self, p: &Vec3, v: &Vec3, e_d: &Vec3, obstacles: &[ProximityReading], dt: f64) -> ApfOutput {
-        let f = shaped_force(p, e_d, obstacles, &self.params);
-        self.step_with(p, v, e_d, obstacles, f, None, dt)
+        let force = shaped_force(p, e_d, obstacles, &self.params);
+        self.step_with(p, v, e_d, obstacles, Push { force, rate: None }, dt)
     }
 
-    /// [`Self::step`] with the force `f` that pushes the target given (a layer above that
-    /// shapes Eq. 23's sum, `control::avoidance`), and its own rate `rate` as the target
-    /// velocity when it has one (its decisions move no obstacle); Eq. (21)–(25) as the paper.
-    #[allow(clippy::too_many_arguments)]
+    /// [`Self::step`] with the push given (a layer above that shapes Eq. 23's sum,
+    /// `control::avoidance`); Eq. (21)–(25) as the paper.
     pub fn step_with(
         &mut self,
         p: &Vec3,
         v: &Vec3,
         e_d: &Vec3,
         obstacles: &[ProximityReading],
-        f: Vec3,
-        rate: Option<Vec3>,
+        push: Push,
         dt: f64,
     ) -> ApfOutput {
+        let Push { force: f, rate } = push;
         let a = &self.params;
         let v_tar = match (a.variant, a.target_velocity) {
             (ApfVariant::NoVelocity, _) => Vec3::zeros(),

@@ -3,7 +3,7 @@
 //! knows nothing of the method: the method wraps it here, so that each can be read, tested
 //! and changed on its own, and a planning layer can sit above both.
 
-use super::apf::{Apf, ApfOutput, ApfParams};
+use super::apf::{Apf, ApfOutput, ApfParams, Push};
 use super::planner::PlanParams;
 use super::shaping::{ShapeInfo, Shaper, ShapingParams};
 use crate::error::ConfigError;
@@ -97,7 +97,7 @@ impl Avoidance {
         match &mut self.shaper {
             Some(s) => {
                 let (f, rate, info) = s.force(p, v, e_d, obstacles, self.apf.params(), dt);
-                let apf = self.apf.step_with(p, v, e_d, obstacles, f, Some(rate), dt);
+                let apf = self.apf.step_with(p, v, e_d, obstacles, Push { force: f, rate: Some(rate) }, dt);
                 AvoidOutput { apf, shape: Some(info) }
             }
             None => AvoidOutput { apf: self.apf.step(p, v, e_d, obstacles, dt), shape: None },

@@ -75,9 +75,7 @@ fn known(id: u32) -> bool {
     Msg::default_message_from_id(id).is_some()
 }
 
-const COMMAND_INT_ID: u32 = 75;
-const COMMAND_LONG_ID: u32 = 76;
-const COMMAND_ACK_ID: u32 = 77;
+use crate::wire::ids::{COMMAND_ACK as COMMAND_ACK_ID, COMMAND_INT as COMMAND_INT_ID, COMMAND_LONG as COMMAND_LONG_ID};
 
 /// A COMMAND_ACK for a command id the dialect cannot name (see [`UnknownCommand`]), built
 /// byte by byte: COMMAND_ACK's wire payload is command (u16), result (u8), then the
@@ -114,7 +112,7 @@ pub fn encode_unknown_command_ack(
 
 /// Messages a signing link still takes unsigned: HEARTBEAT (link discovery) and RADIO_STATUS,
 /// which telemetry radios inject themselves — PX4's list (`mavlink_sign_control.cpp`).
-pub const UNSIGNED_ALLOWED: [u32; 2] = [0, 109];
+pub const UNSIGNED_ALLOWED: [u32; 2] = [crate::wire::ids::HEARTBEAT, crate::wire::ids::RADIO_STATUS];
 
 /// MAVLink 2 message signing for one link (mavlink.io "Message Signing"), through
 /// rust-mavlink's `mav2-message-signing`: a 32-byte secret key, outgoing frames signed with
