@@ -295,7 +295,7 @@ impl Autopilot {
     pub(super) fn build(&self, id: u32, sim: &Sim, origin: Geo, unix_boot_us: u64, t: f64) -> Option<Vec<Msg>> {
         let v = &sim.vehicles()[self.index];
         let status = self.status(&self.est.state, v.status() == crate::sim::VehicleStatus::Landed);
-        telemetry::build(&status, self.index, id, sim, &self.est, origin, unix_boot_us, t)
+        telemetry::build(id, &telemetry::View::new(&status, self.index, sim, &self.est, origin, unix_boot_us, t))
     }
 
     // ---------------------------------------------------------------- incoming messages
