@@ -53,8 +53,8 @@ def test_the_warehouse_through_its_doorway_with_a_uwb_estimate_and_wind(tmp_path
     # method (issue #29 is the one to fix it) passes the doorway and flies the first aisle
     # (items 0-3), then stalls at the aisle's end, where the next waypoint lies round the middle
     # shelf's corner, and hands the vehicle back in Hold after FP_STALL_HOLD_T: that honest
-    # outcome is what this checks, with no collision on the way. Tighten to "complete" when
-    # the planner lands.
+    # outcome is what this checks, with no collision on the way; the planner's flight of the
+    # same mission to its landing is the next test.
     report = tmp_path / "warehouse.json"
     rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", "60", "--sim-arg=--estimate=uwb",
                            "--sim-arg=--wind=1,90", "--stop-on-handback", "--report", str(report),
@@ -67,6 +67,21 @@ def test_the_warehouse_through_its_doorway_with_a_uwb_estimate_and_wind(tmp_path
         assert rc == 0
     sim_log = (tmp_path / "logs" / "sim.log").read_text()
     assert "estimate uwb, wind 1 m/s from 90" in sim_log, sim_log[:500]
+
+
+def test_the_warehouse_to_its_landing_with_the_planner_a_uwb_estimate_and_wind(tmp_path):
+    # Issue #29: the same flight with the planning layer (--fp-plan) above the method: it goes
+    # round the middle shelf's corner where the method alone stalls, and lands. (The planner
+    # first kept its progress watch across mission items, so each new waypoint looked stalled
+    # at once: it reached items 0-1 of 7 then.)
+    report = tmp_path / "warehouse.json"
+    rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", "90", "--sim-arg=--estimate=uwb",
+                           "--sim-arg=--wind=1,90", "--bridge-arg=--fp-plan", "--report", str(report),
+                           "--log-dir", str(tmp_path / "logs")])
+    r = json.load(open(report))
+    assert rc == 0 and r["outcome"] == "complete", r
+    assert sorted(r["reached"]) == list(range(r["items"])), r
+    assert not any("Collision" in t for t in r["texts"]), r
 
 
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)

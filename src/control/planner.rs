@@ -152,6 +152,9 @@ pub struct Planner {
     leave_m: f64,
     /// When the sensed-free disk was last cleared (s).
     cleared_s: f64,
+    /// The goal planned for (x, y): a new one (a mission's next item) restarts the progress
+    /// watch and drops the detour, and keeps the map.
+    goal_xy: Option<(f64, f64)>,
     last: Option<PlanInfo>,
 }
 
@@ -182,6 +185,7 @@ impl Planner {
             best_s: 0.0,
             leave_m: 0.0,
             cleared_s: f64::NEG_INFINITY,
+            goal_xy: None,
             last: None,
         })
     }
@@ -227,6 +231,13 @@ impl Planner {
         }
         self.map.insert(p, readings, std_m, self.time_s);
         let dist = (goal.x - p.x).hypot(goal.y - p.y);
+        let moved = self.goal_xy.is_none_or(|(x, y)| (goal.x - x).hypot(goal.y - y) > 0.25 * self.params.cell_m);
+        if moved {
+            // Progress towards the old goal says nothing of the new one.
+            self.goal_xy = Some((goal.x, goal.y));
+            self.go_direct(dist);
+            self.next_plan_s = self.time_s;
+        }
         if dist < self.best_m - self.params.progress_m || !self.best_m.is_finite() {
             self.best_m = dist;
             self.best_s = self.time_s;

@@ -163,3 +163,28 @@ fn invalid_settings_are_named() {
     let e = Planner::try_new(PlanParams { inflate_m: f64::NAN, ..PlanParams::default() }).unwrap_err();
     assert!(e.to_string().contains("inflate_m"), "{e}");
 }
+
+#[test]
+fn a_new_goal_restarts_the_progress_watch_and_keeps_the_map() {
+    // A mission's items: the vehicle reached goal A (x = 0), the next goal B lies behind a
+    // wall 4 m off. Before the fix the progress watch still measured from A (best 0 m), so
+    // B was "stalled" at once and the detour's exit test used A's numbers.
+    let mut r = wall(2.0, -6.0, 1.0);
+    r.extend(wall(2.0, 2.2, 6.0));
+    let mut p = planner();
+    let a = Vec3::new(0.0, 0.0, 1.0);
+    stand(&mut p, (0.0, 0.0), &r, &a, 1.0);
+    let cells = p.map().len();
+    assert!(cells > 0);
+    let b = Vec3::new(6.0, 0.0, 1.0);
+    // The new goal: flown to directly until the field has stalled for stall_s on it.
+    assert_eq!(stand(&mut p, (0.0, 0.0), &r, &b, 3.9), b);
+    assert_eq!(mode(&p), PlanMode::Direct);
+    assert!(p.map().len() >= cells, "the map is kept");
+    stand(&mut p, (0.0, 0.0), &r, &b, 0.2);
+    assert_eq!(mode(&p), PlanMode::Detour);
+    // And a third goal drops that detour at once.
+    let c = Vec3::new(-3.0, 0.0, 1.0);
+    assert_eq!(p.step(&Vec3::new(0.0, 0.0, 1.0), &r, 0.0, 2.0, &c, DT), c);
+    assert_eq!(mode(&p), PlanMode::Direct);
+}
