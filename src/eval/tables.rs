@@ -447,241 +447,304 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
             "**{failed} trial(s) panicked** and are counted in no column; their messages are in the JSON lines.\n"
         );
     }
-    match table {
-        Table::Crossing => {
-            s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let (name, k) = variant_of_cell(c);
-                let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
-                let _ = writeln!(
-                    s,
-                    "| {} | {name} | {} ({}) | {} | {} ({}) | {} | {} ({}) |",
-                    c.scenario.label(),
-                    f3(m.scr()),
-                    p.map_or("–".into(), |p| f3(p.0)),
-                    f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
-                    f2(m.art_s),
-                    p.map_or("–".into(), |p| f3(p.1)),
-                    m.collided,
-                    m.timed_out,
-                    m.stalled
-                );
-            }
-            s.push_str("\n**Table 3** — mean number of sharp turns (|κ| > 1000, Eq. 26) over successful vehicles\n\n| (d_min, N) | controller | sharp turns (paper) | mean abs κ 1/m |\n|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let (name, k) = variant_of_cell(c);
-                let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
-                let _ = writeln!(
-                    s,
-                    "| {} | {name} | {} ({}) | {} |",
-                    c.scenario.label(),
-                    f2(m.sharp_turns),
-                    p.map_or("–".into(), |p| f3(p.2)),
-                    f2(m.mean_abs_curvature)
-                );
-            }
-            s.push_str("\n**Table 7** — GNRON cases: vehicles that failed the 0.1 m criterion but came within 0.3 m\n\n| (d_min, N) | controller | GNRON vehicles (paper, of its 1000 trials) |\n|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let (name, k) = variant_of_cell(c);
-                let p = env_of(c).and_then(|i| PAPER_TABLE7.get(k.wrapping_sub(1)).map(|row| row[i]));
-                let _ = writeln!(
-                    s,
-                    "| {} | {name} | {} ({}) |",
-                    c.scenario.label(),
-                    m.gnron,
-                    p.map_or("–".into(), |p| p.to_string())
-                );
-            }
-        }
-        Table::Trap => {
-            s.push_str("**Table 4** — triangular trap: overshooting trials (a vehicle > 10 m from its target), trapped trials (a vehicle ends within 4 m of the origin)\n\n| controller | overshooting (paper /1000) | trapped (paper /1000) | SCR per vehicle | ART s | collided | timed out |\n|---|---|---|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let (name, k) = variant_of_cell(c);
-                let p = PAPER_TABLE4.get(k.wrapping_sub(1));
-                let _ = writeln!(
-                    s,
-                    "| {name} | {} ({}) | {} ({}) | {} | {} | {} | {} |",
-                    m.overshoot_trials,
-                    p.map_or("–".into(), |p| p.0.to_string()),
-                    m.trapped_trials,
-                    p.map_or("–".into(), |p| p.1.to_string()),
-                    f3(m.scr()),
-                    f2(m.art_s),
-                    m.collided,
-                    m.timed_out
-                );
-            }
-        }
-        Table::ClipSweep => {
-            s.push_str("**Table 5** — clipping bound d_c, controller 1 in (0.7, 12); d_c ≤ 0.4 allowed 5000 steps\n\n| d_c m | SCR (paper) | ART s (paper) | collided | timed out |\n|---|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let clip = if let Method::Apf(a) = c.method { a.apf.clip_m } else { f64::NAN };
-                let p = PAPER_TABLE5.iter().find(|p| p.0 == clip);
-                let _ = writeln!(
-                    s,
-                    "| {clip} | {} ({}) | {} ({}) | {} | {} |",
-                    f3(m.scr()),
-                    p.map_or("–".into(), |p| f3(p.1)),
-                    f2(m.art_s),
-                    p.map_or("–".into(), |p| f3(p.2)),
-                    m.collided,
-                    m.timed_out
-                );
-            }
-        }
-        Table::Single => {
-            s.push_str("**Table 6** — single agent, (0, 4.5) → (0, −4.5), twelve r = 0.4 m cylinders\n\n| method | SCR (paper) | ART s (paper) | mean abs κ 1/m (paper) | sharp turns (paper) | collided | timed out |\n|---|---|---|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let p = PAPER_TABLE6.iter().find(|p| p.0 == c.label);
-                let _ = writeln!(
-                    s,
-                    "| {} | {} ({}) | {} ({}) | {} ({}) | {} ({}) | {} | {} |",
-                    c.label,
-                    f3(m.scr()),
-                    p.map_or("–".into(), |p| f3(p.1)),
-                    f2(m.art_s),
-                    p.map_or("–".into(), |p| f3(p.2)),
-                    f2(m.mean_abs_curvature),
-                    p.map_or("–".into(), |p| f3(p.3)),
-                    f2(m.sharp_turns),
-                    p.map_or("–".into(), |p| f3(p.4)),
-                    m.collided,
-                    m.timed_out
-                );
-            }
-            s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
-        }
-        Table::Beyond => {
-            let _ = write!(
-                s,
-                "**fieldpilot's method{plan_said} beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR {fp_name} | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n"
-            );
-            for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
-                let [c1, _] = pair else { continue };
-                let [a, b] = m else { continue };
-                let paper = match &c1.scenario {
-                    Scenario::Crossing { .. } => env_of(c1).map(|i| f3(PAPER_TABLE2[i][0].0)),
-                    Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
-                    Scenario::Trap | Scenario::Family(_) | Scenario::Files(_) => None,
-                };
-                // Overshooting and trapped are the trap's measures (Table 4); elsewhere "–".
-                let trap = |m: &Summary| {
-                    if c1.scenario == Scenario::Trap {
-                        format!("{}, {}", m.overshoot_trials, m.trapped_trials)
-                    } else {
-                        "–".into()
-                    }
-                };
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | **{}** | {} | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} | {} / {} |",
-                    c1.scenario.label(),
-                    sensor_label(&c1.sensor),
-                    f3(a.scr()),
-                    f3(b.scr()),
-                    paper.unwrap_or_else(|| "–".into()),
-                    a.collided,
-                    b.collided,
-                    a.timed_out,
-                    a.stalled,
-                    b.timed_out,
-                    b.stalled,
-                    f2(a.art_s),
-                    f2(b.art_s),
-                    f2(a.sharp_turns),
-                    f2(b.sharp_turns),
-                    trap(a),
-                    trap(b)
-                );
-            }
-        }
-        Table::World => {
-            let _ = write!(
-                s,
-                "**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method{plan_said}, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR {fp_name} | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n"
-            );
-            for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
-                let [c1, _] = pair else { continue };
-                let [a, b] = m else { continue };
-                let cond = describe_conditions(&c1.realism);
-                let _ = writeln!(
-                    s,
-                    "| {} | {cond} | {} | **{}** | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} |",
-                    c1.scenario.label(),
-                    f3(a.scr()),
-                    f3(b.scr()),
-                    a.collided,
-                    b.collided,
-                    a.timed_out,
-                    a.stalled,
-                    b.timed_out,
-                    b.stalled,
-                    f2(a.art_s),
-                    f2(b.art_s),
-                    f3(a.min_clearance_m),
-                    f3(b.min_clearance_m),
-                );
-            }
-        }
-        Table::Files => {
-            s.push_str("**Your worlds** — each controller on every file (trial k flies file k mod N, sorted by name); success, collisions and times judged on the true state.\n\n| cell | conditions | SCR | all reached | collided | timed out (stalled) | ART s | min clearance m | worlds with a failure |\n|---|---|---|---|---|---|---|---|---|\n");
-            for (i, (c, m)) in e.cells.iter().zip(&sums).enumerate() {
-                let names: Vec<String> = match &c.scenario {
-                    Scenario::Files(f) => {
-                        let mut n: Vec<String> = records
-                            .iter()
-                            .filter(|r| r.cell == i && r.vehicles.iter().any(|v| !v.outcome.is_success()))
-                            .filter_map(|r| f.worlds.get(r.trial % f.worlds.len().max(1)).map(|w| w.0.clone()))
-                            .collect();
-                        n.dedup();
-                        n
-                    }
-                    _ => Vec::new(),
-                };
-                let shown = if names.len() > 12 {
-                    format!("{} and {} more", names[..12].join(", "), names.len() - 12)
-                } else {
-                    names.join(", ")
-                };
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {}/{} | {} | {} ({}) | {} | {} | {} |",
-                    c.label,
-                    describe_conditions(&c.realism),
-                    f3(m.scr()),
-                    m.all_reached_trials,
-                    m.trials,
-                    m.collided,
-                    m.timed_out,
-                    m.stalled,
-                    f2(m.art_s),
-                    f3(m.min_clearance_m),
-                    if shown.is_empty() { "–".into() } else { shown }
-                );
-            }
-        }
-        Table::Extras => {
-            s.push_str("**Beyond the paper** — each switch on top of controller 1, on the same worlds\n\n| cell | SCR per vehicle | all reached | ART s | sharp turns | GNRON | overshoot trials | trapped trials | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|---|---|---|\n");
-            for (c, m) in e.cells.iter().zip(&sums) {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) |",
-                    c.label,
-                    f3(m.scr()),
-                    f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
-                    f2(m.art_s),
-                    f2(m.sharp_turns),
-                    m.gnron,
-                    m.overshoot_trials,
-                    m.trapped_trials,
-                    m.collided,
-                    m.timed_out,
-                    m.stalled
-                );
-            }
-        }
-    }
+    let write: TableWriter = match table {
+        Table::Crossing => crossing,
+        Table::Trap => trap_table,
+        Table::ClipSweep => clip_sweep,
+        Table::Single => single,
+        Table::Beyond => beyond,
+        Table::World => world,
+        Table::Files => files,
+        Table::Extras => extras,
+    };
+    write(&mut s, e, records, &sums, &fp_name, plan_said);
     s
+}
+
+/// A table's rows: its header and a line per cell (or pair of cells).
+type TableWriter = fn(&mut String, &Experiment, &[TrialRecord], &[Summary], &str, &str);
+
+/// Tables 2 (crossing forests).
+fn crossing(
+    s: &mut String,
+    e: &Experiment,
+    _records: &[TrialRecord],
+    sums: &[Summary],
+    _fp_name: &str,
+    _plan_said: &str,
+) {
+    s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let (name, k) = variant_of_cell(c);
+        let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
+        let _ = writeln!(
+            s,
+            "| {} | {name} | {} ({}) | {} | {} ({}) | {} | {} ({}) |",
+            c.scenario.label(),
+            f3(m.scr()),
+            p.map_or("–".into(), |p| f3(p.0)),
+            f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
+            f2(m.art_s),
+            p.map_or("–".into(), |p| f3(p.1)),
+            m.collided,
+            m.timed_out,
+            m.stalled
+        );
+    }
+    s.push_str("\n**Table 3** — mean number of sharp turns (|κ| > 1000, Eq. 26) over successful vehicles\n\n| (d_min, N) | controller | sharp turns (paper) | mean abs κ 1/m |\n|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let (name, k) = variant_of_cell(c);
+        let p = env_of(c).and_then(|i| PAPER_TABLE2[i].get(k.wrapping_sub(1)).copied());
+        let _ = writeln!(
+            s,
+            "| {} | {name} | {} ({}) | {} |",
+            c.scenario.label(),
+            f2(m.sharp_turns),
+            p.map_or("–".into(), |p| f3(p.2)),
+            f2(m.mean_abs_curvature)
+        );
+    }
+    s.push_str("\n**Table 7** — GNRON cases: vehicles that failed the 0.1 m criterion but came within 0.3 m\n\n| (d_min, N) | controller | GNRON vehicles (paper, of its 1000 trials) |\n|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let (name, k) = variant_of_cell(c);
+        let p = env_of(c).and_then(|i| PAPER_TABLE7.get(k.wrapping_sub(1)).map(|row| row[i]));
+        let _ = writeln!(
+            s,
+            "| {} | {name} | {} ({}) |",
+            c.scenario.label(),
+            m.gnron,
+            p.map_or("–".into(), |p| p.to_string())
+        );
+    }
+}
+
+/// Table 4 (the trap).
+fn trap_table(
+    s: &mut String,
+    e: &Experiment,
+    _records: &[TrialRecord],
+    sums: &[Summary],
+    _fp_name: &str,
+    _plan_said: &str,
+) {
+    s.push_str("**Table 4** — triangular trap: overshooting trials (a vehicle > 10 m from its target), trapped trials (a vehicle ends within 4 m of the origin)\n\n| controller | overshooting (paper /1000) | trapped (paper /1000) | SCR per vehicle | ART s | collided | timed out |\n|---|---|---|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let (name, k) = variant_of_cell(c);
+        let p = PAPER_TABLE4.get(k.wrapping_sub(1));
+        let _ = writeln!(
+            s,
+            "| {name} | {} ({}) | {} ({}) | {} | {} | {} | {} |",
+            m.overshoot_trials,
+            p.map_or("–".into(), |p| p.0.to_string()),
+            m.trapped_trials,
+            p.map_or("–".into(), |p| p.1.to_string()),
+            f3(m.scr()),
+            f2(m.art_s),
+            m.collided,
+            m.timed_out
+        );
+    }
+}
+
+/// Table 5 (the clipping bound d_c).
+fn clip_sweep(
+    s: &mut String,
+    e: &Experiment,
+    _records: &[TrialRecord],
+    sums: &[Summary],
+    _fp_name: &str,
+    _plan_said: &str,
+) {
+    s.push_str("**Table 5** — clipping bound d_c, controller 1 in (0.7, 12); d_c ≤ 0.4 allowed 5000 steps\n\n| d_c m | SCR (paper) | ART s (paper) | collided | timed out |\n|---|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let clip = if let Method::Apf(a) = c.method { a.apf.clip_m } else { f64::NAN };
+        let p = PAPER_TABLE5.iter().find(|p| p.0 == clip);
+        let _ = writeln!(
+            s,
+            "| {clip} | {} ({}) | {} ({}) | {} | {} |",
+            f3(m.scr()),
+            p.map_or("–".into(), |p| f3(p.1)),
+            f2(m.art_s),
+            p.map_or("–".into(), |p| f3(p.2)),
+            m.collided,
+            m.timed_out
+        );
+    }
+}
+
+/// Table 6 (the single agent).
+fn single(
+    s: &mut String,
+    e: &Experiment,
+    _records: &[TrialRecord],
+    sums: &[Summary],
+    _fp_name: &str,
+    _plan_said: &str,
+) {
+    s.push_str("**Table 6** — single agent, (0, 4.5) → (0, −4.5), twelve r = 0.4 m cylinders\n\n| method | SCR (paper) | ART s (paper) | mean abs κ 1/m (paper) | sharp turns (paper) | collided | timed out |\n|---|---|---|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let p = PAPER_TABLE6.iter().find(|p| p.0 == c.label);
+        let _ = writeln!(
+            s,
+            "| {} | {} ({}) | {} ({}) | {} ({}) | {} ({}) | {} | {} |",
+            c.label,
+            f3(m.scr()),
+            p.map_or("–".into(), |p| f3(p.1)),
+            f2(m.art_s),
+            p.map_or("–".into(), |p| f3(p.2)),
+            f2(m.mean_abs_curvature),
+            p.map_or("–".into(), |p| f3(p.3)),
+            f2(m.sharp_turns),
+            p.map_or("–".into(), |p| f3(p.4)),
+            m.collided,
+            m.timed_out
+        );
+    }
+    s.push_str("| DQN + PPO | not reproduced (0.885) | (36.694) | (6.610) | (0.431) | | |\n");
+}
+
+/// The beyond table: fieldpilot's method beside controller 1.
+fn beyond(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summary], fp_name: &str, plan_said: &str) {
+    let _ = write!(
+        s,
+        "**fieldpilot's method{plan_said} beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR {fp_name} | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
+        let [c1, _] = pair else { continue };
+        let [a, b] = m else { continue };
+        let paper = match &c1.scenario {
+            Scenario::Crossing { .. } => env_of(c1).map(|i| f3(PAPER_TABLE2[i][0].0)),
+            Scenario::Single => Some(f3(PAPER_TABLE6[0].1)),
+            Scenario::Trap | Scenario::Family(_) | Scenario::Files(_) => None,
+        };
+        // Overshooting and trapped are the trap's measures (Table 4); elsewhere "–".
+        let trap = |m: &Summary| {
+            if c1.scenario == Scenario::Trap {
+                format!("{}, {}", m.overshoot_trials, m.trapped_trials)
+            } else {
+                "–".into()
+            }
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | **{}** | {} | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} | {} / {} |",
+            c1.scenario.label(),
+            sensor_label(&c1.sensor),
+            f3(a.scr()),
+            f3(b.scr()),
+            paper.unwrap_or_else(|| "–".into()),
+            a.collided,
+            b.collided,
+            a.timed_out,
+            a.stalled,
+            b.timed_out,
+            b.stalled,
+            f2(a.art_s),
+            f2(b.art_s),
+            f2(a.sharp_turns),
+            f2(b.sharp_turns),
+            trap(a),
+            trap(b)
+        );
+    }
+}
+
+/// The real-world table (issue #28).
+fn world(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summary], fp_name: &str, plan_said: &str) {
+    let _ = write!(
+        s,
+        "**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method{plan_said}, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR {fp_name} | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for (pair, m) in e.cells.chunks(2).zip(sums.chunks(2)) {
+        let [c1, _] = pair else { continue };
+        let [a, b] = m else { continue };
+        let cond = describe_conditions(&c1.realism);
+        let _ = writeln!(
+            s,
+            "| {} | {cond} | {} | **{}** | {} / {} | {} ({}) / {} ({}) | {} / {} | {} / {} |",
+            c1.scenario.label(),
+            f3(a.scr()),
+            f3(b.scr()),
+            a.collided,
+            b.collided,
+            a.timed_out,
+            a.stalled,
+            b.timed_out,
+            b.stalled,
+            f2(a.art_s),
+            f2(b.art_s),
+            f3(a.min_clearance_m),
+            f3(b.min_clearance_m),
+        );
+    }
+}
+
+/// The table of the user's world files.
+fn files(s: &mut String, e: &Experiment, records: &[TrialRecord], sums: &[Summary], _fp_name: &str, _plan_said: &str) {
+    s.push_str("**Your worlds** — each controller on every file (trial k flies file k mod N, sorted by name); success, collisions and times judged on the true state.\n\n| cell | conditions | SCR | all reached | collided | timed out (stalled) | ART s | min clearance m | worlds with a failure |\n|---|---|---|---|---|---|---|---|---|\n");
+    for (i, (c, m)) in e.cells.iter().zip(sums).enumerate() {
+        let names: Vec<String> = match &c.scenario {
+            Scenario::Files(f) => {
+                let mut n: Vec<String> = records
+                    .iter()
+                    .filter(|r| r.cell == i && r.vehicles.iter().any(|v| !v.outcome.is_success()))
+                    .filter_map(|r| f.worlds.get(r.trial % f.worlds.len().max(1)).map(|w| w.0.clone()))
+                    .collect();
+                n.dedup();
+                n
+            }
+            _ => Vec::new(),
+        };
+        let shown = if names.len() > 12 {
+            format!("{} and {} more", names[..12].join(", "), names.len() - 12)
+        } else {
+            names.join(", ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {}/{} | {} | {} ({}) | {} | {} | {} |",
+            c.label,
+            describe_conditions(&c.realism),
+            f3(m.scr()),
+            m.all_reached_trials,
+            m.trials,
+            m.collided,
+            m.timed_out,
+            m.stalled,
+            f2(m.art_s),
+            f3(m.min_clearance_m),
+            if shown.is_empty() { "–".into() } else { shown }
+        );
+    }
+}
+
+/// The extras table: switches beyond the paper.
+fn extras(
+    s: &mut String,
+    e: &Experiment,
+    _records: &[TrialRecord],
+    sums: &[Summary],
+    _fp_name: &str,
+    _plan_said: &str,
+) {
+    s.push_str("**Beyond the paper** — each switch on top of controller 1, on the same worlds\n\n| cell | SCR per vehicle | all reached | ART s | sharp turns | GNRON | overshoot trials | trapped trials | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for (c, m) in e.cells.iter().zip(sums) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) |",
+            c.label,
+            f3(m.scr()),
+            f3(m.all_reached_trials as f64 / m.trials.max(1) as f64),
+            f2(m.art_s),
+            f2(m.sharp_turns),
+            m.gnron,
+            m.overshoot_trials,
+            m.trapped_trials,
+            m.collided,
+            m.timed_out,
+            m.stalled
+        );
+    }
 }
 
 #[cfg(test)]
