@@ -5,7 +5,6 @@ use super::common::{ApfArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
-use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -272,23 +271,16 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
                     Vec::new()
                 };
                 // Rewrite what is kept (drops a torn last line), then append.
-                let mut f = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
-                for r in &done {
-                    writeln!(f, "{}", fieldpilot::eval::experiment::to_jsonl_line(&e, r))?;
-                }
-                f.flush()?;
-                (done, Some(std::sync::Mutex::new(f)))
+                let f = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
+                let journal = fieldpilot::eval::journal::Journal::new(f, &e, &done)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                (done, Some(journal))
             }
             None => (Vec::new(), None),
         };
-        let write_err = std::sync::Mutex::new(None::<std::io::Error>);
         let on_record = |r: &fieldpilot::eval::experiment::TrialRecord| {
-            if let Some(m) = &sink {
-                let mut f = m.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-                let line = fieldpilot::eval::experiment::to_jsonl_line(&e, r);
-                if let Err(err) = writeln!(f, "{line}").and_then(|()| f.flush()) {
-                    *write_err.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(err);
-                }
+            if let Some(j) = &sink {
+                j.record(&e, r);
             }
         };
         let kept = done.len();
@@ -307,7 +299,7 @@ fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
         if tty {
             eprintln!();
         }
-        if let Some(err) = write_err.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner) {
+        if let Some(Err(err)) = sink.map(fieldpilot::eval::journal::Journal::finish) {
             bail!("writing the trial records failed: {err}");
         }
         let failed = records.iter().filter(|r| r.error.is_some()).count();
