@@ -47,6 +47,15 @@ def test_there_are_missions():
                                                        "dense_forest.plan"}
 
 
+def fly_the_warehouse(tmp_path, timeout, *extra):
+    """The warehouse mission with the sim's `uwb` estimate and 1 m/s of gusting wind from the
+    east (logs in tmp_path/logs): run_mission's exit code and report."""
+    report = tmp_path / "warehouse.json"
+    rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", timeout, "--sim-arg=--estimate=uwb",
+                           "--sim-arg=--wind=1,90", *extra, "--report", str(report), "--log-dir", str(tmp_path / "logs")])
+    return rc, json.load(open(report))
+
+
 def test_the_warehouse_through_its_doorway_with_a_uwb_estimate_and_wind(tmp_path):
     # Issue #28: the indoor warehouse (walls, a 1.4 m doorway, shelf aisles, boxes) flown over
     # MAVLink with the sim's `uwb` estimate and 1 m/s of gusting wind from the east. Today's
@@ -55,11 +64,7 @@ def test_the_warehouse_through_its_doorway_with_a_uwb_estimate_and_wind(tmp_path
     # shelf's corner, and hands the vehicle back in Hold after FP_STALL_HOLD_T: that honest
     # outcome is what this checks, with no collision on the way; the planner's flight of the
     # same mission to its landing is the next test.
-    report = tmp_path / "warehouse.json"
-    rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", "60", "--sim-arg=--estimate=uwb",
-                           "--sim-arg=--wind=1,90", "--stop-on-handback", "--report", str(report),
-                           "--log-dir", str(tmp_path / "logs")])
-    r = json.load(open(report))
+    rc, r = fly_the_warehouse(tmp_path, "60", "--stop-on-handback")
     assert r["outcome"] in ("handed_back", "complete"), r
     assert set(r["reached"]) >= {0, 1, 2, 3}, r
     assert not any("Collision" in t for t in r["texts"]), r
@@ -74,11 +79,7 @@ def test_the_warehouse_to_its_landing_with_the_planner_a_uwb_estimate_and_wind(t
     # round the middle shelf's corner where the method alone stalls, and lands. (The planner
     # first kept its progress watch across mission items, so each new waypoint looked stalled
     # at once: it reached items 0-1 of 7 then.)
-    report = tmp_path / "warehouse.json"
-    rc = run_mission.main([WAREHOUSE, "--world", world_of(WAREHOUSE), "--timeout", "90", "--sim-arg=--estimate=uwb",
-                           "--sim-arg=--wind=1,90", "--bridge-arg=--fp-plan", "--report", str(report),
-                           "--log-dir", str(tmp_path / "logs")])
-    r = json.load(open(report))
+    rc, r = fly_the_warehouse(tmp_path, "90", "--bridge-arg=--fp-plan")
     assert rc == 0 and r["outcome"] == "complete", r
     assert sorted(r["reached"]) == list(range(r["items"])), r
     assert not any("Collision" in t for t in r["texts"]), r

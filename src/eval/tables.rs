@@ -457,22 +457,28 @@ pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String
         Table::Files => files,
         Table::Extras => extras,
     };
-    write(&mut s, e, records, &sums, &fp_name, plan_said);
+    write(&mut s, &Rows { e, records, sums: &sums, fp_name: &fp_name, plan_said });
     s
 }
 
-/// A table's rows: its header and a line per cell (or pair of cells).
-type TableWriter = fn(&mut String, &Experiment, &[TrialRecord], &[Summary], &str, &str);
+/// A table's rows: its header and a line per cell (or pair of cells), from [`Rows`].
+type TableWriter = fn(&mut String, &Rows);
+
+/// What a table's rows are written from.
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    e: &'a Experiment,
+    records: &'a [TrialRecord],
+    /// One summary per cell, in the experiment's order.
+    sums: &'a [Summary],
+    /// The second controller of the beyond and world tables, and how the header says it.
+    fp_name: &'a str,
+    plan_said: &'a str,
+}
 
 /// Tables 2 (crossing forests).
-fn crossing(
-    s: &mut String,
-    e: &Experiment,
-    _records: &[TrialRecord],
-    sums: &[Summary],
-    _fp_name: &str,
-    _plan_said: &str,
-) {
+fn crossing(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, .. } = *rows;
     s.push_str("**Table 2** — success rate and average reaching time\n\n| (d_min, N) | controller | SCR per vehicle (paper) | all 3 reached | ART s (paper) | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|\n");
     for (c, m) in e.cells.iter().zip(sums) {
         let (name, k) = variant_of_cell(c);
@@ -519,14 +525,8 @@ fn crossing(
 }
 
 /// Table 4 (the trap).
-fn trap_table(
-    s: &mut String,
-    e: &Experiment,
-    _records: &[TrialRecord],
-    sums: &[Summary],
-    _fp_name: &str,
-    _plan_said: &str,
-) {
+fn trap_table(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, .. } = *rows;
     s.push_str("**Table 4** — triangular trap: overshooting trials (a vehicle > 10 m from its target), trapped trials (a vehicle ends within 4 m of the origin)\n\n| controller | overshooting (paper /1000) | trapped (paper /1000) | SCR per vehicle | ART s | collided | timed out |\n|---|---|---|---|---|---|---|\n");
     for (c, m) in e.cells.iter().zip(sums) {
         let (name, k) = variant_of_cell(c);
@@ -547,14 +547,8 @@ fn trap_table(
 }
 
 /// Table 5 (the clipping bound d_c).
-fn clip_sweep(
-    s: &mut String,
-    e: &Experiment,
-    _records: &[TrialRecord],
-    sums: &[Summary],
-    _fp_name: &str,
-    _plan_said: &str,
-) {
+fn clip_sweep(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, .. } = *rows;
     s.push_str("**Table 5** — clipping bound d_c, controller 1 in (0.7, 12); d_c ≤ 0.4 allowed 5000 steps\n\n| d_c m | SCR (paper) | ART s (paper) | collided | timed out |\n|---|---|---|---|---|\n");
     for (c, m) in e.cells.iter().zip(sums) {
         let clip = if let Method::Apf(a) = c.method { a.apf.clip_m } else { f64::NAN };
@@ -573,14 +567,8 @@ fn clip_sweep(
 }
 
 /// Table 6 (the single agent).
-fn single(
-    s: &mut String,
-    e: &Experiment,
-    _records: &[TrialRecord],
-    sums: &[Summary],
-    _fp_name: &str,
-    _plan_said: &str,
-) {
+fn single(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, .. } = *rows;
     s.push_str("**Table 6** — single agent, (0, 4.5) → (0, −4.5), twelve r = 0.4 m cylinders\n\n| method | SCR (paper) | ART s (paper) | mean abs κ 1/m (paper) | sharp turns (paper) | collided | timed out |\n|---|---|---|---|---|---|---|\n");
     for (c, m) in e.cells.iter().zip(sums) {
         let p = PAPER_TABLE6.iter().find(|p| p.0 == c.label);
@@ -604,7 +592,8 @@ fn single(
 }
 
 /// The beyond table: fieldpilot's method beside controller 1.
-fn beyond(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summary], fp_name: &str, plan_said: &str) {
+fn beyond(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, fp_name, plan_said, .. } = *rows;
     let _ = write!(
         s,
         "**fieldpilot's method{plan_said} beside the paper's controller 1** — same worlds per trial; sensor: the paper's ideal closest points, the clustered 72 × 5° scan, the scan with 2 cm range noise. Paper: its controller 1 (ideal sensor).\n\n| scenario | sensor | SCR c1 | SCR {fp_name} | paper c1 | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | sharp turns c1 / fp | trap: overshooting, trapped trials c1 / fp |\n|---|---|---|---|---|---|---|---|---|---|\n"
@@ -650,7 +639,8 @@ fn beyond(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summ
 }
 
 /// The real-world table (issue #28).
-fn world(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summary], fp_name: &str, plan_said: &str) {
+fn world(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, fp_name, plan_said, .. } = *rows;
     let _ = write!(
         s,
         "**The real world** (issue #28) — the paper's controller 1 and fieldpilot's method{plan_said}, as they are, in the families of `fieldpilot world` (same worlds per trial for both), under each estimate preset (docs/model.md) and in still air or 2 m/s of wind from the north with Dryden gusts (σ_u 0.39 m/s). Success, collisions and times are judged on the true state.\n\n| family | estimate, wind | SCR c1 | SCR {fp_name} | collided c1 / fp | timed out c1 / fp (stalled) | ART s c1 / fp | min clearance m c1 / fp |\n|---|---|---|---|---|---|---|---|\n"
@@ -680,7 +670,8 @@ fn world(s: &mut String, e: &Experiment, _records: &[TrialRecord], sums: &[Summa
 }
 
 /// The table of the user's world files.
-fn files(s: &mut String, e: &Experiment, records: &[TrialRecord], sums: &[Summary], _fp_name: &str, _plan_said: &str) {
+fn files(s: &mut String, rows: &Rows) {
+    let Rows { e, records, sums, .. } = *rows;
     s.push_str("**Your worlds** — each controller on every file (trial k flies file k mod N, sorted by name); success, collisions and times judged on the true state.\n\n| cell | conditions | SCR | all reached | collided | timed out (stalled) | ART s | min clearance m | worlds with a failure |\n|---|---|---|---|---|---|---|---|---|\n");
     for (i, (c, m)) in e.cells.iter().zip(sums).enumerate() {
         let names: Vec<String> = match &c.scenario {
@@ -719,14 +710,8 @@ fn files(s: &mut String, e: &Experiment, records: &[TrialRecord], sums: &[Summar
 }
 
 /// The extras table: switches beyond the paper.
-fn extras(
-    s: &mut String,
-    e: &Experiment,
-    _records: &[TrialRecord],
-    sums: &[Summary],
-    _fp_name: &str,
-    _plan_said: &str,
-) {
+fn extras(s: &mut String, rows: &Rows) {
+    let Rows { e, sums, .. } = *rows;
     s.push_str("**Beyond the paper** — each switch on top of controller 1, on the same worlds\n\n| cell | SCR per vehicle | all reached | ART s | sharp turns | GNRON | overshoot trials | trapped trials | collided | timed out (stalled) |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for (c, m) in e.cells.iter().zip(sums) {
         let _ = writeln!(
