@@ -140,13 +140,13 @@ impl Bridge {
     /// A line for the operator (and the log).
     pub(super) fn note(&mut self, text: String) {
         tracing::info!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
-        self.notes.push(text);
+        self.notices.push(text);
     }
 
     /// The lines for the operator made since the last call: what the bridge found the
     /// autopilot to be and the settings it chose for it.
     pub fn take_notes(&mut self) -> Vec<String> {
-        std::mem::take(&mut self.notes)
+        self.notices.take()
     }
 }
 

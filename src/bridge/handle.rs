@@ -30,7 +30,7 @@ impl Bridge {
     /// Handles a message from system `sys`, component `comp`, received at `now_s`. Returns
     /// after appending what to send (setpoints are answered at once, on the state's time).
     pub fn handle(&mut self, msg: &Msg, sys: u8, comp: u8, now_s: f64, out: &mut Vec<Msg>) {
-        self.now_s = now_s;
+        self.latest.now_s = now_s;
         let from = From {
             autopilot: sys == self.cfg.target_system && comp == 1,
             sensor: sys == self.cfg.target_system
@@ -59,7 +59,7 @@ impl Bridge {
                 self.choose_by_profile();
             }
             m::MavMessage::OBSTACLE_DISTANCE(d) if from.sensor => {
-                let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.estimate.as_ref());
+                let at = (self.cfg.obstacles == ObstacleSource::Scan).then_some(()).and(self.latest.estimate.as_ref());
                 self.obstacles.on_scan(d, at.map(|e| &e.state), self.cfg.apf.sensing_range_m, now_s);
                 self.obstacles.heard_since_state = true;
             }
@@ -71,13 +71,13 @@ impl Bridge {
             }
             m::MavMessage::ATTITUDE_QUATERNION(a) if from.autopilot => {
                 if let Some(att) = inputs::attitude_of(a) {
-                    self.att = Some(att);
+                    self.latest.attitude = Some(att);
                 }
             }
             m::MavMessage::LOCAL_POSITION_NED(l) if from.autopilot => self.on_local_position(l, now_s, out),
             m::MavMessage::ODOMETRY(o) if from.autopilot => {
                 let Some(st) = inputs::state_of_odometry(o) else { return };
-                self.odometry_rx_s = Some(now_s);
+                self.latest.odometry_rx_s = Some(now_s);
                 let std = inputs::position_std_of_odometry(o);
                 self.on_state(st, (o.time_usec / 1000) as u32, std, now_s, out);
             }
@@ -139,23 +139,20 @@ impl Bridge {
         } else if self.mission.handback_ack(a.command, a.result, out) {
         } else if set_mode
             && a.result == m::MavResult::MAV_RESULT_ACCEPTED
-            && self.offboard_asked_s.is_some_and(|t| now_s - t < 2.0)
             && matches!(self.state, State::Waiting | State::Flying | State::Reached)
+            && self.takeover.on_accepted(now_s)
         {
-            self.offboard_asked_s = None;
-            self.took_over = true;
-            self.offboard_acked_s = Some(now_s);
             if let Some(cm) = self.cmd.profile.custom_mode(FlightMode::Offboard) {
                 self.vehicle.mode = self.cmd.profile.mode_of(cm);
             }
-        } else if a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && !self.streams_todo.is_empty() {
+        } else if a.command == m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && self.requests.waiting() {
             self.on_stream_ack(a.result, out);
         }
     }
 
     /// The answer to the first stream request still waiting; the next one goes out.
     fn on_stream_ack(&mut self, result: m::MavResult, out: &mut Vec<Msg>) {
-        let (id, hz) = self.streams_todo.remove(0);
+        let Some(((id, hz), next)) = self.requests.on_answer() else { return };
         if result != m::MavResult::MAV_RESULT_ACCEPTED && id == self.cfg.obstacles.message_id() {
             // Not an autopilot that relays proximity (PX4 has no OBSTACLE_DISTANCE_3D
             // stream): the readings come from a sensor component, or not at all, and
@@ -168,7 +165,7 @@ impl Bridge {
             tracing::warn!(target: "fieldpilot::bridge", system = self.cfg.target_system, "{text}");
             out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, &text));
         }
-        if let Some(&(next, hz)) = self.streams_todo.first() {
+        if let Some((next, hz)) = next {
             out.push(self.cmd.set_interval(next, hz));
         }
     }
@@ -176,10 +173,10 @@ impl Bridge {
     /// Without ODOMETRY (ArduPilot streams LOCAL_POSITION_NED + ATTITUDE_QUATERNION), the
     /// estimate is their combination and LOCAL_POSITION_NED closes the tick.
     fn on_local_position(&mut self, l: &m::LOCAL_POSITION_NED_DATA, now_s: f64, out: &mut Vec<Msg>) {
-        if self.odometry_rx_s.is_some_and(|t| now_s - t <= self.cfg.stale_s) {
+        if self.latest.odometry_rx_s.is_some_and(|t| now_s - t <= self.cfg.stale_s) {
             return;
         }
-        if let Some(st) = self.att.and_then(|att| inputs::state_of_local_position(l, att)) {
+        if let Some(st) = self.latest.attitude.and_then(|att| inputs::state_of_local_position(l, att)) {
             self.on_state(st, l.time_boot_ms, None, now_s, out);
         }
     }
@@ -188,8 +185,7 @@ impl Bridge {
     /// needed to place it).
     fn on_peer(&mut self, sys: u8, g: &m::GLOBAL_POSITION_INT_DATA, now_s: f64, out: &mut Vec<Msg>) {
         self.obstacles.on_peer(sys, g, now_s);
-        if self.vehicle.home.is_none() && now_s - self.last_home_request_s > 1.0 {
-            self.last_home_request_s = now_s;
+        if self.vehicle.home.is_none() && self.requests.ask_home(now_s) {
             out.push(self.cmd.request_message(crate::wire::ids::HOME_POSITION));
         }
     }
@@ -227,23 +223,23 @@ impl Bridge {
     /// The parameter protocol on the bridge's own component: a change is taken only when the
     /// controller it makes is valid.
     fn on_param_service(&mut self, msg: &Msg, out: &mut Vec<Msg>) {
-        let model = self.model.clone();
+        let model = self.pilot.model().clone();
         let accept = |c: &BridgeConfig| {
             ApfDrlController::try_new(DrlCascade::shipped(model.clone()), c.avoid())
                 .map(|_| ())
                 .map_err(|e| e.to_string())
         };
         if let Some(c) = params::service(&self.cfg, msg, accept, out)
-            && let Ok(k) = ApfDrlController::try_new(DrlCascade::shipped(self.model.clone()), c.avoid())
+            && let Ok(k) = ApfDrlController::try_new(DrlCascade::shipped(self.pilot.model().clone()), c.avoid())
         {
             if c.autopilot.is_some() && c.autopilot != self.cfg.autopilot {
                 // FP_AUTOPILOT forced now: its conventions from here on.
                 self.facts = super::Facts::new(c.autopilot);
                 self.cmd.profile = c.autopilot.unwrap_or_default();
-                self.streams_requested = false;
+                self.requests.list_again();
             }
             self.cfg = c;
-            self.ctrl = k;
+            self.pilot.ctrl = k;
         }
     }
 
@@ -305,11 +301,10 @@ impl Bridge {
     /// The mode, arming and failsafe a heartbeat shows. A heartbeat built just before the
     /// switch to OFFBOARD can come just after its ACK: it does not undo the ACK.
     fn see_mode(&mut self, h: &m::HEARTBEAT_DATA, now_s: f64, out: &mut Vec<Msg>) {
-        let just_acked = self.offboard_acked_s.is_some_and(|t| now_s - t < 0.2);
         let v = &mut self.vehicle;
         v.heartbeat_rx_s = Some(now_s);
         let seen = self.cmd.profile.mode_of(h.custom_mode);
-        if !(just_acked && seen.kind != FlightMode::Offboard) {
+        if self.takeover.believe(seen.kind == FlightMode::Offboard, now_s) {
             v.mode = seen;
         }
         v.armed = h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
@@ -320,31 +315,25 @@ impl Bridge {
     /// In OFFBOARD the bridge has the vehicle; out of it after having had it, someone else
     /// chose the mode: never fight a pilot, a ground station or a failsafe for the vehicle.
     fn see_take_over(&mut self, out: &mut Vec<Msg>) {
-        if matches!(self.state, State::Waiting | State::Flying | State::Reached) {
-            if self.in_offboard() {
-                self.took_over = true;
-            } else if self.took_over {
-                self.took_over = false;
-                self.goal = None;
-                self.mission.drop_run();
-                self.set_state(State::Preempted, out);
-            }
+        if matches!(self.state, State::Waiting | State::Flying | State::Reached)
+            && self.takeover.see(self.in_offboard()) == super::takeover::Seen::Preempted
+        {
+            self.goal = None;
+            self.mission.drop_run();
+            self.set_state(State::Preempted, out);
         }
     }
 
     /// The streams the profile needs, asked once the autopilot is known, one request at a
     /// time (the next goes out with the answer to the last, or with the next heartbeat).
     fn request_streams(&mut self, out: &mut Vec<Msg>) {
-        if !self.streams_requested {
-            // The state closes a tick; the obstacles must come every tick too.
-            self.streams_requested = true;
-            // The proximity message is asked of the autopilot only when it may be the one
-            // that sends it (FP_PRX_COMP 0 or 1): a sensor companion's never passes through
-            // the autopilot's streams (PX4 refused 11037 at every start, issue #31).
-            let from_autopilot = matches!(self.cfg.proximity_component, 0 | 1);
-            self.streams_todo = self.cmd.profile.streams(from_autopilot.then(|| self.cfg.obstacles.message_id()));
-        }
-        if let Some(&(id, hz)) = self.streams_todo.first() {
+        // The state closes a tick; the obstacles must come every tick too. The proximity
+        // message is asked of the autopilot only when it may be the one that sends it
+        // (FP_PRX_COMP 0 or 1): a sensor companion's never passes through the autopilot's
+        // streams (PX4 refused 11037 at every start, issue #31).
+        let from_autopilot = matches!(self.cfg.proximity_component, 0 | 1);
+        let (profile, proximity) = (self.cmd.profile, self.cfg.obstacles.message_id());
+        if let Some((id, hz)) = self.requests.on_heartbeat(|| profile.streams(from_autopilot.then_some(proximity))) {
             out.push(self.cmd.set_interval(id, hz));
         }
     }

@@ -33,6 +33,27 @@ pub(super) struct Estimate {
     pub(super) position_std_m: Option<f64>,
 }
 
+/// The latest of what the autopilot said of the vehicle's state, and the time.
+#[derive(Debug, Clone)]
+pub(super) struct Latest {
+    pub(super) estimate: Option<Estimate>,
+    /// Attitude and body rates from ATTITUDE_QUATERNION (for autopilots without ODOMETRY,
+    /// e.g. ArduPilot).
+    pub(super) attitude: Option<(UnitQuaternion<f64>, Vec3)>,
+    /// When the last ODOMETRY came (s): while it comes, LOCAL_POSITION_NED closes no tick.
+    pub(super) odometry_rx_s: Option<f64>,
+    /// Time since the previous state (s), for the APF's time difference.
+    pub(super) dt_s: f64,
+    /// The latest time the shell passed in (s).
+    pub(super) now_s: f64,
+}
+
+impl Default for Latest {
+    fn default() -> Self {
+        Self { estimate: None, attitude: None, odometry_rx_s: None, dt_s: NOMINAL_DT_S, now_s: 0.0 }
+    }
+}
+
 /// The horizontal position σ (m) of an ODOMETRY's pose covariance (the upper triangle of its
 /// 6 × 6 matrix, row by row: x variance at 0, y at 6), or `None` when unknown (NaN first, as
 /// the MAVLink spec says) or not a variance.

@@ -34,7 +34,7 @@ impl Bridge {
     pub(super) fn stale(&self, now_s: f64) -> Option<Stale> {
         let limit = self.cfg.stale_s;
         let age = |t: Option<f64>| t.map(|t| now_s - t);
-        let state_age = age(self.estimate.as_ref().map(|e| e.rx_s));
+        let state_age = age(self.latest.estimate.as_ref().map(|e| e.rx_s));
         if state_age.is_none_or(|a| a > limit) {
             return Some(Stale::State { age_s: state_age });
         }

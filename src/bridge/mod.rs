@@ -29,10 +29,13 @@ mod notices;
 mod obstacles;
 mod offboard;
 pub mod params;
+mod pilot;
 pub mod profile;
 mod progress;
 mod reference;
+mod requests;
 mod stop;
+mod takeover;
 
 pub use autopilot::Blocker;
 pub use config::{BRIDGE_COMPID, BridgeConfig, ObstacleSource, Output};
@@ -96,67 +99,36 @@ pub struct BridgeStats {
     pub reference_resyncs: u64,
 }
 
-/// One vehicle's bridge.
+/// One vehicle's bridge: a dispatch over the parts that own their state.
 #[derive(Debug)]
 pub struct Bridge {
     cfg: BridgeConfig,
-    ctrl: ApfDrlController,
-    model: Quadrotor,
+    /// The APF + DRL controller and the model it flies.
+    pilot: pilot::Pilot,
+    /// The autopilot's addressing and conventions, for every command.
     cmd: Commander,
+    /// What the autopilot's heartbeats and status say of the vehicle.
     vehicle: Vehicle,
-    estimate: Option<Estimate>,
-    /// Attitude from ATTITUDE_QUATERNION (for autopilots without ODOMETRY, e.g. ArduPilot).
-    att: Option<(nalgebra::UnitQuaternion<f64>, Vec3)>,
-    odometry_rx_s: Option<f64>,
+    /// The latest state estimate, and the time.
+    latest: inputs::Latest,
     obstacles: Obstacles,
-    /// The last setpoint and the state time it answers: repeated when that state comes
-    /// again (a lockstep re-send after a lost setpoint).
-    last_setpoint: Option<(u32, Msg)>,
-    /// Time since the previous state (s), for the APF's time difference.
-    state_dt_s: f64,
+    /// What went out, for what comes next, and the counters.
+    sent: offboard::Sent,
     goal: Option<(Vec3, f64)>,
     state: State,
-    stats: BridgeStats,
-    last_heartbeat_tx_s: f64,
-    last_status_tx_s: f64,
-    last_mode_request_s: f64,
-    last_home_request_s: f64,
-    streams_requested: bool,
-    /// Message ids whose 50 Hz interval the autopilot has not acknowledged yet, requested one
-    /// at a time (a COMMAND_ACK does not say which request it answers) and again with every
-    /// heartbeat until acknowledged: a lost request must not leave a stream at its default.
-    streams_todo: Vec<(u32, f32)>,
+    /// Taking the vehicle over, and seeing it taken back.
+    takeover: takeover::TakeOver,
+    /// Streams and home asked of the autopilot.
+    requests: requests::Requests,
     mission: MissionClient,
-    /// OFFBOARD was seen under this bridge's setpoints since the goal was set.
-    took_over: bool,
-    /// When the bridge last asked for OFFBOARD, and when the autopilot ACCEPTED that: the
-    /// take-over known before a 1 Hz HEARTBEAT shows it (PX4 SIH: a ground station switching
-    /// to Hold within that second was taken for "not yet", and the bridge took the vehicle back).
-    offboard_asked_s: Option<f64>,
-    offboard_acked_s: Option<f64>,
     /// What the bridge has learned of the autopilot (conventions, hover thrust, settings).
     facts: Facts,
-    /// The reason last given for not commanding, so it is said once.
-    blocked: Option<Blocker>,
-    /// Lines for the operator not yet taken ([`Bridge::take_notes`]).
-    notes: Vec<String>,
-    /// When the first state with a goal came and no proximity reading has been seen (s).
-    no_proximity_since_s: Option<f64>,
-    /// The no-proximity warning was given (for this goal).
-    no_proximity_said: bool,
-    /// The attitude last commanded (tilt-rate limiting) and its state time.
-    last_attitude: Option<(u32, nalgebra::UnitQuaternion<f64>)>,
-    /// Messages made outside `handle`/`tick` (a goal set before the link is up), sent with
-    /// the next tick.
-    outbox: Vec<Msg>,
+    /// What has been said to the operator, each thing once.
+    notices: notices::Notices,
     /// Progress towards the goal (no-progress detection).
     progress: progress::Progress,
-    /// `Output::Position`: the model the cascade flies.
-    reference: reference::Reference,
     /// The clean stop under way ([`Bridge::begin_stop`]).
     stop: Option<stop::Stop>,
-    /// The latest time the shell passed in (s).
-    now_s: f64,
 }
 
 impl Bridge {
@@ -166,46 +138,26 @@ impl Bridge {
     /// [`ConfigError`] for bad settings.
     pub fn try_new(cfg: BridgeConfig, model: Quadrotor) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model.clone()), cfg.avoid())?;
-        let reference = reference::Reference::new(model.clone());
+        let ctrl = ApfDrlController::try_new(DrlCascade::shipped(model), cfg.avoid())?;
         let cmd = Commander { target_system: cfg.target_system, profile: cfg.autopilot.unwrap_or(Profile::Px4) };
         let facts = Facts::new(cfg.autopilot);
         Ok(Self {
             cfg,
-            ctrl,
-            model,
+            pilot: pilot::Pilot::new(ctrl),
             cmd,
             vehicle: Vehicle::new(),
-            estimate: None,
-            att: None,
-            odometry_rx_s: None,
+            latest: inputs::Latest::default(),
             obstacles: Obstacles::default(),
-            last_setpoint: None,
-            state_dt_s: NOMINAL_DT_S,
+            sent: offboard::Sent::default(),
             goal: None,
             state: State::Idle,
-            stats: BridgeStats::default(),
-            last_heartbeat_tx_s: f64::NEG_INFINITY,
-            last_status_tx_s: f64::NEG_INFINITY,
-            last_mode_request_s: f64::NEG_INFINITY,
-            last_home_request_s: f64::NEG_INFINITY,
-            streams_requested: false,
-            streams_todo: Vec::new(),
+            takeover: takeover::TakeOver::default(),
+            requests: requests::Requests::default(),
             mission: MissionClient::new(),
-            took_over: false,
-            offboard_asked_s: None,
-            offboard_acked_s: None,
             facts,
-            blocked: None,
-            notes: Vec::new(),
-            no_proximity_since_s: None,
-            no_proximity_said: false,
+            notices: notices::Notices::default(),
             progress: progress::Progress::default(),
-            reference,
-            last_attitude: None,
-            outbox: Vec::new(),
             stop: None,
-            now_s: 0.0,
         })
     }
 
@@ -227,7 +179,7 @@ impl Bridge {
     /// Queues messages to go out with the next [`Bridge::tick`] (e.g. what [`Bridge::set_goal`]
     /// said before the link was up).
     pub fn queue(&mut self, msgs: impl IntoIterator<Item = Msg>) {
-        self.outbox.extend(msgs);
+        self.sent.outbox.extend(msgs);
     }
 
     /// What it is doing.
@@ -239,14 +191,14 @@ impl Bridge {
     pub fn stats(&self) -> BridgeStats {
         BridgeStats {
             obstacles_dropped: self.obstacles.dropped,
-            reference_resyncs: self.reference.resyncs,
-            ..self.stats
+            reference_resyncs: self.pilot.reference.resyncs,
+            ..self.sent.stats
         }
     }
 
     /// The last state estimate (local ENU about the autopilot's home).
     pub fn estimate(&self) -> Option<&RigidBodyState> {
-        self.estimate.as_ref().map(|e| &e.state)
+        self.latest.estimate.as_ref().map(|e| &e.state)
     }
 
     /// The current settings.
@@ -257,19 +209,15 @@ impl Bridge {
     /// Sets the goal: a position in the autopilot's local frame as ENU (m) and a heading.
     pub fn set_goal(&mut self, position_enu_m: Vec3, yaw_rad: f64, out: &mut Vec<Msg>) {
         self.goal = Some((position_enu_m, yaw_rad));
-        self.took_over = false;
-        self.no_proximity_said = false;
-        self.no_proximity_since_s = None;
+        self.takeover.restart();
+        self.notices.restart();
         self.mission.handback = None;
         self.ctrl_reset();
         self.set_state(State::Waiting, out);
     }
 
     fn ctrl_reset(&mut self) {
-        let obstacles = std::mem::take(&mut self.obstacles.readings);
-        self.ctrl.reset();
-        self.reference.reset();
-        self.obstacles.readings = obstacles;
+        self.pilot.reset();
     }
 
     fn in_offboard(&self) -> bool {
@@ -287,7 +235,7 @@ impl Bridge {
         }
         if s == State::Waiting {
             // A new take-over: OFFBOARD has to be seen again before leaving it preempts.
-            self.took_over = false;
+            self.takeover.restart();
         }
         self.state = s;
         let text = match s {
@@ -322,22 +270,19 @@ impl Bridge {
     }
 
     fn hold(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        if self.vehicle.mode.kind != FlightMode::Hold && now_s - self.last_mode_request_s > 0.5 {
-            self.last_mode_request_s = now_s;
-            // The ACK that comes is Hold's, not a take-over's.
-            self.offboard_asked_s = None;
-            self.stats.holds += 1;
+        if self.vehicle.mode.kind != FlightMode::Hold && self.takeover.ask_hold(now_s) {
+            self.sent.stats.holds += 1;
             out.extend(self.cmd.set_mode(FlightMode::Hold));
         }
     }
 
     fn autopilot_ms(&self) -> Option<u32> {
-        self.estimate.as_ref().map(|e| e.boot_ms)
+        self.latest.estimate.as_ref().map(|e| e.boot_ms)
     }
 
     /// A state of time `boot_ms` closes a tick: answered with a setpoint unless it is old.
     fn on_state(&mut self, st: RigidBodyState, boot_ms: u32, std: Option<f64>, now_s: f64, out: &mut Vec<Msg>) {
-        let dt = match inputs::arrival(self.estimate.as_ref(), boot_ms) {
+        let dt = match inputs::arrival(self.latest.estimate.as_ref(), boot_ms) {
             Arrival::New { dt_s } => dt_s,
             Arrival::Rebooted => {
                 // Time went back by more than a second: the autopilot rebooted (or the
@@ -348,18 +293,18 @@ impl Bridge {
             Arrival::Repeat => {
                 // The same state again: a lockstep re-send because our answer was lost, or a
                 // duplicate on the way. Answer it again, identically.
-                if let Some((t, sp)) = &self.last_setpoint
+                if let Some((t, sp)) = &self.sent.setpoint
                     && *t == boot_ms
                 {
                     out.push(sp.clone());
-                    self.stats.repeated += 1;
+                    self.sent.stats.repeated += 1;
                 }
                 return;
             }
             // A late, reordered state: superseded.
             Arrival::Late => return,
         };
-        self.state_dt_s = dt;
+        self.latest.dt_s = dt;
         if self.obstacles.heard_since_state {
             // The sensor spoke since the last state: its reading is of this state's time
             // (the autopilot sends a tick's proximity before the tick's state).
@@ -367,7 +312,7 @@ impl Bridge {
             self.obstacles.rx_boot_ms = Some(boot_ms);
         }
         let (p, q) = (st.position_m, st.attitude);
-        self.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s, position_std_m: std });
+        self.latest.estimate = Some(Estimate { state: st, boot_ms, rx_s: now_s, position_std_m: std });
         if self.cfg.obstacles == ObstacleSource::Closest3d {
             self.obstacles.place(boot_ms, p, q, self.cfg.obstacle_hold_s);
         }
@@ -377,14 +322,13 @@ impl Bridge {
     /// The autopilot's clock restarted: forget the state, the goal and the mission, and say so
     /// (a restarted autopilot starts landed and disarmed; a new goal or MISSION_START is needed).
     fn autopilot_rebooted(&mut self, out: &mut Vec<Msg>) {
-        self.estimate = None;
+        self.latest.estimate = None;
         self.goal = None;
         self.mission.abandon();
         self.obstacles.clear();
-        self.last_setpoint = None;
+        self.sent.setpoint = None;
         self.vehicle.home = None;
-        self.streams_requested = false;
-        self.streams_todo.clear();
+        self.requests.forget();
         self.ctrl_reset();
         out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
@@ -392,13 +336,13 @@ impl Bridge {
 
     /// The first burst of a clean stop at the latest time seen ([`Bridge::begin_stop`]).
     pub fn release(&mut self, out: &mut Vec<Msg>) {
-        self.begin_stop(self.now_s, out);
+        self.begin_stop(self.latest.now_s, out);
     }
 
     /// Periodic work (call at ≥ 10 Hz): own heartbeat at 1 Hz, status, heartbeat loss.
     pub fn tick(&mut self, now_s: f64, out: &mut Vec<Msg>) {
-        self.now_s = now_s;
-        out.append(&mut self.outbox);
+        self.latest.now_s = now_s;
+        out.append(&mut self.sent.outbox);
         if self.vehicle.heartbeat_rx_s.is_some() && self.stop.is_none() {
             self.facts.ask(&self.cmd, &self.cfg, now_s, out);
             self.choose_by_profile();
@@ -408,8 +352,8 @@ impl Bridge {
         if self.state == State::HandingBack {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
         }
-        if now_s - self.last_heartbeat_tx_s >= 1.0 {
-            self.last_heartbeat_tx_s = now_s;
+        if now_s - self.sent.heartbeat_s >= 1.0 {
+            self.sent.heartbeat_s = now_s;
             out.push(Msg::Std(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: m::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
@@ -430,8 +374,8 @@ impl Bridge {
         if let Some(why) = self.stale(now_s) {
             self.hold_on_stale(why, now_s, out);
         }
-        if now_s - self.last_status_tx_s >= 1.0 / self.cfg.status_hz {
-            self.last_status_tx_s = now_s;
+        if now_s - self.sent.status_s >= 1.0 / self.cfg.status_hz {
+            self.sent.status_s = now_s;
             if let Some(s) = self.status_message() {
                 out.push(s);
             }
@@ -470,7 +414,7 @@ impl Bridge {
             return;
         }
         if self.mission.active()
-            && let Some(e) = self.estimate.clone()
+            && let Some(e) = self.latest.estimate.clone()
         {
             self.mission_step(&e, now_s, out);
             if self.mission.taking_off() {
@@ -510,36 +454,34 @@ impl Bridge {
             self.ctrl_reset();
             self.set_state(State::Waiting, out);
         }
-        let Some(e) = self.estimate.clone() else { return };
+        let Some(e) = self.latest.estimate.clone() else { return };
         if let Some(home) = self.vehicle.home
             && self.cfg.peer_radius_m > 0.0
         {
             let range = self.cfg.apf.sensing_range_m;
             self.obstacles.add_peers(&e.state, home, self.cfg.peer_radius_m, range, self.cfg.stale_s, now_s);
         }
-        self.ctrl.sense(&self.obstacles.readings);
-        self.ctrl.set_position_std(e.position_std_m.unwrap_or(0.0));
+        self.pilot.ctrl.sense(&self.obstacles.readings);
+        self.pilot.ctrl.set_position_std(e.position_std_m.unwrap_or(0.0));
         let target = PositionTarget::hold(goal, yaw);
-        let dt = self.state_dt_s;
+        let dt = self.latest.dt_s;
         let sp = self.setpoint(&e, &target, dt);
         let Some(sp) = sp else {
-            self.stats.withheld += 1;
+            self.sent.stats.withheld += 1;
             self.set_state_why(State::Holding, "no finite setpoint", out);
             self.hold(now_s, out);
             return;
         };
-        self.last_setpoint = Some((e.boot_ms, sp.clone()));
+        self.sent.setpoint = Some((e.boot_ms, sp.clone()));
         out.push(sp);
-        self.stats.setpoints += 1;
+        self.sent.stats.setpoints += 1;
         if handing_back {
             self.mission.handback_due(&self.vehicle, &self.cmd, self.autopilot_ms(), now_s, out);
             return;
         }
         if !self.in_offboard() {
             // Take over: PX4 enters OFFBOARD only with a fresh setpoint, which just went out.
-            if now_s - self.last_mode_request_s > 0.5 {
-                self.last_mode_request_s = now_s;
-                self.offboard_asked_s = Some(now_s);
+            if self.takeover.ask_offboard(now_s) {
                 out.extend(self.cmd.set_mode(FlightMode::Offboard));
             }
             return;
@@ -557,15 +499,15 @@ impl Bridge {
     }
 
     fn status_message(&self) -> Option<Msg> {
-        let e = self.estimate.as_ref()?;
-        let o = self.ctrl.last_output()?;
+        let e = self.latest.estimate.as_ref()?;
+        let o = self.pilot.ctrl.last_output()?;
         let (goal, _) = self.goal?;
         let n = self.obstacles.readings.len();
         let stalled_s = self.progress.stalled_s(e.boot_ms);
         let mut msg =
             offboard::apf_status(e.boot_ms, goal, o, self.obstacles.nearest_m(), n, &self.cfg.avoid(), stalled_s);
         if let (Some(plan), Msg::Own(crate::wire::dialect::own::MavMessage::FIELDPILOT_APF_STATUS(d))) =
-            (self.ctrl.plan_info(), &mut msg)
+            (self.pilot.ctrl.plan_info(), &mut msg)
         {
             offboard::plan_status(d, plan, o);
         }

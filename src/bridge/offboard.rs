@@ -20,6 +20,39 @@ use crate::wire::dialect::{own, std_msgs as m};
 use nalgebra::Matrix3;
 use nalgebra::UnitQuaternion;
 
+/// What the bridge has sent, for what comes next: the last setpoint (repeated when its state
+/// comes again), the last attitude (tilt-rate limiting), the periodic messages' times, the
+/// messages waiting for the next tick, and the counters.
+#[derive(Debug, Clone)]
+pub(super) struct Sent {
+    /// The last setpoint and the state time it answers: repeated when that state comes
+    /// again (a lockstep re-send after a lost setpoint).
+    pub(super) setpoint: Option<(u32, Msg)>,
+    /// The attitude last commanded and its state time.
+    pub(super) attitude: Option<(u32, UnitQuaternion<f64>)>,
+    /// Messages made outside `handle`/`tick` (a goal set before the link is up), sent with
+    /// the next tick.
+    pub(super) outbox: Vec<Msg>,
+    /// The bridge's own HEARTBEAT, last sent (s).
+    pub(super) heartbeat_s: f64,
+    /// FIELDPILOT_APF_STATUS, last sent (s).
+    pub(super) status_s: f64,
+    pub(super) stats: super::BridgeStats,
+}
+
+impl Default for Sent {
+    fn default() -> Self {
+        Self {
+            setpoint: None,
+            attitude: None,
+            outbox: Vec::new(),
+            heartbeat_s: f64::NEG_INFINITY,
+            status_s: f64::NEG_INFINITY,
+            stats: super::BridgeStats::default(),
+        }
+    }
+}
+
 /// The tilt of `q` limited to `max` (heading kept).
 pub(super) fn limit_tilt(q: &UnitQuaternion<f64>, max: f64) -> UnitQuaternion<f64> {
     let z = q * Vec3::z();
@@ -258,23 +291,24 @@ impl super::Bridge {
     pub(super) fn setpoint(&mut self, e: &Estimate, target: &PositionTarget, dt: f64) -> Option<Msg> {
         match self.cfg.output {
             Output::Attitude => {
-                let (r_d, w) = self.ctrl.attitude_target(&e.state, target, dt);
+                let (r_d, w) = self.pilot.ctrl.attitude_target(&e.state, target, dt);
                 let limits = Limits {
                     max_tilt_rad: self.cfg.max_tilt_rad,
                     tilt_rate_radps: self.cfg.tilt_rate_radps_for(self.cmd.profile),
                     hover_thrust: self.facts.hover_thrust,
                 };
-                let prev = self.last_attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
-                let sp = attitude_target(&r_d, &w, &self.model, &limits, prev, dt, e.boot_ms, self.cfg.target_system);
+                let prev = self.sent.attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
+                let sp =
+                    attitude_target(&r_d, &w, self.pilot.model(), &limits, prev, dt, e.boot_ms, self.cfg.target_system);
                 sp.map(|(msg, q)| {
-                    self.last_attitude = Some((e.boot_ms, q));
+                    self.sent.attitude = Some((e.boot_ms, q));
                     msg
                 })
             }
             Output::Position => {
                 if !self.in_offboard() {
                     // Not flying it yet: the model starts where the vehicle is when it does.
-                    self.reference.reset();
+                    self.pilot.reference.reset();
                 }
                 let (resync, trim) = (self.cfg.reference_resync_m, self.cfg.reference_trim_s);
                 let bound = match self.facts.loss_reaction(&self.cfg) {
@@ -295,7 +329,7 @@ impl super::Bridge {
                     bound: bound.as_ref(),
                     position_std_m: e.position_std_m,
                 };
-                let r = self.reference.step(&mut self.ctrl, &input);
+                let r = self.pilot.reference.step(&mut self.pilot.ctrl, &input);
                 let ff = self.cfg.accel_feed_forward;
                 r.and_then(|s| {
                     let a = ff.then_some(&s.accel_mps2);
@@ -310,9 +344,9 @@ impl super::Bridge {
                 })
             }
             Output::Actuators => {
-                let (_, w) = self.ctrl.attitude_target(&e.state, target, dt);
-                let cmd = self.ctrl.cascade().attitude().motor_command(&w);
-                motor_setpoint(cmd, &self.model, e.boot_ms, self.cfg.target_system)
+                let (_, w) = self.pilot.ctrl.attitude_target(&e.state, target, dt);
+                let cmd = self.pilot.ctrl.cascade().attitude().motor_command(&w);
+                motor_setpoint(cmd, self.pilot.model(), e.boot_ms, self.cfg.target_system)
             }
         }
     }

@@ -52,7 +52,7 @@ impl Bridge {
             self.progress = Progress { goal: Some(*goal), ..Progress::default() };
         }
         let near = self.cfg.shaping.map_or(ARRIVED_M, |f| f.near_goal_m);
-        let model_d = self.reference.position().map_or(f64::INFINITY, |m| (m - goal).norm());
+        let model_d = self.pilot.reference.position().map_or(f64::INFINITY, |m| (m - goal).norm());
         let p = &mut self.progress;
         p.arrived |= d.min(model_d) <= near;
         if p.arrived {
@@ -75,7 +75,7 @@ impl Bridge {
         let stalled = p.stalled_s(boot_ms);
         if self.cfg.stall_t_s > 0.0 && stalled >= self.cfg.stall_t_s && !p.said {
             p.said = true;
-            let escaping = self.ctrl.last_output().and_then(|o| o.shape).is_some_and(|s| s.escaping);
+            let escaping = self.pilot.ctrl.last_output().and_then(|o| o.shape).is_some_and(|s| s.escaping);
             let what = if escaping {
                 "escaping to the freer side"
             } else if self.cfg.shaping.is_some() {

@@ -226,7 +226,7 @@ impl super::Bridge {
 
     /// The clean stop's work at `now_s` (the stop's own timing): `Some` once it is over.
     pub fn stop_step(&mut self, now_s: f64, out: &mut Vec<Msg>) -> Option<StopReport> {
-        self.now_s = now_s;
+        self.latest.now_s = now_s;
         let cmd = self.cmd;
         self.stop.as_mut()?.due(now_s, &cmd, out)?;
         self.end_stop(now_s)
@@ -251,11 +251,11 @@ impl super::Bridge {
         if self.stop.as_ref().is_some_and(|s| s.wants().is_none()) {
             return;
         }
-        let Some(e) = self.estimate.clone() else { return };
+        let Some(e) = self.latest.estimate.clone() else { return };
         let yaw = e.state.attitude.euler_angles().2;
         let sp = match self.cfg.output {
             super::Output::Attitude => {
-                let hover = self.facts.hover_thrust.unwrap_or(1.0 / self.model.params().rotor.thrust_to_weight);
+                let hover = self.facts.hover_thrust.unwrap_or(1.0 / self.pilot.model().params().rotor.thrust_to_weight);
                 super::offboard::level_hover(yaw, hover, e.boot_ms, self.cfg.target_system)
             }
             super::Output::Position => super::offboard::position_target(

@@ -394,7 +394,7 @@ fn another_vehicle_from_its_telemetry_repels_when_the_sensor_does_not_see_it() {
     );
     b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
     b.handle(&odometry(20, -2.5), 1, 1, 0.01, &mut out);
-    let f = b.ctrl.last_output().unwrap().apf.repulsive_force;
+    let f = b.pilot.ctrl.last_output().unwrap().apf.repulsive_force;
     assert!(f.y < -0.01, "pushed away from the vehicle 1 m north: {f}");
 }
 

@@ -1,0 +1,32 @@
+//! The bridge's pilot: the paper's APF + DRL controller, and for `Output::Position` the
+//! model of the vehicle it flies (`reference`). Reset together: a new goal, a take-over
+//! anew, a reboot.
+
+use super::reference::Reference;
+use crate::control::{ApfDrlController, Controller};
+use crate::vehicle::Quadrotor;
+
+/// The controller and the model it flies.
+#[derive(Debug)]
+pub(super) struct Pilot {
+    pub(super) ctrl: ApfDrlController,
+    pub(super) reference: Reference,
+}
+
+impl Pilot {
+    pub(super) fn new(ctrl: ApfDrlController) -> Self {
+        let reference = Reference::new(ctrl.cascade().attitude().model().clone());
+        Self { ctrl, reference }
+    }
+
+    /// The vehicle the cascade was trained on.
+    pub(super) fn model(&self) -> &Quadrotor {
+        self.ctrl.cascade().attitude().model()
+    }
+
+    /// Forget the flight so far (the sensed obstacles are kept).
+    pub(super) fn reset(&mut self) {
+        self.ctrl.reset();
+        self.reference.reset();
+    }
+}
