@@ -9,11 +9,13 @@
 //! so it is handled here on purpose.
 #![allow(deprecated)]
 
+use super::arming::{Arming, AutoDisarm, DisarmAfter};
+use super::failsafe::Failsafes;
 use super::messages::{Command, Event, say};
 use super::mission_server::{Change, MissionStore};
 use super::nav::Nav;
 use super::params::Params;
-use super::progress::{Phase, Return, Run};
+use super::progress::{Auto, Phase};
 use super::setpoints::{self, Offboard, Offered};
 use super::stats::SitlStats;
 use super::telemetry::{self, Status, Streams};
@@ -50,66 +52,44 @@ pub(super) struct Ctx {
     pub unix_boot_us: u64,
 }
 
-/// One autopilot. The parts in sibling files (`commands.rs`, `flight.rs`) extend it.
+/// One autopilot: a dispatch over the parts that own their state. The parts in sibling files
+/// (`commands.rs`, `flight.rs`, `mission_exec.rs`, `rtl.rs`) extend it.
 #[derive(Debug)]
 pub(super) struct Autopilot {
     pub(super) index: usize,
     pub(super) params: Params,
-    pub(super) drl: DrlCascade,
-    pub(super) se3: Se3Controller,
-    pub(super) model: Quadrotor,
-    pub(super) armed: bool,
+    /// The controllers it flies its own modes with.
+    pub(super) ctl: Controllers,
+    pub(super) arming: Arming,
     pub(super) mode: Px4Mode,
     pub(super) home: Vec3,
-    pub(super) crashed: bool,
-    pub(super) flew: bool,
-    pub(super) landed_since_s: Option<f64>,
-    pub(super) armed_at_s: f64,
+    /// The offboard input (and whether lockstep waits for it).
     pub(super) offboard: Offboard,
+    /// The reference the position modes fly.
     pub(super) nav: Option<Nav>,
+    /// The mission, fence and rally lists (the mission protocol's store).
     pub(super) mission: MissionStore,
-    /// Progress of the mission item being flown.
-    pub(super) run: Run,
-    /// The return in progress (RTL mode, or a mission's RTL item).
-    pub(super) rtl: Option<Return>,
-    /// Where the next AUTO.TAKEOFF goes (set by NAV_TAKEOFF; `None`: MIS_TAKEOFF_ALT up).
-    pub(super) takeoff_target: Option<Vec3>,
-    /// The region of interest the vehicle faces in missions (world ENU).
-    pub(super) roi: Option<Vec3>,
+    /// What the auto modes are flying: the mission item, the return, takeoff, ROI, speed.
+    pub(super) auto: Auto,
     /// Height of the room's ceiling (world z; infinite in open sky).
     pub(super) ceiling_z: f64,
-    /// The uploaded geofence, local to the world origin.
-    pub(super) geofence: Geofence,
-    /// The vehicle is outside the fence (the action fired once; re-armed when back inside).
-    pub(super) fence_breached: bool,
-    /// Next geofence check (PX4 checks every 200 ms).
-    pub(super) next_fence_check_s: f64,
-    /// GF_ACTION 4 (flight termination) fired: motors off until disarmed.
-    pub(super) terminated: bool,
+    pub(super) failsafes: Failsafes,
     /// UNIX time at boot (µs), for NAV_DELAY's time of day.
     pub(super) unix_boot_us: u64,
-    pub(super) cruise_mps: Option<f64>,
+    /// The streams of the onboard and the ground-station link.
     pub(super) streams: [Streams; 2],
-    /// Time spent armed (s), for the battery model.
-    pub(super) armed_time_s: f64,
-    /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
-    /// waited for again as soon as it answers in time.
-    pub(super) lockstep_paused: bool,
-    /// Last HEARTBEAT from a ground station (MAV_TYPE_GCS), simulated time.
-    pub(super) gcs_heartbeat_s: Option<f64>,
-    /// The data link loss failsafe has fired and the GCS has not come back.
-    pub(super) gcs_lost: bool,
-    /// A failsafe chose the current mode (offboard loss, data link loss): HEARTBEAT says
-    /// MAV_STATE_CRITICAL, as PX4's does while `vehicle_status.failsafe` is set. Cleared by
-    /// the next mode change and by disarming.
-    pub(super) failsafe: bool,
-    /// MAV_CMD_INJECT_FAILURE(distance sensor, off) is in force: no proximity message is sent
-    /// on any link until FAILURE_TYPE_OK.
-    pub(super) proximity_failed: bool,
     /// What the autopilot believes its state is (issue #28): the simulator's truth, or its
     /// estimate; everything it does and reports about itself uses this, its proximity sensor
     /// and FIELDPILOT_GROUND_TRUTH the truth.
     pub(super) est: Estimate,
+}
+
+/// The controllers the autopilot flies its own modes with (SIM_CONTROLLER picks one).
+#[derive(Debug)]
+pub(super) struct Controllers {
+    pub(super) drl: DrlCascade,
+    pub(super) se3: Se3Controller,
+    pub(super) model: Quadrotor,
 }
 
 impl Autopilot {
@@ -129,37 +109,22 @@ impl Autopilot {
         Self {
             index,
             params,
-            drl: DrlCascade::shipped(model.clone()),
-            se3: Se3Controller::new(model.clone()),
-            model: model.clone(),
-            armed: in_air,
+            ctl: Controllers {
+                drl: DrlCascade::shipped(model.clone()),
+                se3: Se3Controller::new(model.clone()),
+                model: model.clone(),
+            },
+            arming: Arming::new(in_air),
             mode: Px4Mode::Loiter,
             home,
-            crashed: false,
-            flew: in_air,
-            landed_since_s: None,
-            armed_at_s: 0.0,
             offboard: Offboard::default(),
             nav: None,
             mission: MissionStore::new(),
-            run: Run::default(),
-            rtl: None,
-            takeoff_target: None,
-            roi: None,
+            auto: Auto::default(),
             ceiling_z,
-            geofence: Geofence::default(),
-            proximity_failed: false,
-            fence_breached: false,
-            next_fence_check_s: 0.0,
-            terminated: false,
+            failsafes: Failsafes::default(),
             unix_boot_us: 0,
-            cruise_mps: None,
             streams: [Streams::onboard(), Streams::gcs()],
-            armed_time_s: 0.0,
-            lockstep_paused: false,
-            gcs_heartbeat_s: None,
-            gcs_lost: false,
-            failsafe: false,
             est: Estimate::truth(&RigidBodyState::at_rest(home, 0.0, 0.0)),
         }
     }
@@ -169,7 +134,7 @@ impl Autopilot {
     }
 
     pub(super) fn armed(&self) -> bool {
-        self.armed
+        self.arming.armed()
     }
 
     pub(super) fn setpoint_stamp_ms(&self) -> u32 {
@@ -177,7 +142,7 @@ impl Autopilot {
     }
 
     pub(super) fn max_thrust_n(&self) -> f64 {
-        self.model.params().rotor.thrust_to_weight * self.model.params().weight_n()
+        self.ctl.model.params().rotor.thrust_to_weight * self.ctl.model.params().weight_n()
     }
 
     /// The offboard proof of life (COM_OF_LOSS_T) holds at `t`.
@@ -188,19 +153,19 @@ impl Autopilot {
     pub(super) fn set_mode(&mut self, mode: Px4Mode, why: &str, ev: &mut Vec<Event>) {
         if self.mode != mode {
             self.mode = mode;
-            self.failsafe = false;
+            self.failsafes.mode_changed();
             // Hold keeps the reference where it is now (after a takeoff or a waypoint the
             // carrot is on the target); every other mode starts its own.
             self.nav = match (mode, self.nav) {
                 (Px4Mode::Loiter, Some(n)) => Some(Nav { target: n.carrot, yaw_target: None, ..n }),
                 _ => None,
             };
-            self.rtl = None;
+            self.auto.rtl = None;
             // A mission resumes at its current item, which is flown afresh.
-            self.run.next_item();
+            self.auto.run.next_item();
             self.offboard.rate_attitude = None;
             if mode != Px4Mode::Takeoff {
-                self.takeoff_target = None;
+                self.auto.takeoff_target = None;
             }
             if mode == Px4Mode::Mission {
                 self.mission.complete = false;
@@ -211,23 +176,17 @@ impl Autopilot {
     }
 
     pub(super) fn arm(&mut self, t: f64, ev: &mut Vec<Event>) {
-        if !self.armed {
-            self.armed = true;
-            self.armed_at_s = t;
-            self.flew = false;
-            self.landed_since_s = None;
+        if self.arming.arm(t) {
             tracing::info!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "armed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Armed");
         }
     }
 
     pub(super) fn disarm(&mut self, why: &str, ev: &mut Vec<Event>) {
-        if self.armed {
-            self.armed = false;
-            self.failsafe = false;
-            self.terminated = false;
-            self.drl.reset();
-            self.se3.reset();
+        if self.arming.disarm() {
+            self.failsafes.disarmed();
+            self.ctl.drl.reset();
+            self.ctl.se3.reset();
             tracing::info!(target: "fieldpilot::sim", system = self.index + 1, why, "disarmed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("Disarmed{why}"));
         }
@@ -235,17 +194,17 @@ impl Autopilot {
 
     /// Can the vehicle be armed? (PX4's pre-arm checks, reduced to what the sim knows.)
     pub(super) fn armable(&self) -> bool {
-        !self.crashed
+        !self.arming.crashed()
     }
 
     /// HEARTBEAT.system_status as PX4's `HEARTBEAT.hpp` sets it: STANDBY disarmed, ACTIVE
     /// armed, CRITICAL armed with a failsafe in force; EMERGENCY after a crash.
     fn system_status(&self) -> m::MavState {
-        if self.crashed {
+        if self.arming.crashed() {
             m::MavState::MAV_STATE_EMERGENCY
-        } else if self.armed && self.failsafe {
+        } else if self.armed() && self.failsafes.active() {
             m::MavState::MAV_STATE_CRITICAL
-        } else if self.armed {
+        } else if self.armed() {
             m::MavState::MAV_STATE_ACTIVE
         } else {
             m::MavState::MAV_STATE_STANDBY
@@ -265,10 +224,10 @@ impl Autopilot {
             mission_state: self.mission_state(),
             landed_state: self.landed_state(landed),
             throttle: self.throttle(s),
-            battery: self.battery(),
+            battery: self.arming.battery(),
             proximity_noise_m: f64::from(self.params.get("SIM_PRX_NOISE")),
-            proximity_failed: self.proximity_failed,
-            geofence: self.geofence_active().then_some(!self.fence_breached),
+            proximity_failed: self.failsafes.proximity_failed,
+            geofence: self.geofence_active().then_some(!self.failsafes.breached()),
             list_ids: [
                 super::mission_server::list_id(&self.mission.items),
                 super::mission_server::list_id(&self.mission.fence),
@@ -305,9 +264,7 @@ impl Autopilot {
         let t = ctx.time_s;
         match msg {
             Msg::Std(m::MavMessage::HEARTBEAT(h)) if h.mavtype == m::MavType::MAV_TYPE_GCS => {
-                self.gcs_heartbeat_s = Some(t);
-                if self.gcs_lost {
-                    self.gcs_lost = false;
+                if self.failsafes.on_gcs_heartbeat(t) {
                     say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Data link regained");
                 }
             }
@@ -390,15 +347,14 @@ impl Autopilot {
             }
             Some(Change::Cleared) => {
                 self.mission_moved(true);
-                if self.mode == Px4Mode::Mission && self.armed {
+                if self.mode == Px4Mode::Mission && self.armed() {
                     self.set_mode(Px4Mode::Loiter, " (mission cleared)", ev);
                 }
             }
             Some(Change::CurrentSet) => self.mission_moved(false),
             Some(Change::Fence) => {
                 // Checked at upload (the polygons group); nothing can fail here.
-                self.geofence = Geofence::from_items(&self.mission.fence, &ctx.origin).unwrap_or_default();
-                self.fence_breached = false;
+                self.failsafes.set_fence(Geofence::from_items(&self.mission.fence, &ctx.origin).unwrap_or_default());
             }
             Some(Change::Rally) | None => {}
         }
@@ -412,7 +368,7 @@ impl Autopilot {
             acceptance_radius_m: f64::from(self.params.get("NAV_ACC_RAD")),
             max_first_waypoint_m: f64::from(self.params.get("MIS_DIST_1WP")),
             takeoff_land_required: self.params.get("MIS_TKO_LAND_REQ") as u8,
-            fence: Some(&self.geofence),
+            fence: Some(self.failsafes.geofence()),
         };
         feasibility::check(&self.mission.items, &cx)
     }
@@ -420,7 +376,7 @@ impl Autopilot {
     /// The geofence is in force: an action is set and there is a fence or a distance limit.
     pub(super) fn geofence_active(&self) -> bool {
         self.params.get("GF_ACTION") as u8 != 0
-            && (!self.geofence.is_empty()
+            && (!self.failsafes.geofence().is_empty()
                 || self.params.get("GF_MAX_HOR_DIST") > 0.0
                 || self.params.get("GF_MAX_VER_DIST") > 0.0)
     }
@@ -429,39 +385,24 @@ impl Autopilot {
     pub(super) fn fence_allows(&self, p: &Vec3) -> bool {
         let hor = f64::from(self.params.get("GF_MAX_HOR_DIST"));
         let ver = f64::from(self.params.get("GF_MAX_VER_DIST"));
-        !self.geofence_active() || (self.geofence.contains(p) && within_limits(p, &self.home, hor, ver))
+        !self.geofence_active() || (self.failsafes.geofence().contains(p) && within_limits(p, &self.home, hor, ver))
     }
 
     /// PX4's geofence breach check (every 200 ms while flying): on leaving the fence, GF_ACTION
     /// once — 1 a warning, 2 Hold, 3 Return, 4 flight termination, 5 Land (a failsafe: the
     /// HEARTBEAT says CRITICAL); back inside, the check is armed again.
     pub(super) fn geofence_check(&mut self, s: &RigidBodyState, t: f64, ev: &mut Vec<Event>) {
-        if t < self.next_fence_check_s {
+        if !self.failsafes.fence_due(t) {
             return;
         }
-        self.next_fence_check_s = t + 0.2;
         let inside = self.fence_allows(&s.position_m);
-        if inside || self.fence_breached {
-            self.fence_breached &= !inside;
-            return;
-        }
-        self.fence_breached = true;
-        let (mode, what) = match self.params.get("GF_ACTION") as u8 {
-            2 => (Some(Px4Mode::Loiter), "holding"),
-            3 => (Some(Px4Mode::Rtl), "returning"),
-            4 => (None, "flight termination"),
-            5 => (Some(Px4Mode::Land), "landing"),
-            _ => (None, "warning only"),
-        };
-        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = what, "geofence breached");
-        say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Geofence breached: {what}"));
-        if let Some(mode) = mode {
+        let Some(a) = self.failsafes.fence_seen(inside, self.params.get("GF_ACTION") as u8) else { return };
+        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = a.what, "geofence breached");
+        say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Geofence breached: {}", a.what));
+        if let Some(mode) = a.mode {
             self.set_mode(mode, " (geofence)", ev);
-            self.failsafe = true;
-        } else if what == "flight termination" {
-            self.terminated = true;
-            self.failsafe = true;
         }
+        self.failsafes.fired(&a);
     }
 
     fn offer_setpoint(
@@ -479,7 +420,7 @@ impl Autopilot {
                 // for it) puts the vehicle back under lockstep after a timeout: its companion
                 // is answering again.
                 if f64::from(stamp) + 20.5 >= (t * 1000.0).round() {
-                    self.lockstep_paused = false;
+                    self.offboard.lockstep_paused = false;
                 }
             }
             Offered::Rejected(why) => {
@@ -500,37 +441,26 @@ impl Autopilot {
 
     /// After the physics step: landed-state bookkeeping and auto-disarm.
     pub(super) fn after_step(&mut self, landed: bool, t: f64, ev: &mut Vec<Event>) {
-        if !self.armed {
-            self.landed_since_s = None;
-            return;
-        }
-        if !landed {
-            self.flew = true;
-            self.landed_since_s = None;
-            return;
-        }
-        let since = *self.landed_since_s.get_or_insert(t);
-        if self.flew {
-            let k = f64::from(self.params.get("COM_DISARM_LAND"));
-            if k >= 0.0 && t - since >= k {
+        let after = DisarmAfter {
+            landed_s: f64::from(self.params.get("COM_DISARM_LAND")),
+            preflight_s: f64::from(self.params.get("COM_DISARM_PRFLT")),
+            taking_off: matches!(self.mode, Px4Mode::Takeoff | Px4Mode::Mission | Px4Mode::Offboard),
+        };
+        match self.arming.after_step(landed, t, &after) {
+            Some(AutoDisarm::Landed) => {
                 self.disarm(" (landed)", ev);
                 if matches!(self.mode, Px4Mode::Land | Px4Mode::Rtl | Px4Mode::Mission) {
                     self.nav = None;
                 }
             }
-        } else {
-            let k = f64::from(self.params.get("COM_DISARM_PRFLT"));
-            let taking_off = matches!(self.mode, Px4Mode::Takeoff | Px4Mode::Mission | Px4Mode::Offboard);
-            if k > 0.0 && !taking_off && t - self.armed_at_s >= k {
-                self.disarm(" (no takeoff)", ev);
-            }
+            Some(AutoDisarm::NoTakeoff) => self.disarm(" (no takeoff)", ev),
+            None => {}
         }
     }
 
     /// A collision: disarm, report on both links.
     pub(super) fn crashed(&mut self, h: &CollisionEvent, sim: &Sim, ev: &mut Vec<Event>) {
-        self.crashed = true;
-        self.armed = false;
+        self.arming.crash();
         let s = sim.vehicles()[self.index].state();
         let (hit, index) = match h.hit {
             Hit::Floor => (own::FieldpilotHit::FIELDPILOT_HIT_FLOOR, 0),
@@ -558,8 +488,8 @@ impl Autopilot {
             L::MAV_LANDED_STATE_ON_GROUND
         } else if matches!(self.mode, Px4Mode::Land)
             || (matches!(self.mode, Px4Mode::Rtl | Px4Mode::Mission)
-                && self.rtl.is_some_and(|r| r.phase == Phase::Land))
-            || (self.mode == Px4Mode::Mission && self.run.landing)
+                && self.auto.rtl.is_some_and(|r| r.phase == Phase::Land))
+            || (self.mode == Px4Mode::Mission && self.auto.run.landing)
         {
             L::MAV_LANDED_STATE_LANDING
         } else if self.mode == Px4Mode::Takeoff {
@@ -587,7 +517,7 @@ impl Autopilot {
     fn base_mode(&self) -> m::MavModeFlag {
         use m::MavModeFlag as F;
         let mut f = F::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        if self.armed {
+        if self.armed() {
             f |= F::MAV_MODE_FLAG_SAFETY_ARMED;
         }
         if self.mode.is_auto() {
@@ -600,18 +530,9 @@ impl Autopilot {
 
     /// Mean commanded thrust as a fraction of the maximum (VFR_HUD throttle).
     fn throttle(&self, s: &RigidBodyState) -> f64 {
-        let kf = self.model.params().rotor.thrust_coefficient_n_per_rpm2;
+        let kf = self.ctl.model.params().rotor.thrust_coefficient_n_per_rpm2;
         let thrust: f64 = s.rotor_rpm.iter().map(|w| kf * w * w).sum();
         (thrust / self.max_thrust_n()).clamp(0.0, 1.0)
-    }
-
-    /// A 1S LiPo drained linearly over 7 min of armed flight (the Crazyflie's endurance):
-    /// (millivolts, percent). Display only; no battery failsafe.
-    fn battery(&self) -> (u16, i8) {
-        let frac = (1.0 - self.armed_time_s / 420.0).clamp(0.0, 1.0);
-        // 4.2 V full to 3.5 V empty.
-        let mv = (3500.0 + 700.0 * frac).round() as u16;
-        (mv, (frac * 100.0).round() as i8)
     }
 }
 

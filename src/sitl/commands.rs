@@ -45,23 +45,14 @@ impl Autopilot {
     /// the flight, offboard or mission, goes on), 1 Hold, 2 Return, 3 Land — once, until a
     /// GCS heartbeat comes back. Called while armed and flying.
     pub(super) fn data_link_check(&mut self, t: f64, ev: &mut Vec<Event>) {
-        let Some(last) = self.gcs_heartbeat_s else { return };
-        if self.gcs_lost || t - last <= f64::from(self.params.get("COM_DL_LOSS_T")) {
-            return;
-        }
-        self.gcs_lost = true;
-        let (mode, what) = match self.params.get("NAV_DLL_ACT") as u8 {
-            1 => (Some(Px4Mode::Loiter), "holding"),
-            2 => (Some(Px4Mode::Rtl), "returning"),
-            3 => (Some(Px4Mode::Land), "landing"),
-            _ => (None, "no action"),
-        };
-        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = what, "failsafe: data link lost");
-        say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Failsafe: data link lost, {what}"));
-        if let Some(mode) = mode {
+        let (loss_s, act) = (f64::from(self.params.get("COM_DL_LOSS_T")), self.params.get("NAV_DLL_ACT") as u8);
+        let Some(a) = self.failsafes.data_link(t, loss_s, act) else { return };
+        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = a.what, "failsafe: data link lost");
+        say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Failsafe: data link lost, {}", a.what));
+        if let Some(mode) = a.mode {
             self.set_mode(mode, " (data link lost)", ev);
-            self.failsafe = true;
         }
+        self.failsafes.fired(&a);
     }
 
     pub(super) fn request_mode(
@@ -103,14 +94,14 @@ impl Autopilot {
                 R::MAV_RESULT_ACCEPTED
             }
             Px4Mode::Takeoff => {
-                if !self.armed {
+                if !self.armed() {
                     return R::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
                 self.set_mode(Px4Mode::Takeoff, "", ev);
                 R::MAV_RESULT_ACCEPTED
             }
             Px4Mode::Land | Px4Mode::Rtl | Px4Mode::Loiter => {
-                if landed && mode != Px4Mode::Loiter && !self.armed {
+                if landed && mode != Px4Mode::Loiter && !self.armed() {
                     return R::MAV_RESULT_ACCEPTED;
                 }
                 self.set_mode(mode, "", ev);
@@ -137,9 +128,9 @@ impl Autopilot {
             return;
         }
         if speed.is_finite() && speed > 0.0 {
-            self.cruise_mps = Some(f64::from(speed));
+            self.auto.cruise_mps = Some(f64::from(speed));
         } else if entering {
-            self.cruise_mps = None;
+            self.auto.cruise_mps = None;
         }
         let z = self.limit_altitude(target.z, ev);
         let target = self.in_room(Vec3::new(target.x, target.y, z));
@@ -196,7 +187,7 @@ impl Autopilot {
             self.arm(t, ev);
             R::MAV_RESULT_ACCEPTED
         } else if p[0] == 0.0 {
-            if !landed && self.armed && !force {
+            if !landed && self.armed() && !force {
                 say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Disarming denied: not landed");
                 return R::MAV_RESULT_TEMPORARILY_REJECTED;
             }
@@ -210,7 +201,7 @@ impl Autopilot {
     /// MAV_CMD_NAV_TAKEOFF.
     fn takeoff(&mut self, c: &Command, ctx: &Ctx, _sim: &Sim, ev: &mut Vec<Event>) -> R {
         let p = &c.p;
-        if !self.armed || self.crashed {
+        if !self.arming.live() {
             return R::MAV_RESULT_TEMPORARILY_REJECTED;
         }
         // PX4 `navigator/takeoff.cpp`: param7 AMSL if given, else MIS_TAKEOFF_ALT up;
@@ -235,7 +226,7 @@ impl Autopilot {
         }
         self.set_mode(Px4Mode::Takeoff, "", ev);
         self.nav = None;
-        self.takeoff_target = Some(target);
+        self.auto.takeoff_target = Some(target);
         R::MAV_RESULT_ACCEPTED
     }
 
@@ -270,7 +261,7 @@ impl Autopilot {
         let p = &c.p;
         let t = ctx.time_s;
         let landed = self.landed(sim);
-        if self.mission.items.is_empty() || self.crashed {
+        if self.mission.items.is_empty() || self.arming.crashed() {
             return R::MAV_RESULT_DENIED;
         }
         let first = if p[0].is_finite() && p[0] >= 0.0 { p[0] as u16 } else { self.mission.current };
@@ -299,7 +290,7 @@ impl Autopilot {
             .iter()
             .position(|i| i.command == crate::mission::cmd::DO_LAND_START)
             .or_else(|| items.iter().position(|i| i.command == crate::mission::cmd::NAV_LAND));
-        let Some(k) = start.filter(|_| self.armed && !landed) else {
+        let Some(k) = start.filter(|_| self.armed() && !landed) else {
             return R::MAV_RESULT_CANCELLED;
         };
         self.mission.restart_at(k as u16);
@@ -336,7 +327,7 @@ impl Autopilot {
         if (p[1] as u32) & 1 == 0 || (p[1] as u32) & !1 != 0 {
             return R::MAV_RESULT_UNSUPPORTED;
         }
-        if !self.armed || landed {
+        if !self.armed() || landed {
             return R::MAV_RESULT_TEMPORARILY_REJECTED;
         }
         let s = &self.est.state.clone();
@@ -363,7 +354,7 @@ impl Autopilot {
         let p = &c.p;
         let landed = self.landed(sim);
         // PX4: as a reposition with only the altitude (param1, AMSL).
-        if !self.armed || landed {
+        if !self.armed() || landed {
             return R::MAV_RESULT_TEMPORARILY_REJECTED;
         }
         let s = &self.est.state.clone();
@@ -378,7 +369,7 @@ impl Autopilot {
         let p = &c.p;
         let t = ctx.time_s;
         let id = p[0] as u32;
-        if self.proximity_failed && telemetry::is_proximity(id) {
+        if self.failsafes.proximity_failed && telemetry::is_proximity(id) {
             return R::MAV_RESULT_DENIED;
         }
         match self.build(id, sim, ctx.origin, ctx.unix_boot_us, t) {
@@ -430,17 +421,17 @@ impl Autopilot {
         const DISTANCE_SENSOR_UNIT: f32 = 7.0;
         match (p[0], p[1]) {
             (DISTANCE_SENSOR_UNIT, 0.0) => {
-                if self.proximity_failed {
+                if self.failsafes.proximity_failed {
                     say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Distance sensor back to normal");
                 }
-                self.proximity_failed = false;
+                self.failsafes.proximity_failed = false;
                 R::MAV_RESULT_ACCEPTED
             }
             (DISTANCE_SENSOR_UNIT, 1.0) => {
-                if !self.proximity_failed {
+                if !self.failsafes.proximity_failed {
                     say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failure injected: distance sensor off");
                 }
-                self.proximity_failed = true;
+                self.failsafes.proximity_failed = true;
                 R::MAV_RESULT_ACCEPTED
             }
             _ => R::MAV_RESULT_UNSUPPORTED,
@@ -449,7 +440,7 @@ impl Autopilot {
 
     /// MAV_CMD_DO_MOTOR_TEST and MAV_CMD_ACTUATOR_TEST.
     fn motor_test(&mut self, _c: &Command, _ctx: &Ctx, _sim: &Sim, ev: &mut Vec<Event>) -> R {
-        if self.armed {
+        if self.armed() {
             say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Motor test refused while armed");
             R::MAV_RESULT_DENIED
         } else {

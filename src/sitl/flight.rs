@@ -76,7 +76,7 @@ impl Autopilot {
         let land = self.param("MPC_LAND_SPEED").min(down);
         let h = s.position_m.z - self.home.z;
         Speeds {
-            xy: self.cruise_mps.unwrap_or(self.param("MPC_XY_CRUISE")).min(max_xy),
+            xy: self.auto.cruise_mps.unwrap_or(self.param("MPC_XY_CRUISE")).min(max_xy),
             up: self.param("MPC_Z_VEL_MAX_UP"),
             down: gradual(h, self.param("MPC_LAND_ALT2"), self.param("MPC_LAND_ALT1"), land, down),
             yaw: self.param("MPC_YAWRAUTO_MAX").to_radians(),
@@ -135,19 +135,19 @@ impl Autopilot {
 
     fn fly(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
         if self.params.get("SIM_CONTROLLER") >= 0.5 {
-            self.se3.update(s, target, dt)
+            self.ctl.se3.update(s, target, dt)
         } else {
-            self.drl.update(s, target, dt)
+            self.ctl.drl.update(s, target, dt)
         }
     }
 
     fn fly_attitude(&self, s: &RigidBodyState, q: &UnitQuaternion<f64>, thrust: f64) -> MotorCommand {
         let thrust_n = thrust * self.max_thrust_n();
         if self.params.get("SIM_CONTROLLER") >= 0.5 {
-            let w = self.se3.attitude_wrench(s, q.to_rotation_matrix().matrix(), thrust_n);
-            self.se3.motor_command(&w)
+            let w = self.ctl.se3.attitude_wrench(s, q.to_rotation_matrix().matrix(), thrust_n);
+            self.ctl.se3.motor_command(&w)
         } else {
-            self.drl.attitude().command(s, q, thrust_n)
+            self.ctl.drl.attitude().command(s, q, thrust_n)
         }
     }
 
@@ -155,21 +155,21 @@ impl Autopilot {
     pub(super) fn control(&mut self, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
         let (s, landed, t, dt) = (k.state, k.landed, k.time_s, k.dt_s);
         let stop = MotorCommand::uniform_rpm(0.0);
-        if !self.armed || self.crashed {
+        if !self.arming.live() {
             return stop;
         }
-        self.armed_time_s += dt;
+        self.arming.fly(dt);
         self.data_link_check(t, ev);
         if !landed {
             self.geofence_check(s, t, ev);
         }
-        if self.terminated {
+        if self.failsafes.terminated() {
             return stop;
         }
         // Offboard proof of life (COM_OF_LOSS_T): fall back to Hold, as PX4 does without RC.
         if self.mode == Px4Mode::Offboard && !self.offboard_fresh(t) {
             self.set_mode(Px4Mode::Loiter, " (offboard setpoints lost)", ev);
-            self.failsafe = true;
+            self.failsafes.chose_mode();
             tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "failsafe: offboard setpoints lost");
             say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failsafe: offboard setpoints lost, holding");
         }
@@ -216,7 +216,7 @@ impl Autopilot {
                 self.fly(s, &target, dt)
             }
             Some(Setpoint::Motors(u)) => {
-                let mp = &self.model.params().motor;
+                let mp = &self.ctl.model.params().motor;
                 MotorCommand::Pwm(u.map(|x| mp.pwm_min + x * (mp.pwm_max - mp.pwm_min)))
             }
             None => MotorCommand::uniform_rpm(0.0),
@@ -229,7 +229,7 @@ impl Autopilot {
     fn takeoff_step(&mut self, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
         let s = k.state;
         if self.nav.is_none() {
-            let target = match self.takeoff_target.take() {
+            let target = match self.auto.takeoff_target.take() {
                 Some(t) => t,
                 None => {
                     let alt = self.param("MIS_TAKEOFF_ALT");

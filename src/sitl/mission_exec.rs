@@ -51,7 +51,7 @@ impl Autopilot {
     /// The heading the mission asks for on the way to `p`: the ROI if there is one (no
     /// gimbal: MIS_MNT_YAW_CTL 0, the vehicle faces it), else MPC_YAW_MODE's.
     fn mission_heading(&self, p: &Vec3, s: &crate::vehicle::RigidBodyState) -> Option<f64> {
-        match self.roi {
+        match self.auto.roi {
             Some(r) if (r - s.position_m).xy().norm() > 1.0 => {
                 let d = r - s.position_m;
                 Some(d.y.atan2(d.x))
@@ -74,31 +74,31 @@ impl Autopilot {
             return self.hold(k);
         };
         self.mission.started = true;
-        if self.run.jumps.len() != self.mission.items.len() {
-            self.run.jumps = vec![0; self.mission.items.len()];
+        if self.auto.run.jumps.len() != self.mission.items.len() {
+            self.auto.run.jumps = vec![0; self.mission.items.len()];
         }
         // On the ground: climb straight up first (PX4's do_need_vertical_takeoff, to
         // calculate_takeoff_altitude: the item's altitude, at least MIS_TAKEOFF_ALT up).
         if landed
-            && self.run.takeoff.is_none()
-            && !self.run.landing
+            && self.auto.run.takeoff.is_none()
+            && !self.auto.run.landing
             && (flies_to(item.command) || item.command == cmd::NAV_LAND)
         {
             let p = local_of(&item, &k.origin, &self.home, &s.position_m);
             let z = (s.position_m.z + self.param("MIS_TAKEOFF_ALT")).max(if p.z.is_nan() { f64::MIN } else { p.z });
             let z = self.limit_altitude(z, ev);
-            self.run.takeoff = Some(Vec3::new(s.position_m.x, s.position_m.y, z));
+            self.auto.run.takeoff = Some(Vec3::new(s.position_m.x, s.position_m.y, z));
         }
-        if let Some(up) = self.run.takeoff {
+        if let Some(up) = self.auto.run.takeoff {
             self.go_to(up, s, None);
             if s.position_m.z > up.z - self.param("NAV_MC_ALT_RAD") {
-                self.run.takeoff = None;
+                self.auto.run.takeoff = None;
             }
             return self.hold(k);
         }
         match item.command {
             cmd::NAV_TAKEOFF => {
-                let target = *self.run.target.get_or_insert_with(|| {
+                let target = *self.auto.run.target.get_or_insert_with(|| {
                     let p = local_of(&item, &k.origin, &self.home, &s.position_m);
                     Vec3::new(s.position_m.x, s.position_m.y, if p.z.is_nan() { s.position_m.z } else { p.z })
                 });
@@ -112,7 +112,7 @@ impl Autopilot {
             }
             cmd::NAV_LAND => self.mission_land(&item, k, ev),
             cmd::NAV_RETURN_TO_LAUNCH => {
-                if landed && self.rtl.is_some_and(|r| r.phase == Phase::Land) {
+                if landed && self.auto.rtl.is_some_and(|r| r.phase == Phase::Land) {
                     self.item_reached(ev);
                     return MotorCommand::uniform_rpm(0.0);
                 }
@@ -121,7 +121,7 @@ impl Autopilot {
             c if flies_to(c) => self.mission_position(&item, k, ev),
             cmd::NAV_DELAY => {
                 let unix = self.unix_s(t);
-                let until = *self.run.delay_until.get_or_insert_with(|| delay_end(&item, t, unix));
+                let until = *self.auto.run.delay_until.get_or_insert_with(|| delay_end(&item, t, unix));
                 if t >= until {
                     self.item_reached(ev);
                 }
@@ -142,21 +142,21 @@ impl Autopilot {
     /// A position item: fly there, heading, hold time.
     fn mission_position(&mut self, item: &MissionItem, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
         let (s, t) = (k.state, k.time_s);
-        if self.run.target.is_none() {
+        if self.auto.run.target.is_none() {
             let mut p = local_of(item, &k.origin, &self.home, &s.position_m);
             if !p.x.is_finite() || !p.y.is_finite() {
                 p.x = s.position_m.x;
                 p.y = s.position_m.y;
             }
-            self.run.no_altitude = p.z.is_nan();
-            if self.run.no_altitude {
+            self.auto.run.no_altitude = p.z.is_nan();
+            if self.auto.run.no_altitude {
                 p.z = s.position_m.z;
             }
             p.z = self.limit_altitude(p.z, ev);
-            self.run.target = Some(self.in_room(p));
+            self.auto.run.target = Some(self.in_room(p));
         }
-        let target = self.run.target.unwrap_or(s.position_m);
-        let heading = if self.run.reached_at.is_none() { self.mission_heading(&target, s) } else { None };
+        let target = self.auto.run.target.unwrap_or(s.position_m);
+        let heading = if self.auto.run.reached_at.is_none() { self.mission_heading(&target, s) } else { None };
         self.go_to(target, s, heading);
         let acc = if item.command == cmd::NAV_WAYPOINT && item.params[1] > 0.0 {
             f64::from(item.params[1])
@@ -169,16 +169,16 @@ impl Autopilot {
         } else {
             self.arrived(s, acc, alt)
         };
-        if self.run.reached_at.is_none() && at && !self.run.no_altitude {
-            self.run.reached_at = Some(t);
+        if self.auto.run.reached_at.is_none() && at && !self.auto.run.no_altitude {
+            self.auto.run.reached_at = Some(t);
         }
-        let Some(at_t) = self.run.reached_at else { return self.hold(k) };
+        let Some(at_t) = self.auto.run.reached_at else { return self.hold(k) };
         // The item's heading (param4, deg NED) where it has one.
         let yaw = matches!(item.command, cmd::NAV_WAYPOINT | cmd::NAV_LOITER_UNLIM)
             .then_some(item.params[3])
             .filter(|y| y.is_finite())
             .map(|y| wrap_pi(std::f64::consts::FRAC_PI_2 - f64::from(y).to_radians()));
-        if self.run.heading_at.is_none() {
+        if self.auto.run.heading_at.is_none() {
             let done = match yaw {
                 None => true,
                 Some(want) => {
@@ -191,10 +191,10 @@ impl Autopilot {
                 }
             };
             if done {
-                self.run.heading_at = Some(t);
+                self.auto.run.heading_at = Some(t);
             }
         }
-        if let Some(h) = self.run.heading_at {
+        if let Some(h) = self.auto.run.heading_at {
             let hold = match item.command {
                 cmd::NAV_LOITER_UNLIM => f64::INFINITY,
                 cmd::NAV_WAYPOINT | cmd::NAV_LOITER_TIME if item.params[0].is_finite() => {
@@ -213,20 +213,20 @@ impl Autopilot {
     /// do_need_move_to_land), then down; reached on touchdown.
     fn mission_land(&mut self, item: &MissionItem, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
         let s = k.state;
-        if k.landed && self.run.landing {
+        if k.landed && self.auto.run.landing {
             self.item_reached(ev);
             return MotorCommand::uniform_rpm(0.0);
         }
-        let spot = *self.run.target.get_or_insert_with(|| {
+        let spot = *self.auto.run.target.get_or_insert_with(|| {
             let p = local_of(item, &k.origin, &self.home, &s.position_m);
             let (x, y) = if p.x.is_finite() && p.y.is_finite() { (p.x, p.y) } else { (s.position_m.x, s.position_m.y) };
             Vec3::new(x, y, s.position_m.z)
         });
-        if !self.run.landing {
+        if !self.auto.run.landing {
             let heading = self.mission_heading(&spot, s);
             self.go_to(spot, s, heading);
             if self.arrived(s, self.param("NAV_ACC_RAD"), self.param("NAV_MC_ALT_RAD")) {
-                self.run.landing = true;
+                self.auto.run.landing = true;
             }
             return self.hold(k);
         }
@@ -238,13 +238,13 @@ impl Autopilot {
         let seq = usize::from(self.mission.current);
         let to = item.params[0];
         let repeat = item.params[1];
-        let count = self.run.jumps.get(seq).copied().unwrap_or(0);
+        let count = self.auto.run.jumps.get(seq).copied().unwrap_or(0);
         let valid = to >= 0.0 && (to as usize) < self.mission.items.len();
         if valid && (repeat < 0.0 || f32::from(count) < repeat) {
-            if let Some(c) = self.run.jumps.get_mut(seq) {
+            if let Some(c) = self.auto.run.jumps.get_mut(seq) {
                 *c = c.saturating_add(1);
             }
-            self.run.next_item();
+            self.auto.run.next_item();
             self.mission.current = to as u16;
             self.mission.dirty = true;
             say(
@@ -265,14 +265,14 @@ impl Autopilot {
             cmd::DO_CHANGE_SPEED => {
                 // param1: 0 airspeed, 1 ground speed, 2 climb, 3 descent; param2 < 0: default.
                 if matches!(item.params[0] as u8, 0 | 1) {
-                    self.cruise_mps = (item.params[1] > 0.0).then(|| f64::from(item.params[1]));
+                    self.auto.cruise_mps = (item.params[1] > 0.0).then(|| f64::from(item.params[1]));
                 }
             }
-            cmd::DO_SET_ROI_LOCATION => self.roi = Some(local_of(item, &k.origin, &self.home, &s.position_m)),
+            cmd::DO_SET_ROI_LOCATION => self.auto.roi = Some(local_of(item, &k.origin, &self.home, &s.position_m)),
             cmd::DO_SET_ROI | cmd::NAV_ROI if frame::is_global(item.frame) && item.params[0] == 3.0 => {
-                self.roi = Some(local_of(item, &k.origin, &self.home, &s.position_m));
+                self.auto.roi = Some(local_of(item, &k.origin, &self.home, &s.position_m));
             }
-            cmd::DO_SET_ROI | cmd::NAV_ROI | cmd::DO_SET_ROI_NONE => self.roi = None,
+            cmd::DO_SET_ROI | cmd::NAV_ROI | cmd::DO_SET_ROI_NONE => self.auto.roi = None,
             cmd::DO_SET_HOME => {
                 self.home = if item.params[0] == 1.0 {
                     Vec3::new(s.position_m.x, s.position_m.y, self.home.z)
@@ -299,7 +299,7 @@ impl Autopilot {
     pub(super) fn item_reached(&mut self, ev: &mut Vec<Event>) {
         let seq = self.mission.current;
         ev.push(Event::Both(Msg::Std(m::MavMessage::MISSION_ITEM_REACHED(m::MISSION_ITEM_REACHED_DATA { seq }))));
-        self.run.next_item();
+        self.auto.run.next_item();
         if usize::from(seq) + 1 >= self.mission.items.len() {
             self.mission.complete = true;
         } else {
@@ -311,9 +311,9 @@ impl Autopilot {
     /// Resets the mission's progress (a new mission, MISSION_SET_CURRENT, a restart): the
     /// next control period resolves the current item afresh.
     pub(super) fn mission_moved(&mut self, reset_jumps: bool) {
-        self.run.next_item();
+        self.auto.run.next_item();
         if reset_jumps {
-            self.run.jumps.clear();
+            self.auto.run.jumps.clear();
         }
         if self.mode == Px4Mode::Mission {
             self.nav = self.nav.map(|n| Nav { target: n.carrot, ..n });

@@ -11,8 +11,10 @@
 //! Links: vehicle i has link `2i` (onboard/API, PX4's 14580+i → 14540+i) and link `2i+1`
 //! (GCS, PX4's 18570+i → 14550).
 
+mod arming;
 mod autopilot;
 mod commands;
+mod failsafe;
 mod flight;
 mod messages;
 mod mission_exec;
@@ -259,7 +261,7 @@ impl Sitl {
     /// state. A tick that streamed no state message at all owes nothing.
     pub fn waiting_for_setpoints(&self) -> bool {
         let now = self.time_boot_ms();
-        (0..self.pilots.len()).any(|i| !self.pilots[i].lockstep_paused && self.owes_setpoint(i, now))
+        (0..self.pilots.len()).any(|i| !self.pilots[i].offboard.lockstep_paused && self.owes_setpoint(i, now))
     }
 
     /// Lockstep timed out: stop waiting for the vehicles that did not answer until they
@@ -269,8 +271,8 @@ impl Sitl {
     pub fn lockstep_timed_out(&mut self, out: &mut Vec<Outgoing>) {
         let now = self.time_boot_ms();
         for i in 0..self.pilots.len() {
-            if self.owes_setpoint(i, now) && !self.pilots[i].lockstep_paused {
-                self.pilots[i].lockstep_paused = true;
+            if self.owes_setpoint(i, now) && !self.pilots[i].offboard.lockstep_paused {
+                self.pilots[i].offboard.lockstep_paused = true;
                 tracing::warn!(target: "fieldpilot::sim", system = i + 1, time_boot_ms = now, "lockstep timeout");
                 let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
                 let mut ev = Vec::new();
@@ -288,7 +290,7 @@ impl Sitl {
         let now = self.time_boot_ms();
         let mut n = 0;
         for i in 0..self.pilots.len() {
-            if self.pilots[i].lockstep_paused || !self.owes_setpoint(i, now) {
+            if self.pilots[i].offboard.lockstep_paused || !self.owes_setpoint(i, now) {
                 continue;
             }
             n += 1;

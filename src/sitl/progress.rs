@@ -61,3 +61,18 @@ pub(super) struct Return {
     /// End of the wait over the destination (simulated s).
     pub(super) wait_until: Option<f64>,
 }
+
+/// What the auto modes are flying.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct Auto {
+    /// Progress of the mission item being flown.
+    pub(super) run: Run,
+    /// The return in progress (RTL mode, or a mission's RTL item).
+    pub(super) rtl: Option<Return>,
+    /// Where the next AUTO.TAKEOFF goes (set by NAV_TAKEOFF; `None`: MIS_TAKEOFF_ALT up).
+    pub(super) takeoff_target: Option<Vec3>,
+    /// The region of interest the vehicle faces in missions (world ENU).
+    pub(super) roi: Option<Vec3>,
+    /// The speed DO_CHANGE_SPEED set (m/s), if any.
+    pub(super) cruise_mps: Option<f64>,
+}

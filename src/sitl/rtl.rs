@@ -81,13 +81,13 @@ impl Autopilot {
         Return { dest, alt_z, start: s.position_m, phase: Phase::Climb, wait_until: None }
     }
 
-    /// One control period of the return in force (`self.rtl`, started if need be).
+    /// One control period of the return in force (`self.auto.rtl`, started if need be).
     pub(super) fn fly_return(&mut self, k: &Tick, ev: &mut Vec<Event>) -> MotorCommand {
         let s = k.state;
-        if k.landed && self.rtl.is_some_and(|r| r.phase == Phase::Land) {
+        if k.landed && self.auto.rtl.is_some_and(|r| r.phase == Phase::Land) {
             return MotorCommand::uniform_rpm(0.0);
         }
-        let mut r = match self.rtl {
+        let mut r = match self.auto.rtl {
             Some(r) => r,
             None => self.start_return(s, &k.origin, ev),
         };
@@ -124,11 +124,11 @@ impl Autopilot {
                 }
             }
             Phase::Land => {
-                self.rtl = Some(r);
+                self.auto.rtl = Some(r);
                 return self.land_at(Vec3::new(r.dest.x, r.dest.y, self.home.z), k);
             }
         }
-        self.rtl = Some(r);
+        self.auto.rtl = Some(r);
         self.hold(k)
     }
 }

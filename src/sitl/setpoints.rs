@@ -63,6 +63,9 @@ pub(super) struct Offboard {
     stamp_ms: u32,
     /// The attitude reference a rate setpoint is integrated into.
     pub(super) rate_attitude: Option<UnitQuaternion<f64>>,
+    /// Lockstep gave up waiting for this vehicle's setpoints (it missed the timeout); it is
+    /// waited for again as soon as it answers in time.
+    pub(super) lockstep_paused: bool,
 }
 
 impl Offboard {
