@@ -25,64 +25,64 @@ enum EvalWhat {
 
 /// The paper's experiments: `fieldpilot eval --table 2 --trials 1000` is its protocol.
 #[derive(Args, Debug)]
-struct TablesArgs {
+pub(super) struct TablesArgs {
     /// Table to run: 2 (also gives 3 and 7), 4, 5, 6, `extras` (beyond the paper's
     /// switches), `beyond` (fieldpilot's method beside controller 1, every scenario and
     /// sensor) or `world` (both in every real-world family, estimate preset and two winds);
     /// repeatable; default 2, 4, 5 and 6 (or, with --worlds, your files).
     #[arg(long = "table")]
-    tables: Vec<String>,
+    pub(super) tables: Vec<String>,
     /// Fly these world files (a file, a directory, or a pattern with `*` in the file name,
     /// e.g. 'DIR/*.toml'; repeatable) with controller 1 and fieldpilot's method (or
     /// --controller): the `files` table. Trial k flies file k mod N; --trials defaults to N.
     #[arg(long = "worlds", value_name = "PATTERN")]
-    worlds: Vec<String>,
+    pub(super) worlds: Vec<String>,
     /// Trials per cell; the paper's protocol is 1000. Default 100 (with --worlds: one per file).
     #[arg(long)]
-    trials: Option<usize>,
+    pub(super) trials: Option<usize>,
     /// Master seed of the worlds (trial k of every cell flies the same world).
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub(super) seed: u64,
     /// Worker threads (default: all cores).
     #[arg(long)]
-    threads: Option<usize>,
+    pub(super) threads: Option<usize>,
     /// Table 2 only: this environment, as D_MIN,N (repeatable); default the paper's four.
     #[arg(long = "env", value_name = "D_MIN,N")]
-    envs: Vec<String>,
+    pub(super) envs: Vec<String>,
     /// Tables 2 and 4 only: these controllers (the paper's 1, 2, 3, or `fieldpilot`;
     /// repeatable); default the paper's three.
     #[arg(long = "controller")]
-    controllers: Vec<String>,
+    pub(super) controllers: Vec<String>,
     /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here;
     /// the JSON lines grow trial by trial while the run goes.
     #[arg(long)]
-    out: Option<PathBuf>,
+    pub(super) out: Option<PathBuf>,
     /// Continue an interrupted run: keep the trials already in <out>/<table>_trials.jsonl and
     /// run only the missing ones (same options and seed required: trials of a cell this run does
     /// not have, or flown with other options, make it refuse with the reason).
     #[arg(long, requires = "out")]
-    resume: bool,
+    pub(super) resume: bool,
     /// Directory with angular.toml, vertical.toml, horizontal.toml to fly instead of the
     /// shipped policies (e.g. networks trained without the odd symmetry).
     #[arg(long)]
-    policies: Option<PathBuf>,
+    pub(super) policies: Option<PathBuf>,
     /// What the APF controllers sense in Tables 2-6: the paper's ideal closest points, or the
     /// 72 × 5° scan clustered into obstacles (`extras` and `beyond` choose their own).
     #[arg(long, value_enum, default_value_t = EvalSensor::Ideal)]
-    sensor: EvalSensor,
+    pub(super) sensor: EvalSensor,
     /// With `--sensor scan`: the scan's range noise, standard deviation (m).
     #[arg(long, default_value_t = 0.0, value_name = "M")]
-    scan_noise: f64,
+    pub(super) scan_noise: f64,
     /// The estimate and wind of every cell (the `world` table sets its own; with --worlds, a
     /// file's [environment] when these are not given).
     #[command(flatten)]
-    realism: RealismArgs,
+    pub(super) realism: RealismArgs,
     #[command(flatten)]
-    apf: ApfArgs,
+    pub(super) apf: ApfArgs,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum EvalSensor {
+pub(super) enum EvalSensor {
     /// The closest point of every obstacle within the sensing range (the paper's).
     Ideal,
     /// The 72-sector scan (OBSTACLE_DISTANCE's), clustered.
@@ -138,7 +138,7 @@ pub(crate) struct PlotArgs {
 pub(crate) fn eval(a: EvalArgs) -> Result<ExitCode> {
     match a.what {
         Some(EvalWhat::Controllers(c)) => eval_controllers(c),
-        None => eval_tables(a.tables),
+        None => super::eval_tables::eval_tables(a.tables),
     }
 }
 
@@ -159,218 +159,6 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         std::fs::write(dir.join("controllers.md"), &md)?;
         std::fs::write(dir.join("controllers.json"), report.to_json())?;
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
-    use fieldpilot::eval::experiment::{Experiment, summarize, to_csv, to_jsonl};
-    use fieldpilot::eval::tables::{Table, TableController, cells, markdown};
-    let model = Quadrotor::new(VehicleParams::cf2x());
-    let cascade = match &a.policies {
-        Some(d) => fieldpilot::control::DrlCascade::new(model.clone(), fieldpilot::control::DrlPolicies::from_dir(d)?),
-        None => fieldpilot::control::DrlCascade::shipped(model.clone()),
-    };
-    let base = a.apf.params(&cascade)?;
-    let envs = a
-        .envs
-        .iter()
-        .map(|e| {
-            let (d, n) = e.split_once(',').ok_or_else(|| anyhow::anyhow!("--env {e}: expected D_MIN,N"))?;
-            Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let variants = a
-        .controllers
-        .iter()
-        .map(|k| {
-            TableController::parse(k)
-                .ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 (the paper's) or fieldpilot"))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let files = if a.worlds.is_empty() { None } else { Some(super::common::read_world_files(&a.worlds)?) };
-    let names = match (&files, a.tables.is_empty()) {
-        (Some(_), true) => vec!["files".into()],
-        (_, true) => vec!["2".into(), "4".into(), "5".into(), "6".into()],
-        (_, false) => a.tables.clone(),
-    };
-    if files.is_some() != names.iter().any(|n| n == "files") {
-        bail!("--table files and --worlds go together");
-    }
-    let realism = a.realism.realism(None)?;
-    let mut tables: Vec<Table> = Vec::new();
-    for t in &names {
-        let t = Table::parse(t)
-            .ok_or_else(|| anyhow::anyhow!("--table {t}: expected 2, 3, 4, 5, 6, 7, extras, beyond or world"))?;
-        if !tables.contains(&t) {
-            tables.push(t);
-        }
-    }
-    let sensor = match a.sensor {
-        EvalSensor::Ideal if a.scan_noise != 0.0 => anyhow::bail!("--scan-noise needs --sensor scan"),
-        EvalSensor::Ideal => None,
-        EvalSensor::Scan if !(a.scan_noise.is_finite() && (0.0..=1.0).contains(&a.scan_noise)) => {
-            anyhow::bail!("--scan-noise {}: expected 0..1 m", a.scan_noise)
-        }
-        EvalSensor::Scan => Some(fieldpilot::eval::experiment::SensorChoice::Scan { noise_std_m: a.scan_noise }),
-    };
-    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
-    for table in tables {
-        let mut cells = match (&files, table) {
-            (Some(f), Table::Files) => fieldpilot::eval::tables::files_cells(f, &base, &variants, realism),
-            _ => cells(table, &base, &envs, &variants),
-        };
-        if !matches!(table, Table::World | Table::Files) && !realism.is_off() {
-            for c in &mut cells {
-                c.realism = realism;
-            }
-        }
-        let trials = match (table, &files) {
-            (Table::Files, Some(f)) => a.trials.unwrap_or(f.worlds.len()),
-            _ => a.trials.unwrap_or(100),
-        };
-        // `extras` and `beyond` choose their own sensors.
-        let sensor = sensor.filter(|_| !matches!(table, Table::Extras | Table::Beyond));
-        if let Some(s) = sensor {
-            for c in &mut cells {
-                c.sensor = s;
-            }
-        }
-        let e = Experiment { cells, trials, seed: a.seed, threads };
-        let total = e.cells.len() * e.trials;
-        let start = std::time::Instant::now();
-        let name = table.name();
-        // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
-        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-        // Incremental record: every finished trial is appended (and flushed) at once, so an
-        // interrupted run loses nothing; `--resume` picks it up.
-        let (done, sink) = match &a.out {
-            Some(dir) => {
-                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-                let path = dir.join(format!("{name}_trials.jsonl"));
-                let done = if a.resume && path.exists() {
-                    let text =
-                        std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-                    // Never mix trials of other options into this run, and never drop them
-                    // when the file is rewritten below: refuse instead.
-                    let read = fieldpilot::eval::experiment::read_jsonl(&e, &text);
-                    if !read.foreign.is_empty() {
-                        anyhow::bail!(
-                            "cannot resume {}: {}; run with the options that wrote it, or write to another --out",
-                            path.display(),
-                            read.foreign.join("; ")
-                        );
-                    }
-                    let (done, bad) = (read.records, read.unreadable);
-                    eprintln!(
-                        "fieldpilot eval {name}: resuming, {} trials done, {bad} unreadable line(s) skipped",
-                        done.len()
-                    );
-                    done
-                } else {
-                    Vec::new()
-                };
-                // Rewrite what is kept (drops a torn last line), then append.
-                let f = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
-                let journal = fieldpilot::eval::journal::Journal::new(f, &e, &done)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
-                (done, Some(journal))
-            }
-            None => (Vec::new(), None),
-        };
-        let on_record = |r: &fieldpilot::eval::experiment::TrialRecord| {
-            if let Some(j) = &sink {
-                j.record(&e, r);
-            }
-        };
-        let kept = done.len();
-        let records =
-            fieldpilot::eval::experiment::run_resumable(&model, &cascade, &e, done, &on_record, &|done, total| {
-                let every = if tty { (total / 100).max(1) } else { (total / 10).max(1) };
-                if done % every == 0 || done == total {
-                    let el = start.elapsed().as_secs_f64();
-                    let eta = el / done as f64 * (total - done) as f64;
-                    let bar: String = (0..30).map(|i| if i * total < 30 * done { '#' } else { '.' }).collect();
-                    let line =
-                        format!("fieldpilot eval {name}: [{bar}] {done}/{total} trials, {el:.1} s, ~{eta:.0} s left");
-                    if tty { eprint!("\r{line}") } else { eprintln!("{line}") }
-                }
-            });
-        if tty {
-            eprintln!();
-        }
-        if let Some(Err(err)) = sink.map(fieldpilot::eval::journal::Journal::finish) {
-            bail!("writing the trial records failed: {err}");
-        }
-        let failed = records.iter().filter(|r| r.error.is_some()).count();
-        if failed > 0 {
-            eprintln!(
-                "fieldpilot eval {name}: {failed} trial(s) panicked; they are in the JSON lines with their message"
-            );
-        }
-        let mut md = markdown(table, &e, &records);
-        if let Some(s) = &sensor {
-            let said = format!(
-                "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
-                fieldpilot::eval::tables::sensor_label(s),
-                a.scan_noise
-            );
-            md.insert_str(0, &said);
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        print!("{md}");
-        println!("\n{total} trials in {elapsed:.1} s on {threads} thread(s)\n");
-        if let Some(dir) = &a.out {
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-            let realism_args = if realism.is_off() || table == Table::World {
-                String::new()
-            } else {
-                format!(
-                    "{}{}{}",
-                    a.realism.estimate.as_ref().map(|s| format!(" --estimate {s}")).unwrap_or_default(),
-                    a.realism.wind.as_ref().map(|s| format!(" --wind {s}")).unwrap_or_default(),
-                    a.realism.gusts.map(|g| format!(" --gusts {g}")).unwrap_or_default()
-                )
-            };
-            let cmd = format!(
-                "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}{}",
-                name.strip_prefix("table").unwrap_or(name),
-                trials,
-                a.seed,
-                a.worlds.iter().map(|w| format!(" --worlds '{w}'")).collect::<String>(),
-                a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
-                sensor.map(|_| format!(" --sensor scan --scan-noise {}", a.scan_noise)).unwrap_or_default(),
-                a.apf.fp.flags(),
-                if a.envs.is_empty() && a.controllers.is_empty() {
-                    ""
-                } else {
-                    " (restricted: see --env/--controller)"
-                }
-            );
-            // A resumed run says what it flew itself: the time is for those trials only.
-            let flown = if kept > 0 {
-                format!("{total} trials, {kept} kept from an earlier run and {} flown", total - kept)
-            } else {
-                format!("{total} trials")
-            };
-            let doc = format!("<!-- made by `{cmd}`; {flown} in {elapsed:.1} s on {threads} thread(s) -->\n{md}");
-            std::fs::write(dir.join(format!("{name}.md")), doc)?;
-            std::fs::write(dir.join(format!("{name}_trials.csv")), to_csv(&e, &records))?;
-            // The complete, ordered file (written beside, then renamed over the incremental one).
-            let tmp = dir.join(format!("{name}_trials.jsonl.tmp"));
-            std::fs::write(&tmp, to_jsonl(&e, &records))?;
-            std::fs::rename(&tmp, dir.join(format!("{name}_trials.jsonl")))?;
-            let sums: Vec<_> = (0..e.cells.len()).map(|i| summarize(&records, i)).collect();
-            let groups: Vec<String> = e.cells.iter().map(|c| c.label.clone()).collect();
-            let scr: Vec<f64> = sums.iter().map(|m| m.scr()).collect();
-            let title = format!("{name}: success rate per vehicle ({} trials per cell)", e.trials);
-            let grid = (table == Table::World).then(|| fieldpilot::eval::tables::world_grid(&scr)).flatten();
-            let svg = match grid {
-                Some((rows, columns, panels)) => fieldpilot::eval::plot::heat_grid(&title, &rows, &columns, &panels),
-                None => fieldpilot::eval::plot::bar_chart(&title, "SCR", &groups, &[("SCR".into(), scr)]),
-            };
-            std::fs::write(dir.join(format!("{name}_scr.svg")), svg)?;
-        }
     }
     Ok(ExitCode::SUCCESS)
 }

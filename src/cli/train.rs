@@ -81,21 +81,72 @@ pub(crate) struct TrainArgs {
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
-    use fieldpilot::control::DrlPolicies;
     use fieldpilot::eval::plot::{Series, line_chart};
-    use fieldpilot::train::{ControllerKind, EpisodeLog, TrainConfig, Trained, train_selected};
+    use fieldpilot::train::report::{Spans, curves, learning_curve_csv, progress_line, speed_table};
+    use fieldpilot::train::{EpisodeLog, Trained, train_selected};
     use std::time::Instant;
 
     let model = a.vehicle.load()?;
+    let cfg = config(&a)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let start = Instant::now();
+    let every = a.print_every;
+    // Per network: wall time from its start to its last episode, taken from the progress.
+    let spans = Spans::default();
+    let record = |l: &EpisodeLog| {
+        let now = start.elapsed().as_secs_f64();
+        if every > 0 && (l.episode.is_multiple_of(every) || l.episode == 1) {
+            eprintln!("{}", progress_line(l, now));
+        }
+        spans.seen(l.controller, now);
+    };
+    let trained = train_selected(&model, &cfg, a.only.map(TrainWhich::kind), &given_policies(&a)?, &record);
+    let results: Vec<(Trained, f64)> = trained
+        .into_iter()
+        .map(|t| {
+            let secs = spans.seconds(t.kind);
+            (t, secs)
+        })
+        .collect();
+    let command = command_line(&a);
+    for (t, _) in &results {
+        let steps = t.env_steps / t.log.len().max(1);
+        let file = t.policy_file(&cfg, &model.params().name, steps, &command);
+        let path = a.out.join(format!("{}.toml", t.kind.name()));
+        std::fs::write(&path, file.to_toml_string()).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    print!("{}", speed_table(&results));
+    let panels: Vec<(String, Vec<Series>)> = results
+        .iter()
+        .map(|(t, _)| {
+            let (title, series) = curves(t);
+            (title, series.into_iter().map(|(name, points)| Series { name, points }).collect())
+        })
+        .collect();
+    std::fs::write(a.out.join("learning_curve.csv"), learning_curve_csv(results.iter().map(|r| &r.0)))?;
+    std::fs::write(
+        a.out.join("learning_curve.svg"),
+        line_chart("fieldpilot train: learning curves", "episode", "return / final |e|", &panels),
+    )?;
+    println!(
+        "total wall time {:.1} s; policies, learning_curve.csv and learning_curve.svg in {}",
+        start.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The training settings the arguments give.
+fn config(a: &TrainArgs) -> Result<fieldpilot::train::TrainConfig> {
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let mut cfg = TrainConfig {
+    let mut cfg = fieldpilot::train::TrainConfig {
         episodes: a.episodes,
         seed: a.seed,
         seed_overrides: [a.angular_seed, a.vertical_seed, a.horizontal_seed],
         threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1),
-        ..TrainConfig::default()
+        ..fieldpilot::train::TrainConfig::default()
     };
     if let Some(v) = a.random_steps {
         cfg.td3.random_steps = v;
@@ -110,74 +161,31 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
     cfg.td3.kernel = fieldpilot::nn::Kernel::from_name(&a.kernel).context("--kernel")?;
     cfg.symmetric_actors = !a.no_symmetry;
     cfg.randomize = a.randomize.then(fieldpilot::train::env::Randomize::default);
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
-    let start = Instant::now();
-    let every = a.print_every;
-    let print = move |l: &EpisodeLog| {
-        if every > 0 && (l.episode.is_multiple_of(every) || l.episode == 1) {
-            let secs = start.elapsed().as_secs_f64();
-            eprintln!(
-                "{:<10} episode {:>4}  return {:>8.4}  final |e| {:>8.4}  critic loss {:>10.3e}  {:>6} steps  {:>7.1} s",
-                l.controller.name(),
-                l.episode,
-                l.episode_return,
-                l.final_abs_error,
-                l.critic_loss,
-                l.total_steps,
-                secs
-            );
-        }
-    };
-    // Per network: wall time from its start to its last episode, taken from the progress.
-    let spans = std::sync::Mutex::new(Vec::<(ControllerKind, f64, f64)>::new());
-    let record = |l: &EpisodeLog| {
-        print(l);
-        let now = start.elapsed().as_secs_f64();
-        let mut s = spans.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        match s.iter_mut().find(|x| x.0 == l.controller) {
-            Some(x) => x.2 = now,
-            None => s.push((l.controller, now, now)),
-        }
-    };
-    let which = a.only;
-    let given = match &a.policies {
+    Ok(cfg)
+}
+
+/// The networks not trained: the shipped ones, or the angular and vertical of --policies.
+fn given_policies(a: &TrainArgs) -> Result<fieldpilot::control::DrlPolicies> {
+    use fieldpilot::control::DrlPolicies;
+    Ok(match &a.policies {
         Some(d) => DrlPolicies {
             angular: fieldpilot::control::drl::load_policy(d, "angular", 2)?,
             vertical: fieldpilot::control::drl::load_policy(d, "vertical", 2)?,
             horizontal: DrlPolicies::shipped().horizontal,
         },
         None => DrlPolicies::shipped(),
-    };
-    let only = which.map(|w| match w {
-        TrainWhich::Angular => ControllerKind::Angular,
-        TrainWhich::Vertical => ControllerKind::Vertical,
-        TrainWhich::Horizontal => ControllerKind::Horizontal,
-    });
-    let trained = train_selected(&model, &cfg, only, &given, &record);
-    let spans = spans.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
-    // Each network's own span, from the time the previous stage ended (the first episode is
-    // logged only at its end).
-    let results: Vec<(Trained, f64)> = trained
-        .into_iter()
-        .map(|t| {
-            let secs = spans.iter().find(|x| x.0 == t.kind).map_or(0.0, |x| {
-                let began = if t.kind == ControllerKind::Horizontal {
-                    spans.iter().filter(|y| y.0 != ControllerKind::Horizontal).map(|y| y.2).fold(0.0, f64::max)
-                } else {
-                    0.0
-                };
-                x.2 - began
-            });
-            (t, secs)
-        })
-        .collect();
+    })
+}
+
+/// The command line recorded in each policy file.
+fn command_line(a: &TrainArgs) -> String {
     let mut command = format!("fieldpilot train --seed {} --episodes {}", a.seed, a.episodes);
     for (flag, v) in [("angular", a.angular_seed), ("vertical", a.vertical_seed), ("horizontal", a.horizontal_seed)] {
         if let Some(v) = v {
             command.push_str(&format!(" --{flag}-seed {v}"));
         }
     }
-    if let Some(w) = which {
+    if let Some(w) = a.only {
         command.push_str(&format!(" --only {}", format!("{w:?}").to_lowercase()));
     }
     for (flag, v) in [
@@ -196,61 +204,16 @@ pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
     if a.no_symmetry {
         command.push_str(" --no-symmetry");
     }
-    let mut csv = String::from("controller,episode,return,final_abs_error,critic_loss,total_steps\n");
-    let mut panels = Vec::new();
-    println!(
-        "{:<10} {:>9} {:>10} {:>10} {:>12} {:>13} {:>13}",
-        "network", "episodes", "env steps", "updates", "wall time", "env steps/s", "updates/s"
-    );
-    for (t, secs) in &results {
-        let steps = t.env_steps / t.log.len().max(1);
-        let file = t.policy_file(&cfg, &model.params().name, steps, &command);
-        let path = a.out.join(format!("{}.toml", t.kind.name()));
-        std::fs::write(&path, file.to_toml_string()).with_context(|| format!("cannot write {}", path.display()))?;
-        for l in &t.log {
-            csv.push_str(&format!(
-                "{},{},{},{},{},{}\n",
-                t.kind.name(),
-                l.episode,
-                l.episode_return,
-                l.final_abs_error,
-                l.critic_loss,
-                l.total_steps
-            ));
+    command
+}
+
+impl TrainWhich {
+    fn kind(self) -> fieldpilot::train::ControllerKind {
+        use fieldpilot::train::ControllerKind;
+        match self {
+            Self::Angular => ControllerKind::Angular,
+            Self::Vertical => ControllerKind::Vertical,
+            Self::Horizontal => ControllerKind::Horizontal,
         }
-        panels.push((
-            format!("{} network", t.kind.name()),
-            vec![
-                Series {
-                    name: "return".into(),
-                    points: t.log.iter().map(|l| (l.episode as f64, l.episode_return)).collect(),
-                },
-                Series {
-                    name: "final |e|".into(),
-                    points: t.log.iter().map(|l| (l.episode as f64, l.final_abs_error)).collect(),
-                },
-            ],
-        ));
-        println!(
-            "{:<10} {:>9} {:>10} {:>10} {:>10.1} s {:>13.0} {:>13.0}",
-            t.kind.name(),
-            t.log.len(),
-            t.env_steps,
-            t.updates,
-            secs,
-            t.env_steps as f64 / secs,
-            t.updates as f64 / secs
-        );
     }
-    std::fs::write(a.out.join("learning_curve.csv"), csv)?;
-    std::fs::write(
-        a.out.join("learning_curve.svg"),
-        line_chart("fieldpilot train: learning curves", "episode", "return / final |e|", &panels),
-    )?;
-    println!(
-        "total wall time {:.1} s; policies, learning_curve.csv and learning_curve.svg in {}",
-        start.elapsed().as_secs_f64(),
-        a.out.display()
-    );
-    Ok(ExitCode::SUCCESS)
 }

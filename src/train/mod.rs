@@ -10,6 +10,7 @@
 
 pub mod env;
 pub mod helper;
+pub mod report;
 pub mod td3;
 
 use crate::control::drl::{DrlPolicies, input_names};
