@@ -14,10 +14,11 @@
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::control::AvoidParams;
+use fieldpilot::control::Avoider;
 use fieldpilot::control::DrlCascade;
 use fieldpilot::control::apf::{ApfParams, ApfVariant};
 use fieldpilot::eval::experiment::{Experiment, cell_config, run, to_jsonl};
-use fieldpilot::eval::tables::{Table, TableController, cells};
+use fieldpilot::eval::tables::{Table, cells};
 use fieldpilot::link::loopback::{Loopback, LoopbackConfig, pass_all};
 use fieldpilot::math::Vec3;
 use fieldpilot::sim::VehicleStatus;
@@ -102,8 +103,7 @@ fn golden_table2_cell() {
     const GOLDEN: u64 = 0x9c7d1c102ced2e2a;
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
-    let cells =
-        cells(Table::Crossing, &AvoidParams::default(), &[(0.7, 12)], &[TableController::Paper(ApfVariant::Full)]);
+    let cells = cells(Table::Crossing, &AvoidParams::default(), &[(0.7, 12)], &[Avoider::Paper(ApfVariant::Full)]);
     let e = Experiment { cells, trials: 20, seed: 1, threads: 2 };
     let records = run(&model, &cascade, &e, &|_, _| {});
     let jsonl = to_jsonl(&e, &records);

@@ -163,7 +163,6 @@ fn eval_writes_the_tables_and_every_trial_and_rejects_bad_options() {
     assert!(std::fs::read_to_string(out.join("table2_scr.svg")).unwrap().starts_with("<svg"));
     for (args, needle) in [
         (vec!["eval", "--table", "9"], "--table 9"),
-        (vec!["eval", "--controller", "4"], "--controller 4"),
         (vec!["eval", "--env", "0.7"], "--env 0.7"),
         (vec!["eval", "--lambda=-1"], "lambda"),
         (vec!["eval", "--v-tilde", "fast"], "--v-tilde fast"),
@@ -223,7 +222,10 @@ fn plot_draws_a_trial_from_above() {
     assert_eq!(circles("#ccc"), 12, "twelve cylinders");
     assert_eq!(circles("fill=\"white\""), 1, "one start marker");
     assert!(s.contains("<polyline") && s.contains("reached at"));
+    // A value no command knows is clap's usage error; one plot cannot fly is refused.
     let o = fieldpilot(&["plot", "--controller", "7", "--out", svg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = fieldpilot(&["plot", "--controller", "se3", "--out", svg.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
 }
 
@@ -257,7 +259,6 @@ fn fly_crosses_the_default_forest_over_udp_and_bridge_refuses_bad_options() {
     for (args, needle) in [
         (vec!["bridge", "--autopilot", "serial:///dev/ttyUSB0"], "expected serial:DEVICE:BAUD"),
         (vec!["bridge", "--autopilot", "serial:/dev/fieldpilot-no-such-port:57600"], "cannot open the autopilot link"),
-        (vec!["bridge", "--controller", "7"], "--controller 7"),
         (vec!["bridge", "--goto", "1,2"], "--goto"),
         (vec!["fly", "--max-time", "0"], "--max-time"),
     ] {
@@ -362,4 +363,33 @@ fn sim_opens_the_open_sky_world_by_default_and_mission_reads_plans() {
     let o = fieldpilot(&["mission", late.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stdout).contains("takeoff not first waypoint item"));
+}
+
+/// One `--controller` value set for every command (issue #30): a value no command knows is
+/// a usage error (clap's exit code 2, with the values listed); a known one a command cannot
+/// fly is refused by that command, saying which it flies.
+#[test]
+fn every_command_takes_one_controller_value_set() {
+    for (args, code, needle) in [
+        (vec!["eval", "--controller", "4"], 2, "invalid value '4' for '--controller"),
+        (vec!["bridge", "--controller", "7"], 2, "possible values: fieldpilot, 1, 2, 3, se3, drl, astar"),
+        (
+            vec!["bridge", "--controller", "se3"],
+            1,
+            "--controller se3: this command flies fieldpilot or the paper's 1, 2, 3",
+        ),
+        (vec!["eval", "--controller", "drl"], 1, "--controller drl: this command flies"),
+        (vec!["run", "--controller", "astar"], 1, "A* is `fieldpilot plot --controller astar`"),
+        (vec!["sim", "--controller", "fieldpilot"], 1, "the sim's own modes fly drl or se3"),
+    ] {
+        let o = fieldpilot(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    // The old spellings still work: `run --controller apf1`, `fp`.
+    let o = fieldpilot(&["run", "--controller", "apf1", "--max-steps", "5"]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("controller 1,"));
+    let o = fieldpilot(&["run", "--controller", "fp", "--max-steps", "5"]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("controller fieldpilot,"));
 }

@@ -1,6 +1,6 @@
 //! `fieldpilot bridge`: one vehicle's companion computer, and the options `fly` shares.
 
-use super::common::{ApfArgs, runtime, stop_on_ctrl_c};
+use super::common::{ApfArgs, ControllerArg, runtime, stop_on_ctrl_c};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use fieldpilot::bridge::profile::Profile;
@@ -49,8 +49,8 @@ pub(crate) struct BridgeOpts {
     /// The controller: `fieldpilot` (fieldpilot's method, the default: the paper's controller 1
     /// with its force shaped so that it neither stalls in front of gaps nor rebounds into
     /// cylinders; docs/fieldpilot.md), or the paper's variants 1, 2, 3.
-    #[arg(long, alias = "variant", default_value = "fieldpilot")]
-    pub(crate) controller: String,
+    #[arg(long, alias = "variant", value_enum, default_value_t = ControllerArg::Fieldpilot)]
+    pub(crate) controller: ControllerArg,
     /// What to send.
     #[arg(long, value_enum, default_value_t = OutputArg::Auto)]
     pub(crate) output: OutputArg,
@@ -127,8 +127,7 @@ pub(crate) struct BridgeArgs {
 pub(crate) fn bridge_config(o: &BridgeOpts, sysid: u8, compid: u8) -> Result<BridgeConfig> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let base = o.apf.params(&fieldpilot::control::DrlCascade::shipped(model))?;
-    let controller = fieldpilot::eval::tables::TableController::parse(&o.controller)
-        .ok_or_else(|| anyhow::anyhow!("--controller {}: expected fieldpilot or the paper's 1, 2, 3", o.controller))?;
+    let controller = o.controller.avoider()?;
     let mut c = BridgeConfig::new(sysid);
     c.component_id = compid;
     let avoid = controller.params(&base);

@@ -456,7 +456,7 @@ impl FieldpilotArgs {
     }
 
     /// The parameters: the method's defaults with the options given. Only
-    /// `--controller fieldpilot` flies with them (`TableController::params` drops them for the
+    /// `--controller fieldpilot` flies with them (`Avoider::params` drops them for the
     /// paper's controllers).
     pub(crate) fn params(&self) -> fieldpilot::control::shaping::ShapingParams {
         let d = fieldpilot::control::shaping::ShapingParams::default();
@@ -563,4 +563,59 @@ pub(crate) fn parse_home(h: &str) -> Result<fieldpilot::mission::Geo> {
         bail!("--home {h}: expected LAT,LON,ALT with |LAT| <= 90, |LON| <= 180");
     }
     Ok(fieldpilot::mission::Geo { lat_deg: v[0], lon_deg: v[1], alt_m: v[2] })
+}
+
+/// Every command's `--controller`: one value set, each command taking the ones it can fly
+/// (an avoiding controller for `bridge`, `fly` and `eval`; `run` also flies the bare
+/// trackers; `plot` also A*; `sim`'s own modes fly `drl` or `se3`).
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ControllerArg {
+    /// fieldpilot's method: the paper's controller 1 with its force shaped (docs/fieldpilot.md).
+    #[value(name = "fieldpilot", alias = "fp")]
+    Fieldpilot,
+    /// The paper's controller 1: APF + DRL, the full method.
+    #[value(name = "1", alias = "apf1")]
+    Paper1,
+    /// The paper's controller 2: no radial cancellation (Eq. 24 off).
+    #[value(name = "2", alias = "apf2")]
+    Paper2,
+    /// The paper's controller 3: no velocity terms.
+    #[value(name = "3", alias = "apf3")]
+    Paper3,
+    /// SE(3) geometric tracking control (Lee et al.), no avoidance.
+    Se3,
+    /// The paper's DRL cascade with the shipped policies, no avoidance.
+    Drl,
+    /// A* on the known map, flown by SE(3) (Table 6's baseline).
+    Astar,
+}
+
+impl ControllerArg {
+    /// Its spelling on the command line.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Self::Fieldpilot => "fieldpilot",
+            Self::Paper1 => "1",
+            Self::Paper2 => "2",
+            Self::Paper3 => "3",
+            Self::Se3 => "se3",
+            Self::Drl => "drl",
+            Self::Astar => "astar",
+        }
+    }
+
+    /// The avoiding controller it names, or an error for one that does not avoid.
+    pub(crate) fn avoider(self) -> Result<fieldpilot::control::Avoider> {
+        use fieldpilot::control::Avoider;
+        use fieldpilot::control::apf::ApfVariant;
+        Ok(match self {
+            Self::Fieldpilot => Avoider::Fieldpilot,
+            Self::Paper1 => Avoider::Paper(ApfVariant::Full),
+            Self::Paper2 => Avoider::Paper(ApfVariant::NoRadialCancellation),
+            Self::Paper3 => Avoider::Paper(ApfVariant::NoVelocity),
+            Self::Se3 | Self::Drl | Self::Astar => {
+                bail!("--controller {}: this command flies fieldpilot or the paper's 1, 2, 3", self.name())
+            }
+        })
+    }
 }

@@ -1,7 +1,7 @@
 //! `fieldpilot eval` (the paper's Tables 2–7 and the controller report) and `fieldpilot plot`
 //! (one trial from above).
 
-use super::common::{ApfArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world};
+use super::common::{ApfArgs, ControllerArg, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -51,8 +51,8 @@ pub(super) struct TablesArgs {
     pub(super) envs: Vec<String>,
     /// Tables 2 and 4 only: these controllers (the paper's 1, 2, 3, or `fieldpilot`;
     /// repeatable); default the paper's three.
-    #[arg(long = "controller")]
-    pub(super) controllers: Vec<String>,
+    #[arg(long = "controller", value_enum)]
+    pub(super) controllers: Vec<ControllerArg>,
     /// Write <table>.md, <table>_trials.csv, <table>_trials.jsonl and <table>_scr.svg here;
     /// the JSON lines grow trial by trial while the run goes.
     #[arg(long)]
@@ -121,8 +121,8 @@ pub(crate) struct PlotArgs {
     world: Option<PathBuf>,
     /// Controller: 1, 2, 3 (the paper's APF + DRL variants), `fieldpilot` (fieldpilot's
     /// method) or `astar` (A* + SE(3)).
-    #[arg(long, default_value = "1")]
-    controller: String,
+    #[arg(long, value_enum, default_value_t = ControllerArg::Paper1)]
+    controller: ControllerArg,
     /// Feed the controllers the clustered 72-sector scan instead of ideal proximity.
     #[arg(long)]
     scan: bool,
@@ -166,7 +166,6 @@ fn eval_controllers(a: ControllersArgs) -> Result<ExitCode> {
 pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
     use fieldpilot::eval::experiment::{Cell, Method, SensorChoice, fly};
     use fieldpilot::eval::plot::{Track, top_view};
-    use fieldpilot::eval::tables::TableController;
     use fieldpilot::sim::Outcome;
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
@@ -177,16 +176,13 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
         Some(p) => read_world(p)?,
         None => a.scenario.generate(ScenarioKind::Crossing, 0, None)?,
     };
-    let method = if a.controller == "astar" {
-        Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default())
-    } else {
-        let c = TableController::parse(&a.controller)
-            .ok_or_else(|| anyhow::anyhow!("--controller {}: expected 1, 2, 3, fieldpilot or astar", a.controller))?;
-        Method::Apf(c.params(&base))
+    let method = match a.controller {
+        ControllerArg::Astar => Method::AstarSe3(fieldpilot::eval::astar::PlannerParams::default()),
+        c => Method::Apf(c.avoider()?.params(&base)),
     };
     let sensor = if a.scan { SensorChoice::Scan { noise_std_m: 0.0 } } else { SensorChoice::Ideal };
     let realism = a.realism.realism(Some(&world))?;
-    let cell = Cell { label: a.controller.clone(), scenario, method, sensor, max_steps: 3000, realism };
+    let cell = Cell { label: a.controller.name().to_string(), scenario, method, sensor, max_steps: 3000, realism };
     let Some(r) = fly(&model, &cascade, &cell, &world, seed) else {
         bail!("A* found no path in this world");
     };
@@ -212,9 +208,13 @@ pub(crate) fn plot(a: PlotArgs) -> Result<ExitCode> {
         })
         .collect();
     let extra = if realism.is_off() { String::new() } else { format!(", {}", realism.describe()) };
-    let plan = if a.apf.fp.fp_plan && a.controller == "fieldpilot" { "+plan" } else { "" };
-    let title =
-        format!("{} — controller {}{plan}{}{extra}", world.name, a.controller, if a.scan { ", scan" } else { "" });
+    let plan = if a.apf.fp.fp_plan && a.controller == ControllerArg::Fieldpilot { "+plan" } else { "" };
+    let title = format!(
+        "{} — controller {}{plan}{}{extra}",
+        world.name,
+        a.controller.name(),
+        if a.scan { ", scan" } else { "" }
+    );
     std::fs::write(&a.out, top_view(&title, &world, &tracks))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for v in &r.vehicles {

@@ -4,12 +4,13 @@
 
 use super::eval::{EvalSensor, TablesArgs};
 use anyhow::{Context, Result, bail};
+use fieldpilot::control::Avoider;
 use fieldpilot::control::{AvoidParams, DrlCascade};
 use fieldpilot::eval::experiment::{
     Experiment, SensorChoice, TrialRecord, WorldFiles, read_jsonl, run_resumable, summarize, to_csv, to_jsonl,
 };
 use fieldpilot::eval::journal::Journal;
-use fieldpilot::eval::tables::{Table, TableController, cells, files_cells, markdown};
+use fieldpilot::eval::tables::{Table, cells, files_cells, markdown};
 use fieldpilot::sim::Realism;
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
 use std::path::Path;
@@ -21,7 +22,7 @@ struct Plan {
     cascade: DrlCascade,
     base: AvoidParams,
     envs: Vec<(f64, usize)>,
-    variants: Vec<TableController>,
+    variants: Vec<Avoider>,
     files: Option<WorldFiles>,
     tables: Vec<Table>,
     realism: Realism,
@@ -53,14 +54,7 @@ impl Plan {
                 Ok((d.trim().parse::<f64>()?, n.trim().parse::<usize>()?))
             })
             .collect::<Result<Vec<_>>>()?;
-        let variants = a
-            .controllers
-            .iter()
-            .map(|k| {
-                TableController::parse(k)
-                    .ok_or_else(|| anyhow::anyhow!("--controller {k}: expected 1, 2, 3 (the paper's) or fieldpilot"))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let variants = a.controllers.iter().map(|k| k.avoider()).collect::<Result<Vec<_>>>()?;
         let files = if a.worlds.is_empty() { None } else { Some(super::common::read_world_files(&a.worlds)?) };
         let tables = Self::tables(a, files.is_some())?;
         let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);

@@ -86,7 +86,10 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
     }
     println!(
         "fieldpilot fly: world {}, {n} vehicles, controller {} ({:?} output, {:?} obstacles), lockstep over loopback UDP{conditions}",
-        world.name, a.opts.controller, a.opts.output, a.opts.sensor
+        world.name,
+        a.opts.controller.name(),
+        a.opts.output,
+        a.opts.sensor
     );
     println!("{:<8} {:<32} {:>14} {:>12}", "vehicle", "outcome", "min clearance", "sharp turns");
     let dt = 0.02;

@@ -2,7 +2,8 @@
 //! motor schedule), `run` (a world flown in-process) and `vehicle` (a vehicle file's numbers).
 
 use super::common::{
-    ApfArgs, OPEN_CROSSING, RateArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world, write_out,
+    ApfArgs, ControllerArg, OPEN_CROSSING, RateArgs, RealismArgs, ScenarioArgs, ScenarioKind, VehicleOpt, read_world,
+    write_out,
 };
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
@@ -59,30 +60,14 @@ pub(crate) struct ReplayArgs {
     out: PathBuf,
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum ControllerKind {
-    /// SE(3) geometric tracking control (Lee et al.), no avoidance.
-    Se3,
-    /// The paper's DRL cascade with the shipped policies (isotropic frame), no avoidance.
-    Drl,
-    /// APF + DRL, the paper's controller 1 (full method).
-    Apf1,
-    /// APF + DRL, controller 2 (no radial cancellation, Eq. 24 off).
-    Apf2,
-    /// APF + DRL, controller 3 (no velocity terms).
-    Apf3,
-    /// fieldpilot's method: controller 1 with the force shaped against stalls (issue #15).
-    Fieldpilot,
-}
-
 #[derive(Args, Debug)]
 pub(crate) struct RunArgs {
     /// World file; default the bundled open_crossing world (three vehicles, no cylinders).
     #[arg(long)]
     world: Option<PathBuf>,
     /// Controller for every vehicle.
-    #[arg(long, value_enum, default_value_t = ControllerKind::Se3)]
-    controller: ControllerKind,
+    #[arg(long, value_enum, default_value_t = ControllerArg::Se3)]
+    controller: ControllerArg,
     #[command(flatten)]
     vehicle: VehicleOpt,
     /// Remove the world's static obstacles (cylinders, boxes, prisms) before flying.
@@ -173,32 +158,21 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
     let settle_steps = (a.settle * f64::from(config.control_hz())).round() as u64;
     let limits = TrialLimits { max_steps: a.max_steps, reach_radius_m: a.reach_radius, settle_steps };
     let apf_base = a.apf.params(&fieldpilot::control::DrlCascade::shipped(model.clone()))?;
-    let make = |n: usize| -> Vec<Box<dyn Controller>> {
+    if a.controller == ControllerArg::Astar {
+        bail!("--controller astar: `run` flies a controller on its own; A* is `fieldpilot plot --controller astar`");
+    }
+    let make = |n: usize| -> Result<Vec<Box<dyn Controller>>> {
         (0..n)
-            .map(|_| match a.controller {
-                ControllerKind::Se3 => Box::new(Se3Controller::new(model.clone())) as Box<dyn Controller>,
-                ControllerKind::Drl => {
-                    Box::new(fieldpilot::control::DrlCascade::shipped(model.clone())) as Box<dyn Controller>
-                }
-                ControllerKind::Apf1 | ControllerKind::Apf2 | ControllerKind::Apf3 | ControllerKind::Fieldpilot => {
-                    use fieldpilot::control::apf::ApfVariant;
-                    use fieldpilot::eval::tables::TableController;
-                    let c = match a.controller {
-                        ControllerKind::Apf1 => TableController::Paper(ApfVariant::Full),
-                        ControllerKind::Apf2 => TableController::Paper(ApfVariant::NoRadialCancellation),
-                        ControllerKind::Apf3 => TableController::Paper(ApfVariant::NoVelocity),
-                        _ => TableController::Fieldpilot,
-                    };
-                    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
-                    let params = c.params(&apf_base);
-                    match fieldpilot::control::ApfDrlController::try_new(cascade, params) {
-                        Ok(c) => Box::new(c) as Box<dyn Controller>,
-                        Err(e) => {
-                            eprintln!("fieldpilot run: {e}");
-                            std::process::exit(1);
-                        }
-                    }
-                }
+            .map(|_| -> Result<Box<dyn Controller>> {
+                let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+                Ok(match a.controller {
+                    ControllerArg::Se3 => Box::new(Se3Controller::new(model.clone())),
+                    ControllerArg::Drl => Box::new(cascade),
+                    c => Box::new(fieldpilot::control::ApfDrlController::try_new(
+                        cascade,
+                        c.avoider()?.params(&apf_base),
+                    )?),
+                })
             })
             .collect()
     };
@@ -208,20 +182,33 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
         (0..w.vehicles.len())
             .map(|i| {
                 let solo = w.only_vehicle(i);
-                (format!("{} alone", solo.vehicles[0].name), run_trial_with(&solo, &model, &mut make(1), &setup))
+                Ok((format!("{} alone", solo.vehicles[0].name), run_trial_with(&solo, &model, &mut make(1)?, &setup)))
             })
-            .collect()
+            .collect::<Result<_>>()?
     } else {
-        vec![("all together".to_string(), run_trial_with(&w, &model, &mut make(w.vehicles.len()), &setup))]
+        vec![("all together".to_string(), run_trial_with(&w, &model, &mut make(w.vehicles.len())?, &setup))]
     };
+    print_header(&w, &a, &config, &setup);
+    let (csv, collided) = print_trials(&trials, config.control_dt());
+    if let Some(p) = &a.path_csv {
+        write_out(Some(p), &csv)?;
+    }
+    let reached: usize = trials.iter().map(|(_, t)| t.vehicles.iter().filter(|v| v.outcome.is_success()).count()).sum();
+    let total: usize = trials.iter().map(|(_, t)| t.vehicles.len()).sum();
+    println!("{reached}/{total} reached{}", if collided { "; a vehicle collided" } else { "" });
+    Ok(if collided { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}
+
+/// The run's first line: the world, the controller, the rates, the conditions.
+fn print_header(w: &World, a: &RunArgs, config: &fieldpilot::sim::SimConfig, setup: &TrialSetup) {
     println!(
-        "world {}: {} vehicle(s), {} cylinder(s), {} box(es), {} prism(s), controller {:?}, {} Hz control / {} Hz physics, limit {} steps{}",
+        "world {}: {} vehicle(s), {} cylinder(s), {} box(es), {} prism(s), controller {}, {} Hz control / {} Hz physics, limit {} steps{}",
         w.name,
         w.vehicles.len(),
         w.cylinders.len(),
         w.boxes.len(),
         w.prisms.len(),
-        a.controller,
+        a.controller.name(),
         config.control_hz(),
         config.physics_hz(),
         a.max_steps,
@@ -231,13 +218,17 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
             format!("; {} (seed {})", setup.realism.describe(), a.seed)
         }
     );
+}
+
+/// One line per vehicle of every trial; the paths as CSV, and whether any collided.
+fn print_trials(trials: &[(String, TrialResult)], dt: f64) -> (String, bool) {
     println!(
         "{:<18} {:<8} {:<34} {:>13} {:>15} {:>11}",
         "trial", "vehicle", "outcome", "final error", "min clearance", "sharp turns"
     );
     let mut collided = false;
     let mut csv = String::from("trial,vehicle,t_s,x_m,y_m,z_m\n");
-    for (label, t) in &trials {
+    for (label, t) in trials {
         collided |= t.any_collision();
         for v in &t.vehicles {
             let clear = if v.min_clearance_m.is_finite() { format!("{:.3} m", v.min_clearance_m) } else { "-".into() };
@@ -251,24 +242,11 @@ pub(crate) fn run(a: RunArgs) -> Result<ExitCode> {
                 v.sharp_turns
             );
             for (k, p) in v.path_m.iter().enumerate() {
-                csv.push_str(&format!(
-                    "{label},{},{},{},{},{}\n",
-                    v.name,
-                    k as f64 * config.control_dt(),
-                    p.x,
-                    p.y,
-                    p.z
-                ));
+                csv.push_str(&format!("{label},{},{},{},{},{}\n", v.name, k as f64 * dt, p.x, p.y, p.z));
             }
         }
     }
-    if let Some(p) = &a.path_csv {
-        write_out(Some(p), &csv)?;
-    }
-    let reached: usize = trials.iter().map(|(_, t)| t.vehicles.iter().filter(|v| v.outcome.is_success()).count()).sum();
-    let total: usize = trials.iter().map(|(_, t)| t.vehicles.len()).sum();
-    println!("{reached}/{total} reached{}", if collided { "; a vehicle collided" } else { "" });
-    Ok(if collided { ExitCode::from(1) } else { ExitCode::SUCCESS })
+    (csv, collided)
 }
 
 pub(crate) fn vehicle(a: VehicleArgs) -> Result<ExitCode> {

@@ -1,10 +1,10 @@
 //! `fieldpilot sim`: the bundled simulator as PX4-like SITL vehicles over MAVLink/UDP.
 
 use super::common::{
-    OPEN_SKY, RealismArgs, ScenarioArgs, ScenarioKind, parse_home, read_world, runtime, stop_on_ctrl_c,
+    ControllerArg, OPEN_SKY, RealismArgs, ScenarioArgs, ScenarioKind, parse_home, read_world, runtime, stop_on_ctrl_c,
 };
 use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use fieldpilot::link::sim_server::{ServerConfig, run};
 use fieldpilot::sitl::{InnerLoop, Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -12,14 +12,6 @@ use fieldpilot::world::World;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum InnerLoopArg {
-    /// The paper's DRL cascade.
-    Drl,
-    /// SE(3) geometric control.
-    Se3,
-}
 
 /// `fieldpilot sim`: N vehicles as PX4-like MAVLink systems over UDP.
 #[derive(Args, Debug)]
@@ -74,8 +66,8 @@ pub(crate) struct SimArgs {
     #[arg(long, value_name = "LAT,LON,ALT")]
     home: Option<String>,
     /// Controller of the sim's own modes (takeoff, hold, mission, land, RTL).
-    #[arg(long, value_enum, default_value_t = InnerLoopArg::Drl)]
-    controller: InnerLoopArg,
+    #[arg(long, value_enum, default_value_t = ControllerArg::Drl)]
+    controller: ControllerArg,
     /// Start the vehicles in the air at their world start poses, armed, in Hold (the
     /// paper's experiments), instead of landed and disarmed.
     #[arg(long)]
@@ -144,8 +136,9 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
     cfg.realism = realism;
     cfg.start_on_ground = !a.start_in_air;
     cfg.inner_loop = match a.controller {
-        InnerLoopArg::Drl => InnerLoop::Drl,
-        InnerLoopArg::Se3 => InnerLoop::Se3,
+        ControllerArg::Drl => InnerLoop::Drl,
+        ControllerArg::Se3 => InnerLoop::Se3,
+        c => bail!("--controller {}: the sim's own modes fly drl or se3 (avoidance is the bridge's)", c.name()),
     };
     if let Some(h) = &a.home {
         cfg.origin = parse_home(h)?;
@@ -158,34 +151,7 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         false => format!("{} (open sky)", cfg.world.name),
     };
     let sitl = Sitl::try_new(cfg)?;
-    let gcs_signing_key = match &a.signing_key {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("cannot read the signing key {}", p.display()))?;
-            Some(
-                fieldpilot::wire::frame::Signing::key_from_file_text(&text)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
-            )
-        }
-        None => None,
-    };
-    let server = ServerConfig {
-        bind_ip: a.bind,
-        remote_ip: a.remote_ip,
-        onboard_port: a.onboard_port,
-        onboard_remote: a.onboard_remote,
-        gcs_port: a.gcs_port,
-        gcs_remote: a.gcs_remote,
-        lockstep: a.lockstep,
-        speed: a.speed,
-        lockstep_timeout: std::time::Duration::from_millis(a.lockstep_timeout_ms),
-        lockstep_resend: (a.lockstep_resend_ms > 0).then(|| std::time::Duration::from_millis(a.lockstep_resend_ms)),
-        duration_s: a.duration,
-        tlog: a.tlog.clone(),
-        tlog_onboard: a.tlog_onboard.clone(),
-        wait_for_takeover: None,
-        gcs_signing_key,
-    };
+    let server = server_config(&a)?;
     let summary = runtime()?.block_on(async {
         let stop = stop_on_ctrl_c();
         run(
@@ -208,6 +174,44 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         )
         .await
     })?;
+    print_summary(&summary);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The server's ports, pacing, logs and signing from the arguments.
+fn server_config(a: &SimArgs) -> Result<ServerConfig> {
+    let gcs_signing_key = match &a.signing_key {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("cannot read the signing key {}", p.display()))?;
+            Some(
+                fieldpilot::wire::frame::Signing::key_from_file_text(&text)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+            )
+        }
+        None => None,
+    };
+    Ok(ServerConfig {
+        bind_ip: a.bind,
+        remote_ip: a.remote_ip,
+        onboard_port: a.onboard_port,
+        onboard_remote: a.onboard_remote,
+        gcs_port: a.gcs_port,
+        gcs_remote: a.gcs_remote,
+        lockstep: a.lockstep,
+        speed: a.speed,
+        lockstep_timeout: std::time::Duration::from_millis(a.lockstep_timeout_ms),
+        lockstep_resend: (a.lockstep_resend_ms > 0).then(|| std::time::Duration::from_millis(a.lockstep_resend_ms)),
+        duration_s: a.duration,
+        tlog: a.tlog.clone(),
+        tlog_onboard: a.tlog_onboard.clone(),
+        wait_for_takeover: None,
+        gcs_signing_key,
+    })
+}
+
+/// The run's last line: time, frames in and out, refusals, lockstep.
+fn print_summary(summary: &fieldpilot::link::sim_server::RunSummary) {
     println!(
         "fieldpilot sim: {:.1} s simulated in {:.1} s wall ({:.1}x); rx {} frames ({} rejected: {} crc, {} unknown, {} bad payload, {} truncated, {} unsigned, {} bad signature); tx {} frames in {} datagrams ({} datagrams failed); {} setpoints rejected, {} commands refused, {} unknown commands answered, {} lockstep timeouts, {} lockstep re-sends",
         summary.sim_s,
@@ -230,5 +234,4 @@ pub(crate) fn sim(a: SimArgs) -> Result<ExitCode> {
         summary.lockstep_timeouts,
         summary.sitl.lockstep_resends
     );
-    Ok(ExitCode::SUCCESS)
 }

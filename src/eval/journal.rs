@@ -53,9 +53,10 @@ impl<W: Write> Journal<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::Avoider;
     use crate::control::DrlCascade;
     use crate::eval::experiment::{read_jsonl, run_resumable};
-    use crate::eval::tables::{Table, TableController, cells};
+    use crate::eval::tables::{Table, cells};
     use crate::vehicle::{Quadrotor, VehicleParams};
 
     /// A writer that fails after `ok` writes.
@@ -83,7 +84,7 @@ mod tests {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let cascade = DrlCascade::shipped(model.clone());
         let base = crate::control::AvoidParams::default();
-        let fp = [TableController::Fieldpilot];
+        let fp = [Avoider::Fieldpilot];
         let e = Experiment { cells: cells(Table::Single, &base, &[], &fp), trials: 2, seed: 4, threads: 1 };
         let j = Journal::new(Vec::new(), &e, &[]).unwrap();
         let records = run_resumable(&model, &cascade, &e, Vec::new(), &|r| j.record(&e, r), &|_, _| {});

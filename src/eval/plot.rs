@@ -261,130 +261,27 @@ pub struct Track {
 /// collisions as red crosses; a 1 m scale bar under the map and the legend on lines of its
 /// own below it.
 pub fn top_view(title: &str, world: &World, tracks: &[Track]) -> String {
-    let mut lo = (f64::INFINITY, f64::INFINITY);
-    let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    let mut grow = |x: f64, y: f64, r: f64| {
-        if x.is_finite() && y.is_finite() {
-            lo = (lo.0.min(x - r), lo.1.min(y - r));
-            hi = (hi.0.max(x + r), hi.1.max(y + r));
-        }
-    };
-    for c in &world.cylinders {
-        grow(c.x_m, c.y_m, c.radius_m);
-    }
-    for sh in world.shapes() {
-        for v in sh.footprint() {
-            grow(v[0], v[1], 0.0);
-        }
-    }
-    for t in tracks {
-        for &(x, y) in &t.points {
-            grow(x, y, 0.3);
-        }
-        grow(t.target.0, t.target.1, 0.3);
-    }
-    if !lo.0.is_finite() {
-        lo = (-1.0, -1.0);
-        hi = (1.0, 1.0);
-    }
-    let size = 640.0;
-    let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-3);
-    let k = size / span;
-    let (mx, my) = (20.0, 40.0);
-    let px = |x: f64| mx + (x - lo.0) * k;
-    let py = |y: f64| my + size - (y - lo.1) * k;
-    // The legend: as many entries a line as fit in the map's width, 7 px a character.
-    let widths: Vec<f64> = tracks.iter().map(|t| 24.0 + 7.0 * t.name.chars().count() as f64).collect();
-    let mut legend = Vec::with_capacity(tracks.len());
-    let (mut x, mut line) = (0.0, 0usize);
-    for w in &widths {
-        if x > 0.0 && x + w > size {
-            (x, line) = (0.0, line + 1);
-        }
-        legend.push((mx + x, my + size + 54.0 + 18.0 * line as f64));
-        x += w;
-    }
-    let height = my + size + 54.0 + 18.0 * (line + 1) as f64;
+    let v = MapView::fitting(world, tracks);
+    let (legend, height) = legend_layout(tracks, &v);
     let mut s = String::new();
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{height}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#,
-        size + 2.0 * mx,
+        v.size + 2.0 * v.mx,
     );
     let _ = writeln!(
         s,
         r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#,
-        mx + size / 2.0,
+        v.mx + v.size / 2.0,
         esc(title)
     );
-    for c in &world.cylinders {
-        let _ = writeln!(
-            s,
-            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#ccc" stroke="#666"/>"##,
-            px(c.x_m),
-            py(c.y_m),
-            c.radius_m * k
-        );
-    }
-    for sh in world.shapes() {
-        let pts: Vec<String> = sh.footprint().iter().map(|v| format!("{:.1},{:.1}", px(v[0]), py(v[1]))).collect();
-        let _ = writeln!(s, r##"<polygon points="{}" fill="#ccc" stroke="#666"/>"##, pts.join(" "));
-    }
+    draw_obstacles(&mut s, world, &v);
     for (i, t) in tracks.iter().enumerate() {
-        let c = COLOURS[i % COLOURS.len()];
-        let pts: Vec<String> = t
-            .points
-            .iter()
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
-            .collect();
-        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.5"/>"#, pts.join(" "));
-        if let Some(&(x, y)) = t.points.iter().find(|(x, y)| x.is_finite() && y.is_finite()) {
-            let _ = writeln!(
-                s,
-                r#"<circle cx="{:.1}" cy="{:.1}" r="6" fill="white" stroke="{c}" stroke-width="2.5"/>"#,
-                px(x),
-                py(y)
-            );
-        }
-        let (tx, ty) = (px(t.target.0), py(t.target.1));
-        let star: Vec<String> = (0..10)
-            .map(|j| {
-                let a = std::f64::consts::PI * (0.5 + f64::from(j) / 5.0);
-                let r = if j % 2 == 0 { 9.0 } else { 4.0 };
-                format!("{:.1},{:.1}", tx + r * a.cos(), ty - r * a.sin())
-            })
-            .collect();
-        let _ = writeln!(s, r#"<polygon points="{}" fill="{c}"/>"#, star.join(" "));
-        if let Some((x, y)) = t.collision {
-            let (cx, cy) = (px(x), py(y));
-            let _ = writeln!(
-                s,
-                r#"<path d="M{:.1},{:.1}L{:.1},{:.1}M{:.1},{:.1}L{:.1},{:.1}" stroke="red" stroke-width="3"/>"#,
-                cx - 7.0,
-                cy - 7.0,
-                cx + 7.0,
-                cy + 7.0,
-                cx - 7.0,
-                cy + 7.0,
-                cx + 7.0,
-                cy - 7.0
-            );
-        }
-        let (lx, ly) = legend[i];
-        let _ = writeln!(
-            s,
-            r#"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{c}" stroke-width="3"/><text x="{:.1}" y="{ly:.1}" fill="{c}">{}</text>"#,
-            ly - 4.0,
-            lx + 16.0,
-            ly - 4.0,
-            lx + 20.0,
-            esc(&t.name)
-        );
+        draw_track(&mut s, t, COLOURS[i % COLOURS.len()], legend[i], &v);
     }
     // A 1 m scale bar, right-aligned under the map (ticks at its ends).
-    let (bx1, by) = (mx + size, my + size + 22.0);
-    let bx0 = bx1 - k;
+    let (bx1, by) = (v.mx + v.size, v.my + v.size + 22.0);
+    let bx0 = bx1 - v.k;
     let _ = writeln!(
         s,
         r#"<path d="M{bx0:.1},{:.1}V{by:.1}H{bx1:.1}V{:.1}" fill="none" stroke="black" stroke-width="2"/><text x="{:.1}" y="{by:.1}" text-anchor="end">1 m</text></svg>"#,
@@ -393,6 +290,141 @@ pub fn top_view(title: &str, world: &World, tracks: &[Track]) -> String {
         bx0 - 6.0,
     );
     s
+}
+
+/// The map's square: world metres to pixels (y up), fitted to the obstacles and tracks.
+struct MapView {
+    lo: (f64, f64),
+    /// Pixels per metre.
+    k: f64,
+    mx: f64,
+    my: f64,
+    size: f64,
+}
+
+impl MapView {
+    fn fitting(world: &World, tracks: &[Track]) -> Self {
+        let mut lo = (f64::INFINITY, f64::INFINITY);
+        let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut grow = |x: f64, y: f64, r: f64| {
+            if x.is_finite() && y.is_finite() {
+                lo = (lo.0.min(x - r), lo.1.min(y - r));
+                hi = (hi.0.max(x + r), hi.1.max(y + r));
+            }
+        };
+        for c in &world.cylinders {
+            grow(c.x_m, c.y_m, c.radius_m);
+        }
+        for sh in world.shapes() {
+            for v in sh.footprint() {
+                grow(v[0], v[1], 0.0);
+            }
+        }
+        for t in tracks {
+            for &(x, y) in &t.points {
+                grow(x, y, 0.3);
+            }
+            grow(t.target.0, t.target.1, 0.3);
+        }
+        if !lo.0.is_finite() {
+            lo = (-1.0, -1.0);
+            hi = (1.0, 1.0);
+        }
+        let size = 640.0;
+        let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-3);
+        Self { lo, k: size / span, mx: 20.0, my: 40.0, size }
+    }
+
+    fn px(&self, x: f64) -> f64 {
+        self.mx + (x - self.lo.0) * self.k
+    }
+
+    fn py(&self, y: f64) -> f64 {
+        self.my + self.size - (y - self.lo.1) * self.k
+    }
+}
+
+/// The legend under the map: as many entries a line as fit in the map's width, 7 px a
+/// character; each entry's position, and the picture's height.
+fn legend_layout(tracks: &[Track], v: &MapView) -> (Vec<(f64, f64)>, f64) {
+    let widths: Vec<f64> = tracks.iter().map(|t| 24.0 + 7.0 * t.name.chars().count() as f64).collect();
+    let mut legend = Vec::with_capacity(tracks.len());
+    let (mut x, mut line) = (0.0, 0usize);
+    for w in &widths {
+        if x > 0.0 && x + w > v.size {
+            (x, line) = (0.0, line + 1);
+        }
+        legend.push((v.mx + x, v.my + v.size + 54.0 + 18.0 * line as f64));
+        x += w;
+    }
+    (legend, v.my + v.size + 54.0 + 18.0 * (line + 1) as f64)
+}
+
+/// Cylinders as circles, boxes and prisms as their footprints.
+fn draw_obstacles(s: &mut String, world: &World, v: &MapView) {
+    for c in &world.cylinders {
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#ccc" stroke="#666"/>"##,
+            v.px(c.x_m),
+            v.py(c.y_m),
+            c.radius_m * v.k
+        );
+    }
+    for sh in world.shapes() {
+        let pts: Vec<String> = sh.footprint().iter().map(|p| format!("{:.1},{:.1}", v.px(p[0]), v.py(p[1]))).collect();
+        let _ = writeln!(s, r##"<polygon points="{}" fill="#ccc" stroke="#666"/>"##, pts.join(" "));
+    }
+}
+
+/// One track: its line, a ring at its start, a star at its target, a red cross where it
+/// collided, and its legend entry at `(lx, ly)`.
+fn draw_track(s: &mut String, t: &Track, c: &str, (lx, ly): (f64, f64), v: &MapView) {
+    let finite = |&&(x, y): &&(f64, f64)| x.is_finite() && y.is_finite();
+    let pts: Vec<String> =
+        t.points.iter().filter(finite).map(|&(x, y)| format!("{:.1},{:.1}", v.px(x), v.py(y))).collect();
+    let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.5"/>"#, pts.join(" "));
+    if let Some(&(x, y)) = t.points.iter().find(finite) {
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{:.1}" cy="{:.1}" r="6" fill="white" stroke="{c}" stroke-width="2.5"/>"#,
+            v.px(x),
+            v.py(y)
+        );
+    }
+    let (tx, ty) = (v.px(t.target.0), v.py(t.target.1));
+    let star: Vec<String> = (0..10)
+        .map(|j| {
+            let a = std::f64::consts::PI * (0.5 + f64::from(j) / 5.0);
+            let r = if j % 2 == 0 { 9.0 } else { 4.0 };
+            format!("{:.1},{:.1}", tx + r * a.cos(), ty - r * a.sin())
+        })
+        .collect();
+    let _ = writeln!(s, r#"<polygon points="{}" fill="{c}"/>"#, star.join(" "));
+    if let Some((x, y)) = t.collision {
+        let (cx, cy) = (v.px(x), v.py(y));
+        let _ = writeln!(
+            s,
+            r#"<path d="M{:.1},{:.1}L{:.1},{:.1}M{:.1},{:.1}L{:.1},{:.1}" stroke="red" stroke-width="3"/>"#,
+            cx - 7.0,
+            cy - 7.0,
+            cx + 7.0,
+            cy + 7.0,
+            cx - 7.0,
+            cy + 7.0,
+            cx + 7.0,
+            cy - 7.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{c}" stroke-width="3"/><text x="{:.1}" y="{ly:.1}" fill="{c}">{}</text>"#,
+        ly - 4.0,
+        lx + 16.0,
+        ly - 4.0,
+        lx + 20.0,
+        esc(&t.name)
+    );
 }
 
 fn fmt(v: f64) -> String {

@@ -11,6 +11,7 @@ use super::experiment::{
 };
 use crate::control::AvoidParams;
 use crate::control::apf::{ApfParams, ApfVariant, TargetVelocityMethod};
+use crate::control::choice::{Avoider, variant_number};
 use crate::estimate::{EstimateParams, EstimatePreset};
 use crate::eval::astar::PlannerParams;
 use crate::sim::Realism;
@@ -110,48 +111,6 @@ impl Table {
     }
 }
 
-/// The paper's controller number of a variant.
-pub fn variant_number(v: ApfVariant) -> usize {
-    match v {
-        ApfVariant::Full => 1,
-        ApfVariant::NoRadialCancellation => 2,
-        ApfVariant::NoVelocity => 3,
-    }
-}
-
-/// A controller of the tables: one of the paper's three, or fieldpilot's method.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum TableController {
-    /// The paper's controller 1, 2 or 3.
-    Paper(ApfVariant),
-    /// fieldpilot's method (controller 1 with [`crate::control::shaping`]'s shaping): the
-    /// base's settings of it, or its defaults.
-    Fieldpilot,
-}
-
-impl TableController {
-    /// `1`, `2`, `3` or `fieldpilot`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "fieldpilot" | "fp" => Some(Self::Fieldpilot),
-            k => k.parse::<usize>().ok().and_then(variant_of).map(Self::Paper),
-        }
-    }
-
-    /// Its avoidance's parameters on top of `base` (λ, d, d_c, v̄, ṽ and the switches; the
-    /// shaping only for fieldpilot's method).
-    pub fn params(self, base: &AvoidParams) -> AvoidParams {
-        match self {
-            Self::Paper(v) => AvoidParams::paper(ApfParams { variant: v, ..base.apf }),
-            Self::Fieldpilot => AvoidParams {
-                apf: ApfParams { variant: ApfVariant::Full, ..base.apf },
-                shaping: Some(base.shaping.unwrap_or_default()),
-                plan: base.plan,
-            },
-        }
-    }
-}
-
 /// The name of a cell's controller in the tables, and the paper's controller its row is
 /// compared with (fieldpilot's method: controller 1, which it builds on).
 fn controller_of(a: &AvoidParams) -> (String, usize) {
@@ -159,16 +118,6 @@ fn controller_of(a: &AvoidParams) -> (String, usize) {
         Some(_) if a.plan.is_some() => ("fieldpilot+plan".into(), 1),
         Some(_) => ("fieldpilot".into(), 1),
         None => (variant_number(a.apf.variant).to_string(), variant_number(a.apf.variant)),
-    }
-}
-
-/// Variant of the paper's controller number.
-pub fn variant_of(k: usize) -> Option<ApfVariant> {
-    match k {
-        1 => Some(ApfVariant::Full),
-        2 => Some(ApfVariant::NoRadialCancellation),
-        3 => Some(ApfVariant::NoVelocity),
-        _ => None,
     }
 }
 
@@ -187,147 +136,138 @@ fn apf_cell(label: String, scenario: Scenario, a: AvoidParams) -> Cell {
 
 /// The cells of a table. `base` carries λ, d, d_c, v̄, ṽ and options; `envs` and
 /// `variants` restrict the crossing table (empty = the paper's).
-pub fn cells(table: Table, base: &AvoidParams, envs: &[(f64, usize)], controllers: &[TableController]) -> Vec<Cell> {
+pub fn cells(table: Table, base: &AvoidParams, envs: &[(f64, usize)], controllers: &[Avoider]) -> Vec<Cell> {
     let envs = if envs.is_empty() { PAPER_ENVIRONMENTS.to_vec() } else { envs.to_vec() };
-    let variants: Vec<TableController> = if controllers.is_empty() {
-        VARIANTS.iter().map(|&v| TableController::Paper(v)).collect()
+    let variants: Vec<Avoider> = if controllers.is_empty() {
+        VARIANTS.iter().map(|&v| Avoider::Paper(v)).collect()
     } else {
         controllers.to_vec()
     };
-    let with = |v: ApfVariant| AvoidParams::paper(ApfParams { variant: v, ..base.apf });
-    // Cell labels (in the CSV and JSON lines): `c1`…`c3` for the paper's, `fieldpilot`.
-    let label = |c: TableController| match c {
-        TableController::Paper(v) => format!("c{}", variant_number(v)),
-        TableController::Fieldpilot => "fieldpilot".to_string(),
-    };
     match table {
-        Table::Crossing => envs
-            .iter()
-            .flat_map(|&(d_min_m, n)| {
-                variants.iter().map(move |&c| {
-                    apf_cell(
-                        format!("({d_min_m}, {n}) {}", label(c)),
-                        Scenario::Crossing { d_min_m, n },
-                        c.params(base),
-                    )
-                })
-            })
-            .collect(),
+        Table::Crossing => crossing_cells(base, &envs, &variants),
         Table::Trap => {
-            variants.iter().map(|&c| apf_cell(format!("trap {}", label(c)), Scenario::Trap, c.params(base))).collect()
+            variants.iter().map(|&c| apf_cell(format!("trap {}", c.label()), Scenario::Trap, c.params(base))).collect()
         }
-        Table::ClipSweep => PAPER_TABLE5
-            .iter()
-            .map(|&(clip_m, _, _)| Cell {
-                max_steps: if clip_m <= 0.4 { 5000 } else { 3000 },
-                ..apf_cell(
-                    format!("d_c {clip_m}"),
-                    Scenario::Crossing { d_min_m: 0.7, n: 12 },
-                    AvoidParams::paper(ApfParams { clip_m, ..with(ApfVariant::Full).apf }),
-                )
-            })
-            .collect(),
-        Table::Single => vec![
-            apf_cell("APF + TD3".into(), Scenario::Single, with(ApfVariant::Full)),
-            apf_cell("fieldpilot".into(), Scenario::Single, TableController::Fieldpilot.params(base)),
-            Cell {
-                label: "A* + SE(3)".into(),
-                scenario: Scenario::Single,
-                method: Method::AstarSe3(PlannerParams::default()),
-                sensor: SensorChoice::Ideal,
-                max_steps: 3000,
-                realism: Realism::OFF,
-            },
-            apf_cell("Controller 3".into(), Scenario::Single, with(ApfVariant::NoVelocity)),
-        ],
-        Table::Beyond => {
-            let scenarios = envs
-                .iter()
-                .map(|&(d_min_m, n)| Scenario::Crossing { d_min_m, n })
-                .chain([Scenario::Trap, Scenario::Single]);
-            let sensors = [
-                SensorChoice::Ideal,
-                SensorChoice::Scan { noise_std_m: 0.0 },
-                SensorChoice::Scan { noise_std_m: 0.02 },
-            ];
-            let mut out = Vec::new();
-            for scenario in scenarios {
-                for sensor in sensors {
-                    for c in [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot] {
-                        out.push(Cell {
-                            sensor,
-                            ..apf_cell(
-                                format!("{} {} {}", scenario.label(), sensor_label(&sensor), label(c)),
-                                scenario.clone(),
-                                c.params(base),
-                            )
-                        });
-                    }
-                }
-            }
-            out
-        }
-        Table::World => {
-            // Always the pair: the table shows them side by side.
-            let pair = [TableController::Paper(ApfVariant::Full), TableController::Fieldpilot];
-            let mut out = Vec::new();
-            for f in Family::defaults() {
-                for (cond, realism) in world_conditions() {
-                    for &c in &pair {
-                        out.push(Cell {
-                            realism,
-                            ..apf_cell(
-                                format!("{} {cond} {}", f.label(), label(c)),
-                                Scenario::Family(f),
-                                c.params(base),
-                            )
-                        });
-                    }
-                }
-            }
-            out
-        }
+        Table::ClipSweep => clip_sweep_cells(base),
+        Table::Single => single_cells(base),
+        Table::Beyond => beyond_cells(base, &envs),
+        Table::World => world_cells(base),
         // Made by `files_cells`, which has the files.
         Table::Files => Vec::new(),
-        Table::Extras => {
-            let full = with(ApfVariant::Full);
-            let mut out = Vec::new();
-            for scenario in [Scenario::Crossing { d_min_m: 0.7, n: 12 }, Scenario::Trap, Scenario::Single] {
-                let l = scenario.label();
-                out.push(apf_cell(format!("{l} paper (c1)"), scenario.clone(), full));
-                out.push(apf_cell(
-                    format!("{l} + GNRON damping"),
-                    scenario.clone(),
-                    AvoidParams::paper(ApfParams { gnron_radius_m: 1.0, ..full.apf }),
-                ));
-                out.push(apf_cell(
-                    format!("{l} + Hessian v_tar"),
-                    scenario.clone(),
-                    AvoidParams::paper(ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full.apf }),
-                ));
-                let vortex = AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..full.apf });
-                out.push(apf_cell(format!("{l} + vortex"), scenario.clone(), vortex));
-                let hessian =
-                    AvoidParams::paper(ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full.apf });
-                out.push(apf_cell(
-                    format!("{l} + vortex + Hessian"),
-                    scenario.clone(),
-                    AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..hessian.apf }),
-                ));
-                let scan = |noise_std_m: f64| SensorChoice::Scan { noise_std_m };
-                out.push(Cell { sensor: scan(0.0), ..apf_cell(format!("{l} scan 72×5°"), scenario.clone(), full) });
+        Table::Extras => extras_cells(base),
+    }
+}
+
+/// A paper variant of the APF with `base`'s gains.
+fn paper_variant(base: &AvoidParams, v: ApfVariant) -> AvoidParams {
+    AvoidParams::paper(ApfParams { variant: v, ..base.apf })
+}
+
+/// Table 2: every environment × controller.
+fn crossing_cells(base: &AvoidParams, envs: &[(f64, usize)], variants: &[Avoider]) -> Vec<Cell> {
+    envs.iter()
+        .flat_map(|&(d_min_m, n)| {
+            variants.iter().map(move |&c| {
+                apf_cell(format!("({d_min_m}, {n}) {}", c.label()), Scenario::Crossing { d_min_m, n }, c.params(base))
+            })
+        })
+        .collect()
+}
+
+/// Table 5: the clip distance d_c swept in the (0.7, 12) environment.
+fn clip_sweep_cells(base: &AvoidParams) -> Vec<Cell> {
+    PAPER_TABLE5
+        .iter()
+        .map(|&(clip_m, _, _)| Cell {
+            max_steps: if clip_m <= 0.4 { 5000 } else { 3000 },
+            ..apf_cell(
+                format!("d_c {clip_m}"),
+                Scenario::Crossing { d_min_m: 0.7, n: 12 },
+                AvoidParams::paper(ApfParams { clip_m, ..paper_variant(base, ApfVariant::Full).apf }),
+            )
+        })
+        .collect()
+}
+
+/// Table 6: the single-agent world with APF + TD3, fieldpilot, A* + SE(3) and controller 3.
+fn single_cells(base: &AvoidParams) -> Vec<Cell> {
+    vec![
+        apf_cell("APF + TD3".into(), Scenario::Single, paper_variant(base, ApfVariant::Full)),
+        apf_cell("fieldpilot".into(), Scenario::Single, Avoider::Fieldpilot.params(base)),
+        Cell {
+            label: "A* + SE(3)".into(),
+            scenario: Scenario::Single,
+            method: Method::AstarSe3(PlannerParams::default()),
+            sensor: SensorChoice::Ideal,
+            max_steps: 3000,
+            realism: Realism::OFF,
+        },
+        apf_cell("Controller 3".into(), Scenario::Single, paper_variant(base, ApfVariant::NoVelocity)),
+    ]
+}
+
+/// `beyond`: controller 1 beside fieldpilot's method in every scenario, with each sensor.
+fn beyond_cells(base: &AvoidParams, envs: &[(f64, usize)]) -> Vec<Cell> {
+    let scenarios =
+        envs.iter().map(|&(d_min_m, n)| Scenario::Crossing { d_min_m, n }).chain([Scenario::Trap, Scenario::Single]);
+    let sensors =
+        [SensorChoice::Ideal, SensorChoice::Scan { noise_std_m: 0.0 }, SensorChoice::Scan { noise_std_m: 0.02 }];
+    let mut out = Vec::new();
+    for scenario in scenarios {
+        for sensor in sensors {
+            for c in [Avoider::Paper(ApfVariant::Full), Avoider::Fieldpilot] {
                 out.push(Cell {
-                    sensor: scan(0.0),
-                    ..apf_cell(format!("{l} scan + Hessian"), scenario.clone(), hessian)
-                });
-                out.push(Cell {
-                    sensor: scan(0.02),
-                    ..apf_cell(format!("{l} scan 2 cm noise + Hessian"), scenario, hessian)
+                    sensor,
+                    ..apf_cell(
+                        format!("{} {} {}", scenario.label(), sensor_label(&sensor), c.label()),
+                        scenario.clone(),
+                        c.params(base),
+                    )
                 });
             }
-            out
         }
     }
+    out
+}
+
+/// `world`: controller 1 beside fieldpilot's method in every family and condition (always the
+/// pair: the table shows them side by side).
+fn world_cells(base: &AvoidParams) -> Vec<Cell> {
+    let pair = [Avoider::Paper(ApfVariant::Full), Avoider::Fieldpilot];
+    let mut out = Vec::new();
+    for f in Family::defaults() {
+        for (cond, realism) in world_conditions() {
+            for &c in &pair {
+                out.push(Cell {
+                    realism,
+                    ..apf_cell(format!("{} {cond} {}", f.label(), c.label()), Scenario::Family(f), c.params(base))
+                });
+            }
+        }
+    }
+    out
+}
+
+/// `extras`: the switches beyond the paper (GNRON damping, the Hessian target velocity, the
+/// vortex field, the scan) one at a time on controller 1.
+fn extras_cells(base: &AvoidParams) -> Vec<Cell> {
+    let full = paper_variant(base, ApfVariant::Full);
+    let hessian = AvoidParams::paper(ApfParams { target_velocity: TargetVelocityMethod::Hessian, ..full.apf });
+    let scan = |noise_std_m: f64| SensorChoice::Scan { noise_std_m };
+    let mut out = Vec::new();
+    for scenario in [Scenario::Crossing { d_min_m: 0.7, n: 12 }, Scenario::Trap, Scenario::Single] {
+        let l = scenario.label();
+        let cell = |name: &str, p: AvoidParams| apf_cell(format!("{l} {name}"), scenario.clone(), p);
+        out.push(cell("paper (c1)", full));
+        out.push(cell("+ GNRON damping", AvoidParams::paper(ApfParams { gnron_radius_m: 1.0, ..full.apf })));
+        out.push(cell("+ Hessian v_tar", hessian));
+        out.push(cell("+ vortex", AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..full.apf })));
+        out.push(cell("+ vortex + Hessian", AvoidParams::paper(ApfParams { vortex_gain: 1.0, ..hessian.apf })));
+        out.push(Cell { sensor: scan(0.0), ..cell("scan 72×5°", full) });
+        out.push(Cell { sensor: scan(0.0), ..cell("scan + Hessian", hessian) });
+        out.push(Cell { sensor: scan(0.02), ..cell("scan 2 cm noise + Hessian", hessian) });
+    }
+    out
 }
 
 /// The conditions of the `world` table: every estimate preset, in still air and in 2 m/s of
@@ -362,22 +302,17 @@ pub fn world_grid(scr: &[f64]) -> Option<(Vec<String>, Vec<String>, Vec<(String,
 
 /// The cells of the `files` table: each controller (default: the paper's controller 1 and
 /// fieldpilot's method) on the world files `files`, in `realism`.
-pub fn files_cells(
-    files: &WorldFiles,
-    base: &AvoidParams,
-    controllers: &[TableController],
-    realism: Realism,
-) -> Vec<Cell> {
+pub fn files_cells(files: &WorldFiles, base: &AvoidParams, controllers: &[Avoider], realism: Realism) -> Vec<Cell> {
     let pair = if controllers.is_empty() {
-        vec![TableController::Paper(ApfVariant::Full), TableController::Fieldpilot]
+        vec![Avoider::Paper(ApfVariant::Full), Avoider::Fieldpilot]
     } else {
         controllers.to_vec()
     };
     pair.iter()
         .map(|&c| {
             let name = match c {
-                TableController::Paper(v) => format!("c{}", variant_number(v)),
-                TableController::Fieldpilot => "fieldpilot".into(),
+                Avoider::Paper(v) => format!("c{}", variant_number(v)),
+                Avoider::Fieldpilot => "fieldpilot".into(),
             };
             Cell {
                 realism,
@@ -756,7 +691,7 @@ mod tests {
                 table,
                 &base,
                 &[(0.9, 9)],
-                &[TableController::Paper(ApfVariant::Full), TableController::Paper(ApfVariant::NoVelocity)],
+                &[Avoider::Paper(ApfVariant::Full), Avoider::Paper(ApfVariant::NoVelocity)],
             );
             assert_eq!(c.len(), expect_cells, "{table:?}");
             if table != Table::Crossing {

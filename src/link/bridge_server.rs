@@ -256,126 +256,199 @@ pub async fn run_bridge(
     stop: Arc<AtomicBool>,
     on_event: impl FnMut(ShellEvent<'_>),
 ) -> std::io::Result<BridgeSummary> {
+    use tracing::Instrument as _;
     let mut bridge = bridge;
-    let ids = (link.system_id, link.component_id);
     let tlog = Tlog::open(link.tlog.as_deref())?;
     let changed = ChangedParams::open(link.state_file.clone(), &mut bridge);
+    // One span per link session: every event of the shell and the bridge under it names the
+    // vehicle and the link.
+    let span = tracing::info_span!("link", system = bridge.target_system(), endpoint = ?link.endpoint);
+    let session = Session::new(bridge, (link.system_id, link.component_id), tlog, changed, on_event);
     match link.endpoint {
-        Endpoint::Stream(url) => run_bridge_stream(bridge, &url, ids, tlog, changed, stop, on_event).await,
-        Endpoint::In(a) => run_bridge_udp(bridge, a, None, ids, tlog, changed, stop, on_event).await,
+        Endpoint::Stream(url) => run_bridge_stream(session, &url, stop).instrument(span).await,
+        Endpoint::In(a) => run_bridge_udp(session, a, None, stop).instrument(span).await,
         Endpoint::Out(a) => {
             let bind = SocketAddr::new(if a.ip().is_loopback() { a.ip() } else { [0, 0, 0, 0].into() }, 0);
-            run_bridge_udp(bridge, bind, Some(a), ids, tlog, changed, stop, on_event).await
+            run_bridge_udp(session, bind, Some(a), stop).instrument(span).await
+        }
+    }
+}
+
+/// What a link session keeps whatever the transport: the bridge and its clock, what goes out
+/// (sender ids, sequence, the texts held while the link is down, the tlog), the changed
+/// parameters' file, and the report.
+struct Session<E> {
+    bridge: Bridge,
+    start: Instant,
+    ids: (u8, u8),
+    seq: u8,
+    held: Held,
+    tlog: Tlog,
+    changed: ChangedParams,
+    out: Vec<Msg>,
+    summary: BridgeSummary,
+    on_event: E,
+}
+
+impl<E: FnMut(ShellEvent<'_>)> Session<E> {
+    fn new(bridge: Bridge, ids: (u8, u8), tlog: Tlog, changed: ChangedParams, on_event: E) -> Self {
+        Self {
+            bridge,
+            start: Instant::now(),
+            ids,
+            seq: 0,
+            held: Held::default(),
+            tlog,
+            changed,
+            out: Vec::new(),
+            summary: BridgeSummary::default(),
+            on_event,
+        }
+    }
+
+    /// The bridge's time (s since the session started).
+    fn now_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// The periodic tick, and what the bridge has to say to its operator.
+    fn tick(&mut self) {
+        let now = self.now_s();
+        self.bridge.tick(now, &mut self.out);
+        for note in self.bridge.take_notes() {
+            (self.on_event)(ShellEvent::Note(&note));
+        }
+    }
+
+    /// A received message, at `t_s`.
+    fn handle(&mut self, h: MavHeader, msg: &Msg, t_s: f64) {
+        self.tlog.record_msg(h, msg);
+        self.bridge.handle(msg, h.system_id as u8, h.component_id, t_s, &mut self.out);
+    }
+
+    /// The header of the next message sent.
+    fn next_header(&mut self) -> MavHeader {
+        let h = MavHeader { system_id: u32::from(self.ids.0), component_id: self.ids.1, sequence: self.seq };
+        self.seq = self.seq.wrapping_add(1);
+        h
+    }
+
+    /// What is to go out, when nothing can be sent: the texts are held.
+    fn hold_back(&mut self) {
+        self.held.keep(&mut self.out);
+    }
+
+    /// What is to go out, the held texts first.
+    fn take_out(&mut self) -> Vec<Msg> {
+        self.held.release_into(&mut self.out);
+        std::mem::take(&mut self.out)
+    }
+
+    /// The session's end: the changed parameters recorded, the tlog flushed, the report.
+    fn finish(mut self) -> BridgeSummary {
+        self.changed.update(&self.bridge);
+        self.tlog.flush();
+        self.summary.bridge = self.bridge.stats();
+        self.summary.state = Some(self.bridge.state());
+        self.summary
+    }
+}
+
+/// The UDP side of a session: the socket and where the autopilot is.
+struct Udp {
+    sock: UdpSocket,
+    /// udpout's address, or where the autopilot was heard (udpin).
+    peer: Option<SocketAddr>,
+    /// udpout: the peer never changes.
+    fixed: bool,
+    buf: Vec<u8>,
+    frames: Vec<Frame>,
+}
+
+impl Udp {
+    /// Sends what the session has to send (held while no peer is known).
+    fn send<E: FnMut(ShellEvent<'_>)>(&self, s: &mut Session<E>) {
+        let Some(peer) = self.peer else {
+            s.hold_back();
+            return;
+        };
+        for msg in s.take_out() {
+            let bytes = frame::encode_v2(s.next_header(), &msg);
+            if self.sock.try_send_to(&bytes, peer).is_ok() {
+                s.summary.tx += 1;
+                s.tlog.record(&bytes);
+            }
+        }
+    }
+
+    /// The `n` bytes received from `from` (None: do not learn the peer from them), decoded and
+    /// handed to the bridge.
+    fn receive<E: FnMut(ShellEvent<'_>)>(&mut self, n: usize, from: Option<SocketAddr>, s: &mut Session<E>) {
+        self.frames.clear();
+        s.summary.rx.add(&frame::decode(&self.buf[..n], &mut self.frames));
+        // udpin answers where the autopilot is heard (its system, component 1), not whoever
+        // wrote last: a proximity sensor on the companion sends to the same port.
+        let autopilot = u32::from(s.bridge.target_system());
+        if let Some(from) = from
+            && !self.fixed
+            && (self.peer.is_none()
+                || self.frames.iter().any(|f| f.header.system_id == autopilot && f.header.component_id == 1))
+        {
+            self.peer = Some(from);
+        }
+        let t = s.now_s();
+        for f in &self.frames {
+            s.handle(f.header, &f.msg, t);
         }
     }
 }
 
 /// Over UDP: bound at `bind`, sending to `out_to` (udpout) or to whoever wrote last (udpin).
-#[allow(clippy::too_many_arguments)]
-async fn run_bridge_udp(
-    mut bridge: Bridge,
+async fn run_bridge_udp<E: FnMut(ShellEvent<'_>)>(
+    mut s: Session<E>,
     bind: SocketAddr,
     out_to: Option<SocketAddr>,
-    (system_id, component_id): (u8, u8),
-    mut tlog: Tlog,
-    mut changed: ChangedParams,
     stop: Arc<AtomicBool>,
-    mut on_event: impl FnMut(ShellEvent<'_>),
 ) -> std::io::Result<BridgeSummary> {
-    let mut peer = out_to;
     let sock = UdpSocket::bind(bind).await?;
     // The reactor learns a new socket's write readiness only when polled: until then
     // `try_send_to` says WouldBlock, and the first tick's heartbeat and requests were
     // dropped, so an autopilot on udpout heard the bridge only at its next heartbeat, 1 s on.
     sock.writable().await?;
-    on_event(ShellEvent::Link(&format!("local {}", sock.local_addr()?)));
-    let start = Instant::now();
-    let mut summary = BridgeSummary::default();
-    let mut buf = vec![0u8; 65536];
-    let mut frames: Vec<Frame> = Vec::new();
-    let mut out: Vec<Msg> = Vec::new();
-    let mut held = Held::default();
-    let mut seq: u8 = 0;
+    (s.on_event)(ShellEvent::Link(&format!("local {}", sock.local_addr()?)));
+    let mut udp = Udp { sock, peer: out_to, fixed: out_to.is_some(), buf: vec![0u8; 65536], frames: Vec::new() };
     let mut next_tick = Instant::now();
-    let send = |sock: &UdpSocket,
-                peer: Option<SocketAddr>,
-                out: &mut Vec<Msg>,
-                held: &mut Held,
-                tlog: &mut Tlog,
-                seq: &mut u8,
-                tx: &mut u64| {
-        let Some(peer) = peer else {
-            held.keep(out);
-            return;
-        };
-        held.release_into(out);
-        for msg in out.drain(..) {
-            let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: *seq };
-            *seq = seq.wrapping_add(1);
-            let bytes = frame::encode_v2(h, &msg);
-            if sock.try_send_to(&bytes, peer).is_ok() {
-                *tx += 1;
-                tlog.record(&bytes);
-            }
-        }
-    };
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         if now >= next_tick {
-            bridge.tick(start.elapsed().as_secs_f64(), &mut out);
-            for note in bridge.take_notes() {
-                on_event(ShellEvent::Note(&note));
-            }
-            send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
-            changed.update(&bridge);
+            s.tick();
+            udp.send(&mut s);
+            s.changed.update(&s.bridge);
             next_tick = now + TICK;
         }
-        let r = tokio::time::timeout_at(next_tick.into(), sock.recv_from(&mut buf)).await;
+        let r = tokio::time::timeout_at(next_tick.into(), udp.sock.recv_from(&mut udp.buf)).await;
         let Ok(Ok((n, from))) = r else { continue };
-        frames.clear();
-        summary.rx.add(&frame::decode(&buf[..n], &mut frames));
-        // udpin answers where the autopilot is heard (its system, component 1), not whoever
-        // wrote last: a proximity sensor on the companion sends to the same port.
-        let autopilot = bridge.target_system();
-        if out_to.is_none()
-            && (peer.is_none()
-                || frames.iter().any(|f| f.header.system_id == u32::from(autopilot) && f.header.component_id == 1))
-        {
-            peer = Some(from);
-        }
-        let t = start.elapsed().as_secs_f64();
-        for f in &frames {
-            tlog.record_msg(f.header, &f.msg);
-            bridge.handle(&f.msg, f.header.system_id as u8, f.header.component_id, t, &mut out);
-        }
-        send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
+        udp.receive(n, Some(from), &mut s);
+        udp.send(&mut s);
     }
     // The clean stop, a handshake (issue #31): the profile's stop mode repeated until the
     // autopilot acknowledges it and shows it, the parameters set back, all bounded.
-    out.clear();
-    bridge.begin_stop(start.elapsed().as_secs_f64(), &mut out);
+    s.out.clear();
+    let now = s.now_s();
+    s.bridge.begin_stop(now, &mut s.out);
     loop {
-        send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
-        if let Some(r) = bridge.stop_step(start.elapsed().as_secs_f64(), &mut out) {
-            send(&sock, peer, &mut out, &mut held, &mut tlog, &mut seq, &mut summary.tx);
-            summary.stop = Some(r);
+        udp.send(&mut s);
+        let now = s.now_s();
+        if let Some(r) = s.bridge.stop_step(now, &mut s.out) {
+            udp.send(&mut s);
+            s.summary.stop = Some(r);
             break;
         }
-        if let Ok(Ok((n, _))) = tokio::time::timeout(STOP_SLICE, sock.recv_from(&mut buf)).await {
-            frames.clear();
-            summary.rx.add(&frame::decode(&buf[..n], &mut frames));
-            let t = start.elapsed().as_secs_f64();
-            for f in &frames {
-                tlog.record_msg(f.header, &f.msg);
-                bridge.handle(&f.msg, f.header.system_id as u8, f.header.component_id, t, &mut out);
-            }
+        if let Ok(Ok((n, _))) = tokio::time::timeout(STOP_SLICE, udp.sock.recv_from(&mut udp.buf)).await {
+            udp.receive(n, None, &mut s);
         }
     }
-    changed.update(&bridge);
-    tlog.flush();
-    summary.bridge = bridge.stats();
-    summary.state = Some(bridge.state());
-    Ok(summary)
+    Ok(s.finish())
 }
 
 /// One opened stream: the connection and the reader task that owns its receiving side (so a
@@ -419,158 +492,152 @@ async fn open_stream(url: &str) -> std::io::Result<Stream> {
     Ok(Stream { conn, rx, reader })
 }
 
-/// [`run_bridge`] over a rust-mavlink connection (TCP or serial), reopened when it closes.
-async fn run_bridge_stream(
-    mut bridge: Bridge,
-    url: &str,
-    (system_id, component_id): (u8, u8),
-    mut tlog: Tlog,
-    mut changed: ChangedParams,
-    stop: Arc<AtomicBool>,
-    mut on_event: impl FnMut(ShellEvent<'_>),
-) -> std::io::Result<BridgeSummary> {
-    let start = Instant::now();
-    let mut summary = BridgeSummary::default();
-    let mut out: Vec<Msg> = Vec::new();
-    let mut held = Held::default();
-    let mut seq: u8 = 0;
-    let mut next_tick = Instant::now();
-    let mut stream: Option<Stream> = None;
-    let mut reopen_at = Instant::now();
-    let mut backoff = REOPEN_FIRST;
-    let mut failures = 0u32;
-    while !stop.load(Ordering::Relaxed) {
-        if stream.is_none() && Instant::now() >= reopen_at {
-            match open_stream(url).await {
-                Ok(s) => {
-                    if failures > 0 || summary.reconnects > 0 {
-                        tracing::info!(target: "fieldpilot::link", "{url}: link open again");
-                    }
-                    on_event(ShellEvent::Link(if summary.reconnects == 0 { "connected" } else { "connected again" }));
-                    stream = Some(s);
-                    failures = 0;
-                    backoff = REOPEN_FIRST;
+/// The stream side of a session: the connection (when open) and its reopening with back-off.
+struct StreamLink<'a> {
+    url: &'a str,
+    stream: Option<Stream>,
+    reopen_at: Instant,
+    backoff: Duration,
+    failures: u32,
+}
+
+impl StreamLink<'_> {
+    /// Opens the stream when it is closed and its time has come. A serial device that is not
+    /// there at start is a mistake in the command line, said at once; a TCP autopilot may
+    /// still be starting (a SITL), and a link that worked once is reopened whatever the error.
+    async fn open_when_due<E: FnMut(ShellEvent<'_>)>(&mut self, s: &mut Session<E>) -> std::io::Result<()> {
+        if self.stream.is_some() || Instant::now() < self.reopen_at {
+            return Ok(());
+        }
+        let url = self.url;
+        match open_stream(url).await {
+            Ok(st) => {
+                if self.failures > 0 || s.summary.reconnects > 0 {
+                    tracing::info!(target: "fieldpilot::link", "{url}: link open again");
                 }
-                // A serial device that is not there at start is a mistake in the command
-                // line, said at once; a TCP autopilot may still be starting (a SITL), and a
-                // link that worked once is reopened whatever the error.
-                Err(e) if url.starts_with("serial:") && summary.reconnects == 0 && failures == 0 => return Err(e),
-                Err(e) => {
-                    failures += 1;
-                    tracing::warn!(target: "fieldpilot::link", "{url}: cannot open ({e}); trying again in {:.1} s", backoff.as_secs_f64());
-                    reopen_at = Instant::now() + backoff;
-                    backoff = (backoff * 2).min(REOPEN_MAX);
-                }
+                (s.on_event)(ShellEvent::Link(if s.summary.reconnects == 0 { "connected" } else { "connected again" }));
+                self.stream = Some(st);
+                self.failures = 0;
+                self.backoff = REOPEN_FIRST;
+            }
+            Err(e) if url.starts_with("serial:") && s.summary.reconnects == 0 && self.failures == 0 => return Err(e),
+            Err(e) => {
+                self.failures += 1;
+                tracing::warn!(target: "fieldpilot::link", "{url}: cannot open ({e}); trying again in {:.1} s", self.backoff.as_secs_f64());
+                self.reopen_at = Instant::now() + self.backoff;
+                self.backoff = (self.backoff * 2).min(REOPEN_MAX);
             }
         }
-        if Instant::now() >= next_tick {
-            bridge.tick(start.elapsed().as_secs_f64(), &mut out);
-            for note in bridge.take_notes() {
-                on_event(ShellEvent::Note(&note));
+        Ok(())
+    }
+
+    /// The stream closed: never spin on it (issue #14), reopen it after a wait.
+    async fn closed<E>(&mut self, s: &mut Session<E>) {
+        if let Some(st) = self.stream.take() {
+            s.summary.rx.parse_errors += st.reader.await.unwrap_or(0);
+        }
+        s.summary.reconnects += 1;
+        tracing::warn!(target: "fieldpilot::link", "{}: link closed; reopening in {:.1} s", self.url, self.backoff.as_secs_f64());
+        self.reopen_at = Instant::now() + self.backoff;
+    }
+
+    /// Sends what the session has to send (held while the stream is closed).
+    async fn send<E: FnMut(ShellEvent<'_>)>(&self, s: &mut Session<E>) {
+        use mavlink::AsyncMavConnection as _;
+        let Some(st) = &self.stream else {
+            s.hold_back();
+            return;
+        };
+        for msg in s.take_out() {
+            let h = s.next_header();
+            if st.conn.send(&h, &msg).await.is_ok() {
+                s.summary.tx += 1;
+                s.tlog.record_msg(h, &msg);
             }
-            changed.update(&bridge);
+        }
+    }
+
+    /// The reader's count of rejected frames, once it is stopped.
+    async fn close(self) -> u64 {
+        match self.stream {
+            Some(st) => {
+                st.reader.abort();
+                st.reader.await.unwrap_or(0)
+            }
+            None => 0,
+        }
+    }
+}
+
+/// What came on a stream by `until`: a message, `Some(None)` when it closed, `None` for
+/// nothing.
+async fn listen(stream: &mut Stream, until: Instant) -> Option<Option<(MavHeader, Msg)>> {
+    tokio::time::timeout_at(until.into(), stream.rx.recv()).await.ok()
+}
+
+/// [`run_bridge`] over a rust-mavlink connection (TCP or serial), reopened when it closes.
+async fn run_bridge_stream<E: FnMut(ShellEvent<'_>)>(
+    mut s: Session<E>,
+    url: &str,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<BridgeSummary> {
+    let mut link = StreamLink { url, stream: None, reopen_at: Instant::now(), backoff: REOPEN_FIRST, failures: 0 };
+    let mut next_tick = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        link.open_when_due(&mut s).await?;
+        if Instant::now() >= next_tick {
+            s.tick();
+            s.changed.update(&s.bridge);
             next_tick = Instant::now() + TICK;
-        } else if let Some(s) = stream.as_mut() {
-            match tokio::time::timeout_at(next_tick.into(), s.rx.recv()).await {
-                Ok(Some((h, msg))) => {
-                    summary.rx.frames += 1;
-                    tlog.record_msg(h, &msg);
-                    bridge.handle(&msg, h.system_id as u8, h.component_id, start.elapsed().as_secs_f64(), &mut out);
+        } else if let Some(st) = link.stream.as_mut() {
+            match listen(st, next_tick).await {
+                Some(Some((h, msg))) => {
+                    s.summary.rx.frames += 1;
+                    let now = s.now_s();
+                    s.handle(h, &msg, now);
                 }
-                Ok(None) => {
-                    // The stream closed: never spin on it (issue #14), reopen it after a wait.
-                    if let Some(s) = stream.take() {
-                        summary.rx.parse_errors += s.reader.await.unwrap_or(0);
-                    }
-                    summary.reconnects += 1;
-                    tracing::warn!(target: "fieldpilot::link", "{url}: link closed; reopening in {:.1} s", backoff.as_secs_f64());
-                    reopen_at = Instant::now() + backoff;
-                }
-                Err(_) => {}
+                Some(None) => link.closed(&mut s).await,
+                None => {}
             }
         } else {
-            tokio::time::sleep_until(next_tick.min(reopen_at).max(Instant::now()).into()).await;
+            tokio::time::sleep_until(next_tick.min(link.reopen_at).max(Instant::now()).into()).await;
         }
-        send_stream(
-            stream.as_ref(),
-            &mut out,
-            &mut held,
-            &mut tlog,
-            (system_id, component_id),
-            &mut seq,
-            &mut summary.tx,
-        )
-        .await;
+        link.send(&mut s).await;
     }
     // The clean stop, a handshake (issue #31): over TCP ArduCopter read a stop sent just
     // before the socket closed only when the next client connected.
-    bridge.begin_stop(start.elapsed().as_secs_f64(), &mut out);
+    let now = s.now_s();
+    s.bridge.begin_stop(now, &mut s.out);
     loop {
-        let ids = (system_id, component_id);
-        send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, ids, &mut seq, &mut summary.tx).await;
-        if let Some(r) = bridge.stop_step(start.elapsed().as_secs_f64(), &mut out) {
-            send_stream(stream.as_ref(), &mut out, &mut held, &mut tlog, ids, &mut seq, &mut summary.tx).await;
-            summary.stop = Some(r);
+        link.send(&mut s).await;
+        let now = s.now_s();
+        if let Some(r) = s.bridge.stop_step(now, &mut s.out) {
+            link.send(&mut s).await;
+            s.summary.stop = Some(r);
             break;
         }
-        match stream.as_mut() {
-            Some(s) => {
-                match tokio::time::timeout(STOP_SLICE, s.rx.recv()).await {
-                    Ok(Some((h, msg))) => {
-                        summary.rx.frames += 1;
-                        tlog.record_msg(h, &msg);
-                        bridge.handle(&msg, h.system_id as u8, h.component_id, start.elapsed().as_secs_f64(), &mut out);
-                    }
-                    // The link closed under the stop: nothing more can be confirmed, and
-                    // the report says what was.
-                    Ok(None) => {
-                        summary.stop = bridge.end_stop(start.elapsed().as_secs_f64());
-                        break;
-                    }
-                    Err(_) => {}
-                }
+        // No link, or it closed under the stop: nothing more can be sent or confirmed, and
+        // the report says what was.
+        let Some(st) = link.stream.as_mut() else {
+            s.summary.stop = s.bridge.end_stop(s.now_s());
+            break;
+        };
+        match listen(st, Instant::now() + STOP_SLICE).await {
+            Some(Some((h, msg))) => {
+                s.summary.rx.frames += 1;
+                let now = s.now_s();
+                s.handle(h, &msg, now);
             }
-            // No link: nothing can be sent or confirmed.
-            None => {
-                summary.stop = bridge.end_stop(start.elapsed().as_secs_f64());
+            Some(None) => {
+                s.summary.stop = s.bridge.end_stop(s.now_s());
                 break;
             }
+            None => {}
         }
     }
-    changed.update(&bridge);
-    if let Some(s) = stream {
-        s.reader.abort();
-        summary.rx.parse_errors += s.reader.await.unwrap_or(0);
-    }
-    tlog.flush();
-    summary.bridge = bridge.stats();
-    summary.state = Some(bridge.state());
-    Ok(summary)
-}
-
-async fn send_stream(
-    stream: Option<&Stream>,
-    out: &mut Vec<Msg>,
-    held: &mut Held,
-    tlog: &mut Tlog,
-    (system_id, component_id): (u8, u8),
-    seq: &mut u8,
-    tx: &mut u64,
-) {
-    use mavlink::AsyncMavConnection as _;
-    let Some(s) = stream else {
-        held.keep(out);
-        return;
-    };
-    held.release_into(out);
-    for msg in out.drain(..) {
-        let h = MavHeader { system_id: u32::from(system_id), component_id, sequence: *seq };
-        *seq = seq.wrapping_add(1);
-        if s.conn.send(&h, &msg).await.is_ok() {
-            *tx += 1;
-            tlog.record_msg(h, &msg);
-        }
-    }
+    s.changed.update(&s.bridge);
+    s.summary.rx.parse_errors += link.close().await;
+    Ok(s.finish())
 }
 
 #[cfg(test)]

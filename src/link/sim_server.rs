@@ -233,14 +233,39 @@ async fn bind(n: usize, cfg: &ServerConfig) -> std::io::Result<Vec<Link>> {
 /// # Errors
 /// Socket errors at bind time, or tlog write errors.
 pub async fn run(
-    mut sitl: Sitl,
+    sitl: Sitl,
     cfg: ServerConfig,
     ready: impl FnOnce(&[BoundLink]),
     stop: Arc<std::sync::atomic::AtomicBool>,
 ) -> std::io::Result<RunSummary> {
-    let n = sitl.vehicle_count();
-    let mut links = bind(n, &cfg).await?;
-    let bound = links
+    let links = bind(sitl.vehicle_count(), &cfg).await?;
+    ready(&bound_links(&links)?);
+    let tlog = Tlogs::open(cfg.tlog.as_deref(), cfg.tlog_onboard.as_deref())?;
+    let (mut rx, readers) = spawn_readers(&links);
+    let mut s = Server { sitl, links, summary: RunSummary::default(), tlog, out: Vec::new(), frames: Vec::new() };
+    let start = Instant::now();
+    match cfg.wait_for_takeover {
+        Some(limit) => s.wait_for_takeover(limit, &mut rx, &stop).await?,
+        None => {
+            // First telemetry (heartbeats) before the first tick.
+            s.sitl.step(&mut s.out);
+            s.send()?;
+        }
+    }
+    s.paced(&cfg, start, &mut rx, &stop).await?;
+    for r in readers {
+        r.abort();
+    }
+    s.tlog.flush()?;
+    s.summary.sim_s = s.sitl.time_s();
+    s.summary.wall_s = start.elapsed().as_secs_f64();
+    s.summary.sitl = s.sitl.stats();
+    Ok(s.summary)
+}
+
+/// What each bound socket is: vehicle k's onboard link at 2k, its GCS link at 2k + 1.
+fn bound_links(links: &[Link]) -> std::io::Result<Vec<BoundLink>> {
+    links
         .iter()
         .enumerate()
         .map(|(k, l)| {
@@ -251,10 +276,15 @@ pub async fn run(
                 remote: l.peer,
             })
         })
-        .collect::<std::io::Result<Vec<_>>>()?;
-    ready(&bound);
-    let mut tlog = Tlogs::open(cfg.tlog.as_deref(), cfg.tlog_onboard.as_deref())?;
-    let (tx, mut rx) = mpsc::channel::<(usize, Vec<u8>, SocketAddr)>(4096);
+        .collect()
+}
+
+/// A datagram on link k, from an address.
+type Datagram = (usize, Vec<u8>, SocketAddr);
+
+/// One reader task per socket, all into one channel (the tick never waits on a socket).
+fn spawn_readers(links: &[Link]) -> (mpsc::Receiver<Datagram>, Vec<tokio::task::JoinHandle<()>>) {
+    let (tx, rx) = mpsc::channel::<Datagram>(4096);
     let mut readers = Vec::new();
     for (k, l) in links.iter().enumerate() {
         let (sock, tx) = (l.socket.clone(), tx.clone());
@@ -267,132 +297,150 @@ pub async fn run(
             }
         }));
     }
-    drop(tx);
-    let mut summary = RunSummary::default();
-    let start = Instant::now();
-    let mut out: Vec<Outgoing> = Vec::new();
-    let mut frames: Vec<Frame> = Vec::new();
-    let since = |t: Instant| t.duration_since(start).as_secs_f64();
-    let at = |s: f64| start + Duration::from_secs_f64(s.max(0.0));
-    if let Some(limit) = cfg.wait_for_takeover {
+    (rx, readers)
+}
+
+/// The simulator and its links while it runs.
+struct Server {
+    sitl: Sitl,
+    links: Vec<Link>,
+    summary: RunSummary,
+    tlog: Tlogs,
+    out: Vec<Outgoing>,
+    frames: Vec<Frame>,
+}
+
+impl Server {
+    /// Sends what the simulator made.
+    fn send(&mut self) -> std::io::Result<()> {
+        let t = self.sitl.unix_time_us();
+        send_all(&mut self.links, &mut self.out, &mut self.summary, &mut self.tlog, t)
+    }
+
+    /// Before the clock starts (`fly`): the state published until every vehicle's companion
+    /// has taken it over, the stop is set, or `limit` passes.
+    async fn wait_for_takeover(
+        &mut self,
+        limit: Duration,
+        rx: &mut mpsc::Receiver<Datagram>,
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> std::io::Result<()> {
         let until = Instant::now() + limit;
-        while Instant::now() < until && !sitl.all_offboard() && !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            sitl.publish_state(&mut out);
-            send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+        while Instant::now() < until && !self.sitl.all_offboard() && !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            self.sitl.publish_state(&mut self.out);
+            self.send()?;
             let t = Instant::now() + Duration::from_millis(50);
             while let Ok(Some((k, bytes, from))) = tokio::time::timeout_at(t.into(), rx.recv()).await {
-                receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
-                if sitl.all_offboard() {
+                self.receive(k, &bytes, from)?;
+                if self.sitl.all_offboard() {
                     break;
                 }
             }
         }
-    } else {
-        // First telemetry (heartbeats) before the first tick.
-        sitl.step(&mut out);
-        send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
+        Ok(())
     }
-    let pace = PaceConfig {
-        speed: cfg.speed,
-        lockstep: cfg.lockstep,
-        timeout_s: cfg.lockstep_timeout.as_secs_f64(),
-        resend_s: cfg.lockstep_resend.map(|d| d.as_secs_f64()),
-    };
-    let mut pacer = Pacer::new(pace, since(Instant::now()));
-    loop {
-        if cfg.duration_s.is_some_and(|d| sitl.time_s() >= d) || stop.load(std::sync::atomic::Ordering::Relaxed) {
-            break;
-        }
-        let now = since(Instant::now());
-        match pacer.next(now, sitl.time_s(), sitl.waiting_for_setpoints()) {
-            Next::Resend => {
-                sitl.resend_lockstep_state(&mut out);
-                send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
-                pacer.resent(now);
-            }
-            Next::Tick { timed_out } => {
-                if timed_out {
-                    summary.lockstep_timeouts += 1;
-                    sitl.lockstep_timed_out(&mut out);
-                }
-                sitl.step(&mut out);
-                send_all(&mut links, &mut out, &mut summary, &mut tlog, sitl.unix_time_us())?;
-                pacer.ticked(since(Instant::now()));
-                while let Ok((k, bytes, from)) = rx.try_recv() {
-                    receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
-                }
-                if cfg.speed <= 0.0 {
-                    // Flat out: let the receive tasks run between ticks.
-                    tokio::task::yield_now().await;
-                }
-            }
-            Next::Wait { until_s } => {
-                let got = match until_s {
-                    Some(t) => tokio::select! {
-                        m = rx.recv() => m,
-                        () = tokio::time::sleep_until(at(t).into()) => None,
-                    },
-                    None => rx.recv().await,
-                };
-                if let Some((k, bytes, from)) = got {
-                    receive(&mut sitl, &mut links, k, &bytes, from, &mut frames, &mut out, &mut summary, &mut tlog)?;
-                }
-            }
-        }
-    }
-    for r in readers {
-        r.abort();
-    }
-    tlog.flush()?;
-    summary.sim_s = sitl.time_s();
-    summary.wall_s = start.elapsed().as_secs_f64();
-    summary.sitl = sitl.stats();
-    Ok(summary)
-}
 
-#[allow(clippy::too_many_arguments)]
-fn receive(
-    sitl: &mut Sitl,
-    links: &mut [Link],
-    k: usize,
-    bytes: &[u8],
-    from: SocketAddr,
-    frames: &mut Vec<Frame>,
-    out: &mut Vec<Outgoing>,
-    summary: &mut RunSummary,
-    tlog: &mut Tlogs,
-) -> std::io::Result<()> {
-    frames.clear();
-    let mut unknown = Vec::new();
-    let st = frame::decode_link(bytes, frames, &mut unknown, links[k].signing.as_ref());
-    summary.rx.add(&st);
-    // Answer whoever writes to the link (on a signed link, only someone with the key: the
-    // unsigned HEARTBEAT and RADIO_STATUS it still takes do not move it).
-    if if links[k].signing.is_none() { st.frames > 0 } else { frames.iter().any(|f| f.signed) } {
-        links[k].peer = from;
-    }
-    let t = sitl.unix_time_us();
-    // A command id the dialect cannot name, for this vehicle's autopilot: UNSUPPORTED (the
-    // ACK is built from the raw id, which `Msg` cannot carry).
-    for uc in &unknown {
-        if sitl.unknown_command(k, uc) {
-            let l = &mut links[k];
-            let header = mavlink::MavHeader { system_id: (k / 2 + 1) as u32, component_id: 1, sequence: l.next_seq() };
-            let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
-            let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
-            transmit(l, k, &bytes, summary, tlog, t)?;
+    /// The run: ticks as the [`Pacer`] says (real time, faster, or lockstep), until the
+    /// duration or the stop.
+    async fn paced(
+        &mut self,
+        cfg: &ServerConfig,
+        start: Instant,
+        rx: &mut mpsc::Receiver<Datagram>,
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> std::io::Result<()> {
+        let since = |t: Instant| t.duration_since(start).as_secs_f64();
+        let at = |s: f64| start + Duration::from_secs_f64(s.max(0.0));
+        let pace = PaceConfig {
+            speed: cfg.speed,
+            lockstep: cfg.lockstep,
+            timeout_s: cfg.lockstep_timeout.as_secs_f64(),
+            resend_s: cfg.lockstep_resend.map(|d| d.as_secs_f64()),
+        };
+        let mut pacer = Pacer::new(pace, since(Instant::now()));
+        loop {
+            if cfg.duration_s.is_some_and(|d| self.sitl.time_s() >= d)
+                || stop.load(std::sync::atomic::Ordering::Relaxed)
+            {
+                return Ok(());
+            }
+            let now = since(Instant::now());
+            match pacer.next(now, self.sitl.time_s(), self.sitl.waiting_for_setpoints()) {
+                Next::Resend => {
+                    self.sitl.resend_lockstep_state(&mut self.out);
+                    self.send()?;
+                    pacer.resent(now);
+                }
+                Next::Tick { timed_out } => {
+                    if timed_out {
+                        self.summary.lockstep_timeouts += 1;
+                        self.sitl.lockstep_timed_out(&mut self.out);
+                    }
+                    self.sitl.step(&mut self.out);
+                    self.send()?;
+                    pacer.ticked(since(Instant::now()));
+                    while let Ok((k, bytes, from)) = rx.try_recv() {
+                        self.receive(k, &bytes, from)?;
+                    }
+                    if cfg.speed <= 0.0 {
+                        // Flat out: let the receive tasks run between ticks.
+                        tokio::task::yield_now().await;
+                    }
+                }
+                Next::Wait { until_s } => {
+                    let got = match until_s {
+                        Some(t) => tokio::select! {
+                            m = rx.recv() => m,
+                            () = tokio::time::sleep_until(at(t).into()) => None,
+                        },
+                        None => rx.recv().await,
+                    };
+                    if let Some((k, bytes, from)) = got {
+                        self.receive(k, &bytes, from)?;
+                    }
+                }
+            }
         }
     }
-    for f in frames.iter() {
-        if let Msg::Std(m::MavMessage::SETUP_SIGNING(s)) = &f.msg {
-            // Never logged (it carries the key) and never forwarded.
-            setup_signing(&mut links[k], k, s, f.signed);
-            continue;
+
+    /// A datagram on link `k`: decoded (signature checked on a signed link), the peer
+    /// learned, commands the dialect cannot name answered UNSUPPORTED, every frame logged and
+    /// handled, the answers sent.
+    fn receive(&mut self, k: usize, bytes: &[u8], from: SocketAddr) -> std::io::Result<()> {
+        let Self { sitl, links, summary, tlog, out, frames } = self;
+        frames.clear();
+        let mut unknown = Vec::new();
+        let st = frame::decode_link(bytes, frames, &mut unknown, links[k].signing.as_ref());
+        summary.rx.add(&st);
+        // Answer whoever writes to the link (on a signed link, only someone with the key: the
+        // unsigned HEARTBEAT and RADIO_STATUS it still takes do not move it).
+        if if links[k].signing.is_none() { st.frames > 0 } else { frames.iter().any(|f| f.signed) } {
+            links[k].peer = from;
         }
-        tlog.write(k, t, &frame::encode_v2(f.header, &f.msg))?;
-        sitl.handle(k, f, out);
+        let t = sitl.unix_time_us();
+        // A command id the dialect cannot name, for this vehicle's autopilot: UNSUPPORTED (the
+        // ACK is built from the raw id, which `Msg` cannot carry).
+        for uc in &unknown {
+            if sitl.unknown_command(k, uc) {
+                let l = &mut links[k];
+                let header =
+                    mavlink::MavHeader { system_id: (k / 2 + 1) as u32, component_id: 1, sequence: l.next_seq() };
+                let unsupported = m::MavResult::MAV_RESULT_UNSUPPORTED as u8;
+                let bytes = frame::encode_unknown_command_ack(header, uc, unsupported, l.signing.as_ref());
+                transmit(l, k, &bytes, summary, tlog, t)?;
+            }
+        }
+        for f in frames.iter() {
+            if let Msg::Std(m::MavMessage::SETUP_SIGNING(s)) = &f.msg {
+                // Never logged (it carries the key) and never forwarded.
+                setup_signing(&mut links[k], k, s, f.signed);
+                continue;
+            }
+            tlog.write(k, t, &frame::encode_v2(f.header, &f.msg))?;
+            sitl.handle(k, f, out);
+        }
+        send_all(links, out, summary, tlog, t)
     }
-    send_all(links, out, summary, tlog, t)
 }
 
 fn send_all(

@@ -7,10 +7,10 @@ use crate::control::{Controller, PositionTarget};
 use crate::estimate::{Estimate, EstimateParams, Estimator};
 use crate::math::{Vec3, surely_beyond};
 use crate::rng::{ComponentRng, component_rng};
-use crate::sensors::seen_by_estimate;
 use crate::sensors::{ClusterParams, ScanConfig, ideal_proximity, scan, scan_obstacles};
+use crate::sensors::{ProximityReading, seen_by_estimate};
 use crate::sim::metrics::{SHARP_TURN_CURVATURE, curvatures, mean_abs, sharp_turns};
-use crate::vehicle::{MotorCommand, Quadrotor};
+use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
 use crate::wind::WindParams;
 use crate::world::{Hit, World, horizontal_clearance, shape_clearance_below};
 
@@ -298,7 +298,7 @@ pub fn run_trial_with(
     }
     let dt = config.control_dt();
     let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
-    let (mut others, mut sensed) = (Vec::new(), Vec::new());
+    let mut scratch = Scratch::default();
     let mut scan_rngs: Vec<ComponentRng> = match sensing {
         Sensing::Ideal => Vec::new(),
         Sensing::Scan { seed, .. } => (0..n).map(|i| component_rng(*seed, &format!("scan/vehicle/{i}"))).collect(),
@@ -329,30 +329,9 @@ pub fn run_trial_with(
                 let truth = sim.vehicles()[i].state();
                 let seen = if estimators.is_empty() { truth } else { &estimates[i].state };
                 if let Some(range) = controllers[i].sensing_range_m() {
-                    sim.others_2d(i, &mut others);
-                    match sensing {
-                        Sensing::Ideal => {
-                            ideal_proximity(sim.world(), &truth.position_m, &others, range, &mut sensed);
-                            if !estimators.is_empty() {
-                                for r in sensed.iter_mut() {
-                                    *r = seen_by_estimate(r, truth, seen);
-                                }
-                            }
-                        }
-                        Sensing::Scan { config, cluster, .. } => {
-                            let yaw = truth.attitude.euler_angles().2;
-                            let s = scan(sim.world(), &truth.position_m, yaw, &others, config, &mut scan_rngs[i]);
-                            scan_obstacles(
-                                &s,
-                                &seen.position_m,
-                                seen.attitude.euler_angles().2,
-                                cluster,
-                                range,
-                                &mut sensed,
-                            );
-                        }
-                    }
-                    controllers[i].sense(&sensed);
+                    let estimated = (!estimators.is_empty()).then_some(seen);
+                    sense(&sim, i, estimated, range, sensing, scan_rngs.get_mut(i), &mut scratch);
+                    controllers[i].sense(&scratch.sensed);
                 }
                 commands[i] = controllers[i].update(seen, &targets[i], dt);
             }
@@ -369,35 +348,97 @@ pub fn run_trial_with(
             if outcome[i].is_some() || steps > limits.max_steps {
                 continue;
             }
-            outcome[i] = match v.status() {
-                VehicleStatus::Crashed { hit, time_s } => Some(Outcome::Collided { hit, time_s }),
-                VehicleStatus::Diverged { time_s } => Some(Outcome::Diverged { time_s }),
-                VehicleStatus::Flying | VehicleStatus::Landed => {
-                    let d = (v.state().position_m - targets[i].position_m).norm();
-                    (d <= limits.reach_radius_m).then(|| {
-                        reach_step[i] = Some(paths[i].len());
-                        Outcome::Reached { time_s: steps as f64 * dt }
-                    })
-                }
-            };
+            outcome[i] = judge(v, &targets[i], limits.reach_radius_m, steps as f64 * dt);
+            if outcome[i].is_some_and(|o| matches!(o, Outcome::Reached { .. })) {
+                reach_step[i] = Some(paths[i].len());
+            }
         }
     }
     let vehicles = (0..n)
         .map(|i| {
-            let upto = reach_step[i].unwrap_or(paths[i].len());
-            let kappa = curvatures(&paths[i][..upto], dt);
-            VehicleResult {
-                name: world.vehicles[i].name.clone(),
-                outcome: outcome[i].unwrap_or(Outcome::TimedOut),
-                final_error_m: (sim.vehicles()[i].state().position_m - targets[i].position_m).norm(),
-                min_clearance_m: min_clear[i],
-                sharp_turns: sharp_turns(&kappa, SHARP_TURN_CURVATURE),
-                mean_abs_curvature: mean_abs(&kappa),
-                path_m: std::mem::take(&mut paths[i]),
-            }
+            let error = (sim.vehicles()[i].state().position_m - targets[i].position_m).norm();
+            let path = std::mem::take(&mut paths[i]);
+            let upto = reach_step[i].unwrap_or(path.len());
+            vehicle_result(&world.vehicles[i].name, outcome[i], error, min_clear[i], path, upto, dt)
         })
         .collect();
     TrialResult { vehicles, steps }
+}
+
+/// Buffers reused from step to step.
+#[derive(Default)]
+struct Scratch {
+    others: Vec<crate::sensors::Vehicle2d>,
+    sensed: Vec<ProximityReading>,
+}
+
+/// What vehicle `i` senses this step, into `scratch.sensed`: the ideal closest points (seen
+/// from where its estimate puts it, when it flies on one) or the 72-sector scan clustered
+/// about its estimate.
+fn sense(
+    sim: &Sim,
+    i: usize,
+    estimate: Option<&RigidBodyState>,
+    range: f64,
+    sensing: &Sensing,
+    scan_rng: Option<&mut ComponentRng>,
+    scratch: &mut Scratch,
+) {
+    let truth = sim.vehicles()[i].state();
+    let seen = estimate.unwrap_or(truth);
+    sim.others_2d(i, &mut scratch.others);
+    let (others, sensed) = (&scratch.others, &mut scratch.sensed);
+    match (sensing, scan_rng) {
+        (Sensing::Scan { config, cluster, .. }, Some(rng)) => {
+            let yaw = truth.attitude.euler_angles().2;
+            let s = scan(sim.world(), &truth.position_m, yaw, others, config, rng);
+            scan_obstacles(&s, &seen.position_m, seen.attitude.euler_angles().2, cluster, range, sensed);
+        }
+        _ => {
+            ideal_proximity(sim.world(), &truth.position_m, others, range, sensed);
+            if estimate.is_some() {
+                for r in sensed.iter_mut() {
+                    *r = seen_by_estimate(r, truth, seen);
+                }
+            }
+        }
+    }
+}
+
+/// A vehicle's outcome after a step at `time_s`, if it has one: collided, diverged, or within
+/// the reach radius of its target.
+fn judge(v: &crate::sim::SimVehicle, target: &PositionTarget, reach_radius_m: f64, time_s: f64) -> Option<Outcome> {
+    match v.status() {
+        VehicleStatus::Crashed { hit, time_s } => Some(Outcome::Collided { hit, time_s }),
+        VehicleStatus::Diverged { time_s } => Some(Outcome::Diverged { time_s }),
+        VehicleStatus::Flying | VehicleStatus::Landed => {
+            let d = (v.state().position_m - target.position_m).norm();
+            (d <= reach_radius_m).then_some(Outcome::Reached { time_s })
+        }
+    }
+}
+
+/// One vehicle's result: its outcome (timed out if none), final error, clearance, and the
+/// path's curvature up to `upto` (the step it reached its target).
+fn vehicle_result(
+    name: &str,
+    outcome: Option<Outcome>,
+    final_error_m: f64,
+    min_clearance_m: f64,
+    path: Vec<Vec3>,
+    upto: usize,
+    dt: f64,
+) -> VehicleResult {
+    let kappa = curvatures(&path[..upto], dt);
+    VehicleResult {
+        name: name.to_string(),
+        outcome: outcome.unwrap_or(Outcome::TimedOut),
+        final_error_m,
+        min_clearance_m,
+        sharp_turns: sharp_turns(&kappa, SHARP_TURN_CURVATURE),
+        mean_abs_curvature: mean_abs(&kappa),
+        path_m: path,
+    }
 }
 
 #[cfg(test)]
