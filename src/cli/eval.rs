@@ -21,6 +21,11 @@ pub(crate) struct EvalArgs {
 enum EvalWhat {
     /// Step responses and point-to-point flights: DRL cascade beside the SE(3) baseline.
     Controllers(ControllersArgs),
+    /// Merge the shards of one run (`--shard K/N`) into its tables, after checking that they
+    /// are exactly one run: the same cells, options and seed, no trial twice, none missing.
+    Merge(super::eval_shards::MergeArgs),
+    /// Per shard of the runs in a directory: done, running, stopped or missing.
+    Status(super::eval_shards::StatusArgs),
 }
 
 /// The paper's experiments: `fieldpilot eval --table 2 --trials 1000` is its protocol.
@@ -62,6 +67,11 @@ pub(super) struct TablesArgs {
     /// not have, or flown with other options, make it refuse with the reason).
     #[arg(long, requires = "out")]
     pub(super) resume: bool,
+    /// Fly only shard K of N of each table's trials (the trials whose index, cell × trials +
+    /// trial, is K − 1 modulo N), into <out>/<table>_trials.shard-K-of-N.jsonl with its
+    /// manifest; `fieldpilot eval merge` makes the tables of all N (docs/experiments.md).
+    #[arg(long, value_name = "K/N", requires = "out")]
+    pub(super) shard: Option<String>,
     /// Directory with angular.toml, vertical.toml, horizontal.toml to fly instead of the
     /// shipped policies (e.g. networks trained without the odd symmetry).
     #[arg(long)]
@@ -138,6 +148,8 @@ pub(crate) struct PlotArgs {
 pub(crate) fn eval(a: EvalArgs) -> Result<ExitCode> {
     match a.what {
         Some(EvalWhat::Controllers(c)) => eval_controllers(c),
+        Some(EvalWhat::Merge(m)) => super::eval_shards::merge(m),
+        Some(EvalWhat::Status(m)) => super::eval_shards::status(m),
         None => super::eval_tables::eval_tables(a.tables),
     }
 }

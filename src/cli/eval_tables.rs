@@ -7,9 +7,10 @@ use anyhow::{Context, Result, bail};
 use fieldpilot::control::Avoider;
 use fieldpilot::control::{AvoidParams, DrlCascade};
 use fieldpilot::eval::experiment::{
-    Experiment, SensorChoice, TrialRecord, WorldFiles, read_jsonl, run_resumable, summarize, to_csv, to_jsonl,
+    Experiment, SensorChoice, TrialRecord, WorldFiles, read_jsonl, run_selected, summarize, to_csv, to_jsonl,
 };
 use fieldpilot::eval::journal::Journal;
+use fieldpilot::eval::shard::Shard;
 use fieldpilot::eval::tables::{Table, cells, files_cells, markdown};
 use fieldpilot::sim::Realism;
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -17,7 +18,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 /// What the arguments ask for, checked.
-struct Plan {
+pub(super) struct Plan {
     model: Quadrotor,
     cascade: DrlCascade,
     base: AvoidParams,
@@ -28,6 +29,7 @@ struct Plan {
     realism: Realism,
     sensor: Option<SensorChoice>,
     threads: usize,
+    shard: Option<Shard>,
 }
 
 pub(super) fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
@@ -39,7 +41,7 @@ pub(super) fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
 }
 
 impl Plan {
-    fn of(a: &TablesArgs) -> Result<Self> {
+    pub(super) fn of(a: &TablesArgs) -> Result<Self> {
         let model = Quadrotor::new(VehicleParams::cf2x());
         let cascade = match &a.policies {
             Some(d) => DrlCascade::new(model.clone(), fieldpilot::control::DrlPolicies::from_dir(d)?),
@@ -59,7 +61,9 @@ impl Plan {
         let tables = Self::tables(a, files.is_some())?;
         let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
         let realism = a.realism.realism(None)?;
-        Ok(Self { model, cascade, base, envs, variants, files, tables, realism, sensor: Self::sensor(a)?, threads })
+        let shard = a.shard.as_deref().map(Shard::parse).transpose().map_err(|e| anyhow::anyhow!(e))?;
+        let sensor = Self::sensor(a)?;
+        Ok(Self { model, cascade, base, envs, variants, files, tables, realism, sensor, threads, shard })
     }
 
     /// The tables asked for, each once, in order (default 2, 4, 5, 6, or `files` with --worlds).
@@ -100,7 +104,7 @@ impl Plan {
     }
 
     /// The cells and trials of `table`, with this run's estimate, wind and sensor.
-    fn experiment(&self, a: &TablesArgs, table: Table) -> Experiment {
+    pub(super) fn experiment(&self, a: &TablesArgs, table: Table) -> Experiment {
         let mut cells = match (&self.files, table) {
             (Some(f), Table::Files) => files_cells(f, &self.base, &self.variants, self.realism),
             _ => cells(table, &self.base, &self.envs, &self.variants),
@@ -126,14 +130,21 @@ impl Plan {
 /// One table: run (resuming what `--out` holds), print, write.
 fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
     let e = plan.experiment(a, table);
-    let total = e.cells.len() * e.trials;
+    let total = fieldpilot::eval::shard::jobs(&e, plan.shard).len();
     let start = std::time::Instant::now();
     let name = table.name();
+    let journal_name = match plan.shard {
+        Some(s) => format!("{name}_trials.{}.jsonl", s.tag()),
+        None => format!("{name}_trials.jsonl"),
+    };
     // Incremental record: every finished trial is appended (and flushed) at once, so an
     // interrupted run loses nothing; `--resume` picks it up.
     let (done, sink) = match &a.out {
         Some(dir) => {
-            let (done, journal) = open_journal(dir, &e, name, a.resume)?;
+            if let Some(s) = plan.shard {
+                super::eval_shards::write_manifest(dir, table, s)?;
+            }
+            let (done, journal) = open_journal(dir, &e, &journal_name, a.resume)?;
             (done, Some(journal))
         }
         None => (Vec::new(), None),
@@ -147,7 +158,7 @@ fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
     // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let progress = |done: usize, total: usize| progress_line(name, tty, start, done, total);
-    let records = run_resumable(&plan.model, &plan.cascade, &e, done, &on_record, &progress);
+    let records = run_selected(&plan.model, &plan.cascade, &e, plan.shard, done, &on_record, &progress);
     if tty {
         eprintln!();
     }
@@ -158,16 +169,25 @@ fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
     if failed > 0 {
         eprintln!("fieldpilot eval {name}: {failed} trial(s) panicked; they are in the JSON lines with their message");
     }
-    let mut md = markdown(table, &e, &records);
-    if let Some(s) = &plan.sensor_of(table) {
-        let said = format!(
-            "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
-            fieldpilot::eval::tables::sensor_label(s),
-            a.scan_noise
-        );
-        md.insert_str(0, &said);
-    }
     let elapsed = start.elapsed().as_secs_f64();
+    if let (Some(s), Some(dir)) = (plan.shard, &a.out) {
+        // A shard's tables would be a slice's: only its complete, ordered records are written.
+        let path = dir.join(&journal_name);
+        let tmp = dir.join(format!("{journal_name}.tmp"));
+        std::fs::write(&tmp, to_jsonl(&e, &records))?;
+        std::fs::rename(&tmp, &path)?;
+        println!(
+            "fieldpilot eval {name}: shard {}/{}, {} trials in {elapsed:.1} s on {} thread(s), in {}; merge with `fieldpilot eval merge {} --out DIR`",
+            s.k,
+            s.n,
+            records.len(),
+            plan.threads,
+            path.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    let md = table_markdown(a, plan, table, &e, &records);
     print!("{md}");
     println!("\n{total} trials in {elapsed:.1} s on {} thread(s)\n", plan.threads);
     if let Some(dir) = &a.out {
@@ -187,16 +207,37 @@ fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
     Ok(())
 }
 
-/// The journal of `table` in `dir`: the trials kept from an earlier run (`--resume`), and the
+/// The markdown of `table`, saying which sensor it flew when not the paper's.
+pub(super) fn table_markdown(
+    a: &TablesArgs,
+    plan: &Plan,
+    table: Table,
+    e: &Experiment,
+    records: &[TrialRecord],
+) -> String {
+    let mut md = markdown(table, e, records);
+    if let Some(s) = &plan.sensor_of(table) {
+        let said = format!(
+            "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
+            fieldpilot::eval::tables::sensor_label(s),
+            a.scan_noise
+        );
+        md.insert_str(0, &said);
+    }
+    md
+}
+
+/// The journal `file` in `dir`: the trials kept from an earlier run (`--resume`), and the
 /// file rewritten with them (a torn last line dropped), to be appended to.
 fn open_journal(
     dir: &Path,
     e: &Experiment,
-    name: &str,
+    file: &str,
     resume: bool,
 ) -> Result<(Vec<TrialRecord>, Journal<std::fs::File>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let path = dir.join(format!("{name}_trials.jsonl"));
+    let path = dir.join(file);
+    let name = file.split('_').next().unwrap_or(file);
     let done = if resume && path.exists() {
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
         // Never mix trials of other options into this run, and never drop them when the
@@ -233,7 +274,7 @@ fn progress_line(name: &str, tty: bool, start: std::time::Instant, done: usize, 
 }
 
 /// The command line that makes `table` again, as the markdown's first line says.
-fn made_by(a: &TablesArgs, plan: &Plan, table: Table, trials: usize) -> String {
+pub(super) fn made_by(a: &TablesArgs, plan: &Plan, table: Table, trials: usize) -> String {
     let name = table.name();
     let realism_args = if plan.realism.is_off() || table == Table::World {
         String::new()
@@ -259,7 +300,13 @@ fn made_by(a: &TablesArgs, plan: &Plan, table: Table, trials: usize) -> String {
 }
 
 /// `<table>.md`, `_trials.csv`, the complete `_trials.jsonl` and `_scr.svg` in `dir`.
-fn write_table_files(dir: &Path, table: Table, e: &Experiment, records: &[TrialRecord], doc: &str) -> Result<()> {
+pub(super) fn write_table_files(
+    dir: &Path,
+    table: Table,
+    e: &Experiment,
+    records: &[TrialRecord],
+    doc: &str,
+) -> Result<()> {
     let name = table.name();
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(dir.join(format!("{name}.md")), doc)?;

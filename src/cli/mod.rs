@@ -5,6 +5,7 @@
 mod bridge;
 mod common;
 mod eval;
+mod eval_shards;
 mod eval_tables;
 mod fly;
 mod mission;

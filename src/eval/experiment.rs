@@ -331,9 +331,21 @@ pub fn run_resumable(
     on_record: &(dyn Fn(&TrialRecord) + Sync),
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<TrialRecord> {
+    run_selected(model, cascade, e, None, done_records, on_record, progress)
+}
+
+/// [`run_resumable`] of one shard's trials only ([`super::shard::Shard`]; `None`: all).
+pub fn run_selected(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    e: &Experiment,
+    shard: Option<super::shard::Shard>,
+    done_records: Vec<TrialRecord>,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRecord> {
     let have: std::collections::BTreeSet<(usize, usize)> = done_records.iter().map(|r| (r.cell, r.trial)).collect();
-    let jobs: Vec<(usize, usize)> =
-        (0..e.cells.len()).flat_map(|c| (0..e.trials).map(move |t| (c, t))).filter(|j| !have.contains(j)).collect();
+    let jobs: Vec<(usize, usize)> = super::shard::jobs(e, shard).into_iter().filter(|j| !have.contains(j)).collect();
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let threads = e.threads.max(1);

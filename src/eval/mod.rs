@@ -9,4 +9,5 @@ pub mod controllers;
 pub mod experiment;
 pub mod journal;
 pub mod plot;
+pub mod shard;
 pub mod tables;

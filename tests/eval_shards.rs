@@ -1,0 +1,124 @@
+//! `eval --shard K/N`, `eval merge` and `eval status` (issue #33) over the command line:
+//! the merge of N shards writes the files of one unsharded run byte for byte, for several N,
+//! and refuses sets that are not one complete run, saying why.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+mod common;
+
+use common::{fieldpilot, scratch_dir};
+use std::path::Path;
+
+/// A small Table 2: two forests, two controllers, 3 trials each.
+const RUN: [&str; 12] = [
+    "eval",
+    "--table",
+    "2",
+    "--env",
+    "0.9,9",
+    "--env",
+    "0.9,12",
+    "--controller",
+    "1",
+    "--controller",
+    "fp",
+    "--trials",
+];
+
+fn eval(extra: &[&str]) -> std::process::Output {
+    let args: Vec<&str> = RUN.iter().copied().chain(["3", "--seed", "4"]).chain(extra.iter().copied()).collect();
+    fieldpilot(&args)
+}
+
+fn ok(o: &std::process::Output) -> String {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn read(dir: &Path, f: &str) -> Vec<u8> {
+    std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(f).display()))
+}
+
+#[test]
+fn merged_shards_write_the_files_of_one_unsharded_run() {
+    let one = scratch_dir("shards-one");
+    ok(&eval(&["--out", one.to_str().unwrap()]));
+    for n in [1, 2, 5] {
+        let shards = scratch_dir("shards");
+        for k in 1..=n {
+            // Each shard on its own thread count: the slices do not depend on it.
+            let threads = (1 + k % 2).to_string();
+            let s = format!("{k}/{n}");
+            ok(&eval(&["--out", shards.to_str().unwrap(), "--shard", &s, "--threads", &threads]));
+        }
+        let status = ok(&fieldpilot(&["eval", "status", shards.to_str().unwrap()]));
+        assert!(
+            status.contains(&format!("table2: {n} done, 0 running, 0 stopped, 0 missing of {n} shards")),
+            "{status}"
+        );
+        let merged = scratch_dir("shards-merged");
+        ok(&fieldpilot(&["eval", "merge", shards.to_str().unwrap(), "--out", merged.to_str().unwrap()]));
+        for f in ["table2_trials.jsonl", "table2_trials.csv", "table2_scr.svg"] {
+            assert!(read(&one, f) == read(&merged, f), "N = {n}: {f} differs");
+        }
+        // The markdown too, but for its first line (where and how it was made).
+        let body = |d: &Path| String::from_utf8(read(d, "table2.md")).unwrap().split_once('\n').unwrap().1.to_string();
+        assert_eq!(body(&one), body(&merged), "N = {n}");
+        assert!(String::from_utf8(read(&merged, "table2.md")).unwrap().contains(&format!("merged from {n} shards")));
+    }
+}
+
+#[test]
+fn incomplete_or_mixed_shard_sets_are_refused_with_the_reason() {
+    let dir = scratch_dir("shards-bad");
+    let d = dir.to_str().unwrap();
+    ok(&eval(&["--out", d, "--shard", "1/3"]));
+    ok(&eval(&["--out", d, "--shard", "3/3"]));
+    // Shard 2 never ran: status says so, --missing lists it for a resubmit, merge names it.
+    let status = ok(&fieldpilot(&["eval", "status", d]));
+    assert!(status.contains("table2 shard 2/3: missing") && status.contains("1 missing of 3"), "{status}");
+    assert_eq!(ok(&fieldpilot(&["eval", "status", d, "--missing"])).trim(), "2");
+    let o = fieldpilot(&["eval", "merge", d, "--out", scratch_dir("m").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("trial(s) missing") && err.contains("shards with missing trials: 2"), "{err}");
+    // A shard of another run (another seed) beside them: refused, both commands named.
+    let other = scratch_dir("shards-other");
+    let args: Vec<&str> =
+        RUN.iter().copied().chain(["3", "--seed", "5", "--out", other.to_str().unwrap(), "--shard", "2/3"]).collect();
+    ok(&fieldpilot(&args));
+    let o = fieldpilot(&[
+        "eval",
+        "merge",
+        dir.join("table2_trials.shard-1-of-3.jsonl").to_str().unwrap(),
+        other.join("table2_trials.shard-2-of-3.jsonl").to_str().unwrap(),
+        dir.join("table2_trials.shard-3-of-3.jsonl").to_str().unwrap(),
+        "--out",
+        scratch_dir("m").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is of another run") && err.contains("--seed 5"), "{err}");
+    // A shard split another way: refused.
+    ok(&eval(&["--out", other.to_str().unwrap(), "--shard", "1/2"]));
+    let o = fieldpilot(&[
+        "eval",
+        "merge",
+        dir.join("table2_trials.shard-1-of-3.jsonl").to_str().unwrap(),
+        other.join("table2_trials.shard-1-of-2.jsonl").to_str().unwrap(),
+        "--out",
+        scratch_dir("m").to_str().unwrap(),
+    ]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("the others are of 3"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // Bad shard specs never start.
+    for bad in ["0/3", "4/3", "3"] {
+        let o = eval(&["--out", d, "--shard", bad]);
+        assert!(String::from_utf8_lossy(&o.stderr).contains("expected K/N"), "{bad}");
+    }
+    let o = eval(&["--shard", "1/2"]);
+    assert_eq!(o.status.code(), Some(2), "--shard needs --out");
+}
