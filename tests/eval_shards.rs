@@ -122,3 +122,58 @@ fn incomplete_or_mixed_shard_sets_are_refused_with_the_reason() {
     let o = eval(&["--shard", "1/2"]);
     assert_eq!(o.status.code(), Some(2), "--shard needs --out");
 }
+
+#[test]
+fn a_sweep_flies_one_cell_per_value_and_shards_like_any_run() {
+    let sweep =
+        ["eval", "--table", "4", "--trials", "4", "--seed", "5", "--controller", "fieldpilot", "--controller", "1"];
+    let with = |extra: &[&str]| -> Vec<String> {
+        sweep
+            .iter()
+            .chain(["--sweep", "FP_LAMBDA=0.12,0.24", "--sweep", "FP_CLIP=0.25,0.35"].iter())
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let one = scratch_dir("sweep-one");
+    let args = with(&["--out", one.to_str().unwrap()]);
+    let md = ok(&fieldpilot(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    // Two controllers × a 2 × 2 grid: eight cells, each named by its point, each its own config.
+    for point in [
+        "FP_LAMBDA=0.12 FP_CLIP=0.25",
+        "FP_LAMBDA=0.12 FP_CLIP=0.35",
+        "FP_LAMBDA=0.24 FP_CLIP=0.25",
+        "FP_LAMBDA=0.24 FP_CLIP=0.35",
+    ] {
+        for c in ["trap fieldpilot", "trap c1"] {
+            assert!(md.contains(&format!("| {c} {point} |")), "{c} {point}:\n{md}");
+        }
+    }
+    let jsonl = String::from_utf8(read(&one, "table4_trials.jsonl")).unwrap();
+    let configs: std::collections::BTreeSet<&str> =
+        jsonl.lines().map(|l| l.split("\"config\":\"").nth(1).unwrap().split('"').next().unwrap()).collect();
+    assert_eq!(configs.len(), 8, "one recorded config per cell");
+    assert!(std::fs::read_to_string(one.join("table4.md")).unwrap().starts_with("<!-- made by `fieldpilot eval --table 4 --trials 4 --seed 5 --sweep FP_LAMBDA=0.12,0.24 --sweep FP_CLIP=0.25,0.35"));
+    // Sharded in 3 and merged: the same files.
+    let shards = scratch_dir("sweep-shards");
+    for k in 1..=3 {
+        let s = format!("{k}/3");
+        let args = with(&["--out", shards.to_str().unwrap(), "--shard", &s]);
+        ok(&fieldpilot(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    }
+    let merged = scratch_dir("sweep-merged");
+    ok(&fieldpilot(&["eval", "merge", shards.to_str().unwrap(), "--out", merged.to_str().unwrap()]));
+    for f in ["table4_trials.jsonl", "table4_trials.csv", "table4_scr.svg"] {
+        assert!(read(&one, f) == read(&merged, f), "{f} differs");
+    }
+    // A parameter eval does not fly, and a value it refuses.
+    for (bad, needle) in [
+        ("FP_STATUS_HZ=1,2", "does not change what eval flies"),
+        ("FP_LAMBDA=-1", "lambda"),
+        ("FP_NOPE=1", "no parameter FP_NOPE"),
+    ] {
+        let o = fieldpilot(&["eval", "--table", "4", "--trials", "1", "--sweep", bad]);
+        assert_eq!(o.status.code(), Some(1), "{bad}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(needle), "{bad}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}

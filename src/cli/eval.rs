@@ -72,6 +72,12 @@ pub(super) struct TablesArgs {
     /// manifest; `fieldpilot eval merge` makes the tables of all N (docs/experiments.md).
     #[arg(long, value_name = "K/N", requires = "out")]
     pub(super) shard: Option<String>,
+    /// Fly every APF cell once per value of a bridge parameter (FP_LAMBDA, FP_CLIP, FP_V_BAR,
+    /// FP_VORTEX, FP_PLAN, … as `fieldpilot bridge` takes them), e.g. FP_LAMBDA=0.12,0.18,0.24;
+    /// repeatable: the grid of all. Each value is in its cells' labels and recorded configs,
+    /// and a table by cell is added.
+    #[arg(long = "sweep", value_name = "NAME=V1,V2,…")]
+    pub(super) sweeps: Vec<String>,
     /// Directory with angular.toml, vertical.toml, horizontal.toml to fly instead of the
     /// shipped policies (e.g. networks trained without the odd symmetry).
     #[arg(long)]

@@ -120,7 +120,7 @@ fn rebuild(m: &Manifest) -> Result<(TablesArgs, Plan, Table, Experiment)> {
     let args = saved.args;
     let plan = Plan::of(&args)?;
     let table = Table::parse(&m.table).with_context(|| format!("the manifest's table {} is unknown", m.table))?;
-    let e = plan.experiment(&args, table);
+    let e = plan.experiment(&args, table)?;
     Ok((args, plan, table, e))
 }
 

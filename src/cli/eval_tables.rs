@@ -30,6 +30,8 @@ pub(super) struct Plan {
     sensor: Option<SensorChoice>,
     threads: usize,
     shard: Option<Shard>,
+    /// The sweep grid's points: each a list of (FP_* name, value).
+    grid: Vec<Vec<(String, String)>>,
 }
 
 pub(super) fn eval_tables(a: TablesArgs) -> Result<ExitCode> {
@@ -63,7 +65,8 @@ impl Plan {
         let realism = a.realism.realism(None)?;
         let shard = a.shard.as_deref().map(Shard::parse).transpose().map_err(|e| anyhow::anyhow!(e))?;
         let sensor = Self::sensor(a)?;
-        Ok(Self { model, cascade, base, envs, variants, files, tables, realism, sensor, threads, shard })
+        let grid = sweep_grid(&a.sweeps, &base)?;
+        Ok(Self { model, cascade, base, envs, variants, files, tables, realism, sensor, threads, shard, grid })
     }
 
     /// The tables asked for, each once, in order (default 2, 4, 5, 6, or `files` with --worlds).
@@ -104,7 +107,7 @@ impl Plan {
     }
 
     /// The cells and trials of `table`, with this run's estimate, wind and sensor.
-    pub(super) fn experiment(&self, a: &TablesArgs, table: Table) -> Experiment {
+    pub(super) fn experiment(&self, a: &TablesArgs, table: Table) -> Result<Experiment> {
         let mut cells = match (&self.files, table) {
             (Some(f), Table::Files) => files_cells(f, &self.base, &self.variants, self.realism),
             _ => cells(table, &self.base, &self.envs, &self.variants),
@@ -123,13 +126,16 @@ impl Plan {
                 c.sensor = s;
             }
         }
-        Experiment { cells, trials, seed: a.seed, threads: self.threads }
+        if !self.grid.is_empty() {
+            cells = swept_cells(&cells, &self.grid)?;
+        }
+        Ok(Experiment { cells, trials, seed: a.seed, threads: self.threads })
     }
 }
 
 /// One table: run (resuming what `--out` holds), print, write.
 fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
-    let e = plan.experiment(a, table);
+    let e = plan.experiment(a, table)?;
     let total = fieldpilot::eval::shard::jobs(&e, plan.shard).len();
     let start = std::time::Instant::now();
     let name = table.name();
@@ -216,6 +222,9 @@ pub(super) fn table_markdown(
     records: &[TrialRecord],
 ) -> String {
     let mut md = markdown(table, e, records);
+    if !plan.grid.is_empty() {
+        md.push_str(&format!("\n{}", fieldpilot::eval::tables::by_cell(e, records)));
+    }
     if let Some(s) = &plan.sensor_of(table) {
         let said = format!(
             "Sensor: {} (`--sensor scan --scan-noise {}`), not the paper's ideal closest points.\n\n",
@@ -287,7 +296,7 @@ pub(super) fn made_by(a: &TablesArgs, plan: &Plan, table: Table, trials: usize) 
         )
     };
     format!(
-        "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}{}",
+        "fieldpilot eval --table {} --trials {} --seed {}{}{}{realism_args}{}{}{}{}",
         name.strip_prefix("table").unwrap_or(name),
         trials,
         a.seed,
@@ -295,6 +304,7 @@ pub(super) fn made_by(a: &TablesArgs, plan: &Plan, table: Table, trials: usize) 
         a.policies.as_ref().map(|d| format!(" --policies {}", d.display())).unwrap_or_default(),
         plan.sensor_of(table).map(|_| format!(" --sensor scan --scan-noise {}", a.scan_noise)).unwrap_or_default(),
         a.apf.fp.flags(),
+        a.sweeps.iter().map(|w| format!(" --sweep {w}")).collect::<String>(),
         if a.envs.is_empty() && a.controllers.is_empty() { "" } else { " (restricted: see --env/--controller)" }
     )
 }
@@ -326,4 +336,72 @@ pub(super) fn write_table_files(
     };
     std::fs::write(dir.join(format!("{name}_scr.svg")), svg)?;
     Ok(())
+}
+
+/// `--sweep NAME=V1,V2` options as the points of their grid (the first option varies
+/// slowest), each checked against the base: a known parameter, values it takes, and a change
+/// in what the avoidance flies (a bridge-only parameter would sweep nothing).
+fn sweep_grid(sweeps: &[String], base: &AvoidParams) -> Result<Vec<Vec<(String, String)>>> {
+    let mut grid: Vec<Vec<(String, String)>> = vec![Vec::new()];
+    for w in sweeps {
+        let (name, values) = w.split_once('=').with_context(|| format!("--sweep {w}: expected NAME=V1,V2,…"))?;
+        let name = name.trim().to_string();
+        let values: Vec<String> = values.split(',').map(|v| v.trim().to_string()).filter(|v| !v.is_empty()).collect();
+        if values.is_empty() {
+            bail!("--sweep {w}: no values");
+        }
+        let flown: Vec<AvoidParams> =
+            values.iter().map(|v| swept(base, &[(name.clone(), v.clone())])).collect::<Result<_>>()?;
+        if flown.windows(2).all(|p| p[0] == p[1]) && values.len() > 1 {
+            bail!("--sweep {w}: {name} does not change what eval flies (a bridge-only setting?)");
+        }
+        let mut next = Vec::with_capacity(grid.len() * values.len());
+        for point in &grid {
+            for v in &values {
+                let mut p = point.clone();
+                p.push((name.clone(), v.clone()));
+                next.push(p);
+            }
+        }
+        grid = next;
+    }
+    Ok(if sweeps.is_empty() { Vec::new() } else { grid })
+}
+
+/// `p` with the grid point's FP_* parameters set, as the bridge sets them.
+fn swept(p: &AvoidParams, point: &[(String, String)]) -> Result<AvoidParams> {
+    let mut c = fieldpilot::bridge::BridgeConfig::new(1);
+    (c.apf, c.shaping, c.plan) = (p.apf, p.shaping, p.plan);
+    if let Some(fp) = c.shaping {
+        c.stall_t_s = fp.stall_time_s;
+    }
+    for (n, v) in point {
+        c = fieldpilot::bridge::params::assign(&c, &format!("{n}={v}")).map_err(|e| anyhow::anyhow!("--sweep: {e}"))?;
+    }
+    Ok(c.avoid())
+}
+
+/// Every APF cell once per grid point, the point in its label; other cells (A*) once.
+fn swept_cells(
+    cells: &[fieldpilot::eval::experiment::Cell],
+    grid: &[Vec<(String, String)>],
+) -> Result<Vec<fieldpilot::eval::experiment::Cell>> {
+    use fieldpilot::eval::experiment::Method;
+    let mut out = Vec::new();
+    for c in cells {
+        let Method::Apf(p) = &c.method else {
+            out.push(c.clone());
+            continue;
+        };
+        for point in grid {
+            let said: Vec<String> = point.iter().map(|(n, v)| format!("{n}={v}")).collect();
+            let method = Method::Apf(swept(p, point)?);
+            out.push(fieldpilot::eval::experiment::Cell {
+                label: format!("{} {}", c.label, said.join(" ")),
+                method,
+                ..c.clone()
+            });
+        }
+    }
+    Ok(out)
 }

@@ -362,6 +362,30 @@ fn variant_of_cell(c: &Cell) -> (String, usize) {
     }
 }
 
+/// Every cell by its label: the table of a sweep (`eval --sweep`), whose cells differ in
+/// what their labels say and nothing the paper's tables show.
+pub fn by_cell(e: &Experiment, records: &[TrialRecord]) -> String {
+    let mut s = String::from(
+        "**By cell** — every cell of the run by its label\n\n| cell | SCR per vehicle | all reached | ART s | collided | timed out (stalled) |\n|---|---|---|---|---|---|\n",
+    );
+    for (i, c) in e.cells.iter().enumerate() {
+        let m = summarize(records, i);
+        let art = if m.reached > 0 { format!("{:.2}", m.art_s) } else { "–".into() };
+        let all = m.all_reached_trials as f64 / m.trials.max(1) as f64;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {art} | {} | {} ({}) |",
+            c.label,
+            f3(m.scr()),
+            f3(all),
+            m.collided,
+            m.timed_out,
+            m.stalled
+        );
+    }
+    s
+}
+
 /// Markdown for `table` from the records of experiment `e`.
 pub fn markdown(table: Table, e: &Experiment, records: &[TrialRecord]) -> String {
     let sums: Vec<Summary> = (0..e.cells.len()).map(|i| summarize(records, i)).collect();
