@@ -177,3 +177,40 @@ fn a_sweep_flies_one_cell_per_value_and_shards_like_any_run() {
         assert!(String::from_utf8_lossy(&o.stderr).contains(needle), "{bad}: {}", String::from_utf8_lossy(&o.stderr));
     }
 }
+
+#[test]
+fn a_sharded_seed_sweep_trains_what_one_sweep_trains_and_the_merge_picks_and_reports() {
+    let train = |out: &Path, extra: &[&str]| {
+        let o = out.to_str().unwrap();
+        let mut args =
+            vec!["train", "--seeds", "3..5", "--episodes", "2", "--only", "vertical", "--print-every", "0", "--out", o];
+        args.extend_from_slice(extra);
+        ok(&fieldpilot(&args));
+    };
+    let one = scratch_dir("seeds-one");
+    train(&one, &[]);
+    let shards = scratch_dir("seeds-shards");
+    train(&shards, &["--shard", "2/2"]);
+    train(&shards, &["--shard", "1/2", "--threads", "1"]);
+    for seed in 3..=5 {
+        let f = format!("seed-{seed}/vertical.toml");
+        assert!(read(&one, &f) == read(&shards, &f), "seed {seed}: the shard trained another network");
+    }
+    let best = scratch_dir("seeds-best");
+    let report = ok(&fieldpilot(&["train", "merge", shards.to_str().unwrap(), "--out", best.to_str().unwrap()]));
+    let picked: u64 =
+        report.split("vertical from seed ").nth(1).unwrap().trim_end_matches(['.', '\n']).parse().unwrap();
+    assert!(read(&best, "vertical.toml") == read(&shards, &format!("seed-{picked}/vertical.toml")));
+    assert!(
+        report.contains(&format!("| {picked} |"))
+            && std::fs::read_to_string(best.join("seeds.md")).unwrap().contains('*')
+    );
+    // A seed gone: named with its shard.
+    std::fs::remove_dir_all(shards.join("seed-4")).unwrap();
+    let o = fieldpilot(&["train", "merge", shards.to_str().unwrap(), "--out", best.to_str().unwrap()]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not trained (or not finished): 4 (shard 2/2)"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

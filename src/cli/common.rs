@@ -290,7 +290,7 @@ impl RateArgs {
     }
 }
 
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub(crate) struct VehicleOpt {
     /// Vehicle file (TOML); default the bundled Crazyflie 2.0 (missions/vehicles/cf2x.toml).
     #[arg(long)]
@@ -618,4 +618,31 @@ impl ControllerArg {
             }
         })
     }
+}
+
+/// This process's arguments after `subcommand`, without the options that only slice, place,
+/// continue or speed up a run (`drop`, each followed by its value unless written `--x=v`, and
+/// `--resume`): what a shard's manifest records of its run.
+pub(crate) fn run_args(subcommand: &str, drop: &[&str]) -> Vec<String> {
+    let all: Vec<String> = std::env::args().collect();
+    let Some(i) = all.iter().position(|a| a == subcommand) else { return Vec::new() };
+    let mut out = Vec::new();
+    let mut it = all[i + 1..].iter();
+    while let Some(a) = it.next() {
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, _)) if f.starts_with("--") => (f, true),
+            _ => (a.as_str(), false),
+        };
+        if flag == "--resume" {
+            continue;
+        }
+        if drop.contains(&flag) {
+            if !inline {
+                it.next();
+            }
+            continue;
+        }
+        out.push(a.clone());
+    }
+    out
 }

@@ -55,31 +55,6 @@ struct Manifest {
     args: Vec<String>,
 }
 
-/// This process's `eval` arguments that make its cells: all but --shard, --out, --resume and
-/// --threads (which slice, place, continue or speed up a run without changing a trial).
-fn run_args() -> Vec<String> {
-    let all: Vec<String> = std::env::args().collect();
-    let Some(i) = all.iter().position(|a| a == "eval") else { return Vec::new() };
-    let mut out = Vec::new();
-    let mut it = all[i + 1..].iter();
-    while let Some(a) = it.next() {
-        let (flag, inline) = match a.split_once('=') {
-            Some((f, _)) if f.starts_with("--") => (f, true),
-            _ => (a.as_str(), false),
-        };
-        match flag {
-            "--shard" | "--out" | "--threads" => {
-                if !inline {
-                    it.next();
-                }
-            }
-            "--resume" => {}
-            _ => out.push(a.clone()),
-        }
-    }
-    out
-}
-
 fn table_key(table: Table) -> &'static str {
     let name = table.name();
     name.strip_prefix("table").unwrap_or(name)
@@ -92,7 +67,7 @@ fn manifest_path(dir: &Path, table_name: &str, s: Shard) -> PathBuf {
 /// Writes shard `s`'s manifest of `table` into `dir`.
 pub(super) fn write_manifest(dir: &Path, table: Table, s: Shard) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let m = serde_json::json!({ "table": table_key(table), "shard": format!("{}/{}", s.k, s.n), "args": run_args() });
+    let m = serde_json::json!({ "table": table_key(table), "shard": format!("{}/{}", s.k, s.n), "args": super::common::run_args("eval", &["--shard", "--out", "--threads"]) });
     let path = manifest_path(dir, table.name(), s);
     std::fs::write(&path, format!("{m}\n")).with_context(|| format!("cannot write {}", path.display()))
 }

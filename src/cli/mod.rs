@@ -12,6 +12,7 @@ mod mission;
 mod offline;
 mod sim;
 mod train;
+mod train_seeds;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::process::ExitCode;
@@ -49,7 +50,7 @@ enum Command {
     /// Companion-computer bridge: proximity in, APF + DRL, setpoints out, to a goal.
     Bridge(bridge::BridgeArgs),
     /// Train the three TD3 motion controllers (paper §4.1, Table 1) and write policy files.
-    Train(train::TrainArgs),
+    Train(train::TrainCmd),
     /// The paper's experiments (Tables 2-7, `--table K`) and `eval controllers`.
     Eval(eval::EvalArgs),
     /// Top view SVG of one trial (cylinders, paths, targets, collisions), like the paper's Figs. 7, 10, 11.

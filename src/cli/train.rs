@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum TrainWhich {
+pub(super) enum TrainWhich {
     /// The angular network α_a (pitch prototype).
     Angular,
     /// The vertical network α_v.
@@ -17,12 +17,30 @@ enum TrainWhich {
     Horizontal,
 }
 
+/// `fieldpilot train`, or `train merge` of a seed sweep.
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub(crate) struct TrainCmd {
+    #[command(subcommand)]
+    what: Option<TrainWhat>,
+    #[command(flatten)]
+    args: TrainArgs,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum TrainWhat {
+    /// Check that a seed sweep (`--seeds A..B`, in shards or not) is complete and of one run,
+    /// and pick each network's best seed (lowest mean final |e| over its last tenth of
+    /// episodes) into --out, with a table of every seed.
+    Merge(super::train_seeds::MergeArgs),
+}
+
+#[derive(Args, Debug, Clone)]
 pub(crate) struct TrainArgs {
     /// Master seed; the same seeds give bit-identical policy files on the same machine.
     /// The shipped policies come from `--seed 1 --angular-seed 3` (see README).
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub(super) seed: u64,
     /// Seed of the angular network only (default: --seed).
     #[arg(long)]
     angular_seed: Option<u64>,
@@ -37,10 +55,10 @@ pub(crate) struct TrainArgs {
     episodes: usize,
     /// Output directory for the policy files, learning curve CSV and SVG.
     #[arg(long, default_value = "train-out")]
-    out: PathBuf,
+    pub(super) out: PathBuf,
     /// Train only one controller.
     #[arg(long, value_enum)]
-    only: Option<TrainWhich>,
+    pub(super) only: Option<TrainWhich>,
     /// Directory with angular.toml and vertical.toml for `--only horizontal` (default: the shipped ones).
     #[arg(long)]
     policies: Option<PathBuf>,
@@ -78,9 +96,25 @@ pub(crate) struct TrainArgs {
     /// errors'. Compare with `fieldpilot eval controllers --policies OUT`.
     #[arg(long)]
     randomize: bool,
+    /// Train once per master seed A, A+1, …, B, each into <out>/seed-S (a seed sweep);
+    /// `fieldpilot train merge <out> --out BEST` picks the best of each network.
+    #[arg(long, value_name = "A..B")]
+    pub(super) seeds: Option<String>,
+    /// With --seeds: only the seeds whose index in A..B is K − 1 modulo N.
+    #[arg(long, value_name = "K/N", requires = "seeds")]
+    pub(super) shard: Option<String>,
 }
 
-pub(crate) fn train(a: TrainArgs) -> Result<ExitCode> {
+pub(crate) fn train(c: TrainCmd) -> Result<ExitCode> {
+    match (c.what, &c.args.seeds) {
+        (Some(TrainWhat::Merge(m)), _) => super::train_seeds::merge(m),
+        (None, Some(_)) => super::train_seeds::sweep(c.args),
+        (None, None) => train_one(c.args),
+    }
+}
+
+/// One training run.
+pub(super) fn train_one(a: TrainArgs) -> Result<ExitCode> {
     use fieldpilot::eval::plot::{Series, line_chart};
     use fieldpilot::train::report::{Spans, curves, learning_curve_csv, progress_line, speed_table};
     use fieldpilot::train::{EpisodeLog, Trained, train_selected};
@@ -208,7 +242,7 @@ fn command_line(a: &TrainArgs) -> String {
 }
 
 impl TrainWhich {
-    fn kind(self) -> fieldpilot::train::ControllerKind {
+    pub(super) fn kind(self) -> fieldpilot::train::ControllerKind {
         use fieldpilot::train::ControllerKind;
         match self {
             Self::Angular => ControllerKind::Angular,
