@@ -97,6 +97,26 @@ macro_rules! real {
     };
 }
 
+/// A knob of the planning layer: read as its default while the planner is off (FP_PLAN 0),
+/// where a value set is not kept; turn the planner on first.
+macro_rules! plan {
+    ($name:literal, $key:literal, $unit:literal, $($field:ident).+, $help:literal) => {
+        Param {
+            name: $name,
+            toml: ("plan", $key),
+            kind: Kind::Real,
+            unit: $unit,
+            help: $help,
+            get: |c| c.plan.unwrap_or_default().$($field).+,
+            set: |c, v| {
+                if let Some(p) = c.plan.as_mut() {
+                    p.$($field).+ = v;
+                }
+            },
+        }
+    };
+}
+
 /// Every bridge parameter, in PARAM_VALUE index order.
 #[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
@@ -132,6 +152,11 @@ pub const PARAMS: &[Param] = &[
     real!("FP_AP_SP_TIMEOUT", ("bridge", "setpoint_timeout_s"), "s", setpoint_timeout_s, "ArduCopter's GUID_TIMEOUT is set to this when longer, so a dead bridge's last setpoint holds no longer; 0 = leave it; 0.5"),
     real!("FP_STOP_TIMEOUT", ("bridge", "stop_timeout_s"), "s", stop_timeout_s, "the clean stop repeats its Hold / BRAKE until acknowledged and seen for at most this long, then the parameters it set back as long again; 1.5"),
     Param { name: "FP_TAKE_OVER", toml: ("bridge", "take_over_missions"), kind: Kind::Bool, unit: "", help: "also take over (download and fly with avoidance) when the autopilot enters its mission mode", get: |c| f64::from(u8::from(c.take_over_missions)), set: |c, v| c.take_over_missions = v >= 0.5, },
+    plan!("FP_PLAN_STALL", "stall_s", "s", stall_s, "with FP_PLAN 1: the field has stalled when the goal is no 0.25 m nearer for this long, and a detour is searched; 4"),
+    plan!("FP_PLAN_INFLATE", "inflate_m", "m", inflate_m, "with FP_PLAN 1: the clearance a detour keeps from what the map holds, beyond 2 sigma of the estimate; 0.3"),
+    plan!("FP_PLAN_CELL", "cell_m", "m", cell_m, "with FP_PLAN 1: the detour search's cell edge; 0.2"),
+    plan!("FP_PLAN_AHEAD", "lookahead_m", "m", lookahead_m, "with FP_PLAN 1: how far along the detour the subgoal may be; 1.5"),
+    plan!("FP_PLAN_FLAT", "flat_half_m", "m", map.flat_half_m, "with FP_PLAN 1: a flat reading (a wall, a scan cluster) is mapped as a segment this far either side; 0.5"),
 ];
 
 /// The parameter called `name`.
@@ -345,6 +370,14 @@ mod tests {
         let planned = set(&c, "FP_PLAN", 1.0).unwrap();
         assert!(planned.plan.is_some() && planned.avoid().plan.is_some(), "FP_PLAN 1 flies the planner");
         assert!(set(&planned, "FP_PLAN", 0.0).unwrap().plan.is_none());
+        // The planner's knobs: taken with the planner on, read as defaults and not kept off;
+        // a value the planner refuses is refused.
+        let stall = set(&planned, "FP_PLAN_STALL", 2.5).unwrap();
+        assert_eq!((stall.plan.map(|p| p.stall_s), get(&stall, "FP_PLAN_STALL")), (Some(2.5), Some(2.5)));
+        assert_eq!(set(&planned, "FP_PLAN_FLAT", 0.8).unwrap().plan.map(|p| p.map.flat_half_m), Some(0.8));
+        let off = set(&c, "FP_PLAN_STALL", 2.5).unwrap();
+        assert_eq!((off.plan, get(&off, "FP_PLAN_STALL")), (None, Some(4.0)));
+        assert!(set(&planned, "FP_PLAN_CELL", -0.2).is_err());
         assert!(set(&c, "FP_STALL_T", -1.0).is_err());
         assert!(set(&c, "FP_MAX_TILT", 2.0).unwrap_err().contains("max_tilt"));
         assert!(set(&c, "FP_STALE_S", f64::NAN).is_err());

@@ -7,10 +7,10 @@ use anyhow::{Context, Result, bail};
 use fieldpilot::control::Avoider;
 use fieldpilot::control::{AvoidParams, DrlCascade};
 use fieldpilot::eval::experiment::{
-    Experiment, SensorChoice, TrialRecord, WorldFiles, read_jsonl, run_selected, summarize, to_csv, to_jsonl,
+    Experiment, SensorChoice, TrialRecord, WorldFiles, read_jsonl, summarize, to_csv, to_jsonl,
 };
 use fieldpilot::eval::journal::Journal;
-use fieldpilot::eval::shard::Shard;
+use fieldpilot::eval::shard::{Shard, run_shard};
 use fieldpilot::eval::tables::{Table, cells, files_cells, markdown};
 use fieldpilot::sim::Realism;
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
@@ -164,7 +164,7 @@ fn run_table(a: &TablesArgs, plan: &Plan, table: Table) -> Result<()> {
     // A one-line progress bar on a terminal, a line per 10 % otherwise (logs, CI).
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let progress = |done: usize, total: usize| progress_line(name, tty, start, done, total);
-    let records = run_selected(&plan.model, &plan.cascade, &e, plan.shard, done, &on_record, &progress);
+    let records = run_shard(&plan.model, &plan.cascade, &e, plan.shard, done, &on_record, &progress);
     if tty {
         eprintln!();
     }
@@ -353,7 +353,9 @@ fn sweep_grid(sweeps: &[String], base: &AvoidParams) -> Result<Vec<Vec<(String, 
         let flown: Vec<AvoidParams> =
             values.iter().map(|v| swept(base, &[(name.clone(), v.clone())])).collect::<Result<_>>()?;
         if flown.windows(2).all(|p| p[0] == p[1]) && values.len() > 1 {
-            bail!("--sweep {w}: {name} does not change what eval flies (a bridge-only setting?)");
+            bail!(
+                "--sweep {w}: {name} does not change what eval flies (a bridge-only setting, or a planner knob without --fp-plan?)"
+            );
         }
         let mut next = Vec::with_capacity(grid.len() * values.len());
         for point in &grid {

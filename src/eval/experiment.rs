@@ -331,21 +331,22 @@ pub fn run_resumable(
     on_record: &(dyn Fn(&TrialRecord) + Sync),
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<TrialRecord> {
-    run_selected(model, cascade, e, None, done_records, on_record, progress)
+    let all = (0..e.cells.len()).flat_map(|c| (0..e.trials).map(move |t| (c, t))).collect();
+    run_jobs(model, cascade, e, all, done_records, on_record, progress)
 }
 
-/// [`run_resumable`] of one shard's trials only ([`super::shard::Shard`]; `None`: all).
-pub fn run_selected(
+/// [`run_resumable`] of the (cell, trial) `jobs` only (a shard's: [`super::shard::run_shard`]).
+pub fn run_jobs(
     model: &Quadrotor,
     cascade: &DrlCascade,
     e: &Experiment,
-    shard: Option<super::shard::Shard>,
+    jobs: Vec<(usize, usize)>,
     done_records: Vec<TrialRecord>,
     on_record: &(dyn Fn(&TrialRecord) + Sync),
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<TrialRecord> {
     let have: std::collections::BTreeSet<(usize, usize)> = done_records.iter().map(|r| (r.cell, r.trial)).collect();
-    let jobs: Vec<(usize, usize)> = super::shard::jobs(e, shard).into_iter().filter(|j| !have.contains(j)).collect();
+    let jobs: Vec<(usize, usize)> = jobs.into_iter().filter(|j| !have.contains(j)).collect();
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let threads = e.threads.max(1);

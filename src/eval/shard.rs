@@ -7,7 +7,9 @@
 //! Pure: texts in, records or a named refusal out. Files, manifests and the command line are
 //! the CLI's; nothing here knows about a scheduler.
 
-use super::experiment::{Experiment, TrialRecord, read_jsonl};
+use super::experiment::{Experiment, TrialRecord, read_jsonl, run_jobs};
+use crate::control::DrlCascade;
+use crate::vehicle::Quadrotor;
 
 /// Shard `k` (1-based) of `n`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,6 +53,20 @@ pub fn jobs(e: &Experiment, shard: Option<Shard>) -> Vec<(usize, usize)> {
         .filter(|&(i, _)| shard.is_none_or(|s| s.owns(i)))
         .map(|(_, j)| j)
         .collect()
+}
+
+/// Runs shard `shard`'s trials of `e` (all without one), skipping those in `done`, as
+/// [`super::experiment::run_resumable`] does.
+pub fn run_shard(
+    model: &Quadrotor,
+    cascade: &DrlCascade,
+    e: &Experiment,
+    shard: Option<Shard>,
+    done: Vec<TrialRecord>,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRecord> {
+    run_jobs(model, cascade, e, jobs(e, shard), done, on_record, progress)
 }
 
 /// Why a set of shard files is not one complete run.

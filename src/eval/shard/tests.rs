@@ -1,7 +1,7 @@
 use super::*;
 use crate::control::apf::ApfVariant;
 use crate::control::{AvoidParams, Avoider, DrlCascade};
-use crate::eval::experiment::{run_resumable, run_selected, to_jsonl, to_jsonl_line};
+use crate::eval::experiment::{run_resumable, to_jsonl, to_jsonl_line};
 use crate::eval::tables::{Table, cells};
 use crate::vehicle::{Quadrotor, VehicleParams};
 
@@ -20,7 +20,7 @@ fn small(seed: u64) -> Experiment {
 fn fly_shard(e: &Experiment, shard: Option<Shard>) -> Vec<TrialRecord> {
     let model = Quadrotor::new(VehicleParams::cf2x());
     let cascade = DrlCascade::shipped(model.clone());
-    run_selected(&model, &cascade, e, shard, Vec::new(), &|_| {}, &|_, _| {})
+    run_shard(&model, &cascade, e, shard, Vec::new(), &|_| {}, &|_, _| {})
 }
 
 fn text(e: &Experiment, records: &[TrialRecord]) -> String {
