@@ -18,6 +18,8 @@
 
 mod common;
 
+use fieldpilot::wire::MavId;
+
 use common::{forest_crossing_in_the_air, mission_start};
 use fieldpilot::link::loopback::Direction;
 use fieldpilot::wire::Msg;
@@ -61,7 +63,7 @@ fn fly(repeat: bool, repeat_after_s: f64) -> (Seen, bool) {
         true
     };
     let start = mission_start();
-    lb.to_bridge(0, &start, (245, 190), &mut |d, msg, t| pass(d, msg, t, &mut seen));
+    lb.to_bridge(0, &start, MavId::new(245, 190), &mut |d, msg, t| pass(d, msg, t, &mut seen));
     let mut repeated_at = None;
     let mut landed = false;
     while lb.sitl.time_s() < 90.0 {
@@ -73,7 +75,7 @@ fn fly(repeat: bool, repeat_after_s: f64) -> (Seen, bool) {
             && t >= seen.drop_set_current_until_s - 3.0 + repeat_after_s
         {
             repeated_at = Some(t);
-            lb.to_bridge(0, &start, (245, 190), &mut |d, msg, t| pass(d, msg, t, &mut seen));
+            lb.to_bridge(0, &start, MavId::new(245, 190), &mut |d, msg, t| pass(d, msg, t, &mut seen));
         }
         if lb.sitl.sim().vehicles()[0].status() == fieldpilot::sim::VehicleStatus::Landed && !lb.sitl.armed(0) {
             landed = true;

@@ -16,6 +16,8 @@
 
 mod common;
 
+use fieldpilot::wire::MavId;
+
 use common::{forest_crossing_in_the_air, mission_start};
 use fieldpilot::bridge::State;
 use fieldpilot::link::loopback::Direction;
@@ -105,7 +107,7 @@ fn fly(seed: u64, drop_handback_commands: u32, hold_back_heartbeats_s: f64, blac
         Direction::ToSim(_) => faults.passes_to_sim(msg, t),
         Direction::ToBridge(_) => faults.passes_to_bridge(msg, t),
     };
-    lb.to_bridge(0, &mission_start(), (245, 190), &mut pass);
+    lb.to_bridge(0, &mission_start(), MavId::new(245, 190), &mut pass);
     let mut landed_and_disarmed_s = None;
     // The bridge's 20 Hz wall-clock tick: 0.05 s of its clock is 0.5 s simulated at 10x,
     // i.e. every 25th control period (bridge_tick_every above).

@@ -103,19 +103,24 @@ fn attitude_message(q_enu: &UnitQuaternion<f64>, thrust: f64, boot_ms: u32, targ
     })))
 }
 
+/// The attitude commanded one state before, `dt_s` earlier: the tilt rate bounds the change
+/// from it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Before {
+    pub attitude: UnitQuaternion<f64>,
+    pub dt_s: f64,
+}
+
 /// SET_ATTITUDE_TARGET for the desired attitude `r_d` (body FLU → ENU) and the wrench's
-/// thrust: tilt limited, the change from `prev` (the attitude commanded one state before,
-/// `dt_s` earlier) limited to the tilt rate, thrust scaled by the autopilot's hover thrust or
+/// thrust: tilt limited, the change from `prev` limited to the tilt rate, thrust scaled by the autopilot's hover thrust or
 /// normalised to the model's maximum; `None` when anything is not finite. Returns the
 /// message and the attitude it commands.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn attitude_target(
     r_d: &Matrix3<f64>,
     w: &Wrench,
     model: &Quadrotor,
     limits: &Limits,
-    prev: Option<UnitQuaternion<f64>>,
-    dt_s: f64,
+    prev: Option<Before>,
     boot_ms: u32,
     target_system: u8,
 ) -> Option<(Msg, UnitQuaternion<f64>)> {
@@ -127,7 +132,7 @@ pub(super) fn attitude_target(
     }
     let r = nalgebra::Rotation3::from_matrix_eps(r_d, f64::EPSILON, 100, nalgebra::Rotation3::identity());
     let mut q = limit_tilt(&UnitQuaternion::from_rotation_matrix(&r), limits.max_tilt_rad);
-    if let Some(p) = prev
+    if let Some(Before { attitude: p, dt_s }) = prev
         && limits.tilt_rate_radps > 0.0
     {
         let angle = p.angle_to(&q);
@@ -297,9 +302,10 @@ impl super::Bridge {
                     tilt_rate_radps: self.cfg.tilt_rate_radps_for(self.cmd.profile),
                     hover_thrust: self.facts.hover_thrust,
                 };
-                let prev = self.sent.attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| q);
+                let prev =
+                    self.sent.attitude.filter(|(t, _)| *t < e.boot_ms).map(|(_, q)| Before { attitude: q, dt_s: dt });
                 let sp =
-                    attitude_target(&r_d, &w, self.pilot.model(), &limits, prev, dt, e.boot_ms, self.cfg.target_system);
+                    attitude_target(&r_d, &w, self.pilot.model(), &limits, prev, e.boot_ms, self.cfg.target_system);
                 sp.map(|(msg, q)| {
                     self.sent.attitude = Some((e.boot_ms, q));
                     msg
@@ -376,14 +382,29 @@ mod tests {
         let limits = Limits { max_tilt_rad: 0.6, tilt_rate_radps: 3.0, hover_thrust: None };
         let back = UnitQuaternion::from_euler_angles(0.0, -0.33, 0.0);
         let forward = UnitQuaternion::from_euler_angles(0.0, 0.33, 0.0);
-        let (_, q) =
-            attitude_target(forward.to_rotation_matrix().matrix(), &w, &model, &limits, Some(back), 0.02, 1, 1)
-                .unwrap();
+        let (_, q) = attitude_target(
+            forward.to_rotation_matrix().matrix(),
+            &w,
+            &model,
+            &limits,
+            Some(Before { attitude: back, dt_s: 0.02 }),
+            1,
+            1,
+        )
+        .unwrap();
         assert!((back.angle_to(&q) - 0.06).abs() < 1e-9, "{} rad in 20 ms", back.angle_to(&q));
         // Unbounded without a rate, and without a previous command.
         let free = Limits { tilt_rate_radps: 0.0, ..limits };
-        let (_, q) =
-            attitude_target(forward.to_rotation_matrix().matrix(), &w, &model, &free, Some(back), 0.02, 1, 1).unwrap();
+        let (_, q) = attitude_target(
+            forward.to_rotation_matrix().matrix(),
+            &w,
+            &model,
+            &free,
+            Some(Before { attitude: back, dt_s: 0.02 }),
+            1,
+            1,
+        )
+        .unwrap();
         assert!(q.angle_to(&forward) < 1e-9);
     }
 
@@ -393,7 +414,7 @@ mod tests {
         let w = Wrench { thrust_n: model.params().weight_n(), torque_nm: Vec3::zeros() };
         let thrust = |h: Option<f64>| {
             let limits = Limits { max_tilt_rad: 0.6, tilt_rate_radps: 0.0, hover_thrust: h };
-            let (msg, _) = attitude_target(&Matrix3::identity(), &w, &model, &limits, None, 0.02, 1, 1).unwrap();
+            let (msg, _) = attitude_target(&Matrix3::identity(), &w, &model, &limits, None, 1, 1).unwrap();
             match msg {
                 Msg::Std(m::MavMessage::SET_ATTITUDE_TARGET(a)) => f64::from(a.thrust),
                 _ => unreachable!(),

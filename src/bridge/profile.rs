@@ -19,6 +19,8 @@
 //! | clean stop | Hold | a level setpoint at hover thrust, then BRAKE |
 //! | lost setpoints | COM_OF_LOSS_T (1 s), then the failsafe's Hold | GUID_TIMEOUT (3 s), then level and no climb |
 
+use crate::wire::MavId;
+
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::ids;
 use crate::wire::messages::{command_long, set_message_interval};
@@ -268,7 +270,7 @@ pub struct Commander {
 impl Commander {
     /// COMMAND_LONG `command` with params `p`.
     pub fn command(&self, command: m::MavCmd, p: [f32; 7]) -> Msg {
-        command_long((self.target_system, 1), command, p)
+        command_long(MavId::new(self.target_system, 1), command, p)
     }
 
     /// DO_SET_MODE to `mode` (`None` when the autopilot has no such mode).
@@ -278,7 +280,7 @@ impl Commander {
 
     /// SET_MESSAGE_INTERVAL: message `id` at `hz`.
     pub fn set_interval(&self, id: u32, hz: f32) -> Msg {
-        set_message_interval((self.target_system, 1), id, 1e6 / hz)
+        set_message_interval(MavId::new(self.target_system, 1), id, 1e6 / hz)
     }
 
     /// REQUEST_MESSAGE `id`.

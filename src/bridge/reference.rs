@@ -102,6 +102,15 @@ const WANDER_DECAY_S: f64 = 10.0;
 /// model's own speed in 0.5 s).
 const PLAYBACK_SPEED_UP_PER_S: f64 = 2.0;
 
+/// How much more clearance the model keeps: how far the vehicle may wander from what it is
+/// sent (`uncertainty_m`), and the most it keeps before readings of a thin obstacle would fall
+/// to distance 0 around the model (`resync_m`).
+#[derive(Debug, Clone, Copy)]
+struct Slack {
+    uncertainty_m: f64,
+    resync_m: f64,
+}
+
 /// One state of the model, at its own time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Sample {
@@ -272,7 +281,7 @@ impl Reference {
         self.play_s += self.rate * dt_s;
         let newest = self.path.back().map_or(0.0, |s| s.t_s);
         if newest < self.play_s - 1e-9 {
-            self.fly_model(ctrl, here, readings, target, dt_s, resync_m, uncertainty)?;
+            self.fly_model(ctrl, here, readings, target, dt_s, Slack { uncertainty_m: uncertainty, resync_m })?;
         }
         while self.path.len() > 2 && self.path[1].t_s <= self.play_s {
             self.path.pop_front();
@@ -300,7 +309,6 @@ impl Reference {
     /// (`uncertainty_m`), up to `resync_m`: beyond, readings of a thin obstacle fall to
     /// distance 0 around the model and the field has no direction left (measured on PX4 SIH,
     /// whose 0.6 m wander + 0.2 m σ uncapped sent the model through a 0.15 m cylinder).
-    #[allow(clippy::too_many_arguments)]
     fn fly_model(
         &mut self,
         ctrl: &mut ApfDrlController,
@@ -308,9 +316,9 @@ impl Reference {
         readings: &[ProximityReading],
         target: &PositionTarget,
         dt_s: f64,
-        resync_m: f64,
-        uncertainty_m: f64,
+        slack: Slack,
     ) -> Option<()> {
+        let Slack { uncertainty_m, resync_m } = slack;
         let mut s = self.model_state.take()?;
         self.readings.clear();
         // The vehicle is within `lag` of the model (and may wander `uncertainty_m` from what it

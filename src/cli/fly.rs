@@ -71,7 +71,7 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
     let report = runtime()?.block_on(run_fly(cfg, |e| match e {
         // A soak reports what went wrong, when, and its memory.
         FlyEvent::Warning { time_s, from, text } => {
-            println!("fieldpilot fly: {time_s:.2} s [{}:{}] {text}", from.0, from.1);
+            println!("fieldpilot fly: {time_s:.2} s [{from}] {text}");
         }
         FlyEvent::Memory { time_s, wall_s, legs, rss_kib } => {
             println!(

@@ -6,6 +6,7 @@
 //! autopilot's port first), and `udp://:PORT` (= udpin, MAVSDK's deprecated form).
 
 use crate::bridge::{Bridge, BridgeStats, State, StopReport};
+use crate::wire::MavId;
 use crate::wire::Msg;
 use crate::wire::frame::{self, Frame, RxStats};
 use mavlink::MavHeader;
@@ -263,7 +264,7 @@ pub async fn run_bridge(
     // One span per link session: every event of the shell and the bridge under it names the
     // vehicle and the link.
     let span = tracing::info_span!("link", system = bridge.target_system(), endpoint = ?link.endpoint);
-    let session = Session::new(bridge, (link.system_id, link.component_id), tlog, changed, on_event);
+    let session = Session::new(bridge, MavId::new(link.system_id, link.component_id), tlog, changed, on_event);
     match link.endpoint {
         Endpoint::Stream(url) => run_bridge_stream(session, &url, stop).instrument(span).await,
         Endpoint::In(a) => run_bridge_udp(session, a, None, stop).instrument(span).await,
@@ -280,7 +281,7 @@ pub async fn run_bridge(
 struct Session<E> {
     bridge: Bridge,
     start: Instant,
-    ids: (u8, u8),
+    ids: MavId,
     seq: u8,
     held: Held,
     tlog: Tlog,
@@ -291,7 +292,7 @@ struct Session<E> {
 }
 
 impl<E: FnMut(ShellEvent<'_>)> Session<E> {
-    fn new(bridge: Bridge, ids: (u8, u8), tlog: Tlog, changed: ChangedParams, on_event: E) -> Self {
+    fn new(bridge: Bridge, ids: MavId, tlog: Tlog, changed: ChangedParams, on_event: E) -> Self {
         Self {
             bridge,
             start: Instant::now(),
@@ -328,7 +329,8 @@ impl<E: FnMut(ShellEvent<'_>)> Session<E> {
 
     /// The header of the next message sent.
     fn next_header(&mut self) -> MavHeader {
-        let h = MavHeader { system_id: u32::from(self.ids.0), component_id: self.ids.1, sequence: self.seq };
+        let h =
+            MavHeader { system_id: u32::from(self.ids.system), component_id: self.ids.component, sequence: self.seq };
         self.seq = self.seq.wrapping_add(1);
         h
     }

@@ -11,6 +11,7 @@ use crate::frames::{enu_to_ned, ned_to_enu};
 use crate::math::Vec3;
 use crate::sitl::{Sitl, SitlConfig};
 use crate::vehicle::Quadrotor;
+use crate::wire::MavId;
 use crate::wire::dialect::{own, std_msgs as m};
 use crate::wire::frame::{Frame, decode, encode_v2};
 use crate::wire::messages::{position_target_local_ned, set_message_interval};
@@ -24,7 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The ground station's system and component (a QGC-like GCS).
-const MONITOR: (u8, u8) = (254, 190);
+const MONITOR: MavId = MavId::new(254, 190);
 /// The GCS-link streams the monitor stops: every one faster than 1 Hz by default.
 const UNREAD_GCS_STREAMS: [u32; 6] = [
     ids::ATTITUDE,
@@ -82,7 +83,7 @@ pub enum FlyEvent {
         /// Simulated time (s).
         time_s: f64,
         /// Sender system and component.
-        from: (u8, u8),
+        from: MavId,
         /// The text.
         text: String,
     },
@@ -162,7 +163,7 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
     let bridges = start_bridges(&cfg, &watch, &bound, &stop)?;
     let gcs: Vec<SocketAddr> =
         (0..n).map(|i| link_of(&bound, (i + 1) as u8, LinkKind::Gcs)).collect::<Result<_, _>>()?;
-    let header = MavHeader { system_id: u32::from(MONITOR.0), component_id: MONITOR.1, sequence: 0 };
+    let header = MavHeader { system_id: u32::from(MONITOR.system), component_id: MONITOR.component, sequence: 0 };
     quiet_gcs_streams(&monitor, header, &gcs).await?;
     let mut buf = vec![0u8; 65536];
     let mut frames: Vec<Frame> = Vec::new();
@@ -186,7 +187,7 @@ pub async fn fly(cfg: FlyConfig, mut on_event: impl FnMut(FlyEvent)) -> Result<F
             // onboard link as PX4 forwards what is not for the autopilot).
             let ned = enu_to_ned(&(goal - watch.homes[i]));
             let goto = position_target_local_ned(
-                ((i + 1) as u8, BRIDGE_COMPID),
+                MavId::new((i + 1) as u8, BRIDGE_COMPID),
                 [ned.x as f32, ned.y as f32, ned.z as f32],
                 f32::NAN,
             );
@@ -285,7 +286,7 @@ async fn quiet_gcs_streams(
     gcs: &[SocketAddr],
 ) -> Result<(), FlyError> {
     for (i, addr) in gcs.iter().enumerate() {
-        let target = ((i + 1) as u8, 1);
+        let target = MavId::new((i + 1) as u8, 1);
         let mut reqs = vec![set_message_interval(target, ids::FIELDPILOT_GROUND_TRUTH, 20_000.0)];
         reqs.extend(UNREAD_GCS_STREAMS.iter().map(|id| set_message_interval(target, *id, -1.0)));
         for req in &reqs {
@@ -362,7 +363,7 @@ impl Monitor {
                             | m::MavSeverity::MAV_SEVERITY_CRITICAL
                     ) =>
             {
-                let from = (f.header.system_id as u8, f.header.component_id);
+                let from = MavId::new(f.header.system_id as u8, f.header.component_id);
                 let text = self.texts.push(from, t)?;
                 return Some(FlyEvent::Warning { time_s: self.sim_t, from, text });
             }
@@ -500,7 +501,11 @@ mod tests {
         let said = m.on_frame(&frame(2, warn[0].clone()), &mut gotos);
         assert_eq!(
             said,
-            Some(FlyEvent::Warning { time_s: 3.0, from: (2, 1), text: "fieldpilot: holding, stale data".into() })
+            Some(FlyEvent::Warning {
+                time_s: 3.0,
+                from: MavId::new(2, 1),
+                text: "fieldpilot: holding, stale data".into()
+            })
         );
     }
 }

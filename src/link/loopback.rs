@@ -7,6 +7,7 @@
 
 use crate::bridge::{BRIDGE_COMPID, Bridge};
 use crate::sitl::{Outgoing, Sitl};
+use crate::wire::MavId;
 use crate::wire::Msg;
 use crate::wire::frame::Frame;
 use mavlink::{MavHeader, MavlinkVersion};
@@ -158,16 +159,10 @@ impl Loopback {
     }
 
     /// Hands a message to bridge `i` from outside (a ground station's goal or command).
-    pub fn to_bridge(
-        &mut self,
-        i: usize,
-        msg: &Msg,
-        from: (u8, u8),
-        pass: &mut dyn FnMut(Direction, &Msg, f64) -> bool,
-    ) {
+    pub fn to_bridge(&mut self, i: usize, msg: &Msg, from: MavId, pass: &mut dyn FnMut(Direction, &Msg, f64) -> bool) {
         let mut answers = Vec::new();
         let now = self.bridge_time_s();
-        self.bridges[i].handle(msg, from.0, from.1, now, &mut answers);
+        self.bridges[i].handle(msg, from.system, from.component, now, &mut answers);
         let t = self.sitl.time_s();
         self.deliver_to_sim(i, answers, t, pass);
     }

@@ -10,6 +10,7 @@ pub mod files;
 pub mod geo;
 pub mod geofence;
 
+use crate::wire::MavId;
 use crate::wire::dialect::std_msgs as m;
 pub use files::{Plan, PlanError, parse_plan, parse_wpl, write_plan, write_wpl};
 pub use geo::{Geo, PX4_SITL_HOME};
@@ -429,7 +430,7 @@ impl MissionItem {
     pub fn to_item_int(
         &self,
         seq: u16,
-        target: (u8, u8),
+        target: MavId,
         current: bool,
         mission_type: m::MavMissionType,
     ) -> m::MISSION_ITEM_INT_DATA {
@@ -444,8 +445,8 @@ impl MissionItem {
             z: self.z,
             seq,
             command: m::MavCmd::from_u16(self.command).unwrap_or(m::MavCmd::MAV_CMD_NAV_WAYPOINT),
-            target_system: target.0,
-            target_component: target.1,
+            target_system: target.system,
+            target_component: target.component,
             frame: m::MavFrame::from_u8(self.frame).unwrap_or(m::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT),
             current: u8::from(current),
             autocontinue: u8::from(self.autocontinue),

@@ -28,6 +28,7 @@ use crate::mission::geofence::{Geofence, within_limits};
 use crate::rng::ComponentRng;
 use crate::sim::{CollisionEvent, Sim};
 use crate::vehicle::{Quadrotor, RigidBodyState};
+use crate::wire::MavId;
 use crate::wire::dialect::{own, std_msgs as m};
 use crate::wire::{Msg, Px4Mode};
 use crate::world::Hit;
@@ -57,6 +58,8 @@ pub(super) struct Ctx {
 #[derive(Debug)]
 pub(super) struct Autopilot {
     pub(super) index: usize,
+    /// The vehicle's tracing span (`vehicle{system=N}`): what it logs is logged inside it.
+    pub(super) span: tracing::Span,
     pub(super) params: Params,
     /// The controllers it flies its own modes with.
     pub(super) ctl: Controllers,
@@ -108,6 +111,7 @@ impl Autopilot {
         }
         Self {
             index,
+            span: tracing::info_span!(target: "fieldpilot::sim", "vehicle", system = index + 1),
             params,
             ctl: Controllers {
                 drl: DrlCascade::shipped(model.clone()),
@@ -170,14 +174,14 @@ impl Autopilot {
             if mode == Px4Mode::Mission {
                 self.mission.complete = false;
             }
-            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, mode = mode.name(), why, "mode changed");
+            tracing::info!(target: "fieldpilot::sim", mode = mode.name(), why, "mode changed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("{} mode{why}", mode.name()));
         }
     }
 
     pub(super) fn arm(&mut self, t: f64, ev: &mut Vec<Event>) {
         if self.arming.arm(t) {
-            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "armed");
+            tracing::info!(target: "fieldpilot::sim", time_s = t, "armed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, "Armed");
         }
     }
@@ -187,7 +191,7 @@ impl Autopilot {
             self.failsafes.disarmed();
             self.ctl.drl.reset();
             self.ctl.se3.reset();
-            tracing::info!(target: "fieldpilot::sim", system = self.index + 1, why, "disarmed");
+            tracing::info!(target: "fieldpilot::sim", why, "disarmed");
             say(ev, m::MavSeverity::MAV_SEVERITY_INFO, &format!("Disarmed{why}"));
         }
     }
@@ -247,7 +251,8 @@ impl Autopilot {
         let v = &sim.vehicles()[self.index];
         let status = self.status(&self.est.state, v.status() == crate::sim::VehicleStatus::Landed);
         let est = self.est;
-        telemetry::due(&mut self.streams, &mut self.mission.dirty, &status, self.index, sim, &est, ctx, rng, ev);
+        let v = telemetry::Vehicle { status: &status, i: self.index, sim, est: &est };
+        telemetry::due(&mut self.streams, &mut self.mission.dirty, &v, ctx, rng, ev);
     }
 
     /// Message `id` built now (REQUEST_MESSAGE, lockstep publishing), or `None`.
@@ -260,7 +265,7 @@ impl Autopilot {
     // ---------------------------------------------------------------- incoming messages
 
     pub(super) fn handle(&mut self, ctx: &Ctx, msg: &Msg, sim: &Sim, ev: &mut Vec<Event>, st: &mut SitlStats) {
-        let peer = (ctx.peer_sys, ctx.peer_comp);
+        let peer = MavId::new(ctx.peer_sys, ctx.peer_comp);
         let t = ctx.time_s;
         match msg {
             Msg::Std(m::MavMessage::HEARTBEAT(h)) if h.mavtype == m::MavType::MAV_TYPE_GCS => {
@@ -275,7 +280,7 @@ impl Autopilot {
                 Some(cmd) => self.command_and_ack(&cmd, ctx, sim, ev, st),
                 None => {
                     st.refused_commands += 1;
-                    let peer = (ctx.peer_sys, ctx.peer_comp);
+                    let peer = MavId::new(ctx.peer_sys, ctx.peer_comp);
                     let ack = super::messages::command_ack(c.command, m::MavResult::MAV_RESULT_DENIED, peer);
                     ev.push(Event::Send { link: ctx.link, msg: ack });
                 }
@@ -317,8 +322,8 @@ impl Autopilot {
                     msg: Msg::Std(m::MavMessage::TIMESYNC(m::TIMESYNC_DATA {
                         tc1: now_ns,
                         ts1: ts.ts1,
-                        target_system: peer.0,
-                        target_component: peer.1,
+                        target_system: peer.system,
+                        target_component: peer.component,
                     })),
                 });
             }
@@ -397,7 +402,7 @@ impl Autopilot {
         }
         let inside = self.fence_allows(&s.position_m);
         let Some(a) = self.failsafes.fence_seen(inside, self.params.get("GF_ACTION") as u8) else { return };
-        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = a.what, "geofence breached");
+        tracing::warn!(target: "fieldpilot::sim", time_s = t, action = a.what, "geofence breached");
         say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Geofence breached: {}", a.what));
         if let Some(mode) = a.mode {
             self.set_mode(mode, " (geofence)", ev);
@@ -471,7 +476,7 @@ impl Autopilot {
             Hit::Vehicle(k) => (own::FieldpilotHit::FIELDPILOT_HIT_VEHICLE, k as u16),
         };
         let ned = crate::frames::enu_to_ned(&(s.position_m - self.home));
-        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = h.time_s, hit = %h.hit, "collision");
+        tracing::warn!(target: "fieldpilot::sim", time_s = h.time_s, hit = %h.hit, "collision");
         say(ev, m::MavSeverity::MAV_SEVERITY_CRITICAL, &format!("Collision with {}: vehicle stopped", h.hit));
         ev.push(Event::Both(Msg::Own(own::MavMessage::FIELDPILOT_COLLISION(own::FIELDPILOT_COLLISION_DATA {
             time_boot_ms: (h.time_s * 1000.0).round() as u32,
@@ -542,7 +547,7 @@ impl Autopilot {
 /// (MAVProxy's parameter download, MAVSDK's component metadata) fall back without waiting
 /// for their timeout. Payload: seq (u16), session, opcode, size, req_opcode, burst_complete,
 /// padding, offset (u32), data.
-fn ftp_reply(f: &m::FILE_TRANSFER_PROTOCOL_DATA, peer: (u8, u8)) -> Option<Msg> {
+fn ftp_reply(f: &m::FILE_TRANSFER_PROTOCOL_DATA, peer: MavId) -> Option<Msg> {
     const ACK: u8 = 128;
     const NAK: u8 = 129;
     const FILE_NOT_FOUND: u8 = 10;
@@ -569,8 +574,8 @@ fn ftp_reply(f: &m::FILE_TRANSFER_PROTOCOL_DATA, peer: (u8, u8)) -> Option<Msg> 
     }
     Some(Msg::Std(m::MavMessage::FILE_TRANSFER_PROTOCOL(m::FILE_TRANSFER_PROTOCOL_DATA {
         target_network: 0,
-        target_system: peer.0,
-        target_component: peer.1,
+        target_system: peer.system,
+        target_component: peer.component,
         payload: out,
     })))
 }

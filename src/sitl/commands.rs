@@ -6,6 +6,8 @@
 //! MAVSDK as a fallback, so it is answered on purpose.
 #![allow(deprecated)]
 
+use crate::wire::MavId;
+
 use super::autopilot::{Autopilot, Ctx};
 use super::messages::{Command, Event, command_ack, say};
 use super::nav::Nav;
@@ -36,7 +38,7 @@ impl Autopilot {
         if r != m::MavResult::MAV_RESULT_ACCEPTED {
             st.refused_commands += 1;
         }
-        ev.push(Event::Send { link: ctx.link, msg: command_ack(c.id, r, (ctx.peer_sys, ctx.peer_comp)) });
+        ev.push(Event::Send { link: ctx.link, msg: command_ack(c.id, r, MavId::new(ctx.peer_sys, ctx.peer_comp)) });
     }
 
     /// Tries to switch mode; PX4's entry conditions.
@@ -47,7 +49,7 @@ impl Autopilot {
     pub(super) fn data_link_check(&mut self, t: f64, ev: &mut Vec<Event>) {
         let (loss_s, act) = (f64::from(self.params.get("COM_DL_LOSS_T")), self.params.get("NAV_DLL_ACT") as u8);
         let Some(a) = self.failsafes.data_link(t, loss_s, act) else { return };
-        tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, action = a.what, "failsafe: data link lost");
+        tracing::warn!(target: "fieldpilot::sim", time_s = t, action = a.what, "failsafe: data link lost");
         say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, &format!("Failsafe: data link lost, {}", a.what));
         if let Some(mode) = a.mode {
             self.set_mode(mode, " (data link lost)", ev);

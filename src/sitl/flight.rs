@@ -170,7 +170,7 @@ impl Autopilot {
         if self.mode == Px4Mode::Offboard && !self.offboard_fresh(t) {
             self.set_mode(Px4Mode::Loiter, " (offboard setpoints lost)", ev);
             self.failsafes.chose_mode();
-            tracing::warn!(target: "fieldpilot::sim", system = self.index + 1, time_s = t, "failsafe: offboard setpoints lost");
+            tracing::warn!(target: "fieldpilot::sim", time_s = t, "failsafe: offboard setpoints lost");
             say(ev, m::MavSeverity::MAV_SEVERITY_WARNING, "Failsafe: offboard setpoints lost, holding");
         }
         match self.mode {

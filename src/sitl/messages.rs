@@ -3,6 +3,7 @@
 //! ([`Event`]): a message on one link, or on both links of the vehicle (STATUSTEXT,
 //! MISSION_ITEM_REACHED, collisions).
 
+use crate::wire::MavId;
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::messages::statustext;
@@ -61,13 +62,13 @@ impl Command {
 }
 
 /// COMMAND_ACK of `command` for `peer`.
-pub(super) fn command_ack(command: m::MavCmd, result: m::MavResult, peer: (u8, u8)) -> Msg {
+pub(super) fn command_ack(command: m::MavCmd, result: m::MavResult, peer: MavId) -> Msg {
     Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
         command,
         result,
         progress: 0,
         result_param2: 0,
-        target_system: peer.0,
-        target_component: peer.1,
+        target_system: peer.system,
+        target_component: peer.component,
     }))
 }

@@ -14,6 +14,7 @@
 use super::stats::SitlStats;
 use crate::mission::geofence::Geofence;
 use crate::mission::{self, MissionItem, MissionType, PX4_SITL_HOME};
+use crate::wire::MavId;
 use crate::wire::Msg;
 use crate::wire::dialect::std_msgs as m;
 use crate::wire::messages::statustext;
@@ -28,7 +29,7 @@ struct Upload {
     /// The item sent with `current` = 1, if any (PX4 starts there).
     current: Option<u16>,
     link: usize,
-    peer: (u8, u8),
+    peer: MavId,
 }
 
 /// The upload that ended last, so that a repeated last item (its ACK was lost) is acked again.
@@ -37,7 +38,7 @@ struct Done {
     list: MissionType,
     count: u16,
     link: usize,
-    peer: (u8, u8),
+    peer: MavId,
 }
 
 /// What a protocol message changed, for the autopilot to act on.
@@ -76,21 +77,30 @@ pub(super) struct MissionStore {
     done: Option<Done>,
 }
 
-pub(super) fn mission_ack(result: m::MavMissionResult, ty: m::MavMissionType, opaque_id: u32, peer: (u8, u8)) -> Msg {
+pub(super) fn mission_ack(result: m::MavMissionResult, ty: m::MavMissionType, opaque_id: u32, peer: MavId) -> Msg {
     Msg::Std(m::MavMessage::MISSION_ACK(m::MISSION_ACK_DATA {
-        target_system: peer.0,
-        target_component: peer.1,
+        target_system: peer.system,
+        target_component: peer.component,
         mavtype: result,
         mission_type: ty,
         opaque_id,
     }))
 }
 
-fn request_int(seq: u16, ty: m::MavMissionType, peer: (u8, u8)) -> Msg {
+/// A MISSION_ITEM(_INT) as received: the item, its sequence number, its `current` flag and the
+/// list it belongs to.
+struct Received {
+    item: MissionItem,
+    seq: u16,
+    current: bool,
+    ty: m::MavMissionType,
+}
+
+fn request_int(seq: u16, ty: m::MavMissionType, peer: MavId) -> Msg {
     Msg::Std(m::MavMessage::MISSION_REQUEST_INT(m::MISSION_REQUEST_INT_DATA {
         seq,
-        target_system: peer.0,
-        target_component: peer.1,
+        target_system: peer.system,
+        target_component: peer.component,
         mission_type: ty,
     }))
 }
@@ -186,24 +196,27 @@ impl MissionStore {
         &mut self,
         msg: &Msg,
         link: usize,
-        peer: (u8, u8),
+        peer: MavId,
         out: &mut Vec<Msg>,
         st: &mut SitlStats,
     ) -> Option<Change> {
         match msg {
             Msg::Std(m::MavMessage::MISSION_COUNT(c)) => self.count(c, link, peer, out),
             Msg::Std(m::MavMessage::MISSION_ITEM_INT(d)) => {
-                self.item(MissionItem::from(d), d.seq, d.current != 0, d.mission_type, link, peer, out, st)
+                let r =
+                    Received { item: MissionItem::from(d), seq: d.seq, current: d.current != 0, ty: d.mission_type };
+                self.item(r, link, peer, out, st)
             }
             Msg::Std(m::MavMessage::MISSION_ITEM(d)) => {
-                self.item(item_of_float(d), d.seq, d.current != 0, d.mission_type, link, peer, out, st)
+                let r = Received { item: item_of_float(d), seq: d.seq, current: d.current != 0, ty: d.mission_type };
+                self.item(r, link, peer, out, st)
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(r)) => {
                 let n = MissionType::from_mavlink(r.mission_type).map_or(0, |t| self.list(t).len());
                 out.push(Msg::Std(m::MavMessage::MISSION_COUNT(m::MISSION_COUNT_DATA {
                     count: n as u16,
-                    target_system: peer.0,
-                    target_component: peer.1,
+                    target_system: peer.system,
+                    target_component: peer.component,
                     mission_type: r.mission_type,
                     opaque_id: MissionType::from_mavlink(r.mission_type).map_or(0, |t| list_id(self.list(t))),
                 })));
@@ -252,7 +265,7 @@ impl MissionStore {
         }
     }
 
-    fn count(&mut self, c: &m::MISSION_COUNT_DATA, link: usize, peer: (u8, u8), out: &mut Vec<Msg>) -> Option<Change> {
+    fn count(&mut self, c: &m::MISSION_COUNT_DATA, link: usize, peer: MavId, out: &mut Vec<Msg>) -> Option<Change> {
         let Some(list) = MissionType::from_mavlink(c.mission_type) else {
             // PX4: "mission type not handled" (MAV_MISSION_TYPE_ALL cannot be uploaded).
             out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID, c.mission_type, 0, peer));
@@ -280,18 +293,15 @@ impl MissionStore {
         None
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn item(
         &mut self,
-        item: MissionItem,
-        seq: u16,
-        current: bool,
-        ty: m::MavMissionType,
+        r: Received,
         link: usize,
-        peer: (u8, u8),
+        peer: MavId,
         out: &mut Vec<Msg>,
         st: &mut SitlStats,
     ) -> Option<Change> {
+        let Received { item, seq, current, ty } = r;
         let Some(up) = self.upload.as_mut() else {
             // The last item again after the upload ended: its ACK was lost (PX4 acks again).
             if let Some(d) = self.done.filter(|d| d.link == link && d.peer == peer && seq + 1 == d.count) {
@@ -358,7 +368,7 @@ impl MissionStore {
         Some(change)
     }
 
-    fn send_item(&self, seq: u16, ty: m::MavMissionType, int: bool, peer: (u8, u8), out: &mut Vec<Msg>) {
+    fn send_item(&self, seq: u16, ty: m::MavMissionType, int: bool, peer: MavId, out: &mut Vec<Msg>) {
         let Some(it) = MissionType::from_mavlink(ty).and_then(|t| self.list(t).get(usize::from(seq))) else {
             out.push(mission_ack(m::MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, ty, 0, peer));
             return;
@@ -396,7 +406,7 @@ mod tests {
     use super::*;
     use crate::mission::{cmd, frame};
 
-    const GCS: (u8, u8) = (245, 190);
+    const GCS: MavId = MavId::new(245, 190);
 
     fn wp(seq: u16) -> Msg {
         Msg::Std(m::MavMessage::MISSION_ITEM_INT(m::MISSION_ITEM_INT_DATA {

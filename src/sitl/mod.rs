@@ -273,7 +273,8 @@ impl Sitl {
         for i in 0..self.pilots.len() {
             if self.owes_setpoint(i, now) && !self.pilots[i].offboard.lockstep_paused {
                 self.pilots[i].offboard.lockstep_paused = true;
-                tracing::warn!(target: "fieldpilot::sim", system = i + 1, time_boot_ms = now, "lockstep timeout");
+                let _in = self.pilots[i].span.clone().entered();
+                tracing::warn!(target: "fieldpilot::sim", time_boot_ms = now, "lockstep timeout");
                 let text = format!("Lockstep: no setpoint at {now} ms, not waiting");
                 let mut ev = Vec::new();
                 messages::say(&mut ev, crate::wire::dialect::std_msgs::MavSeverity::MAV_SEVERITY_WARNING, &text);
@@ -387,6 +388,7 @@ impl Sitl {
             unix_boot_us: self.unix_boot_us,
         };
         let mut events = Vec::new();
+        let _in = self.pilots[i].span.clone().entered();
         self.pilots[i].handle(&ctx, &frame.msg, &self.sim, &mut events, &mut self.stats);
         self.apply(i, events, out);
     }
@@ -450,6 +452,7 @@ impl Sitl {
             let landed = v.status() == VehicleStatus::Landed;
             let believed = self.pilots[i].est.state;
             let tick = flight::Tick { state: &believed, landed, time_s: t, dt_s: dt, origin: self.origin };
+            let _in = self.pilots[i].span.clone().entered();
             commands.push(self.pilots[i].control(&tick, ev));
         }
         let hits = self.sim.step(&commands);
@@ -461,11 +464,13 @@ impl Sitl {
             };
         }
         for h in hits {
+            let _in = self.pilots[h.vehicle].span.clone().entered();
             self.pilots[h.vehicle].crashed(&h, &self.sim, &mut events[h.vehicle]);
         }
         let t = self.sim.time_s();
         for (i, ev) in events.iter_mut().enumerate() {
             let landed = self.sim.vehicles()[i].status() == VehicleStatus::Landed;
+            let _in = self.pilots[i].span.clone().entered();
             self.pilots[i].after_step(landed, t, ev);
         }
         let ctx = telemetry::Ctx { origin: self.origin, unix_boot_us: self.unix_boot_us, time_s: t, scan: &self.scan };

@@ -162,19 +162,24 @@ pub(super) struct Ctx<'a> {
     pub scan: &'a ScanConfig,
 }
 
-/// Appends the telemetry due now on both links of vehicle `i`.
-#[allow(clippy::too_many_arguments)]
+/// Vehicle `i` as its telemetry reads it: its status, the simulation, its estimate.
+pub(super) struct Vehicle<'a> {
+    pub status: &'a Status,
+    pub i: usize,
+    pub sim: &'a Sim,
+    pub est: &'a Estimate,
+}
+
+/// Appends the telemetry due now on both links of vehicle `v`.
 pub(super) fn due(
     streams: &mut [Streams; 2],
     mission_dirty: &mut bool,
-    p: &Status,
-    i: usize,
-    sim: &Sim,
-    est: &Estimate,
+    v: &Vehicle,
     ctx: &Ctx,
     rng: &mut ComponentRng,
     ev: &mut Vec<Event>,
 ) {
+    let &Vehicle { status: p, i, sim, est } = v;
     let mut ids = Vec::new();
     let mut obstacle: Option<Vec<Msg>> = None;
     let noise = p.proximity_noise_m;

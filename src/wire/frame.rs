@@ -359,6 +359,7 @@ fn push_v2(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::wire::MavId;
     use crate::wire::dialect::{own, std_msgs};
     use proptest::prelude::*;
 
@@ -391,8 +392,8 @@ mod tests {
             let msgs = [
                 heartbeat(),
                 wm::odometry(t, v, [1.0, v[0], 0.0, v[2]], v, v),
-                wm::position_target_local_ned((1, 1), v, v[1]),
-                wm::set_message_interval((1, 1), 331, v[0]),
+                wm::position_target_local_ned(MavId::new(1, 1), v, v[1]),
+                wm::set_message_interval(MavId::new(1, 1), 331, v[0]),
                 wm::statustext(std_msgs::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: no progress")[0].clone(),
                 Msg::Std(std_msgs::MavMessage::OBSTACLE_DISTANCE(std_msgs::OBSTACLE_DISTANCE_DATA {
                     time_usec: t,

@@ -1,6 +1,7 @@
 //! Builders of the messages more than one part of fieldpilot sends, with every field
 //! explicit (rust-mavlink's `Default` of HEARTBEAT sets SAFETY_ARMED in base_mode).
 
+use super::MavId;
 use super::dialect::{Msg, std_msgs};
 
 /// Characters one STATUSTEXT holds.
@@ -61,17 +62,17 @@ pub fn statustext_chunk(s: &std_msgs::STATUSTEXT_DATA) -> (String, bool) {
 /// for at most 16 senders' ids; a chunk lost on the way leaves its text out.
 #[derive(Debug, Default, Clone)]
 pub struct TextAssembler {
-    open: Vec<((u8, u8, u16), u8, String)>,
+    open: Vec<((MavId, u16), u8, String)>,
 }
 
 impl TextAssembler {
-    /// Adds a chunk from `from` (system, component).
-    pub fn push(&mut self, from: (u8, u8), s: &std_msgs::STATUSTEXT_DATA) -> Option<String> {
+    /// Adds a chunk from `from`.
+    pub fn push(&mut self, from: MavId, s: &std_msgs::STATUSTEXT_DATA) -> Option<String> {
         let (text, last) = statustext_chunk(s);
         if s.id == 0 {
             return Some(text);
         }
-        let key = (from.0, from.1, s.id);
+        let key = (from, s.id);
         let k = match self.open.iter().position(|o| o.0 == key) {
             Some(k) if s.chunk_seq == self.open[k].1 + 1 => k,
             _ if s.chunk_seq == 0 => {
@@ -163,7 +164,7 @@ pub fn px4_heartbeat(custom_mode: u32, base_mode: std_msgs::MavModeFlag, system_
 }
 
 /// COMMAND_LONG `command` with params `p`, for `target` (system, component).
-pub fn command_long(target: (u8, u8), command: std_msgs::MavCmd, p: [f32; 7]) -> Msg {
+pub fn command_long(target: MavId, command: std_msgs::MavCmd, p: [f32; 7]) -> Msg {
     Msg::Std(std_msgs::MavMessage::COMMAND_LONG(std_msgs::COMMAND_LONG_DATA {
         param1: p[0],
         param2: p[1],
@@ -173,15 +174,15 @@ pub fn command_long(target: (u8, u8), command: std_msgs::MavCmd, p: [f32; 7]) ->
         param6: p[5],
         param7: p[6],
         command,
-        target_system: target.0,
-        target_component: target.1,
+        target_system: target.system,
+        target_component: target.component,
         confirmation: 0,
     }))
 }
 
 /// SET_MESSAGE_INTERVAL of message `id` to `interval_us` (µs; 0 = default, −1 = off), for
 /// `target`.
-pub fn set_message_interval(target: (u8, u8), id: u32, interval_us: f32) -> Msg {
+pub fn set_message_interval(target: MavId, id: u32, interval_us: f32) -> Msg {
     command_long(
         target,
         std_msgs::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -191,7 +192,7 @@ pub fn set_message_interval(target: (u8, u8), id: u32, interval_us: f32) -> Msg 
 
 /// SET_POSITION_TARGET_LOCAL_NED with a position only (type_mask 0x09F8: velocity,
 /// acceleration and yaw rate ignored) in LOCAL_NED (m), for `target`; yaw NaN = keep.
-pub fn position_target_local_ned(target: (u8, u8), position_ned_m: [f32; 3], yaw_rad: f32) -> Msg {
+pub fn position_target_local_ned(target: MavId, position_ned_m: [f32; 3], yaw_rad: f32) -> Msg {
     Msg::Std(std_msgs::MavMessage::SET_POSITION_TARGET_LOCAL_NED(std_msgs::SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: 0,
         x: position_ned_m[0],
@@ -205,8 +206,8 @@ pub fn position_target_local_ned(target: (u8, u8), position_ned_m: [f32; 3], yaw
         afz: 0.0,
         yaw: yaw_rad,
         yaw_rate: 0.0,
-        target_system: target.0,
-        target_component: target.1,
+        target_system: target.system,
+        target_component: target.component,
         coordinate_frame: std_msgs::MavFrame::MAV_FRAME_LOCAL_NED,
         type_mask: std_msgs::PositionTargetTypemask::from_bits_truncate(0x09F8),
     }))
@@ -259,10 +260,10 @@ mod tests {
             _ => unreachable!(),
         };
         let parts: Vec<_> = statustext(sev, &long).iter().map(data).collect();
-        assert_eq!(a.push((1, 1), &parts[0]), None);
-        assert_eq!(a.push((1, 1), &parts[1]), Some(long.clone()));
-        assert_eq!(a.push((1, 1), &data(&statustext(sev, "short")[0])), Some("short".into()));
+        assert_eq!(a.push(MavId::new(1, 1), &parts[0]), None);
+        assert_eq!(a.push(MavId::new(1, 1), &parts[1]), Some(long.clone()));
+        assert_eq!(a.push(MavId::new(1, 1), &data(&statustext(sev, "short")[0])), Some("short".into()));
         // The first chunk lost: nothing.
-        assert_eq!(a.push((1, 1), &parts[1]), None);
+        assert_eq!(a.push(MavId::new(1, 1), &parts[1]), None);
     }
 }

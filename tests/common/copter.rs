@@ -9,10 +9,10 @@
 
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
-use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
 use fieldpilot::wire::ids;
 use fieldpilot::wire::messages::{TextAssembler, param_id};
+use fieldpilot::wire::{MavId, Msg};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -87,18 +87,18 @@ impl FakeCopter {
         }
     }
 
-    pub fn ack(&self, command: m::MavCmd, result: m::MavResult, to: (u8, u8)) -> Msg {
+    pub fn ack(&self, command: m::MavCmd, result: m::MavResult, to: MavId) -> Msg {
         Msg::Std(m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
             command,
             result,
             progress: 0,
             result_param2: 0,
-            target_system: to.0,
-            target_component: to.1,
+            target_system: to.system,
+            target_component: to.component,
         }))
     }
 
-    pub fn on_command(&mut self, c: &m::COMMAND_LONG_DATA, from: (u8, u8), out: &mut Vec<Msg>) {
+    pub fn on_command(&mut self, c: &m::COMMAND_LONG_DATA, from: MavId, out: &mut Vec<Msg>) {
         use m::MavCmd as C;
         let r = match c.command {
             C::MAV_CMD_DO_SET_MODE => {
@@ -151,13 +151,13 @@ impl FakeCopter {
             _ => m::MavResult::MAV_RESULT_UNSUPPORTED,
         };
         if self.foreign_acks {
-            out.push(self.ack(c.command, r, (42, 190)));
+            out.push(self.ack(c.command, r, MavId::new(42, 190)));
         }
         out.push(self.ack(c.command, r, from));
     }
 
     /// One message from the bridge (sent by `from`).
-    pub fn receive(&mut self, msg: &Msg, from: (u8, u8), out: &mut Vec<Msg>) {
+    pub fn receive(&mut self, msg: &Msg, from: MavId, out: &mut Vec<Msg>) {
         self.rx.push(msg.clone());
         match msg {
             Msg::Std(m::MavMessage::COMMAND_LONG(c))
@@ -231,16 +231,16 @@ impl FakeCopter {
             Msg::Std(m::MavMessage::MISSION_REQUEST_LIST(_)) => {
                 out.push(Msg::Std(m::MavMessage::MISSION_COUNT(m::MISSION_COUNT_DATA {
                     count: self.mission.len() as u16,
-                    target_system: from.0,
-                    target_component: from.1,
+                    target_system: from.system,
+                    target_component: from.component,
                     ..Default::default()
                 })));
             }
             Msg::Std(m::MavMessage::MISSION_REQUEST_INT(r)) => {
                 if let Some(it) = self.mission.get(usize::from(r.seq)) {
                     let mut it = it.clone();
-                    it.target_system = from.0;
-                    it.target_component = from.1;
+                    it.target_system = from.system;
+                    it.target_component = from.component;
                     out.push(Msg::Std(m::MavMessage::MISSION_ITEM_INT(it)));
                 }
             }
@@ -437,7 +437,7 @@ impl Loop {
                 let tilt = (q * Vector3::z()).angle(&Vector3::z());
                 self.trace.push((self.ap.t_s, tilt, self.ap.tilt_rad(), self.ap.v.norm()));
             }
-            let from = (self.b.config().source_system, self.b.config().component_id);
+            let from = MavId::new(self.b.config().source_system, self.b.config().component_id);
             self.ap.receive(&msg, from, &mut replies);
             self.sent.push((self.ap.t_s, msg));
         }
@@ -471,7 +471,7 @@ impl Loop {
         let mut asm = TextAssembler::default();
         for (_, msg) in &self.sent {
             if let Msg::Std(m::MavMessage::STATUSTEXT(t)) = msg
-                && let Some(text) = asm.push((1, 196), t)
+                && let Some(text) = asm.push(MavId::new(1, 196), t)
             {
                 s.push_str(&text);
                 s.push('\n');

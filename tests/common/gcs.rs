@@ -11,6 +11,7 @@ use fieldpilot::mission::{Geo, PX4_SITL_HOME};
 use fieldpilot::sim::VehicleStatus;
 use fieldpilot::sitl::{Outgoing, Sitl, SitlConfig};
 use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::wire::MavId;
 use fieldpilot::wire::Msg;
 use fieldpilot::wire::dialect::std_msgs as m;
 use fieldpilot::wire::frame::Frame;
@@ -50,7 +51,7 @@ target_m = [0.0, 0.0, 1.5]
 /// GCS link of vehicle 1.
 pub const LINK: usize = 1;
 /// The ground station's ids (QGC's).
-pub const GCS: (u8, u8) = (255, 190);
+pub const GCS: MavId = MavId::new(255, 190);
 
 /// One item of an upload: MISSION_ITEM_INT's fields.
 #[derive(Debug, Clone, Copy)]
@@ -101,7 +102,7 @@ pub struct Gcs {
 const STREAMS: [u32; 9] = [30, 31, 32, 33, 331, 330, 24, 74, 2];
 
 fn frame(msg: Msg) -> Frame {
-    let header = MavHeader { system_id: u32::from(GCS.0), component_id: GCS.1, sequence: 0 };
+    let header = MavHeader { system_id: u32::from(GCS.system), component_id: GCS.component, sequence: 0 };
     Frame { header, version: MavlinkVersion::V2, msg, signed: false }
 }
 

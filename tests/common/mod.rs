@@ -5,6 +5,8 @@
 pub mod copter;
 pub mod gcs;
 
+use fieldpilot::wire::MavId;
+
 use fieldpilot::bridge::{Bridge, BridgeConfig};
 use fieldpilot::link::loopback::{Loopback, LoopbackConfig};
 use fieldpilot::mission::{MissionItem, parse_plan};
@@ -117,7 +119,7 @@ pub fn upload_over_gcs_link(sitl: &mut Sitl, items: &[MissionItem]) {
         };
         out.clear();
         let it = items[usize::from(seq)];
-        let item = it.to_item_int(seq, (1, 1), seq == 0, m::MavMissionType::MAV_MISSION_TYPE_MISSION);
+        let item = it.to_item_int(seq, MavId::new(1, 1), seq == 0, m::MavMissionType::MAV_MISSION_TYPE_MISSION);
         sitl.handle(1, &frame(245, 190, Msg::Std(m::MavMessage::MISSION_ITEM_INT(item))), &mut out);
     }
     let accepted = out.iter().any(|o| {
