@@ -134,6 +134,7 @@ fn main() {
     });
     report_target(m, 1.0, 30.0, true, "box distance ≤");
     planner_benches();
+    env_benches(&model);
     let warehouse =
         fieldpilot::world::World::from_toml_str(include_str!("../missions/worlds/warehouse.toml"), "warehouse.toml")
             .unwrap();
@@ -400,6 +401,44 @@ fn planner_benches() {
         black_box(p.step(black_box(&here), &r, 0.0, 2.0, &goal, 0.02));
     });
     report_target(m, 1.0, 200_000.0, true, "worst control step ≤");
+}
+
+/// The Python package's vector environment without Python (issue #32): 64 hover tasks (RPM
+/// level) stepped once each, per vehicle step, one at a time and with four-lane physics.
+fn env_benches(model: &Quadrotor) {
+    use fieldpilot::train::tasks::{Task, TaskOptions, step_all, stream};
+    use fieldpilot::vehicle::lanes::LaneModel;
+    let n = 64;
+    let one = Task::new("hover", model.clone(), &TaskOptions::default()).unwrap();
+    let mut tasks = vec![one; n];
+    let mut rngs: Vec<_> = (0..n as u64).map(stream).collect();
+    for (t, r) in tasks.iter_mut().zip(rngs.iter_mut()) {
+        t.reset(r);
+    }
+    let mut ended = vec![false; n];
+    let actions: Vec<f32> = (0..n * 4).map(|i| (i % 7) as f32 * 0.01).collect();
+    let lm = LaneModel::new(model);
+    let mut out = Vec::with_capacity(n);
+    let mut case = |name: &str, lanes: Option<&LaneModel>| {
+        bench(name, 31, 200, || {
+            out.clear();
+            step_all(&mut tasks, &mut rngs, &mut ended, &actions, lanes, true, &mut out);
+            black_box(&out);
+        })
+        .map(|m| m / n as f64)
+    };
+    let scalar = case("env batch: 64 hover tasks, one at a time", None);
+    let lanes = case("env batch: 64 hover tasks, physics four at a time", Some(&lm));
+    if let (Some(a), Some(b)) = (scalar, lanes) {
+        println!(
+            "{:<48} {:.0} ns / {:.0} ns per vehicle step: {:.2}x; {:.2} M vehicle steps/s in Rust",
+            "  per vehicle step",
+            a,
+            b,
+            a / b,
+            1e3 / b
+        );
+    }
 }
 
 fn percentiles(mut ns: Vec<f64>) -> (f64, f64) {

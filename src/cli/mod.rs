@@ -12,6 +12,7 @@ mod mission;
 mod offline;
 mod sim;
 mod train;
+mod train_rollout;
 mod train_seeds;
 
 use clap::{Parser, Subcommand, ValueEnum};

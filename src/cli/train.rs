@@ -33,6 +33,9 @@ enum TrainWhat {
     /// and pick each network's best seed (lowest mean final |e| over its last tenth of
     /// episodes) into --out, with a table of every seed.
     Merge(super::train_seeds::MergeArgs),
+    /// Fly one episode of a training, hover or waypoint task with the actions of a CSV file
+    /// and write every step (what the Python environments reproduce bit for bit).
+    Rollout(super::train_rollout::RolloutArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -108,6 +111,7 @@ pub(crate) struct TrainArgs {
 pub(crate) fn train(c: TrainCmd) -> Result<ExitCode> {
     match (c.what, &c.args.seeds) {
         (Some(TrainWhat::Merge(m)), _) => super::train_seeds::merge(m),
+        (Some(TrainWhat::Rollout(r)), _) => super::train_rollout::rollout(r).map(|()| std::process::ExitCode::SUCCESS),
         (None, Some(_)) => super::train_seeds::sweep(c.args),
         (None, None) => train_one(c.args),
     }

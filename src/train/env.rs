@@ -63,32 +63,55 @@ pub trait Env {
     fn step(&mut self, action: f32) -> Step;
 }
 
+/// An environment whose step splits around its physics, so that a batch of them can step
+/// their vehicles four at a time ([`super::batch::step_batch`]): [`Phased::command`] turns the
+/// action into rotor speeds, the physics integrates one control step, [`Phased::conclude`]
+/// observes and judges. `command`, the physics, `conclude` is exactly one `step`.
+pub trait Phased {
+    /// This step's steady-state rotor speeds for `action` (rpm).
+    fn command(&mut self, action: &[f32]) -> [f64; 4];
+    /// The vehicle.
+    fn body(&self) -> &Body;
+    /// The vehicle, to step.
+    fn body_mut(&mut self) -> &mut Body;
+    /// The step's result, after the physics.
+    fn conclude(&mut self) -> Step;
+    /// One whole step.
+    fn step_phased(&mut self, action: &[f32]) -> Step {
+        let rpm = self.command(action);
+        self.body_mut().apply_rpm(&rpm);
+        self.conclude()
+    }
+}
+
 /// Reward Eq. (16): positive when the error shrinks.
 pub fn reward(e_now: f64, e_next: f64) -> f32 {
     (e_now.abs() - e_next.abs()) as f32
 }
 
 /// What every environment shares: the vehicle (the plant, randomised or the model), its true
-/// state, what the controller sees of it, and the control timing.
+/// state, what the controller sees of it, and the control timing. Opaque outside `train`.
 #[derive(Debug, Clone)]
-struct Body {
+pub struct Body {
     /// The model the controllers are trained for.
-    nominal: Quadrotor,
+    pub(super) nominal: Quadrotor,
     /// The vehicle flown this episode (the model unless randomised).
-    model: Quadrotor,
-    state: RigidBodyState,
+    pub(super) model: Quadrotor,
+    pub(super) state: RigidBodyState,
     /// What the controller observes (the truth unless randomised).
-    seen: RigidBodyState,
-    control_dt: f64,
-    substeps: u32,
-    steps: usize,
-    randomize: Option<Randomize>,
-    air: Option<(Gusts, AirLoad)>,
-    estimator: Option<Estimator>,
+    pub(super) seen: RigidBodyState,
+    pub(super) control_dt: f64,
+    pub(super) substeps: u32,
+    pub(super) steps: usize,
+    pub(super) randomize: Option<Randomize>,
+    pub(super) air: Option<(Gusts, AirLoad)>,
+    pub(super) estimator: Option<Estimator>,
+    /// The tracked error before the step under way (Eq. 16's |e_t|).
+    pub(super) error_before: f64,
 }
 
 impl Body {
-    fn new(model: Quadrotor, control_dt: f64, substeps: u32) -> Self {
+    pub(super) fn new(model: Quadrotor, control_dt: f64, substeps: u32) -> Self {
         let h = model.params().hover_rpm();
         let s = RigidBodyState::at_rest(Vec3::zeros(), 0.0, h);
         Self {
@@ -102,12 +125,18 @@ impl Body {
             randomize: None,
             air: None,
             estimator: None,
+            error_before: 0.0,
         }
     }
 
     /// A new episode: at rest at 10 m; with randomisation, this episode's vehicle, wind and
     /// estimate drawn from `rng` first (nothing is drawn without it).
     fn reset(&mut self, rng: &mut ComponentRng) {
+        self.reset_at(rng, Vec3::new(0.0, 0.0, 10.0));
+    }
+
+    /// [`Body::reset`] at rest at `start`.
+    pub(super) fn reset_at(&mut self, rng: &mut ComponentRng, start: Vec3) {
         if let Some(r) = self.randomize {
             let mut p = self.nominal.params().clone();
             p.body.mass_kg *= uniform(rng, 1.0 - r.mass_share, 1.0 + r.mass_share);
@@ -125,32 +154,56 @@ impl Body {
                 .then(|| Estimator::new(EstimateParams::preset(preset), component_rng(seed, "train/estimate")));
         }
         let h = self.model.params().hover_rpm();
-        self.state = RigidBodyState::at_rest(Vec3::new(0.0, 0.0, 10.0), 0.0, h);
+        self.state = RigidBodyState::at_rest(start, 0.0, h);
         self.seen = self.state;
         self.steps = 0;
     }
 
-    /// Allocates the wrench (inverse Eq. 5, PWM range) and integrates one control step; then
-    /// the controller's view of the new state.
-    fn apply(&mut self, w: &Wrench) {
-        let p = self.model.params();
-        let (lo, hi) = p.pwm_rpm_range();
-        let rpm = self.model.mixer().allocate(w, lo, hi);
-        let dt = self.control_dt / f64::from(self.substeps);
+    /// Integrates one control step with steady-state rotor speeds `rpm` (the motors lag them
+    /// by their time constant); then the controller's view of the new state.
+    pub(super) fn apply_rpm(&mut self, rpm: &[f64; 4]) {
+        let dt = self.physics_dt();
+        self.begin_physics();
+        for _ in 0..self.substeps {
+            self.state = match &self.air {
+                Some((_, a)) => self.model.step_in_air(&self.state, rpm, dt, a),
+                None => self.model.step(&self.state, rpm, dt),
+            };
+        }
+        self.end_physics();
+    }
+
+    /// One physics step (s).
+    pub(super) fn physics_dt(&self) -> f64 {
+        self.control_dt / f64::from(self.substeps)
+    }
+
+    /// Before a control step's physics: this step's gust.
+    pub(super) fn begin_physics(&mut self) {
         if let Some((g, a)) = &mut self.air {
             a.air_world_mps = g.step();
         }
-        for _ in 0..self.substeps {
-            self.state = match &self.air {
-                Some((_, a)) => self.model.step_in_air(&self.state, &rpm, dt, a),
-                None => self.model.step(&self.state, &rpm, dt),
-            };
-        }
+    }
+
+    /// After a control step's physics: the controller's view of the new state.
+    pub(super) fn end_physics(&mut self) {
         self.seen = match &mut self.estimator {
             Some(e) => e.step(&self.state, self.control_dt).state,
             None => self.state,
         };
         self.steps += 1;
+    }
+
+    /// Whether its physics is `Quadrotor::step` of the nominal model (no wind, not
+    /// randomised), so that four of them may step together ([`super::batch`]).
+    pub(super) fn is_plain(&self) -> bool {
+        self.air.is_none() && self.randomize.is_none()
+    }
+
+    /// Rotor speeds for a wrench: inverse Eq. (5) in the PWM range.
+    pub(super) fn allocate(&self, w: &Wrench) -> [f64; 4] {
+        let (lo, hi) = self.model.params().pwm_rpm_range();
+        self.model.mixer().allocate(w, lo, hi)
     }
 
     /// The weight of the model the controller believes in (N).
@@ -200,6 +253,11 @@ impl AngularEnv {
         self.body.randomize = r;
         self
     }
+
+    /// The vehicle's true state now.
+    pub fn state(&self) -> &RigidBodyState {
+        &self.body.state
+    }
 }
 
 impl Env for AngularEnv {
@@ -219,15 +277,32 @@ impl Env for AngularEnv {
     }
 
     fn step(&mut self, action: f32) -> Step {
-        let e0 = self.error;
+        self.step_phased(&[action])
+    }
+}
+
+impl Phased for AngularEnv {
+    fn command(&mut self, action: &[f32]) -> [f64; 4] {
+        self.body.error_before = self.error;
         let j = self.body.nominal.inertia();
         let w = Wrench {
             thrust_n: self.body.hover_thrust(),
-            torque_nm: Vec3::new(0.0, j.y * C_R * f64::from(action), 0.0),
+            torque_nm: Vec3::new(0.0, j.y * C_R * f64::from(action[0]), 0.0),
         };
-        self.body.apply(&w);
+        self.body.allocate(&w)
+    }
+
+    fn body(&self) -> &Body {
+        &self.body
+    }
+
+    fn body_mut(&mut self) -> &mut Body {
+        &mut self.body
+    }
+
+    fn conclude(&mut self) -> Step {
         let state = self.observe();
-        self.body.result(e0, self.error, state, self.episode_steps())
+        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
     }
 }
 
@@ -259,6 +334,11 @@ impl VerticalEnv {
         self.body.randomize = r;
         self
     }
+
+    /// The vehicle's true state now.
+    pub fn state(&self) -> &RigidBodyState {
+        &self.body.state
+    }
 }
 
 impl Env for VerticalEnv {
@@ -277,12 +357,29 @@ impl Env for VerticalEnv {
     }
 
     fn step(&mut self, action: f32) -> Step {
-        let e0 = self.error;
+        self.step_phased(&[action])
+    }
+}
+
+impl Phased for VerticalEnv {
+    fn command(&mut self, action: &[f32]) -> [f64; 4] {
+        self.body.error_before = self.error;
         let p = self.body.nominal.params();
-        let thrust = p.body.mass_kg * (C_T * f64::from(action) + p.body.gravity_mps2);
-        self.body.apply(&Wrench { thrust_n: thrust, torque_nm: Vec3::zeros() });
+        let thrust = p.body.mass_kg * (C_T * f64::from(action[0]) + p.body.gravity_mps2);
+        self.body.allocate(&Wrench { thrust_n: thrust, torque_nm: Vec3::zeros() })
+    }
+
+    fn body(&self) -> &Body {
+        &self.body
+    }
+
+    fn body_mut(&mut self) -> &mut Body {
+        &mut self.body
+    }
+
+    fn conclude(&mut self) -> Step {
         let state = self.observe();
-        self.body.result(e0, self.error, state, self.episode_steps())
+        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
     }
 }
 
@@ -331,6 +428,11 @@ impl HorizontalEnv {
         self.body.randomize = r;
         self
     }
+
+    /// The vehicle's true state now.
+    pub fn state(&self) -> &RigidBodyState {
+        &self.body.state
+    }
 }
 
 impl Env for HorizontalEnv {
@@ -350,16 +452,33 @@ impl Env for HorizontalEnv {
     }
 
     fn step(&mut self, action: f32) -> Step {
-        let e0 = self.error;
+        self.step_phased(&[action])
+    }
+}
+
+impl Phased for HorizontalEnv {
+    fn command(&mut self, action: &[f32]) -> [f64; 4] {
+        self.body.error_before = self.error;
         let s = self.body.seen;
         let m = self.body.nominal.params().body.mass_kg;
         let e = s.position_m - self.target;
         let fz = vertical_force(&self.vertical, &self.body.nominal, e.z, s.velocity_mps.z);
-        let f = Vec3::new(m * C_T * f64::from(action), 0.0, fz);
+        let f = Vec3::new(m * C_T * f64::from(action[0]), 0.0, fz);
         let (roll, pitch) = desired_roll_pitch(&f, 0.0);
         let w = self.attitude.wrench(&s, &rotation_from_euler_zyx(roll, pitch, 0.0), fz);
-        self.body.apply(&w);
+        self.body.allocate(&w)
+    }
+
+    fn body(&self) -> &Body {
+        &self.body
+    }
+
+    fn body_mut(&mut self) -> &mut Body {
+        &mut self.body
+    }
+
+    fn conclude(&mut self) -> Step {
         let state = self.observe();
-        self.body.result(e0, self.error, state, self.episode_steps())
+        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
     }
 }

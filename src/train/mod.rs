@@ -8,9 +8,12 @@
 //! the training still running ([`td3::Td3Helper`]); the policy files are the same to the
 //! bit with any number of threads.
 
+pub mod batch;
 pub mod env;
 pub mod helper;
+pub mod hover;
 pub mod report;
+pub mod tasks;
 pub mod td3;
 
 use crate::control::drl::{DrlPolicies, input_names};
