@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # fieldpilot's whole test suite: the README's test command and what CI runs (.ci/run).
 # Needs the Rust toolchain (cargo, clippy, rustfmt) and python3 with venv + pip; it makes
-# its own virtual environment (target/venv) with pymavlink and pytest from PyPI.
+# its own virtual environment (target/venv) with pymavlink, pytest, gymnasium, maturin and
+# stable-baselines3 from PyPI, and builds the Python package's wheel into it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,16 +28,25 @@ step "rust tests"
 cargo test --release --locked
 step "dialect"
 python3 tools/check_dialect.py dialects/fieldpilot.xml
-step "python environment (target/venv: pymavlink, pytest, MAVSDK, MAVProxy)"
+step "python environment (target/venv: pymavlink, pytest, MAVSDK, MAVProxy, gymnasium, maturin, stable-baselines3)"
 VENV=target/venv
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 "$VENV/bin/pip" install --quiet --disable-pip-version-check -r tools/requirements.txt
 "$VENV/bin/pip" install --quiet --disable-pip-version-check --no-deps -r tools/requirements-nodeps.txt
+"$VENV/bin/pip" install --quiet --disable-pip-version-check -r python/requirements-test.txt
 step "python tools, mission tests and real clients (pymavlink, MAVSDK, MAVProxy against fieldpilot sim over UDP)"
 cargo build --release --locked --quiet
 (cd tools && "../$VENV/bin/python" -m pytest -q -p no:cacheprovider .)
+step "python package (python/: the wheel built with maturin, Gymnasium's checker, rollouts against the CLI, SB3)"
+cargo clippy --release --locked -p fieldpilot-python -- -D warnings
+rm -rf target/wheels
+"$VENV/bin/maturin" build --quiet --release --locked -m python/Cargo.toml --out target/wheels
+"$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/fieldpilot-*.whl
+# From the top: `python -m pytest` puts the working directory first on sys.path, and in
+# python/ that would import the source tree (without its compiled core) over the wheel.
+"$VENV/bin/python" -m pytest -q -p no:cacheprovider python/tests
 step "main job (README)"
 cargo run --release --locked --quiet -- fly --out target/fly-out
 echo
