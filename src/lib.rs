@@ -23,9 +23,9 @@
 //!  over MAVLink: sitl (the simulated PX4) ◄─ wire ─► bridge (the companion) ; link = sockets
 //! ```
 //!
-//! Layers, lowest first (`tools/check_layers.py` enforces them): `math`, `rng`, `error`;
-//! `frames`; `vehicle`, `world`, `nn`; `sensors`; `control`; `sim`, `train`; `eval`, `wire`;
-//! `mission`; `sitl`, `bridge`; `link`. `docs/architecture.md` follows a datagram through the
+//! Layers, lowest first (`tools/check_layers.py` enforces them): `math`, `rng`, `error`,
+//! `cpu`; `frames`, `wind`, `wire`; `vehicle`, `world`, `nn`, `mission`; `sensors`,
+//! `estimate`; `control`; `sim`; `train`, `eval`; `sitl`, `bridge`; `link`. `docs/architecture.md` follows a datagram through the
 //! simulator and the bridge.
 //!
 //! Frames and units: SI inside; world ENU (z up), body FLU (x forward, z up), Euler

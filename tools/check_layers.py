@@ -13,8 +13,9 @@ Layers, lowest first (a module may use only modules of lower layers and itself):
                                      geodesy, plan files (on wire's MAVLink types)
     3  sensors, estimate             ideal proximity, the scan, clustering; the state estimate
     4  control                       SE(3), the DRL cascade, the APF
-    5  sim, train                    stepping and trials; TD3
-    6  eval                          the paper's experiments, A*, plots
+    5  sim                           stepping and trials
+    6  train, eval                   TD3 and the environments (the avoidance task flies a sim
+                                     trial); the paper's experiments, A*, plots
     7  sitl, bridge                  the simulated autopilot; the companion computer
     8  link                          the socket shells and fly's orchestration
 
@@ -31,8 +32,8 @@ LAYERS = {
     "vehicle": 2, "world": 2, "nn": 2, "mission": 2,
     "sensors": 3, "estimate": 3,
     "control": 4,
-    "sim": 5, "train": 5,
-    "eval": 6,
+    "sim": 5,
+    "train": 6, "eval": 6,
     "sitl": 7, "bridge": 7,
     "link": 8,
 }

@@ -4,8 +4,9 @@
 
 Prints the median over 7 repetitions of vehicle control steps per second (50 Hz steps, each
 10 RK4 physics steps) for one environment through `gymnasium.make` (with Gymnasium's
-wrappers), the same unwrapped, and the vector environment at 64 and 256 sub-environments;
-zero actions, episodes reset as they end. Compare the rows of one run (the machine is shared).
+wrappers), the same unwrapped, the vector environment at 64 and 256 sub-environments, and the
+avoidance task (a step flies the paper's densest crossing's three vehicles with the APF +
+DRL hierarchy and ideal sensing); zero actions, episodes reset as they end. Compare the rows of one run (the machine is shared).
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ def main() -> None:
         "vector, 64 hover": lambda: vector(64, "hover", 2_000),
         "vector, 256 hover": lambda: vector(256, "hover", 500),
         "vector, 64 horizontal": lambda: vector(64, "horizontal", 2_000),
+        "Avoid-v0 (3 vehicles), unwrapped": lambda: single(gym.make("fieldpilot/Avoid-v0").unwrapped, 3_000),
+        "vector, 64 avoid": lambda: vector(64, "avoid", 50),
     }
     runs: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(7):

@@ -20,8 +20,23 @@ from gymnasium.vector.utils import batch_space
 
 from fieldpilot._core import CONTROL_DT, Batch
 
-TASKS = ("angular", "vertical", "horizontal", "hover", "waypoint")
+TASKS = ("angular", "vertical", "horizontal", "hover", "waypoint", "avoid")
 LEVELS = ("rpm", "attitude", "position")
+
+
+AVOID_KEYS = ("world", "family", "dmin", "count", "k", "aim_m", "estimate", "wind_mps", "wind_from_deg", "max_steps", "plan")
+
+
+def _core(task: str, n: int, level: str, randomize: bool, policies, vehicle, episode_s: float, autoreset: bool,
+          avoid: dict[str, Any]) -> Batch:
+    """The Rust batch for `task`; the avoidance task takes the AVOID_KEYS options."""
+    if task == "avoid":
+        if randomize or policies is not None or vehicle is not None:
+            raise ValueError("the avoidance task flies the shipped networks on the bundled vehicle, not randomised")
+        return Batch.avoidance(n, autoreset=autoreset, **avoid)
+    if avoid:
+        raise ValueError(f"{sorted(avoid)}: options of the avoidance task only")
+    return Batch(task, n, level, randomize, policies, vehicle, episode_s, autoreset)
 
 
 def _spaces(core: Batch) -> tuple[spaces.Box, spaces.Box]:
@@ -83,12 +98,13 @@ class FieldpilotEnv(gym.Env):
         vehicle: str | None = None,
         episode_s: float = 8.0,
         render_mode: str | None = None,
+        **avoid: Any,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
         self.task, self.level = task, level
         self.render_mode = render_mode
-        self.core = Batch(task, 1, level, randomize, policies, vehicle, episode_s)
+        self.core = _core(task, 1, level, randomize, policies, vehicle, episode_s, False, avoid)
         self.observation_space, self.action_space = _spaces(self.core)
         self._seeded = False
         self._last_obs: np.ndarray | None = None
@@ -101,7 +117,10 @@ class FieldpilotEnv(gym.Env):
         self._seeded = True
         obs = self.core.reset([seed])[0]
         self._last_obs = obs
-        return obs, {}
+        info = {}
+        if self.task == "avoid":
+            info["episode_seed"] = self.core.episode_seed(0)
+        return obs, info
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float32).reshape(1, self.core.act_dim)
@@ -119,7 +138,7 @@ class FieldpilotEnv(gym.Env):
             return None
         s = self.state()
         target = None
-        if self.task in ("hover", "waypoint") and self._last_obs is not None:
+        if self.task in ("hover", "waypoint", "avoid") and self._last_obs is not None:
             target = s[:3] - self._last_obs[:3].astype(np.float64)
         return _draw(s, target)
 
@@ -142,8 +161,9 @@ class FieldpilotVectorEnv(VectorEnv):
         policies: str | None = None,
         vehicle: str | None = None,
         episode_s: float = 8.0,
+        **avoid: Any,
     ):
-        self.core = Batch(task, num_envs, level, randomize, policies, vehicle, episode_s, True)
+        self.core = _core(task, num_envs, level, randomize, policies, vehicle, episode_s, True, avoid)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self.core)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

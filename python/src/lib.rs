@@ -6,11 +6,12 @@
 //! the pure core's environments ([`fieldpilot::train::tasks`]).
 
 use fieldpilot::rng::ComponentRng;
+use fieldpilot::train::avoid::{AvoidTask, WorldSource};
 use fieldpilot::train::env::{Randomize, Step};
 use fieldpilot::train::hover::ActionLevel;
-use fieldpilot::train::tasks::{CONTROL_DT, Task, TaskOptions, policies, step_all, stream};
+use fieldpilot::train::tasks::{CONTROL_DT, Task, TaskOptions, policies, step_all, step_avoid_all, stream};
 use fieldpilot::vehicle::lanes::LaneModel;
-use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::vehicle::{Quadrotor, RigidBodyState, VehicleParams};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
@@ -31,6 +32,8 @@ fn bad(e: impl std::fmt::Display) -> PyErr {
 #[derive(Clone)]
 struct Batch {
     tasks: Vec<Task>,
+    /// The avoidance environments (a batch holds these or `tasks`).
+    avoid: Vec<AvoidTask>,
     rngs: Vec<ComponentRng>,
     ended: Vec<bool>,
     autoreset: bool,
@@ -45,10 +48,29 @@ impl Batch {
     /// the calling thread: threads spawned per call cost more than they saved at every size
     /// measured (docs/python.md).
     fn step_all(&mut self, actions: &[f32]) -> Vec<Step> {
-        let mut out = Vec::with_capacity(self.tasks.len());
+        let mut out = Vec::with_capacity(self.len());
         let (r, e) = (&mut self.rngs, &mut self.ended);
-        step_all(&mut self.tasks, r, e, actions, self.lanes.as_ref(), self.autoreset, &mut out);
+        if self.avoid.is_empty() {
+            step_all(&mut self.tasks, r, e, actions, self.lanes.as_ref(), self.autoreset, &mut out);
+        } else {
+            step_avoid_all(&mut self.avoid, r, e, actions, self.autoreset, &mut out);
+        }
         out
+    }
+
+    fn len(&self) -> usize {
+        self.tasks.len().max(self.avoid.len())
+    }
+
+    fn reset_k(&mut self, k: usize) -> Vec<f32> {
+        match self.avoid.get_mut(k) {
+            Some(a) => a.reset(&mut self.rngs[k]),
+            None => self.tasks[k].reset(&mut self.rngs[k]),
+        }
+    }
+
+    fn truth(&self, k: usize) -> Option<&RigidBodyState> {
+        if self.avoid.is_empty() { self.tasks.get(k).map(Task::state) } else { self.avoid.get(k).map(AvoidTask::state) }
     }
 }
 
@@ -88,6 +110,7 @@ impl Batch {
         let (obs_dim, act_dim) = (t.obs_dim(), t.act_dim());
         Ok(Self {
             tasks: vec![t; n],
+            avoid: Vec::new(),
             rngs: (0..n as u64).map(stream).collect(),
             ended: vec![false; n],
             autoreset,
@@ -107,10 +130,91 @@ impl Batch {
         self.clone()
     }
 
+    /// N avoidance environments (see `fieldpilot::train::avoid`): a world file (`world`) or a
+    /// family generated anew each episode (`family`: crossing with `dmin` and `count`, wall,
+    /// wall2, pocket-u, pocket-l, buildings, corridor, mixed, swarm), `k` readings observed,
+    /// actions pushing the aim up to `aim_m`, an estimate preset and a wind, the planning layer
+    /// with `plan` (as `--fp-plan`).
+    #[staticmethod]
+    #[pyo3(signature = (n = 1, world = None, family = "crossing", dmin = 0.7, count = 15, k = 8, aim_m = 2.0, estimate = "truth", wind_mps = 0.0, wind_from_deg = 0.0, max_steps = 3000, plan = false, autoreset = false))]
+    #[allow(clippy::too_many_arguments)]
+    fn avoidance(
+        n: usize,
+        world: Option<&str>,
+        family: &str,
+        dmin: f64,
+        count: usize,
+        k: usize,
+        aim_m: f64,
+        estimate: &str,
+        wind_mps: f64,
+        wind_from_deg: f64,
+        max_steps: u64,
+        plan: bool,
+        autoreset: bool,
+    ) -> PyResult<Self> {
+        use fieldpilot::estimate::{EstimateParams, EstimatePreset};
+        use fieldpilot::sim::{Realism, SimConfig, TrialLimits, TrialSetup};
+        use fieldpilot::wind::WindParams;
+        if n == 0 {
+            return Err(bad("n must be at least 1"));
+        }
+        let source = match world {
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{p}: {e}")))?;
+                WorldSource::Fixed(Box::new(fieldpilot::world::World::from_toml_str(&text, p).map_err(bad)?))
+            }
+            None => WorldSource::named(family, dmin, count).map_err(bad)?,
+        };
+        let preset = EstimatePreset::ALL
+            .into_iter()
+            .find(|p| p.name() == estimate)
+            .ok_or_else(|| bad(format!("unknown estimate {estimate:?} (truth, mocap, uwb, px4-sih)")))?;
+        if !(wind_mps.is_finite() && wind_mps >= 0.0 && wind_from_deg.is_finite()) {
+            return Err(bad("wind_mps must be a non-negative speed and wind_from_deg a direction"));
+        }
+        let realism = Realism {
+            estimate: EstimateParams::preset(preset),
+            wind: (wind_mps > 0.0).then(|| WindParams::new(wind_mps, wind_from_deg)),
+        };
+        let limits = TrialLimits { max_steps, ..TrialLimits::default() };
+        let setup = TrialSetup { realism, ..TrialSetup::new(SimConfig::default(), limits) };
+        let model = Quadrotor::new(VehicleParams::cf2x());
+        let avoid = fieldpilot::control::AvoidParams {
+            plan: plan.then(fieldpilot::control::planner::PlanParams::default),
+            ..AvoidTask::default_avoid()
+        };
+        let t = AvoidTask::new(source, model, setup, avoid, k, aim_m).map_err(bad)?;
+        Ok(Self {
+            obs_dim: t.obs_dim(),
+            act_dim: 3,
+            tasks: Vec::new(),
+            avoid: vec![t; n],
+            rngs: (0..n as u64).map(stream).collect(),
+            ended: vec![false; n],
+            autoreset,
+            lanes: None,
+        })
+    }
+
+    /// The seed of environment `k`'s episode (its world when generated, its estimate noise and
+    /// gusts): `fieldpilot run --world W --seed S` flies it; `None` for the other tasks.
+    fn episode_seed(&self, k: usize) -> Option<u64> {
+        self.avoid.get(k).map(AvoidTask::episode_seed)
+    }
+
+    /// Environment `k`'s episode world as a world file (TOML), for the avoidance task.
+    fn world_toml(&self, k: usize) -> PyResult<Option<String>> {
+        match self.avoid.get(k).and_then(AvoidTask::world) {
+            Some(w) => Ok(Some(w.to_toml_string())),
+            None => Ok(None),
+        }
+    }
+
     /// Number of environments.
     #[getter]
     fn num_envs(&self) -> usize {
-        self.tasks.len()
+        self.len()
     }
 
     /// Length of an observation.
@@ -128,14 +232,14 @@ impl Batch {
     /// Steps per episode (the truncation limit).
     #[getter]
     fn episode_steps(&self) -> usize {
-        self.tasks[0].episode_steps()
+        self.avoid.first().map_or_else(|| self.tasks[0].episode_steps(), AvoidTask::episode_steps)
     }
 
     /// Resets every environment (`seeds[k]` reseeds environment k; `None` keeps its stream)
     /// and returns the first observations, shape (n, obs_dim).
     #[pyo3(signature = (seeds = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<Option<u64>>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let n = self.tasks.len();
+        let n = self.len();
         if let Some(s) = &seeds
             && s.len() != n
         {
@@ -146,7 +250,7 @@ impl Batch {
             if let Some(Some(seed)) = seeds.as_ref().map(|s| s[k]) {
                 self.rngs[k] = stream(seed);
             }
-            let o = self.tasks[k].reset(&mut self.rngs[k]);
+            let o = self.reset_k(k);
             self.ended[k] = false;
             obs.row_mut(k).assign(&Array1::from(o));
         }
@@ -156,14 +260,14 @@ impl Batch {
     /// Resets environment `k` alone (`seed` reseeds it) and returns its first observation.
     #[pyo3(signature = (k, seed = None))]
     fn reset_one<'py>(&mut self, py: Python<'py>, k: usize, seed: Option<u64>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        if k >= self.tasks.len() {
+        if k >= self.len() {
             return Err(bad(format!("no environment {k}")));
         }
         if let Some(s) = seed {
             self.rngs[k] = stream(s);
         }
         self.ended[k] = false;
-        Ok(self.tasks[k].reset(&mut self.rngs[k]).into_pyarray(py))
+        Ok(self.reset_k(k).into_pyarray(py))
     }
 
     /// One control step of every environment with `actions`, shape (n, act_dim), float32;
@@ -179,7 +283,7 @@ impl Batch {
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<bool>>,
     )> {
-        let n = self.tasks.len();
+        let n = self.len();
         let view = actions.as_array();
         if view.shape() != [n, self.act_dim] {
             return Err(bad(format!("actions of shape {:?}, expected ({n}, {})", view.shape(), self.act_dim)));
@@ -201,7 +305,7 @@ impl Batch {
     /// quaternion (w, x, y, z; body FLU → world ENU), body rates (3, rad/s), rotor speeds (4,
     /// rpm).
     fn state<'py>(&self, py: Python<'py>, k: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let s = self.tasks.get(k).ok_or_else(|| bad(format!("no environment {k}")))?.state();
+        let s = self.truth(k).ok_or_else(|| bad(format!("no environment {k}")))?;
         let q = s.attitude.quaternion();
         let mut v = Vec::with_capacity(17);
         v.extend(s.position_m.iter());

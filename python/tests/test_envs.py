@@ -32,6 +32,8 @@ KINDS = [
     ("fieldpilot/Hover-v0", {"level": "attitude"}),
     ("fieldpilot/Waypoint-v0", {"level": "position"}),
     ("fieldpilot/Waypoint-v0", {"level": "attitude", "randomize": True}),
+    ("fieldpilot/Avoid-v0", {"family": "wall", "max_steps": 300}),
+    ("fieldpilot/Avoid-v0", {"family": "crossing", "estimate": "uwb", "wind_mps": 2.0, "max_steps": 300}),
 ]
 
 
@@ -43,7 +45,7 @@ def test_gymnasiums_env_checker_passes(env_id, kw):
         warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is")
         check_env(env.unwrapped, skip_render_check=False)
     obs, info = env.reset(seed=1)
-    assert env.observation_space.contains(obs) and info == {}
+    assert env.observation_space.contains(obs) and set(info) <= {"episode_seed"}
     frame = env.render()
     assert frame.shape == (256, 512, 3) and frame.dtype == np.uint8 and (frame != 255).any()
 
@@ -121,6 +123,35 @@ def test_a_seeded_rollout_is_bitwise_fieldpilots_own(tmp_path, task, kw):
     assert len(obs) == k + 1
 
 
+@pytest.mark.parametrize(
+    "family,est,extra",
+    [("crossing", "truth", []), ("pocket-u", "uwb", ["--wind", "2"]), ("pocket-l", "truth", ["--fp-plan"])],
+)
+def test_avoid_with_action_zero_is_fieldpilot_run_bit_for_bit(tmp_path, family, est, extra):
+    kw = {"family": family, "estimate": est, "wind_mps": 2.0 if "--wind" in extra else 0.0, "plan": "--fp-plan" in extra}
+    env = FieldpilotEnv(task="avoid", **kw)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (44,)
+    path = [env.state()[:3].copy()]
+    while True:
+        _, _, te, tr, _ = env.step(np.zeros(3, np.float32))
+        path.append(env.state()[:3].copy())
+        if te or tr:
+            break
+    world = tmp_path / "world.toml"
+    world.write_text(env.core.world_toml(0))
+    csv = tmp_path / "path.csv"
+    subprocess.run([str(BIN), "run", "--world", str(world), "--controller", "fieldpilot", "--seed",
+                    str(info["episode_seed"]), "--estimate", est, "--path-csv", str(csv), *extra],
+                   check=True, capture_output=True, text=True)
+    rows = [line.split(",") for line in csv.read_text().splitlines()[1:]]
+    first = rows[0][1]
+    theirs = [np.array([float(x) for x in r[3:6]]) for r in rows if r[1] == first]
+    assert len(theirs) >= len(path)
+    for k, (a, b) in enumerate(zip(path, theirs)):
+        assert np.array_equal(a, b), f"step {k}: {a} against fieldpilot run's {b}"
+
+
 def test_the_vector_env_steps_each_sub_env_as_the_single_env_with_seed_plus_k():
     n, seed = 7, 40
     venv = gym.make_vec("fieldpilot/Waypoint-v0", num_envs=n, vectorization_mode="vector_entry_point",
@@ -151,6 +182,21 @@ def test_the_vector_env_steps_each_sub_env_as_the_single_env_with_seed_plus_k():
     assert resets >= n, "every sub-environment went through an autoreset"
 
 
+def test_the_avoid_vector_env_autoresets_into_new_worlds():
+    venv = FieldpilotVectorEnv(3, task="avoid", family="wall", max_steps=40)
+    obs, _ = venv.reset(seed=7)
+    single = FieldpilotEnv(task="avoid", family="wall", max_steps=40)
+    assert np.array_equal(single.reset(seed=8)[0], obs[1])
+    seeds = {venv.core.episode_seed(0)}
+    for t in range(90):
+        obs, rew, term, trunc, _ = venv.step(np.zeros((3, 3), np.float32))
+        o, r, te, tr, _ = single.step(np.zeros(3, np.float32)) if t < 40 else (obs[1], rew[1], False, False, None)
+        if t < 40:
+            assert np.array_equal(o, obs[1]) and (te, tr) == (bool(term[1]), bool(trunc[1]))
+        seeds.add(venv.core.episode_seed(0))
+    assert trunc.dtype == bool and len(seeds) >= 2, "the 40-step episodes ended and new worlds began"
+
+
 def test_copies_step_on_their_own():
     env = FieldpilotEnv(task="waypoint", level="position")
     env.reset(seed=2)
@@ -172,6 +218,12 @@ def test_bad_input_is_refused_with_a_reason():
         FieldpilotEnv(vehicle="/nonexistent.toml")
     with pytest.raises(ValueError, match="shape"):
         FieldpilotVectorEnv(3).core.step(np.zeros((2, 4), np.float32))
+    with pytest.raises(ValueError, match="unknown world family"):
+        FieldpilotEnv(task="avoid", family="maze")
+    with pytest.raises(ValueError, match="unknown estimate"):
+        FieldpilotEnv(task="avoid", estimate="gps")
+    with pytest.raises(ValueError, match="avoidance task only"):
+        FieldpilotEnv(task="hover", family="wall")
     env = FieldpilotEnv()
     env.reset(seed=0)
     o, *_ = env.step(np.array([np.nan, np.inf, -np.inf, 0], np.float32))

@@ -36,3 +36,23 @@ pub trait Controller {
     /// The obstacles sensed for the coming update.
     fn sense(&mut self, _obstacles: &[crate::sensors::ProximityReading]) {}
 }
+
+/// A boxed controller is a controller (so that a trial steps `Box<dyn Controller>`s and
+/// concrete ones alike).
+impl<T: Controller + ?Sized> Controller for Box<T> {
+    fn update(&mut self, state: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
+        (**self).update(state, target, dt)
+    }
+
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+
+    fn sensing_range_m(&self) -> Option<f64> {
+        (**self).sensing_range_m()
+    }
+
+    fn sense(&mut self, obstacles: &[crate::sensors::ProximityReading]) {
+        (**self).sense(obstacles);
+    }
+}

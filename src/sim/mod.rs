@@ -8,7 +8,7 @@ pub mod replay;
 mod trial;
 
 pub use trial::{
-    Outcome, Realism, Sensing, TrialLimits, TrialResult, TrialSetup, VehicleResult, run_trial, run_trial_sensed,
+    Outcome, Realism, Sensing, Trial, TrialLimits, TrialResult, TrialSetup, VehicleResult, run_trial, run_trial_sensed,
     run_trial_with,
 };
 

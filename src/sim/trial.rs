@@ -282,91 +282,208 @@ pub fn run_trial_with(
     controllers: &mut [Box<dyn Controller>],
     setup: &TrialSetup,
 ) -> TrialResult {
-    let (config, limits, sensing) = (setup.config, setup.limits, &setup.sensing);
     assert_eq!(controllers.len(), world.vehicles.len(), "one controller per vehicle");
-    let mut sim = Sim::new(world.clone(), model, config);
-    sim.set_wind(setup.realism.wind.as_ref(), setup.realism_seed);
-    let n = world.vehicles.len();
-    let targets: Vec<PositionTarget> =
-        world.vehicles.iter().map(|v| PositionTarget::hold(Vec3::from(v.target_m), v.target_yaw_rad)).collect();
-    let mut outcome: Vec<Option<Outcome>> = vec![None; n];
-    let mut paths: Vec<Vec<Vec3>> = sim.vehicles().iter().map(|v| vec![v.state().position_m]).collect();
-    let mut reach_step: Vec<Option<usize>> = vec![None; n];
-    let mut min_clear: Vec<f64> = (0..n).map(|i| clearance(&sim, i)).collect();
     for c in controllers.iter_mut() {
         c.reset();
     }
-    let dt = config.control_dt();
-    let mut commands = vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n];
-    let mut scratch = Scratch::default();
-    let mut scan_rngs: Vec<ComponentRng> = match sensing {
-        Sensing::Ideal => Vec::new(),
-        Sensing::Scan { seed, .. } => (0..n).map(|i| component_rng(*seed, &format!("scan/vehicle/{i}"))).collect(),
-    };
-    let est_params = setup.realism.estimate;
-    let mut estimators: Vec<Estimator> = if est_params.is_truth() {
-        Vec::new()
-    } else {
-        (0..n)
-            .map(|i| Estimator::new(est_params, component_rng(setup.realism_seed, &format!("estimate/vehicle/{i}"))))
-            .collect()
-    };
-    let mut estimates: Vec<Estimate> = sim.vehicles().iter().map(|v| Estimate::truth(v.state())).collect();
-    let mut steps = 0;
-    let mut settle_left = limits.settle_steps;
-    loop {
-        if steps >= limits.max_steps.saturating_add(limits.settle_steps) {
-            break;
-        }
-        if steps >= limits.max_steps || outcome.iter().all(Option::is_some) {
-            if settle_left == 0 {
-                break;
-            }
-            settle_left -= 1;
-        }
-        for i in 0..n {
-            if sim.vehicles()[i].status() == VehicleStatus::Flying {
-                let truth = sim.vehicles()[i].state();
-                let seen = if estimators.is_empty() { truth } else { &estimates[i].state };
-                if let Some(range) = controllers[i].sensing_range_m() {
-                    let estimated = (!estimators.is_empty()).then_some(seen);
-                    sense(&sim, i, estimated, range, sensing, scan_rngs.get_mut(i), &mut scratch);
-                    controllers[i].sense(&scratch.sensed);
-                }
-                commands[i] = controllers[i].update(seen, &targets[i], dt);
-            }
-        }
-        sim.step(&commands);
-        for (i, e) in estimators.iter_mut().enumerate() {
-            estimates[i] = e.step(sim.vehicles()[i].state(), dt);
-        }
-        steps += 1;
-        for i in 0..n {
-            let v = &sim.vehicles()[i];
-            paths[i].push(v.state().position_m);
-            min_clear[i] = clearance_below(&sim, i, min_clear[i]);
-            if outcome[i].is_some() || steps > limits.max_steps {
-                continue;
-            }
-            outcome[i] = judge(v, &targets[i], limits.reach_radius_m, steps as f64 * dt);
-            if outcome[i].is_some_and(|o| matches!(o, Outcome::Reached { .. })) {
-                reach_step[i] = Some(paths[i].len());
-            }
+    let mut t = Trial::new(world, model, setup, false);
+    while t.step(controllers, None) {}
+    t.finish()
+}
+
+/// One vehicle's record through a trial.
+#[derive(Debug, Clone)]
+struct Track {
+    outcome: Option<Outcome>,
+    path: Vec<Vec3>,
+    reach_step: Option<usize>,
+    min_clear: f64,
+}
+
+/// A trial one control step at a time: [`run_trial_with`] is [`Trial::new`], [`Trial::step`]
+/// until it says the trial is over, [`Trial::finish`]. A caller may give a vehicle another
+/// point to fly to than its target at every step (the Python package's avoidance task, issue
+/// #32); reaching is always judged on the world's target.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    sim: Sim,
+    names: Vec<String>,
+    targets: Vec<PositionTarget>,
+    tracks: Vec<Track>,
+    commands: Vec<MotorCommand>,
+    scratch: Scratch,
+    scan_rngs: Vec<ComponentRng>,
+    estimators: Vec<Estimator>,
+    estimates: Vec<Estimate>,
+    steps: u64,
+    settle_left: u64,
+    limits: TrialLimits,
+    sensing: Sensing,
+    /// What each vehicle sensed at its last update, when asked to keep it.
+    kept: Option<Vec<Vec<ProximityReading>>>,
+}
+
+impl Trial {
+    /// `world` flown by `model`s as `setup` says; `keep_readings` keeps what each vehicle
+    /// senses for [`Trial::readings`]. The controllers are the caller's (reset them first).
+    ///
+    /// # Panics
+    /// If the scan configuration is invalid.
+    pub fn new(world: &World, model: &Quadrotor, setup: &TrialSetup, keep_readings: bool) -> Self {
+        let (config, limits, sensing) = (setup.config, setup.limits, &setup.sensing);
+        let mut sim = Sim::new(world.clone(), model, config);
+        sim.set_wind(setup.realism.wind.as_ref(), setup.realism_seed);
+        let n = world.vehicles.len();
+        let targets: Vec<PositionTarget> =
+            world.vehicles.iter().map(|v| PositionTarget::hold(Vec3::from(v.target_m), v.target_yaw_rad)).collect();
+        let tracks = (0..n)
+            .map(|i| Track {
+                outcome: None,
+                path: vec![sim.vehicles()[i].state().position_m],
+                reach_step: None,
+                min_clear: clearance(&sim, i),
+            })
+            .collect();
+        let scan_rngs: Vec<ComponentRng> = match sensing {
+            Sensing::Ideal => Vec::new(),
+            Sensing::Scan { seed, .. } => (0..n).map(|i| component_rng(*seed, &format!("scan/vehicle/{i}"))).collect(),
+        };
+        let est_params = setup.realism.estimate;
+        let estimators: Vec<Estimator> = if est_params.is_truth() {
+            Vec::new()
+        } else {
+            (0..n)
+                .map(|i| {
+                    Estimator::new(est_params, component_rng(setup.realism_seed, &format!("estimate/vehicle/{i}")))
+                })
+                .collect()
+        };
+        let estimates = sim.vehicles().iter().map(|v| Estimate::truth(v.state())).collect();
+        Self {
+            names: world.vehicles.iter().map(|v| v.name.clone()).collect(),
+            commands: vec![MotorCommand::uniform_rpm(model.params().hover_rpm()); n],
+            sim,
+            targets,
+            tracks,
+            scratch: Scratch::default(),
+            scan_rngs,
+            estimators,
+            estimates,
+            steps: 0,
+            settle_left: limits.settle_steps,
+            limits,
+            sensing: sensing.clone(),
+            kept: keep_readings.then(|| vec![Vec::new(); n]),
         }
     }
-    let vehicles = (0..n)
-        .map(|i| {
-            let error = (sim.vehicles()[i].state().position_m - targets[i].position_m).norm();
-            let path = std::mem::take(&mut paths[i]);
-            let upto = reach_step[i].unwrap_or(path.len());
-            vehicle_result(&world.vehicles[i].name, outcome[i], error, min_clear[i], path, upto, dt)
-        })
-        .collect();
-    TrialResult { vehicles, steps }
+
+    /// One control step: every flying vehicle senses, its controller flies it towards
+    /// `aims[i]` (its target without `aims`), the physics steps, outcomes are judged. Returns
+    /// false, stepping nothing, once the trial is over (every vehicle has an outcome and the
+    /// settling time has passed, or the step limit and the settling time have).
+    ///
+    /// # Panics
+    /// If `controllers` or `aims` do not have one entry per vehicle.
+    pub fn step<C: Controller>(&mut self, controllers: &mut [C], aims: Option<&[PositionTarget]>) -> bool {
+        let limits = self.limits;
+        if self.steps >= limits.max_steps.saturating_add(limits.settle_steps) {
+            return false;
+        }
+        if self.steps >= limits.max_steps || self.tracks.iter().all(|t| t.outcome.is_some()) {
+            if self.settle_left == 0 {
+                return false;
+            }
+            self.settle_left -= 1;
+        }
+        let n = self.tracks.len();
+        assert_eq!(controllers.len(), n, "one controller per vehicle");
+        let dt = self.sim.config().control_dt();
+        for i in 0..n {
+            if self.sim.vehicles()[i].status() == VehicleStatus::Flying {
+                let truth = self.sim.vehicles()[i].state();
+                let seen = if self.estimators.is_empty() { truth } else { &self.estimates[i].state };
+                if let Some(range) = controllers[i].sensing_range_m() {
+                    let estimated = (!self.estimators.is_empty()).then_some(seen);
+                    sense(&self.sim, i, estimated, range, &self.sensing, self.scan_rngs.get_mut(i), &mut self.scratch);
+                    controllers[i].sense(&self.scratch.sensed);
+                    if let Some(k) = &mut self.kept {
+                        k[i].clone_from(&self.scratch.sensed);
+                    }
+                }
+                let aim = aims.map_or(&self.targets[i], |a| &a[i]);
+                self.commands[i] = controllers[i].update(seen, aim, dt);
+            }
+        }
+        self.sim.step(&self.commands);
+        for (i, e) in self.estimators.iter_mut().enumerate() {
+            self.estimates[i] = e.step(self.sim.vehicles()[i].state(), dt);
+        }
+        self.steps += 1;
+        for i in 0..n {
+            let v = &self.sim.vehicles()[i];
+            let t = &mut self.tracks[i];
+            t.path.push(v.state().position_m);
+            t.min_clear = clearance_below(&self.sim, i, t.min_clear);
+            if t.outcome.is_some() || self.steps > limits.max_steps {
+                continue;
+            }
+            t.outcome = judge(v, &self.targets[i], limits.reach_radius_m, self.steps as f64 * dt);
+            if t.outcome.is_some_and(|o| matches!(o, Outcome::Reached { .. })) {
+                t.reach_step = Some(t.path.len());
+            }
+        }
+        true
+    }
+
+    /// The simulation (the vehicles' true states, the world).
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// Vehicle `i`'s target in the world.
+    pub fn target(&self, i: usize) -> &PositionTarget {
+        &self.targets[i]
+    }
+
+    /// Vehicle `i`'s outcome so far.
+    pub fn outcome(&self, i: usize) -> Option<Outcome> {
+        self.tracks[i].outcome
+    }
+
+    /// The state vehicle `i`'s controller sees (its estimate, or the truth).
+    pub fn seen(&self, i: usize) -> &RigidBodyState {
+        if self.estimators.is_empty() { self.sim.vehicles()[i].state() } else { &self.estimates[i].state }
+    }
+
+    /// What vehicle `i` sensed at its last update (empty unless the trial keeps readings).
+    pub fn readings(&self, i: usize) -> &[ProximityReading] {
+        self.kept.as_ref().map_or(&[], |k| &k[i])
+    }
+
+    /// Control steps flown.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The trial's result.
+    pub fn finish(self) -> TrialResult {
+        let dt = self.sim.config().control_dt();
+        let vehicles = self
+            .tracks
+            .into_iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let error = (self.sim.vehicles()[i].state().position_m - self.targets[i].position_m).norm();
+                let upto = t.reach_step.unwrap_or(t.path.len());
+                vehicle_result(&self.names[i], t.outcome, error, t.min_clear, t.path, upto, dt)
+            })
+            .collect();
+        TrialResult { vehicles, steps: self.steps }
+    }
 }
 
 /// Buffers reused from step to step.
-#[derive(Default)]
+#[derive(Debug, Clone, Default)]
 struct Scratch {
     others: Vec<crate::sensors::Vehicle2d>,
     sensed: Vec<ProximityReading>,

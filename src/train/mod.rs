@@ -8,6 +8,7 @@
 //! the training still running ([`td3::Td3Helper`]); the policy files are the same to the
 //! bit with any number of threads.
 
+pub mod avoid;
 pub mod batch;
 pub mod env;
 pub mod helper;

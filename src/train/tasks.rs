@@ -3,6 +3,7 @@
 //! ([`super::hover`]) as one [`Task`], the random stream an episode draws from, and
 //! [`step_all`], which steps many of them with Gymnasium's next-step autoreset.
 
+use super::avoid::AvoidTask;
 use super::batch::step_batch;
 use super::env::{AngularEnv, Body, Env, HorizontalEnv, Phased, Randomize, Step, VerticalEnv};
 use super::hover::{ActionLevel, HoverTask};
@@ -216,6 +217,33 @@ pub fn step_all(
             *e = s.terminated || s.truncated;
         }
         k = run;
+    }
+}
+
+/// [`step_all`]'s rule, one environment at a time, for the avoidance task (whose step is a
+/// whole trial's: its physics are not split out): under `autoreset`, an environment whose last
+/// step ended is reset instead.
+///
+/// # Panics
+/// If the slices differ in length or `actions` is shorter than `envs.len() * 3`.
+pub fn step_avoid_all(
+    envs: &mut [AvoidTask],
+    rngs: &mut [ComponentRng],
+    ended: &mut [bool],
+    actions: &[f32],
+    autoreset: bool,
+    out: &mut Vec<Step>,
+) {
+    assert!(rngs.len() == envs.len() && ended.len() == envs.len(), "one stream and one flag per task");
+    for (k, e) in envs.iter_mut().enumerate() {
+        if autoreset && ended[k] {
+            ended[k] = false;
+            out.push(Step { state: e.reset(&mut rngs[k]), reward: 0.0, terminated: false, truncated: false });
+        } else {
+            let s = e.step(&actions[k * 3..(k + 1) * 3]);
+            ended[k] = s.terminated || s.truncated;
+            out.push(s);
+        }
     }
 }
 
