@@ -383,6 +383,10 @@ pub(crate) struct FieldpilotArgs {
     /// Rule 6: the target velocity (Eq. 22) at most this fast (m/s; 0 = unbounded).
     #[arg(long)]
     pub(crate) fp_vtar_max: Option<f64>,
+    /// Rule 7: where the lane to the target is free, Eq. (21)'s radial error clips at up to
+    /// this (m) instead of d_c, so the cascade flies faster (0 = off, the default; FP_CRUISE).
+    #[arg(long)]
+    pub(crate) fp_cruise: Option<f64>,
     /// The planning layer above the method (issue #29, not yet the default): a local map of
     /// what proximity showed and a detour over it to the goal.
     #[arg(long)]
@@ -422,6 +426,7 @@ impl FieldpilotArgs {
             ("fp-brake-max", self.fp_brake_max),
             ("fp-bound", self.fp_bound),
             ("fp-vtar-max", self.fp_vtar_max),
+            ("fp-cruise", self.fp_cruise),
         ]);
         if self.fp_no_corridor {
             out.push_str(" --fp-no-corridor");
@@ -472,6 +477,7 @@ impl FieldpilotArgs {
             brake_max_share: self.fp_brake_max.unwrap_or(d.brake_max_share),
             bound_share: self.fp_bound.unwrap_or(d.bound_share),
             target_speed_max_mps: self.fp_vtar_max.unwrap_or(d.target_speed_max_mps),
+            cruise_clip_m: self.fp_cruise.unwrap_or(d.cruise_clip_m),
             ..d
         }
     }

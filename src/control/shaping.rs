@@ -137,6 +137,12 @@ pub struct ShapingParams {
     pub bound_share: f64,
     /// Rule 6: the target velocity v_tar (Eq. 22) is at most this fast (m/s; 0 = unbounded).
     pub target_speed_max_mps: f64,
+    /// Rule 7 (issue #29, item 4; 0 = off, the default for now): where the lane to the target
+    /// is free, the radial error Eq. (21) clips at up to this (m) instead of d_c, so the
+    /// cascade flies faster (0.58 m/s at d_c = 0.5 m, 1.07 m/s at 1 m: `natural_velocity`).
+    /// It grows from d_c with the lane free for 0.5 m to all of it free for 1.5 m, never
+    /// past the target, not while escaping; rule 5 still brakes on what comes into range.
+    pub cruise_clip_m: f64,
 }
 
 impl Default for ShapingParams {
@@ -164,6 +170,7 @@ impl Default for ShapingParams {
             fast_mps: 1.5,
             keep_clear_m: 0.15,
             clear_band_m: 0.35,
+            cruise_clip_m: 0.0,
         }
     }
 }
@@ -175,6 +182,7 @@ impl ShapingParams {
     /// [`ConfigError`] naming the bad parameter.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (n, v) in [
+            ("cruise_clip_m", self.cruise_clip_m),
             ("half_width_m", self.half_width_m),
             ("blend_m", self.blend_m),
             ("lookahead_s", self.lookahead_s),
@@ -226,6 +234,42 @@ fn weight_of_circle(p: &Vec3, ahead: &Vec3, length_m: f64, (centre, radius): (Ve
 
 /// The obstacle's circle in the horizontal plane: centre and radius (radius 0 and the
 /// closest point for a flat or unknown surface, or when the vehicle is inside).
+/// Rule 7: how much further than d_c (`clip_m`) the radial error may reach (m): with the lane
+/// of the corridor's half-width to the target free for `free` metres ahead, the clip grows
+/// from d_c (free ≤ 0.75 m) to `cruise_clip_m` (free for the whole 2 m sensing range), never
+/// past the remaining distance to the target, and not at all while another vehicle is sensed;
+/// a flat or unknown surface ahead (closer to the target than the vehicle's side) ends the
+/// lane at its distance.
+fn rule7_cruise(p: &Vec3, way: &Way, obstacles: &[ProximityReading], fp: &ShapingParams, clip_m: f64) -> f64 {
+    let (near, far): (f64, f64) = (0.75, 2.0);
+    let mut free = far;
+    for r in obstacles {
+        if matches!(r.id, crate::sensors::ObstacleId::Vehicle(_)) {
+            // Another vehicle moves: a free lane now says nothing of its closing speed.
+            return 0.0;
+        }
+        if !r.surface_radius_m.is_finite() {
+            // A flat or unknown surface (a wall, a box, a scan cluster): its closest point does
+            // not say where it crosses the lane; ahead of the vehicle, it ends the lane there.
+            let d = Vec3::new(r.closest_point_m.x - p.x, r.closest_point_m.y - p.y, 0.0);
+            if d.dot(&way.ahead) > 0.0 {
+                free = free.min(r.horizontal_distance_m);
+            }
+            continue;
+        }
+        let (c, radius) = circle_of(p, r);
+        let d = Vec3::new(c.x - p.x, c.y - p.y, 0.0);
+        let along = d.dot(&way.ahead);
+        let lateral = (d - way.ahead * along).norm();
+        if along > 0.0 && lateral < radius + fp.half_width_m {
+            let reach = radius + fp.half_width_m;
+            free = free.min((along - (reach * reach - lateral * lateral).max(0.0).sqrt()).max(0.0));
+        }
+    }
+    let share = ((free - near) / (far - near)).clamp(0.0, 1.0);
+    ((fp.cruise_clip_m - clip_m) * share).min((way.goal_m - clip_m).max(0.0))
+}
+
 fn circle_of(p: &Vec3, r: &ProximityReading) -> (Vec3, f64) {
     let o = r.closest_point_m;
     let e = Vec3::new(p.x - o.x, p.y - o.y, 0.0);
@@ -408,6 +452,9 @@ impl Shaper {
         }
         if let Some(push) = self.rule3_escape(&way, sums.lateral) {
             f += push;
+        }
+        if fp.cruise_clip_m > a.clip_m() && self.escape.is_none() {
+            f -= way.h * rule7_cruise(p, &way, obstacles, &fp, a.clip_m());
         }
         let extra = self.rule4_keep_clear(p, f - sums.raw, obstacles, way.speed);
         self.slew(extra, dt);

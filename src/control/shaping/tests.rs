@@ -281,3 +281,48 @@ fn rule3_no_escape_once_the_vehicle_has_been_near_its_goal_until_the_goal_change
     let escaped = (0..steps).any(|_| s.force(&out, &Vec3::zeros(), &e_d(&out), &sense(&w, &out), &a, 0.02).2.escaping);
     assert!(escaped);
 }
+
+#[test]
+fn rule7_a_free_lane_lets_the_radial_error_reach_the_cruise_clip_and_an_obstacle_on_it_takes_it_back() {
+    let a = ApfParams::default();
+    // (No escape: the vehicle of the test stands still.)
+    let fp = ShapingParams { cruise_clip_m: 1.0, stall_time_s: 0.0, ..Default::default() };
+    let p = Vec3::new(0.0, 0.0, 2.5);
+    let (h, _) = radial_tangential(&e_d(&p));
+    // Nothing sensed: the lane is free, and Eq. (21)'s e^rad = d_c − F·h reaches 1 m.
+    let f = settled(&mut Shaper::new(fp), &p, &e_d(&p), &[], &a);
+    assert!((a.clip_m - f.dot(&h) - 1.0).abs() < 1e-9, "e_rad {}", a.clip_m - f.dot(&h));
+    // Off (the default): no pull at all.
+    let off = ShapingParams { cruise_clip_m: 0.0, ..fp };
+    assert_eq!(settled(&mut Shaper::new(off), &p, &e_d(&p), &[], &a), Vec3::zeros());
+    // An r = 0.3 m cylinder on the way, its centre 1.5 m ahead: the 0.2 m lane meets it
+    // 1.5 − 0.5 = 1.0 m ahead, so the clip grows by (1.0 − 0.75) / 1.25 of the 0.5 m: 0.1 m.
+    let w = world(&[(1.5, 0.0, 0.3)]);
+    let obs = sense(&w, &p);
+    assert!((rule7_cruise(&p, &Way::new(&Vec3::zeros(), &e_d(&p)), &obs, &fp, a.clip_m) - 0.1).abs() < 1e-9);
+    // A wall's closest point 1.2 m away, off to the side but ahead: the lane ends there, (1.2 −
+    // 0.75) / 1.25 of the 0.5 m.
+    let wall = ProximityReading {
+        id: crate::sensors::ObstacleId::Box(0),
+        closest_point_m: Vec3::new(0.72, 0.96, 2.5),
+        horizontal_distance_m: 1.2,
+        surface_radius_m: f64::INFINITY,
+    };
+    let got = rule7_cruise(&p, &Way::new(&Vec3::zeros(), &e_d(&p)), &[wall], &fp, a.clip_m);
+    assert!((got - 0.18).abs() < 1e-9, "{got}");
+    // Another vehicle in range, even beside the way: no cruise.
+    let mut other = sense(&world(&[]), &p);
+    other.push(ProximityReading {
+        id: crate::sensors::ObstacleId::Vehicle(1),
+        closest_point_m: Vec3::new(0.0, 1.5, 2.5),
+        horizontal_distance_m: 1.5,
+        surface_radius_m: 0.06,
+    });
+    assert_eq!(rule7_cruise(&p, &Way::new(&Vec3::zeros(), &e_d(&p)), &other, &fp, a.clip_m), 0.0);
+    // The same cylinder 0.6 m beside the way does not block the lane: the full 0.5 m.
+    let beside = sense(&world(&[(1.3, 1.1, 0.3)]), &p);
+    assert!((rule7_cruise(&p, &Way::new(&Vec3::zeros(), &e_d(&p)), &beside, &fp, a.clip_m) - 0.5).abs() < 1e-9);
+    // 0.7 m from the target the clip never reaches past it: 0.2 m more at most.
+    let near = Vec3::new(TARGET_X - 0.7, 0.0, 2.5);
+    assert!((rule7_cruise(&near, &Way::new(&Vec3::zeros(), &e_d(&near)), &[], &fp, a.clip_m) - 0.2).abs() < 1e-9);
+}
