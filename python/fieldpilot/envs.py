@@ -24,7 +24,7 @@ TASKS = ("angular", "vertical", "horizontal", "hover", "waypoint", "avoid")
 LEVELS = ("rpm", "attitude", "position")
 
 
-AVOID_KEYS = ("world", "family", "dmin", "count", "k", "aim_m", "estimate", "wind_mps", "wind_from_deg", "max_steps", "plan")
+AVOID_KEYS = ("world", "family", "dmin", "count", "k", "aim_m", "estimate", "wind_mps", "wind_from_deg", "max_steps", "plan", "cruise")
 
 
 def _core(task: str, n: int, level: str, randomize: bool, policies, vehicle, episode_s: float, autoreset: bool,

@@ -134,9 +134,9 @@ impl Batch {
     /// family generated anew each episode (`family`: crossing with `dmin` and `count`, wall,
     /// wall2, pocket-u, pocket-l, buildings, corridor, mixed, swarm), `k` readings observed,
     /// actions pushing the aim up to `aim_m`, an estimate preset and a wind, the planning layer
-    /// with `plan` (as `--fp-plan`).
+    /// with `plan` (as `--fp-plan`), rule 7 with `cruise` (as `--fp-cruise`).
     #[staticmethod]
-    #[pyo3(signature = (n = 1, world = None, family = "crossing", dmin = 0.7, count = 15, k = 8, aim_m = 2.0, estimate = "truth", wind_mps = 0.0, wind_from_deg = 0.0, max_steps = 3000, plan = false, autoreset = false))]
+    #[pyo3(signature = (n = 1, world = None, family = "crossing", dmin = 0.7, count = 15, k = 8, aim_m = 2.0, estimate = "truth", wind_mps = 0.0, wind_from_deg = 0.0, max_steps = 3000, plan = false, cruise = 0.0, autoreset = false))]
     #[allow(clippy::too_many_arguments)]
     fn avoidance(
         n: usize,
@@ -151,6 +151,7 @@ impl Batch {
         wind_from_deg: f64,
         max_steps: u64,
         plan: bool,
+        cruise: f64,
         autoreset: bool,
     ) -> PyResult<Self> {
         use fieldpilot::estimate::{EstimateParams, EstimatePreset};
@@ -180,9 +181,11 @@ impl Batch {
         let limits = TrialLimits { max_steps, ..TrialLimits::default() };
         let setup = TrialSetup { realism, ..TrialSetup::new(SimConfig::default(), limits) };
         let model = Quadrotor::new(VehicleParams::cf2x());
+        let base = AvoidTask::default_avoid();
         let avoid = fieldpilot::control::AvoidParams {
             plan: plan.then(fieldpilot::control::planner::PlanParams::default),
-            ..AvoidTask::default_avoid()
+            shaping: base.shaping.map(|s| fieldpilot::control::shaping::ShapingParams { cruise_clip_m: cruise, ..s }),
+            ..base
         };
         let t = AvoidTask::new(source, model, setup, avoid, k, aim_m).map_err(bad)?;
         Ok(Self {

@@ -125,10 +125,12 @@ def test_a_seeded_rollout_is_bitwise_fieldpilots_own(tmp_path, task, kw):
 
 @pytest.mark.parametrize(
     "family,est,extra",
-    [("crossing", "truth", []), ("pocket-u", "uwb", ["--wind", "2"]), ("pocket-l", "truth", ["--fp-plan"])],
+    [("crossing", "truth", []), ("pocket-u", "uwb", ["--wind", "2"]), ("pocket-l", "truth", ["--fp-plan"]),
+     ("wall", "truth", ["--fp-cruise", "1.5"])],
 )
 def test_avoid_with_action_zero_is_fieldpilot_run_bit_for_bit(tmp_path, family, est, extra):
-    kw = {"family": family, "estimate": est, "wind_mps": 2.0 if "--wind" in extra else 0.0, "plan": "--fp-plan" in extra}
+    kw = {"family": family, "estimate": est, "wind_mps": 2.0 if "--wind" in extra else 0.0, "plan": "--fp-plan" in extra,
+          "cruise": 1.5 if "--fp-cruise" in extra else 0.0}
     env = FieldpilotEnv(task="avoid", **kw)
     obs, info = env.reset(seed=3)
     assert obs.shape == (44,)
