@@ -148,4 +148,8 @@ impl Controller for ApfDrlController {
         self.obstacles.clear();
         self.obstacles.extend_from_slice(obstacles);
     }
+
+    fn set_position_std(&mut self, std_m: f64) {
+        Self::set_position_std(self, std_m);
+    }
 }

@@ -35,6 +35,11 @@ pub trait Controller {
     }
     /// The obstacles sensed for the coming update.
     fn sense(&mut self, _obstacles: &[crate::sensors::ProximityReading]) {}
+
+    /// The estimate's horizontal position σ (m) from now on, as the trial or the bridge knows
+    /// it (the estimator's variance, ODOMETRY's covariance): margins that grow with it (the
+    /// planner's) use it. Controllers without one ignore it.
+    fn set_position_std(&mut self, _std_m: f64) {}
 }
 
 /// A boxed controller is a controller (so that a trial steps `Box<dyn Controller>`s and
@@ -54,5 +59,9 @@ impl<T: Controller + ?Sized> Controller for Box<T> {
 
     fn sense(&mut self, obstacles: &[crate::sensors::ProximityReading]) {
         (**self).sense(obstacles);
+    }
+
+    fn set_position_std(&mut self, std_m: f64) {
+        (**self).set_position_std(std_m);
     }
 }

@@ -410,6 +410,11 @@ impl Trial {
                         k[i].clone_from(&self.scratch.sensed);
                     }
                 }
+                if let Some(e) = self.estimators.get(i).map(|_| &self.estimates[i]) {
+                    // The estimate's horizontal σ, as the bridge reads it from ODOMETRY.
+                    let var = e.position_var_m2;
+                    controllers[i].set_position_std(var.x.max(var.y).sqrt());
+                }
                 let aim = aims.map_or(&self.targets[i], |a| &a[i]);
                 self.commands[i] = controllers[i].update(seen, aim, dt);
             }
