@@ -27,72 +27,43 @@ import numpy as np
 import fieldpilot  # noqa: F401  (registers the environments)
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-HORIZONTAL_INPUTS = [
-    "e_h (m)",
-    "v_h (m/s)",
-    "sign(e_h) e_z (m)",
-    "sign(e_h) v_z (m/s)",
-    "tilt towards h, Eq. 11 (rad)",
-    "tilt rate (rad/s)",
-]
-
-
-def toml_list(xs) -> str:
-    # repr of a Python float of an f32 value is the shortest decimal that reads back the same
-    # double, hence the same f32 when fieldpilot parses it as f32.
-    return "[" + ", ".join(repr(float(np.float32(x))) for x in xs) + "]"
 
 
 def write_policy(model, path: pathlib.Path, command: str, steps: int, seed: int, final_return: float) -> None:
-    """The TD3 actor as a fieldpilot policy file (src/nn/file.rs: weights input-major)."""
+    """The TD3 actor as a fieldpilot policy file, written by fieldpilot's own writer
+    (`fieldpilot._core.save_policy`: src/nn/file.rs's format, the inputs' names and checks)."""
     import torch
 
-    linears = [m for m in model.actor.mu.modules() if isinstance(m, torch.nn.Linear)]
-    h = model
-    lines = [
-        "# fieldpilot policy network (format: src/nn/file.rs; weights input-major)",
-        'format = "fieldpilot-policy"',
-        "version = 1",
-        'controller = "horizontal"',
-        "inputs = [" + ", ".join(f'"{n}"' for n in HORIZONTAL_INPUTS) + "]",
-        'hidden_activation = "relu"',
-        'output_activation = "tanh"',
-        'symmetry = "none"',
-        "",
-        "[training]",
-        f'command = "{command}"',
-        f"seed = {seed}",
-        f"episodes = {steps // 500}",
-        "episode_steps = 500",
-        'vehicle = "cf2x"',
-        "control_dt_s = 0.02",
-        "physics_substeps = 10",
-        f"replay_size = {h.buffer_size}",
-        f"batch_size = {h.batch_size}",
-        f"gamma = {float(h.gamma)!r}",
-        f"tau = {float(h.tau)!r}",
-        f"learning_rate = {float(h.learning_rate)!r}",
-        f"policy_noise = {float(h.target_policy_noise)!r}",
-        f"noise_clip = {float(h.target_noise_clip)!r}",
-        f"policy_delay = {h.policy_delay}",
-        "exploration_noise = 0.2",
-        f"random_steps = {h.learning_starts}",
-        f"final_return = {final_return!r}",
-        'fieldpilot_version = "0.1.0"',
-        'kernel = "stable-baselines3"',
-    ]
-    for lin in linears:
-        w = lin.weight.detach().cpu().numpy().astype(np.float32)  # (out, in)
+    from fieldpilot._core import save_policy
+
+    layers = []
+    for lin in (m for m in model.actor.mu.modules() if isinstance(m, torch.nn.Linear)):
+        w = lin.weight.detach().cpu().numpy().astype(np.float32)  # (out, in); the file is input-major
         b = lin.bias.detach().cpu().numpy().astype(np.float32)
-        lines += [
-            "",
-            "[[layers]]",
-            f"inputs = {w.shape[1]}",
-            f"outputs = {w.shape[0]}",
-            f"weights = {toml_list(w.T.reshape(-1))}",
-            f"biases = {toml_list(b)}",
-        ]
-    path.write_text("\n".join(lines) + "\n")
+        layers.append((w.shape[1], w.shape[0], w.T.reshape(-1).tolist(), b.tolist()))
+    training = {
+        "command": command,
+        "seed": seed,
+        "episodes": steps // 500,
+        "episode_steps": 500,
+        "vehicle": "cf2x",
+        "control_dt_s": 0.02,
+        "physics_substeps": 10,
+        "replay_size": model.buffer_size,
+        "batch_size": model.batch_size,
+        "gamma": float(model.gamma),
+        "tau": float(model.tau),
+        "learning_rate": float(model.learning_rate),
+        "policy_noise": float(model.target_policy_noise),
+        "noise_clip": float(model.target_noise_clip),
+        "policy_delay": model.policy_delay,
+        "exploration_noise": 0.2,
+        "random_steps": model.learning_starts,
+        "final_return": float(final_return),
+        "fieldpilot_version": "0.1.0",
+        "kernel": "stable-baselines3",
+    }
+    save_policy(str(path), "horizontal", layers, training)
 
 
 def actor_output(model, obs: np.ndarray) -> np.ndarray:

@@ -356,11 +356,51 @@ impl Policy {
     }
 }
 
+/// Writes a policy file (`fieldpilot train`'s format, `src/nn/file.rs`) for a network trained
+/// elsewhere: `controller` (angular, vertical, horizontal) names its inputs; `layers` are
+/// `(inputs, outputs, weights input-major, biases)` of ReLU layers ending in tanh; `training`
+/// is the file's `[training]` table (every field of `TrainingRecord`); `odd` evaluates it as
+/// `(net(s) − net(−s)) / 2`. The file is read back and checked before it is written.
+#[pyfunction]
+#[pyo3(signature = (path, controller, layers, training, odd = false))]
+fn save_policy(
+    path: &str,
+    controller: &str,
+    layers: Vec<(usize, usize, Vec<f32>, Vec<f32>)>,
+    training: &Bound<'_, pyo3::types::PyDict>,
+    odd: bool,
+) -> PyResult<()> {
+    use fieldpilot::nn::{Mlp, OutputActivation, PolicyFile, TrainingRecord};
+    if !["angular", "vertical", "horizontal"].contains(&controller) {
+        return Err(bad(format!("unknown controller {controller:?} (angular, vertical, horizontal)")));
+    }
+    let mut table = toml::Table::new();
+    for (k, v) in training.iter() {
+        let key: String = k.extract()?;
+        let value = if let Ok(i) = v.extract::<i64>() {
+            toml::Value::Integer(i)
+        } else if let Ok(f) = v.extract::<f64>() {
+            toml::Value::Float(f)
+        } else {
+            toml::Value::String(v.extract::<String>()?)
+        };
+        table.insert(key, value);
+    }
+    let record: TrainingRecord = toml::Value::Table(table).try_into().map_err(bad)?;
+    let net = Mlp::from_layers(layers, OutputActivation::Tanh).map_err(bad)?;
+    let policy = fieldpilot::nn::Policy { net, odd };
+    let text = PolicyFile::new(controller, fieldpilot::control::drl::input_names(controller), &policy, record)
+        .to_toml_string();
+    PolicyFile::from_toml_str(&text, path).map_err(bad)?;
+    std::fs::write(path, text).map_err(|e| bad(format!("{path}: {e}")))
+}
+
 /// The module `fieldpilot._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Batch>()?;
     m.add_class::<Policy>()?;
+    m.add_function(wrap_pyfunction!(save_policy, m)?)?;
     m.add("CONTROL_DT", CONTROL_DT)?;
     Ok(())
 }

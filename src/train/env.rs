@@ -84,6 +84,33 @@ pub trait Phased {
     }
 }
 
+/// [`Phased`]'s accessors of an environment's `body` field.
+macro_rules! body_access {
+    () => {
+        fn body(&self) -> &Body {
+            &self.body
+        }
+
+        fn body_mut(&mut self) -> &mut Body {
+            &mut self.body
+        }
+    };
+}
+pub(super) use body_access;
+
+/// The accessors and the step's result of the paper's three environments: observe, then
+/// reward Eq. (16) from the error before the step and after it.
+macro_rules! paper_phased_parts {
+    () => {
+        body_access!();
+
+        fn conclude(&mut self) -> Step {
+            let state = self.observe();
+            self.body.result(self.body.error_before, self.error, state, self.episode_steps())
+        }
+    };
+}
+
 /// Reward Eq. (16): positive when the error shrinks.
 pub fn reward(e_now: f64, e_next: f64) -> f32 {
     (e_now.abs() - e_next.abs()) as f32
@@ -292,18 +319,7 @@ impl Phased for AngularEnv {
         self.body.allocate(&w)
     }
 
-    fn body(&self) -> &Body {
-        &self.body
-    }
-
-    fn body_mut(&mut self) -> &mut Body {
-        &mut self.body
-    }
-
-    fn conclude(&mut self) -> Step {
-        let state = self.observe();
-        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
-    }
+    paper_phased_parts!();
 }
 
 /// Vertical environment: target height change uniform in [−5, 5] m, 500 steps, state
@@ -369,18 +385,7 @@ impl Phased for VerticalEnv {
         self.body.allocate(&Wrench { thrust_n: thrust, torque_nm: Vec3::zeros() })
     }
 
-    fn body(&self) -> &Body {
-        &self.body
-    }
-
-    fn body_mut(&mut self) -> &mut Body {
-        &mut self.body
-    }
-
-    fn conclude(&mut self) -> Step {
-        let state = self.observe();
-        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
-    }
+    paper_phased_parts!();
 }
 
 /// Horizontal environment (x prototype), trained after the angular and vertical networks:
@@ -469,16 +474,5 @@ impl Phased for HorizontalEnv {
         self.body.allocate(&w)
     }
 
-    fn body(&self) -> &Body {
-        &self.body
-    }
-
-    fn body_mut(&mut self) -> &mut Body {
-        &mut self.body
-    }
-
-    fn conclude(&mut self) -> Step {
-        let state = self.observe();
-        self.body.result(self.body.error_before, self.error, state, self.episode_steps())
-    }
+    paper_phased_parts!();
 }

@@ -10,7 +10,7 @@
 //! every action entry is in [−1, 1]; the reward is gym-pybullet-drones' HoverAviary's,
 //! `max(0, 2 − |p_target − p|⁴)`, of the true position.
 
-use super::env::{Body, Phased, Randomize, Step};
+use super::env::{Body, Phased, Randomize, Step, body_access};
 use crate::control::drl::{DrlAttitude, DrlCascade, DrlPolicies};
 use crate::control::{Controller, PositionTarget};
 use crate::math::{Vec3, rotation_from_euler_zyx};
@@ -188,13 +188,7 @@ impl Phased for HoverTask {
         }
     }
 
-    fn body(&self) -> &Body {
-        &self.body
-    }
-
-    fn body_mut(&mut self) -> &mut Body {
-        &mut self.body
-    }
+    body_access!();
 
     fn conclude(&mut self) -> Step {
         let state = self.observe();
