@@ -289,6 +289,28 @@ fn main() {
             black_box(fp.update(black_box(&s_near), black_box(&target), 0.02));
         });
     }
+    // Issue #29, rules 8 and 9: the uwb preset's 40 ms flown forward (two periods of commands
+    // through the model, 10 RK4 steps each) and the observer's one-period flight, with an
+    // estimate that changes at every call (two states in turn) so that both run.
+    let mut late = fieldpilot::control::ApfDrlController::try_new(
+        fieldpilot::control::DrlCascade::shipped(model.clone()),
+        fieldpilot::control::AvoidParams::fieldpilot(),
+    )
+    .unwrap();
+    late.set_estimate_delay(0.04, 0.02);
+    let s_next = RigidBodyState { position_m: near + Vec3::new(0.01, 0.0, 0.0), ..s_near };
+    let mut flip = false;
+    for round in 1..=2 {
+        bench(&format!("fieldpilot's method update, on time, round {round}"), 31, 20_000, || {
+            fp.sense(black_box(&sensed));
+            black_box(fp.update(black_box(&s_near), black_box(&target), 0.02));
+        });
+        bench(&format!("fieldpilot's method update, 40 ms late (rules 8 + 9), round {round}"), 31, 20_000, || {
+            flip = !flip;
+            late.sense(black_box(&sensed));
+            black_box(late.update(black_box(if flip { &s_near } else { &s_next }), black_box(&target), 0.02));
+        });
+    }
     let m = bench("APF + DRL vehicle step incl. ideal proximity", 31, 20_000, || {
         ideal_proximity(black_box(&world), black_box(&near), &[], 2.0, &mut out);
         apf.sense(&out);

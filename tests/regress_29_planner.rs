@@ -4,27 +4,15 @@
 //! (`fieldpilot world --scenario wall --doors 1 --seed 102`, `--scenario pocket --pocket u
 //! --seed 101`, `--pocket l --seed 103`), flown in-process on the ideal proximity, truth, 60 s.
 
+mod common;
+
+use fieldpilot::control::AvoidParams;
 use fieldpilot::control::planner::PlanParams;
-use fieldpilot::control::{AvoidParams, DrlCascade};
-use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly, records_of};
-use fieldpilot::sim::{Outcome, SimConfig};
-use fieldpilot::vehicle::{Quadrotor, VehicleParams};
+use fieldpilot::sim::{Outcome, Realism};
 use fieldpilot::world::families::{Family, PocketShape};
 
 fn outcome(family: Family, seed: u64, params: AvoidParams) -> (Outcome, f64) {
-    let model = Quadrotor::new(VehicleParams::cf2x());
-    let cascade = DrlCascade::shipped(model.clone());
-    let world = family.world(seed).expect("the world generates");
-    let cell = Cell {
-        label: "t".into(),
-        scenario: Scenario::Family(family),
-        method: Method::Apf(params),
-        sensor: SensorChoice::Ideal,
-        max_steps: 3000,
-        realism: fieldpilot::sim::Realism::OFF,
-    };
-    let r = fly(&model, &cascade, &cell, &world, seed).expect("APF needs no path");
-    let v = records_of(&world, &r, SimConfig::default().control_dt());
+    let v = common::fly_family(family, seed, params, Realism::OFF);
     (v[0].outcome, v[0].min_clearance_m)
 }
 

@@ -150,6 +150,10 @@ pub struct BridgeConfig {
     /// or late OBSTACLE_DISTANCE_3D does not make the obstacle vanish. 0 = only readings
     /// of the state's own time.
     pub obstacle_hold_s: f64,
+    /// How late the vehicle's estimate reaches the bridge (s): ODOMETRY's transport and the
+    /// autopilot's own output delay. fieldpilot's method flies it forward (rule 8,
+    /// `FP_PREDICT`). Default 0. FP_EST_DELAY.
+    pub estimate_delay_s: f64,
 }
 
 impl BridgeConfig {
@@ -196,6 +200,7 @@ impl BridgeConfig {
             obstacle_hold_s: 0.1,
             reference_resync_m: 0.5,
             reference_trim_s: 2.0,
+            estimate_delay_s: 0.0,
         }
     }
 
@@ -261,6 +266,12 @@ impl BridgeConfig {
             return Err(ConfigError(format!(
                 "bridge.kill_margin_m must be within 0..5 m (got {})",
                 self.kill_margin_m
+            )));
+        }
+        if !(self.estimate_delay_s.is_finite() && (0.0..=1.0).contains(&self.estimate_delay_s)) {
+            return Err(ConfigError(format!(
+                "bridge.estimate_delay_s must be within 0..1 s (got {})",
+                self.estimate_delay_s
             )));
         }
         for (n, v) in [("stall_t_s", self.stall_t_s), ("stall_hold_t_s", self.stall_hold_t_s)] {

@@ -465,6 +465,10 @@ impl Bridge {
         self.pilot.ctrl.set_position_std(e.position_std_m.unwrap_or(0.0));
         let target = PositionTarget::hold(goal, yaw);
         let dt = self.latest.dt_s;
+        // Rule 8 flies a late estimate forward; position output flies the cascade on its own
+        // model, which is never late.
+        let late_s = if matches!(self.cfg.output, config::Output::Position) { 0.0 } else { self.cfg.estimate_delay_s };
+        self.pilot.ctrl.set_estimate_delay(late_s, dt);
         let sp = self.setpoint(&e, &target, dt);
         let Some(sp) = sp else {
             self.sent.stats.withheld += 1;

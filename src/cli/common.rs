@@ -387,6 +387,13 @@ pub(crate) struct FieldpilotArgs {
     /// this (m) instead of d_c, so the cascade flies faster (0 = off, the default; FP_CRUISE).
     #[arg(long)]
     pub(crate) fp_cruise: Option<f64>,
+    /// Turn rule 8 off: a late estimate is not flown forward to now through the vehicle's
+    /// model (FP_PREDICT 0).
+    #[arg(long)]
+    pub(crate) fp_no_predict: bool,
+    /// Rule 9: the disturbance observer's time constant (s; 0 = off; FP_OBSERVE).
+    #[arg(long)]
+    pub(crate) fp_observe: Option<f64>,
     /// The planning layer above the method (issue #29, not yet the default): a local map of
     /// what proximity showed and a detour over it to the goal.
     #[arg(long)]
@@ -427,9 +434,13 @@ impl FieldpilotArgs {
             ("fp-bound", self.fp_bound),
             ("fp-vtar-max", self.fp_vtar_max),
             ("fp-cruise", self.fp_cruise),
+            ("fp-observe", self.fp_observe),
         ]);
         if self.fp_no_corridor {
             out.push_str(" --fp-no-corridor");
+        }
+        if self.fp_no_predict {
+            out.push_str(" --fp-no-predict");
         }
         if self.fp_plan {
             out.push_str(" --fp-plan");
@@ -478,6 +489,8 @@ impl FieldpilotArgs {
             bound_share: self.fp_bound.unwrap_or(d.bound_share),
             target_speed_max_mps: self.fp_vtar_max.unwrap_or(d.target_speed_max_mps),
             cruise_clip_m: self.fp_cruise.unwrap_or(d.cruise_clip_m),
+            predict: !self.fp_no_predict,
+            observe_s: self.fp_observe.unwrap_or(d.observe_s),
             ..d
         }
     }

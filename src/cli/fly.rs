@@ -6,7 +6,7 @@ use super::bridge::{BridgeOpts, apply_params, bridge_config};
 use super::common::{RealismArgs, ScenarioArgs, ScenarioKind, read_world, runtime};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use fieldpilot::bridge::BRIDGE_COMPID;
+use fieldpilot::bridge::{BRIDGE_COMPID, BridgeConfig};
 use fieldpilot::eval::plot::{Track, top_view};
 use fieldpilot::link::fly::{FlyConfig, FlyEvent, FlyReport, fly as run_fly};
 use fieldpilot::math::Vec3;
@@ -52,8 +52,15 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
         bail!("--max-time must be a positive number of seconds");
     }
     let n = world.vehicles.len();
+    let realism = a.realism.realism(Some(&world))?;
+    // The bridges know how late the simulated autopilots' estimate is, as a user knows their
+    // own pipeline's (rule 8); `--param FP_EST_DELAY=…` says otherwise.
     let bridges = (0..n)
-        .map(|i| bridge_config(&a.opts, (i + 1) as u8, BRIDGE_COMPID).and_then(|c| apply_params(c, &a.opts.params)))
+        .map(|i| {
+            bridge_config(&a.opts, (i + 1) as u8, BRIDGE_COMPID)
+                .map(|c| BridgeConfig { estimate_delay_s: realism.estimate.delay_s, ..c })
+                .and_then(|c| apply_params(c, &a.opts.params))
+        })
         .collect::<Result<Vec<_>>>()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let tlog = a.out.join("fly.tlog");
@@ -65,7 +72,7 @@ pub(crate) fn fly(a: FlyArgs) -> Result<ExitCode> {
         max_time_s: a.max_time,
         patrol: a.patrol,
         tlog: Some(tlog.clone()),
-        realism: a.realism.realism(Some(&world))?,
+        realism,
     };
     let conditions = if cfg.realism.is_off() { String::new() } else { format!("; {}", cfg.realism.describe()) };
     let report = runtime()?.block_on(run_fly(cfg, |e| match e {

@@ -4,6 +4,7 @@
 use super::avoidance::{AvoidOutput, AvoidParams, Avoidance};
 use super::drl::{C_T, DrlCascade, horizontal_state_from, tilt_towards};
 use super::planner::{PlanInfo, Planner};
+use super::predict::{DelayPredictor, ObserverParams};
 use super::{Controller, PositionTarget};
 use crate::error::ConfigError;
 use crate::math::Vec3;
@@ -17,8 +18,11 @@ pub struct ApfDrlController {
     cascade: DrlCascade,
     avoid: Avoidance,
     planner: Option<Planner>,
+    predictor: Option<DelayPredictor>,
     position_std_m: f64,
     obstacles: Vec<ProximityReading>,
+    /// The readings moved with the predicted state (rule 8), rebuilt at each update.
+    obstacles_now: Vec<ProximityReading>,
     last: Option<AvoidOutput>,
 }
 
@@ -30,12 +34,21 @@ impl ApfDrlController {
     /// [`ConfigError`] for invalid parameters.
     pub fn try_new(cascade: DrlCascade, params: AvoidParams) -> Result<Self, ConfigError> {
         let planner = params.plan.map(Planner::try_new).transpose()?;
+        let predictor = params.shaping.filter(|s| s.predict || s.observe_s > 0.0).map(|s| {
+            let observer =
+                (s.observe_s > 0.0).then(|| ObserverParams { time_constant_s: s.observe_s, ..Default::default() });
+            let mut p = DelayPredictor::new(cascade.attitude().model().clone(), observer);
+            p.set_predicting(s.predict);
+            p
+        });
         Ok(Self {
             cascade,
             avoid: Avoidance::try_new(params)?,
             planner,
+            predictor,
             position_std_m: 0.0,
             obstacles: Vec::new(),
+            obstacles_now: Vec::new(),
             last: None,
         })
     }
@@ -54,6 +67,19 @@ impl ApfDrlController {
     /// covariance): the planner's map keeps that much more clearance.
     pub fn set_position_std(&mut self, std_m: f64) {
         self.position_std_m = if std_m.is_finite() { std_m.max(0.0) } else { 0.0 };
+    }
+
+    /// How late the state handed to each update is (s; rule 8 flies it forward to now),
+    /// with `dt_s` the control period.
+    pub fn set_estimate_delay(&mut self, delay_s: f64, dt_s: f64) {
+        if let Some(pr) = &mut self.predictor {
+            pr.set_delay(delay_s, dt_s);
+        }
+    }
+
+    /// Rule 9's estimate of the disturbance (m/s², world; zero when off).
+    pub fn disturbance_mps2(&self) -> Vec3 {
+        self.predictor.as_ref().map_or(Vec3::zeros(), DelayPredictor::disturbance_mps2)
     }
 
     /// The avoidance's parameters.
@@ -92,19 +118,61 @@ impl ApfDrlController {
     /// One control step without the motor mapping: the desired attitude (Eq. 14, body FLU →
     /// world ENU) and the wrench (Eq. 15) — what a companion computer sends as
     /// SET_ATTITUDE_TARGET. [`Controller::update`] is this plus the motor mapping.
-    pub fn attitude_target(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> (Matrix3<f64>, Wrench) {
+    ///
+    /// With rule 8 and a delay set, `late` is flown forward to now first (and the readings,
+    /// placed by it, with it), and the motor command of the result is kept for the next
+    /// prediction: the vehicle's own, or the stand-in for the autopilot's attitude loop when
+    /// the bridge sends the attitude.
+    pub fn attitude_target(
+        &mut self,
+        late: &RigidBodyState,
+        target: &PositionTarget,
+        dt: f64,
+    ) -> (Matrix3<f64>, Wrench) {
+        if let Some(pr) = &mut self.predictor {
+            pr.arrived(late);
+        }
+        let Some(pr) = self.predictor.as_ref().filter(|p| p.is_active()) else {
+            let mut readings = std::mem::take(&mut self.obstacles);
+            let out = self.target_from(late, &readings, target, dt);
+            std::mem::swap(&mut self.obstacles, &mut readings);
+            return out;
+        };
+        let now = pr.predict(late);
+        let shift = now.position_m - late.position_m;
+        let mut readings = std::mem::take(&mut self.obstacles_now);
+        readings.clear();
+        readings.extend(
+            self.obstacles.iter().map(|o| ProximityReading { closest_point_m: o.closest_point_m + shift, ..*o }),
+        );
+        let out = self.target_from(&now, &readings, target, dt);
+        self.obstacles_now = readings;
+        let cmd = self.cascade.attitude().motor_command(&out.1);
+        if let Some(pr) = &mut self.predictor {
+            pr.record(&cmd);
+        }
+        out
+    }
+
+    fn target_from(
+        &mut self,
+        s: &RigidBodyState,
+        obstacles: &[ProximityReading],
+        target: &PositionTarget,
+        dt: f64,
+    ) -> (Matrix3<f64>, Wrench) {
         let p = s.position_m;
         let v = s.velocity_mps;
         // The planner, when on, picks the subgoal the avoidance flies to (issue #29).
         let goal = match &mut self.planner {
             Some(pl) => {
                 let range = self.avoid.params().apf.sensing_range_m;
-                pl.step(&p, &self.obstacles, self.position_std_m, range, &target.position_m, dt)
+                pl.step(&p, obstacles, self.position_std_m, range, &target.position_m, dt)
             }
             None => target.position_m,
         };
         let e_d = p - goal;
-        let out = self.avoid.step(&p, &v, &e_d, &self.obstacles, dt);
+        let out = self.avoid.step(&p, &v, &e_d, obstacles, dt);
         let e = &out.apf.errors;
         let (tilt_h, rate_h) = tilt_towards(s, &e.h);
         let (tilt_t, rate_t) = tilt_towards(s, &e.t);
@@ -113,7 +181,10 @@ impl ApfDrlController {
         let m = self.cascade.attitude().model().params().body.mass_kg;
         let (mu_rad, mu_tan) = self.cascade.horizontal_pair(&s_rad, &s_tan);
         let f_h = (e.h * mu_rad + e.t * mu_tan) * (m * C_T);
-        let f = Vec3::new(f_h.x, f_h.y, self.cascade.vertical_force(e_d.z, v.z));
+        let mut f = Vec3::new(f_h.x, f_h.y, self.cascade.vertical_force(e_d.z, v.z));
+        if let Some(pr) = &self.predictor {
+            f -= pr.disturbance_mps2() * m;
+        }
         self.last = Some(out);
         self.cascade.wrench_for_force(s, &f, target.yaw_rad)
     }
@@ -138,6 +209,9 @@ impl Controller for ApfDrlController {
         }
         self.obstacles.clear();
         self.last = None;
+        if let Some(pr) = &mut self.predictor {
+            pr.reset();
+        }
     }
 
     fn sensing_range_m(&self) -> Option<f64> {
@@ -151,5 +225,9 @@ impl Controller for ApfDrlController {
 
     fn set_position_std(&mut self, std_m: f64) {
         Self::set_position_std(self, std_m);
+    }
+
+    fn set_estimate_delay(&mut self, delay_s: f64, dt_s: f64) {
+        Self::set_estimate_delay(self, delay_s, dt_s);
     }
 }

@@ -21,6 +21,7 @@ pub mod choice;
 pub mod drl;
 pub mod local_map;
 pub mod planner;
+pub mod predict;
 mod se3;
 pub mod shaping;
 mod target;

@@ -143,6 +143,15 @@ pub struct ShapingParams {
     /// It grows from d_c with the lane free for 0.5 m to all of it free for 1.5 m, never
     /// past the target, not while escaping; rule 5 still brakes on what comes into range.
     pub cruise_clip_m: f64,
+    /// Rule 8 (issue #29, item 3): an estimate that arrives late (the trial's estimator's
+    /// delay, the bridge's `FP_EST_DELAY`) is flown forward to now through the vehicle's model
+    /// with the commands sent since (`control::predict`); with no delay it does nothing.
+    pub predict: bool,
+    /// Rule 9 (issue #29, item 3): the time constant (s) of the disturbance observer that
+    /// takes what the vehicle's model does not explain of the estimate's velocity (wind's drag,
+    /// a payload) as an acceleration, and the cascade's force leans against it
+    /// (`control::predict`); 0 = off.
+    pub observe_s: f64,
 }
 
 impl Default for ShapingParams {
@@ -171,6 +180,8 @@ impl Default for ShapingParams {
             keep_clear_m: 0.15,
             clear_band_m: 0.35,
             cruise_clip_m: 0.0,
+            predict: true,
+            observe_s: 1.0,
         }
     }
 }
@@ -183,6 +194,7 @@ impl ShapingParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (n, v) in [
             ("cruise_clip_m", self.cruise_clip_m),
+            ("observe_s", self.observe_s),
             ("half_width_m", self.half_width_m),
             ("blend_m", self.blend_m),
             ("lookahead_s", self.lookahead_s),

@@ -40,6 +40,11 @@ pub trait Controller {
     /// it (the estimator's variance, ODOMETRY's covariance): margins that grow with it (the
     /// planner's) use it. Controllers without one ignore it.
     fn set_position_std(&mut self, _std_m: f64) {}
+
+    /// How late the state handed to [`Self::update`] is (s), as the trial's estimator or the
+    /// bridge's `FP_EST_DELAY` knows it: controllers that compensate latency predict the
+    /// state now from it. Controllers without that ignore it.
+    fn set_estimate_delay(&mut self, _delay_s: f64, _dt_s: f64) {}
 }
 
 /// A boxed controller is a controller (so that a trial steps `Box<dyn Controller>`s and
@@ -63,5 +68,9 @@ impl<T: Controller + ?Sized> Controller for Box<T> {
 
     fn set_position_std(&mut self, std_m: f64) {
         (**self).set_position_std(std_m);
+    }
+
+    fn set_estimate_delay(&mut self, delay_s: f64, dt_s: f64) {
+        (**self).set_estimate_delay(delay_s, dt_s);
     }
 }

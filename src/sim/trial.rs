@@ -414,6 +414,7 @@ impl Trial {
                     // The estimate's horizontal σ, as the bridge reads it from ODOMETRY.
                     let var = e.position_var_m2;
                     controllers[i].set_position_std(var.x.max(var.y).sqrt());
+                    controllers[i].set_estimate_delay(self.estimators[i].params().delay_s, dt);
                 }
                 let aim = aims.map_or(&self.targets[i], |a| &a[i]);
                 self.commands[i] = controllers[i].update(seen, aim, dt);

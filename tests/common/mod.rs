@@ -127,3 +127,27 @@ pub fn upload_over_gcs_link(sitl: &mut Sitl, items: &[MissionItem]) {
     });
     assert!(accepted, "the sim accepted the mission");
 }
+
+/// One trial of a world family's world `seed` (`fieldpilot world --scenario F --seed S`),
+/// in-process on the ideal proximity, 60 s: each vehicle's record.
+pub fn fly_family(
+    family: fieldpilot::world::families::Family,
+    seed: u64,
+    params: fieldpilot::control::AvoidParams,
+    realism: fieldpilot::sim::Realism,
+) -> Vec<fieldpilot::eval::experiment::VehicleRecord> {
+    use fieldpilot::eval::experiment::{Cell, Method, Scenario, SensorChoice, fly, records_of};
+    let model = Quadrotor::new(VehicleParams::cf2x());
+    let cascade = fieldpilot::control::DrlCascade::shipped(model.clone());
+    let world = family.world(seed).expect("the world generates");
+    let cell = Cell {
+        label: "t".into(),
+        scenario: Scenario::Family(family),
+        method: Method::Apf(params),
+        sensor: SensorChoice::Ideal,
+        max_steps: 3000,
+        realism,
+    };
+    let r = fly(&model, &cascade, &cell, &world, seed).expect("APF needs no path");
+    records_of(&world, &r, fieldpilot::sim::SimConfig::default().control_dt())
+}
