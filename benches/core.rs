@@ -423,6 +423,51 @@ fn planner_benches() {
         black_box(p.step(black_box(&here), &r, 0.0, 2.0, &goal, 0.02));
     });
     report_target(m, 1.0, 200_000.0, true, "worst control step ≤");
+
+    // The worst search there is: the goal walled in all round (a ring of 1 m about it), so
+    // every search expands its whole box and finds nothing, at every step. Whole searches
+    // (nodes_per_step 0) beside the shipped budget per step, side by side.
+    for (label, per_step) in
+        [("whole searches", 0usize), ("500 cells per step (shipped)", PlanParams::default().nodes_per_step)]
+    {
+        let mut p =
+            Planner::try_new(PlanParams { replan_s: 0.02, nodes_per_step: per_step, ..PlanParams::default() }).unwrap();
+        let ring: Vec<ProximityReading> = (0..126)
+            .map(|k| {
+                let t = f64::from(k) * std::f64::consts::TAU / 126.0;
+                flat(goal.x + t.cos(), goal.y + t.sin())
+            })
+            .collect();
+        for y in -30..=30 {
+            let y = f64::from(y) * 0.1;
+            p.step(&Vec3::new(0.0, y, 2.5), &[flat(0.6, y)], 0.0, 2.0, &goal, 0.02);
+        }
+        for _ in 0..250 {
+            p.step(&here, &ring, 0.0, 2.0, &goal, 0.02);
+        }
+        let m = bench(&format!("planner, goal walled in: {label}"), 31, 50, || {
+            black_box(p.step(black_box(&here), &r, 0.0, 2.0, &goal, 0.02));
+        });
+        report_target(m, 1.0, 200_000.0, true, "worst control step ≤");
+        if m.is_some() {
+            // One step at a time: the median and the slowest of 2000 (a batch's mean hides
+            // the step that starts a search).
+            let mut ns: Vec<f64> = (0..2000)
+                .map(|_| {
+                    let t = Instant::now();
+                    black_box(p.step(black_box(&here), &r, 0.0, 2.0, &goal, 0.02));
+                    t.elapsed().as_nanos() as f64
+                })
+                .collect();
+            ns.sort_by(f64::total_cmp);
+            println!(
+                "  single steps: median {:.1} µs, 99th percentile {:.1} µs, slowest {:.1} µs of 2000",
+                ns[1000] / 1e3,
+                ns[1980] / 1e3,
+                ns[1999] / 1e3
+            );
+        }
+    }
 }
 
 /// The Python package's vector environment without Python (issue #32): 64 hover tasks (RPM

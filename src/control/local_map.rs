@@ -369,13 +369,35 @@ impl LocalMap {
                 if let Some(cell) = self.slot((i, j)) {
                     let (cx, cy) = self.centre((i, j));
                     let r = r_m + k_std * f64::from(cell.std_m);
-                    if (cx - x).hypot(cy - y) <= r {
+                    if within(cx - x, cy - y, r) {
                         return true;
                     }
                 }
             }
         }
         false
+    }
+
+    /// Every occupied cell whose key lies in the rectangle of `(x0, y0)` and `(x1, y1)` (m):
+    /// its centre and σ, for what asks [`Self::occupied_within`] of a whole area at once.
+    pub fn occupied_in(&self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), mut f: impl FnMut(f64, f64, f64)) {
+        if self.set == 0 {
+            return;
+        }
+        let (k0, k1) = (self.key(x0, y0), self.key(x1, y1));
+        for i in k0.0..=k1.0 {
+            for j in k0.1..=k1.1 {
+                if let Some(cell) = self.slot((i, j)) {
+                    let (cx, cy) = self.centre((i, j));
+                    f(cx, cy, f64::from(cell.std_m));
+                }
+            }
+        }
+    }
+
+    /// The largest σ of the cells since the map was last emptied (m).
+    pub fn max_std_m(&self) -> f64 {
+        self.max_std_m
     }
 
     /// Every occupied cell's centre, in no particular order.
@@ -386,6 +408,21 @@ impl LocalMap {
             let (x, y) = self.centre(k);
             (x, y, Cell { seen_s: f64::from(s.seen_s), std_m: f64::from(s.std_m) })
         })
+    }
+}
+
+/// `dx.hypot(dy) <= r`, exactly, without libm's `hypot` (a fifth of a walled-in search's
+/// time) but where the squares cannot tell.
+#[inline]
+pub(crate) fn within(dx: f64, dy: f64, r: f64) -> bool {
+    let d2 = dx * dx + dy * dy;
+    // The squares' rounding is far inside 1e-9 m² at these scales (metres, cells of 0.1 m).
+    if d2 > r * r + 1e-9 {
+        false
+    } else if d2 < r * r - 1e-9 {
+        true
+    } else {
+        dx.hypot(dy) <= r
     }
 }
 

@@ -21,15 +21,16 @@
 //!    the goal than it ever was before the detour and the straight way is free.
 //!
 //! With no path within `max_nodes` (the goal enclosed in what is known, or too far), the
-//! layer goes Direct: the field alone is what it was before.
+//! layer goes Direct: the field alone is what it was before. A search expands at most
+//! `nodes_per_step` cells per control step and goes on at the next ones (the vehicle keeps
+//! flying what it flew meanwhile), so that no step waits for a whole search.
 
 use super::local_map::{LocalMap, MapParams};
 use crate::error::ConfigError;
 use crate::math::Vec3;
 use crate::sensors::ProximityReading;
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
-use std::hash::{BuildHasherDefault, DefaultHasher};
+use std::collections::BinaryHeap;
 
 /// The planner's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,6 +60,10 @@ pub struct PlanParams {
     pub margin_m: f64,
     /// At most this many cells expanded per search.
     pub max_nodes: usize,
+    /// At most this many cells expanded per control step: a longer search goes on at the
+    /// next steps (the vehicle keeps what it was doing meanwhile), so no step waits for a
+    /// whole search. 0 = a search runs to its end in the step it starts.
+    pub nodes_per_step: usize,
 }
 
 impl Default for PlanParams {
@@ -76,6 +81,7 @@ impl Default for PlanParams {
             switch_gain_m: 1.0,
             margin_m: 4.0,
             max_nodes: 60_000,
+            nodes_per_step: 500,
         }
     }
 }
@@ -156,6 +162,15 @@ pub struct Planner {
     /// watch and drops the detour, and keeps the map.
     goal_xy: Option<(f64, f64)>,
     last: Option<PlanInfo>,
+    scratch: Scratch,
+    /// A search not finished yet: where it started, and in which mode.
+    pending: Option<Pending>,
+}
+
+/// A search that goes on at the next step.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    mode: PlanMode,
 }
 
 /// How often what the sensor shows empty is freed in the map (s): 10 Hz, a range sensor's
@@ -187,6 +202,8 @@ impl Planner {
             cleared_s: f64::NEG_INFINITY,
             goal_xy: None,
             last: None,
+            scratch: Scratch::default(),
+            pending: None,
         })
     }
 
@@ -243,7 +260,9 @@ impl Planner {
             self.best_s = self.time_s;
         }
         let changed = self.map.revision() != self.planned_revision;
-        if self.time_s >= self.next_plan_s || (changed && self.mode == PlanMode::Detour && !self.path_free(p)) {
+        if self.pending.is_some() {
+            self.go_on(p, goal);
+        } else if self.time_s >= self.next_plan_s || (changed && self.mode == PlanMode::Detour && !self.path_free(p)) {
             self.plan(p, goal);
         }
         let sub = match self.mode {
@@ -308,28 +327,40 @@ impl Planner {
                 if !stalled || self.clear(a, b, self.params.inflate_m) {
                     return;
                 }
-                self.replans += 1;
-                if let Some(path) = self.search(a, b) {
-                    self.leave_m = self.best_m - self.params.progress_m;
-                    self.adopt(path);
-                }
             }
             PlanMode::Detour => {
                 if (dist < self.leave_m && self.clear(a, b, self.params.inflate_m)) || dist <= self.params.near_goal_m {
                     self.go_direct(dist);
                     return;
                 }
-                self.replans += 1;
-                match self.search(a, b) {
-                    None if self.path_free(p) => {}
-                    None => self.go_direct(dist),
-                    Some(path) => {
-                        let keep =
-                            self.path_free(p) && self.remaining_m(p) <= length(a, &path) + self.params.switch_gain_m;
-                        if !keep {
-                            self.adopt(path);
-                        }
-                    }
+            }
+        }
+        self.replans += 1;
+        self.start_search(a, b);
+        self.pending = Some(Pending { mode: self.mode });
+        self.go_on(p, goal);
+    }
+
+    /// The pending search, for at most `nodes_per_step` more cells; once it ends, what it
+    /// found decides (with the vehicle where it is now).
+    fn go_on(&mut self, p: &Vec3, goal: &Vec3) {
+        let Some(pending) = self.pending else { return };
+        let budget = if self.params.nodes_per_step == 0 { usize::MAX } else { self.params.nodes_per_step };
+        let Some(found) = self.run_search(budget) else { return };
+        self.pending = None;
+        let (a, dist) = ((p.x, p.y), (goal.x - p.x).hypot(goal.y - p.y));
+        match (pending.mode, found) {
+            (PlanMode::Direct, Some(path)) => {
+                self.leave_m = self.best_m - self.params.progress_m;
+                self.adopt(path);
+            }
+            (PlanMode::Direct, None) => {}
+            (PlanMode::Detour, None) if self.path_free(p) => {}
+            (PlanMode::Detour, None) => self.go_direct(dist),
+            (PlanMode::Detour, Some(path)) => {
+                let keep = self.path_free(p) && self.remaining_m(p) <= length(a, &path) + self.params.switch_gain_m;
+                if !keep {
+                    self.adopt(path);
                 }
             }
         }
@@ -344,6 +375,7 @@ impl Planner {
 
     /// Back to the field alone, its progress measured afresh from here.
     fn go_direct(&mut self, dist: f64) {
+        self.pending = None;
         self.mode = PlanMode::Direct;
         self.path.clear();
         self.along = 0;
@@ -384,73 +416,183 @@ impl Planner {
         if self.path.last() == Some(&pick) { *goal } else { Vec3::new(pick.0, pick.1, goal.z) }
     }
 
-    /// A* over `cell_m` cells from `a` to `b`, unknown cells free; the start's and the
-    /// goal's own cells are free whatever the map says (the field keeps the vehicle off the
-    /// obstacle it is near). The path is of cell centres, the goal last.
-    fn search(&self, a: (f64, f64), b: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+    /// Starts an A* over `cell_m` cells from `a` to `b` ([`Self::run_search`] runs it),
+    /// unknown cells free; the start's and the goal's own cells are free whatever the map
+    /// says (the field keeps the vehicle off the obstacle it is near). The search box (the
+    /// two points' bounding box widened by `margin_m`) is held in flat arrays reused from one
+    /// search to the next.
+    fn start_search(&mut self, a: (f64, f64), b: (f64, f64)) {
         let c = self.params.cell_m;
         let key = |x: f64, y: f64| ((x / c).round() as i32, (y / c).round() as i32);
-        let at = |k: (i32, i32)| (f64::from(k.0) * c, f64::from(k.1) * c);
         let (s, g) = (key(a.0, a.1), key(b.0, b.1));
         let m = (self.params.margin_m / c).ceil() as i32;
         let lo = (s.0.min(g.0) - m, s.1.min(g.1) - m);
         let hi = (s.0.max(g.0) + m, s.1.max(g.1) + m);
+        let rows = (hi.1 - lo.1 + 1) as usize;
+        let sc = &mut self.scratch;
+        sc.clear((hi.0 - lo.0 + 1) as usize * rows);
+        sc.box_ = SearchBox { s, g, lo, hi, rows, goal: b, expanded: 0 };
+        let i = sc.box_.idx(s);
+        sc.cost[i] = 0.0;
+        sc.open.push(Reverse((Ord64(octile(s, g) * c), s)));
+        self.mark_blocked();
+    }
+
+    /// Which cells of the search box keep less than the clearance from the map: each
+    /// occupied cell marks the search cells within `inflate_m` + `k_std` σ of it, the test
+    /// [`Self::blocked`] makes of one cell (the same for every cell when no σ exceeds 1 m,
+    /// the bound of [`LocalMap::occupied_within`]'s own scan; above, more is blocked), once
+    /// for the whole box instead of once per cell asked.
+    fn mark_blocked(&mut self) {
+        let c = self.params.cell_m;
+        let (inflate, k_std) = (self.params.inflate_m, self.params.k_std);
+        let sc = &mut self.scratch;
+        let bx = sc.box_;
+        let reach = inflate + k_std * self.map.max_std_m() + 2.0 * self.params.map.cell_m;
+        let lo_m = (f64::from(bx.lo.0) * c - reach, f64::from(bx.lo.1) * c - reach);
+        let hi_m = (f64::from(bx.hi.0) * c + reach, f64::from(bx.hi.1) * c + reach);
+        let blocked = &mut sc.blocked;
+        self.map.occupied_in(lo_m, hi_m, |cx, cy, std| {
+            let r = inflate + k_std * std;
+            let i0 = (((cx - r) / c).floor() as i32 - 1).max(bx.lo.0);
+            let i1 = (((cx + r) / c).ceil() as i32 + 1).min(bx.hi.0);
+            let j0 = (((cy - r) / c).floor() as i32 - 1).max(bx.lo.1);
+            let j1 = (((cy + r) / c).ceil() as i32 + 1).min(bx.hi.1);
+            for i in i0..=i1 {
+                for j in j0..=j1 {
+                    let (x, y) = (f64::from(i) * c, f64::from(j) * c);
+                    if super::local_map::within(cx - x, cy - y, r) {
+                        blocked[bx.idx((i, j))] = true;
+                    }
+                }
+            }
+        });
+    }
+
+    /// The started search, for at most `budget` more expanded cells: `None` while it goes
+    /// on, then its path (of cell centres, the goal last) or `Some(None)` when there is none
+    /// within `max_nodes`.
+    fn run_search(&mut self, budget: usize) -> Option<Option<Vec<(f64, f64)>>> {
+        let c = self.params.cell_m;
+        let at = |k: (i32, i32)| (f64::from(k.0) * c, f64::from(k.1) * c);
+        let mut sc = std::mem::take(&mut self.scratch);
+        let bx = sc.box_;
+        let (s, g) = (bx.s, bx.g);
         let h = |k: (i32, i32)| octile(k, g) * c;
-        type Fast<K, V> = HashMap<K, V, BuildHasherDefault<DefaultHasher>>;
-        let mut cost: Fast<(i32, i32), f64> = Fast::default();
-        let mut from: Fast<(i32, i32), (i32, i32)> = Fast::default();
-        let mut blocked: Fast<(i32, i32), bool> = Fast::default();
         // Near the start the vehicle may already be within the clearance: it may leave.
         let escape = ((self.params.inflate_m + c) / c).ceil() as i32;
-        let mut open = BinaryHeap::new();
-        cost.insert(s, 0.0);
-        open.push(Reverse((Ord64(h(s)), s)));
-        let mut expanded = 0;
-        while let Some(Reverse((_, k))) = open.pop() {
+        let mut left = budget;
+        let mut outcome = None;
+        loop {
+            let Some(Reverse((Ord64(f), k))) = sc.open.pop() else {
+                outcome = Some(None);
+                break;
+            };
+            // A cell pushed again at a lower cost was expanded at that one: this is stale.
+            if f > sc.cost[bx.idx(k)] + h(k) + 1e-9 {
+                continue;
+            }
             if k == g {
-                let mut path = vec![b];
-                let mut cur = k;
-                while let Some(&prev) = from.get(&cur) {
-                    if prev != s {
-                        path.push(at(prev));
+                let mut path = vec![bx.goal];
+                let mut cur = bx.idx(k);
+                while let Some(prev) = sc.from[cur].checked_sub(1) {
+                    let pk = bx.cell(prev as usize);
+                    if pk != s {
+                        path.push(at(pk));
                     }
-                    cur = prev;
+                    cur = prev as usize;
                 }
                 path.reverse();
-                return Some(path);
+                outcome = Some(Some(path));
+                break;
             }
-            expanded += 1;
-            if expanded > self.params.max_nodes {
-                return None;
+            sc.box_.expanded += 1;
+            if sc.box_.expanded > self.params.max_nodes {
+                outcome = Some(None);
+                break;
             }
-            let ck = cost[&k];
+            let ck = sc.cost[bx.idx(k)];
             for (dx, dy) in NEIGHBOURS {
                 let n = (k.0 + dx, k.1 + dy);
-                if n.0 < lo.0 || n.1 < lo.1 || n.0 > hi.0 || n.1 > hi.1 {
+                if n.0 < bx.lo.0 || n.1 < bx.lo.1 || n.0 > bx.hi.0 || n.1 > bx.hi.1 {
                     continue;
                 }
+                let ni = bx.idx(n);
                 let near_start = (n.0 - s.0).abs().max((n.1 - s.1).abs()) <= escape;
                 if n != g {
                     let (x, y) = at(n);
                     // Near the start only what is within HARD_M stops a move (never through a
                     // wall); elsewhere the whole clearance.
-                    let hard = |x, y| self.map.occupied_within(x, y, HARD_M, 0.0);
-                    let stop =
-                        if near_start { hard(x, y) } else { *blocked.entry(n).or_insert_with(|| self.blocked(x, y)) };
+                    let stop = if near_start { self.map.occupied_within(x, y, HARD_M, 0.0) } else { sc.blocked[ni] };
                     if stop {
                         continue;
                     }
                 }
                 let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * c;
                 let nc = ck + step;
-                if cost.get(&n).is_none_or(|&old| nc < old - 1e-12) {
-                    cost.insert(n, nc);
-                    from.insert(n, k);
-                    open.push(Reverse((Ord64(nc + h(n)), n)));
+                if nc < sc.cost[ni] - 1e-12 {
+                    sc.cost[ni] = nc;
+                    sc.from[ni] = bx.idx(k) as u32 + 1;
+                    sc.open.push(Reverse((Ord64(nc + h(n)), n)));
                 }
             }
+            left -= 1;
+            if left == 0 {
+                break;
+            }
         }
-        None
+        self.scratch = sc;
+        outcome
+    }
+}
+
+/// A search's box of cells and where it is.
+#[derive(Debug, Clone, Copy, Default)]
+struct SearchBox {
+    s: (i32, i32),
+    g: (i32, i32),
+    lo: (i32, i32),
+    hi: (i32, i32),
+    rows: usize,
+    /// The goal itself (m), the path's last point.
+    goal: (f64, f64),
+    /// Cells expanded so far.
+    expanded: usize,
+}
+
+impl SearchBox {
+    fn idx(&self, k: (i32, i32)) -> usize {
+        (k.0 - self.lo.0) as usize * self.rows + (k.1 - self.lo.1) as usize
+    }
+
+    fn cell(&self, i: usize) -> (i32, i32) {
+        ((i / self.rows) as i32 + self.lo.0, (i % self.rows) as i32 + self.lo.1)
+    }
+}
+
+/// A search's memory over its box, kept between steps while it goes on and between searches
+/// (its allocation: each search starts it afresh).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    box_: SearchBox,
+    /// Cost from the start per cell (∞: not reached).
+    cost: Vec<f64>,
+    /// The cell each was reached from, plus one (0: none).
+    from: Vec<u32>,
+    /// Whether each keeps less than the clearance from the map (`Planner::mark_blocked`).
+    blocked: Vec<bool>,
+    open: BinaryHeap<Reverse<(Ord64, (i32, i32))>>,
+}
+
+impl Scratch {
+    fn clear(&mut self, cells: usize) {
+        self.cost.clear();
+        self.cost.resize(cells, f64::INFINITY);
+        self.from.clear();
+        self.from.resize(cells, 0);
+        self.blocked.clear();
+        self.blocked.resize(cells, false);
+        self.open.clear();
     }
 }
 

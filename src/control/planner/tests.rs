@@ -188,3 +188,32 @@ fn a_new_goal_restarts_the_progress_watch_and_keeps_the_map() {
     assert_eq!(p.step(&Vec3::new(0.0, 0.0, 1.0), &r, 0.0, 2.0, &c, DT), c);
     assert_eq!(mode(&p), PlanMode::Direct);
 }
+
+#[test]
+fn a_search_spread_over_steps_finds_the_path_a_whole_one_finds_and_flies_on_meanwhile() {
+    // The door wall again, searched 40 cells per step against the whole search at once: the
+    // same path, adopted some steps later; until then the vehicle flies at the goal.
+    let mut r = wall(2.0, -6.0, 1.0);
+    r.extend(wall(2.0, 2.2, 6.0));
+    let goal = Vec3::new(6.0, 0.0, 1.0);
+    let map = MapParams { flat_half_m: 0.0, ..MapParams::default() };
+    let mut whole = Planner::try_new(PlanParams { map, nodes_per_step: 0, ..PlanParams::default() }).unwrap();
+    let mut spread = Planner::try_new(PlanParams { map, nodes_per_step: 40, ..PlanParams::default() }).unwrap();
+    stand(&mut whole, (0.0, 0.0), &r, &goal, 4.0);
+    stand(&mut spread, (0.0, 0.0), &r, &goal, 4.0);
+    let mut steps = 0;
+    while mode(&whole) == PlanMode::Direct {
+        stand(&mut whole, (0.0, 0.0), &r, &goal, DT);
+        stand(&mut spread, (0.0, 0.0), &r, &goal, DT);
+    }
+    assert_eq!(mode(&spread), PlanMode::Direct, "40 cells are not the whole search");
+    assert_eq!(spread.last().unwrap().subgoal_m, goal, "meanwhile the goal itself");
+    while mode(&spread) == PlanMode::Direct {
+        stand(&mut spread, (0.0, 0.0), &r, &goal, DT);
+        steps += 1;
+        assert!(steps < 200, "the search ends");
+    }
+    assert!(steps > 1);
+    assert_eq!(spread.path, whole.path);
+    assert_eq!(spread.last().unwrap().replans, whole.last().unwrap().replans);
+}
