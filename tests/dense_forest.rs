@@ -60,6 +60,8 @@ fn rule_6_the_bound_stops_a_rebound_across_a_gap() {
             brake_max_share: 1.0,
             escape_time_s: 2.0,
             side_gain: 0.5,
+            // (and before rule 7)
+            cruise_clip_m: 0.0,
             ..fp
         }),
         ..AvoidParams::fieldpilot()

@@ -217,7 +217,13 @@ fn the_shaping_never_pushes_the_target_towards_an_obstacle_within_keep_clear() {
 #[test]
 fn rule6_bounds_the_push_and_the_target_velocity_near_a_surface_and_changes_nothing_far_off() {
     let a = ApfParams::default();
-    let fp = ShapingParams { stall_time_s: 0.0, side_gain: 0.0, brake_accel_mps2: 0.0, ..Default::default() };
+    let fp = ShapingParams {
+        stall_time_s: 0.0,
+        side_gain: 0.0,
+        brake_accel_mps2: 0.0,
+        cruise_clip_m: 0.0,
+        ..Default::default()
+    };
     let w = world(&[(0.0, 1.12, 1.0)]);
     // 0.12 m from the surface, moving towards it at 1 m/s; the target far along +x.
     let p = Vec3::new(0.0, 0.0, 2.5);
