@@ -85,6 +85,17 @@ def test_the_warehouse_to_its_landing_with_the_planner_a_uwb_estimate_and_wind(t
     assert not any("Collision" in t for t in r["texts"]), r
 
 
+def test_the_warehouse_with_the_planner_told_its_estimates_delay(tmp_path):
+    # Issue #29, rule 8 over MAVLink: the same flight with the bridge told how late the sim's
+    # `uwb` ODOMETRY is (FP_EST_DELAY 0.04, the preset's 40 ms), as a user who knows their
+    # pipeline sets it: the late estimate is flown forward to now through the vehicle model.
+    rc, r = fly_the_warehouse(tmp_path, "90", "--bridge-arg=--fp-plan", "--bridge-arg=--param",
+                              "--bridge-arg=FP_EST_DELAY=0.04")
+    assert rc == 0 and r["outcome"] == "complete", r
+    assert sorted(r["reached"]) == list(range(r["items"])), r
+    assert not any("Collision" in t for t in r["texts"]), r
+
+
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
 def test_every_mission_succeeds_without_collision(plan):
     assert run_mission.main([plan, "--world", world_of(plan), "--timeout", "90"]) == 0

@@ -508,3 +508,28 @@ fn regress_31_6_a_vehicle_holding_near_its_goal_is_not_stalled_whatever_its_esti
     assert!(!texts.iter().any(|t| t.contains("no progress")), "{texts:?}");
     assert_ne!(b.state(), State::HandingBack);
 }
+
+#[test]
+fn fp_est_delay_has_the_method_fly_the_late_estimate_forward_and_position_output_never() {
+    // Rule 8 in the bridge: FP_EST_DELAY 0.04 (two 50 Hz periods) with the attitude output
+    // makes the method predict over two periods; 0 (the default) predicts nothing, and with the
+    // position output (the cascade flies its own model, never late) nothing either. A delay
+    // beyond a second is refused with its reason.
+    let late = params::set(&BridgeConfig::new(1), "FP_EST_DELAY", 0.04).unwrap();
+    assert!(params::set(&late, "FP_EST_DELAY", 1.5).unwrap_err().contains("estimate_delay_s"));
+    for (cfg, output, lag) in
+        [(BridgeConfig::new(1), Output::Attitude, 0), (late.clone(), Output::Attitude, 2), (late, Output::Position, 0)]
+    {
+        let c = BridgeConfig { output, kill_safe: false, ..cfg };
+        let mut b = Bridge::try_new(c, Quadrotor::new(VehicleParams::cf2x())).unwrap();
+        let mut out = Vec::new();
+        b.handle(&hb(4, true), 1, 1, 0.0, &mut out);
+        b.handle(&sim_version(), 1, 1, 0.0, &mut out);
+        b.set_goal(Vec3::new(0.0, 3.0, 2.5), 0.0, &mut out);
+        b.handle(&scan_msg(), 1, 1, 0.0, &mut out);
+        for k in 0..5u32 {
+            b.handle(&odometry(20 * (k + 1), -2.5), 1, 1, 0.02 * f64::from(k + 1), &mut out);
+        }
+        assert_eq!(b.pilot.ctrl.estimate_lag_steps(), lag, "{output:?}");
+    }
+}

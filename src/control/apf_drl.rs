@@ -77,6 +77,11 @@ impl ApfDrlController {
         }
     }
 
+    /// How many control periods rule 8 flies the estimate forward (0: none).
+    pub fn estimate_lag_steps(&self) -> usize {
+        self.predictor.as_ref().map_or(0, DelayPredictor::lag_steps)
+    }
+
     /// Rule 9's estimate of the disturbance (m/s², world; zero when off).
     pub fn disturbance_mps2(&self) -> Vec3 {
         self.predictor.as_ref().map_or(Vec3::zeros(), DelayPredictor::disturbance_mps2)
