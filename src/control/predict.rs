@@ -7,7 +7,14 @@
 //! the estimate's own error). This is a Smith predictor's idea, and what EKF2's output
 //! predictor does with its IMU between a delayed fusion horizon and now.
 //!
-//! Pure: the model, the commands and the state in, the predicted state out.
+//! Rule 9 rides on the same flights: each period's command, flown from the previous estimate,
+//! says where the model expected the next one; what it does not explain of the velocity is a
+//! disturbance (the wind's drag most of all), low-passed, that the cascade's force leans
+//! against ([`ObserverParams`]). Where the model is the vehicle (in-process, the truth, still
+//! air) the flight is the simulator's own step and the observer sees exactly zero.
+//!
+//! Pure: the model, the commands and the states in, the predicted state and the disturbance
+//! out.
 
 use crate::math::Vec3;
 use crate::vehicle::{MotorCommand, Quadrotor, RigidBodyState};
