@@ -134,14 +134,25 @@ impl ApfDrlController {
         target: &PositionTarget,
         dt: f64,
     ) -> (Matrix3<f64>, Wrench) {
+        let (r_d, w, _) = self.step_inner(late, target, dt);
+        (r_d, w)
+    }
+
+    /// [`Self::attitude_target`], and the motor command when rules 8 and 9 made it already.
+    fn step_inner(
+        &mut self,
+        late: &RigidBodyState,
+        target: &PositionTarget,
+        dt: f64,
+    ) -> (Matrix3<f64>, Wrench, Option<MotorCommand>) {
         if let Some(pr) = &mut self.predictor {
             pr.arrived(late);
         }
         let Some(pr) = self.predictor.as_ref().filter(|p| p.is_active()) else {
             let mut readings = std::mem::take(&mut self.obstacles);
-            let out = self.target_from(late, &readings, target, dt);
+            let (r_d, w) = self.target_from(late, &readings, target, dt);
             std::mem::swap(&mut self.obstacles, &mut readings);
-            return out;
+            return (r_d, w, None);
         };
         let now = pr.predict(late);
         let shift = now.position_m - late.position_m;
@@ -150,13 +161,13 @@ impl ApfDrlController {
         readings.extend(
             self.obstacles.iter().map(|o| ProximityReading { closest_point_m: o.closest_point_m + shift, ..*o }),
         );
-        let out = self.target_from(&now, &readings, target, dt);
+        let (r_d, w) = self.target_from(&now, &readings, target, dt);
         self.obstacles_now = readings;
-        let cmd = self.cascade.attitude().motor_command(&out.1);
+        let cmd = self.cascade.attitude().motor_command(&w);
         if let Some(pr) = &mut self.predictor {
             pr.record(&cmd);
         }
-        out
+        (r_d, w, Some(cmd))
     }
 
     fn target_from(
@@ -203,8 +214,10 @@ impl ApfDrlController {
 impl Controller for ApfDrlController {
     /// Eq. (25) states through the horizontal network, Eq. (20) forces, then Eq. (14)–(15).
     fn update(&mut self, s: &RigidBodyState, target: &PositionTarget, dt: f64) -> MotorCommand {
-        let (_, w) = self.attitude_target(s, target, dt);
-        self.cascade.attitude().motor_command(&w)
+        match self.step_inner(s, target, dt) {
+            (_, _, Some(cmd)) => cmd,
+            (_, w, None) => self.cascade.attitude().motor_command(&w),
+        }
     }
 
     fn reset(&mut self) {

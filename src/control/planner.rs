@@ -163,14 +163,8 @@ pub struct Planner {
     goal_xy: Option<(f64, f64)>,
     last: Option<PlanInfo>,
     scratch: Scratch,
-    /// A search not finished yet: where it started, and in which mode.
-    pending: Option<Pending>,
-}
-
-/// A search that goes on at the next step.
-#[derive(Debug, Clone, Copy)]
-struct Pending {
-    mode: PlanMode,
+    /// A search not finished yet, and the mode it was started in.
+    pending: Option<PlanMode>,
 }
 
 /// How often what the sensor shows empty is freed in the map (s): 10 Hz, a range sensor's
@@ -337,19 +331,19 @@ impl Planner {
         }
         self.replans += 1;
         self.start_search(a, b);
-        self.pending = Some(Pending { mode: self.mode });
+        self.pending = Some(self.mode);
         self.go_on(p, goal);
     }
 
     /// The pending search, for at most `nodes_per_step` more cells; once it ends, what it
     /// found decides (with the vehicle where it is now).
     fn go_on(&mut self, p: &Vec3, goal: &Vec3) {
-        let Some(pending) = self.pending else { return };
+        let Some(started_in) = self.pending else { return };
         let budget = if self.params.nodes_per_step == 0 { usize::MAX } else { self.params.nodes_per_step };
         let Some(found) = self.run_search(budget) else { return };
         self.pending = None;
         let (a, dist) = ((p.x, p.y), (goal.x - p.x).hypot(goal.y - p.y));
-        match (pending.mode, found) {
+        match (started_in, found) {
             (PlanMode::Direct, Some(path)) => {
                 self.leave_m = self.best_m - self.params.progress_m;
                 self.adopt(path);
