@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """A proximity sensor companion for autopilots that have none (ArduCopter SITL, PX4 SIH):
-virtual vertical cylinders, sensed from the vehicle's own state.
+virtual vertical cylinders and boxes (walls), sensed from the vehicle's own state.
 
 It reads LOCAL_POSITION_NED and ATTITUDE_QUATERNION from the autopilot on a link of its own
 (asked for at 50 Hz with SET_MESSAGE_INTERVAL, `--rate`), and publishes, as a component of the
@@ -33,7 +33,9 @@ its own.
 PX4 SITL has no TCP MAVLink link: use its UDP ports (the payload link 14280 -> 14030 for this
 tool's state, the onboard link 14580 -> 14540 for the bridge).
 
-`--cylinder N,E,RADIUS` (metres, the autopilot's local NED frame) may be repeated.
+`--cylinder N,E,RADIUS` and `--box N0,E0,N1,E1` (metres, the autopilot's local NED frame; a
+box is a vertical prism over the rectangle with those corners: a wall, a building) may be
+repeated. A wall across the way with a door is two boxes with the door's width between them.
 """
 import argparse
 import math
@@ -68,41 +70,78 @@ def yaw_of(q):
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def closest_points(p, cylinders, range_m):
-    """(obstacle id, NED vector from p to the closest surface point) per cylinder in range."""
+def closest_points(p, obstacles, range_m):
+    """(obstacle id, NED vector from p to the closest surface point) per obstacle in range
+    (none for an obstacle p is inside): cylinders (n, e, r) and boxes (n0, e0, n1, e1)."""
     out = []
-    for i, (n, e, r) in enumerate(cylinders):
-        dn, de = p[0] - n, p[1] - e
-        h = math.hypot(dn, de)
-        if h <= r or h - r > range_m:
-            continue
-        k = r / h
-        out.append((i, [n + dn * k - p[0], e + de * k - p[1], 0.0]))
+    for i, o in enumerate(obstacles):
+        v = closest_of(p, o)
+        if v is not None and math.hypot(v[0], v[1]) <= range_m:
+            out.append((i, v))
     return out
 
 
-def ray_distance(p, heading, cylinders):
+def closest_of(p, o):
+    """NED vector from p to the closest point of obstacle o's surface, or None inside it."""
+    if len(o) == 3:
+        n, e, r = o
+        dn, de = p[0] - n, p[1] - e
+        h = math.hypot(dn, de)
+        if h <= r:
+            return None
+        k = r / h
+        return [n + dn * k - p[0], e + de * k - p[1], 0.0]
+    n0, e0, n1, e1 = o
+    cn, ce = min(max(p[0], n0), n1), min(max(p[1], e0), e1)
+    if (cn, ce) == (p[0], p[1]):
+        return None
+    return [cn - p[0], ce - p[1], 0.0]
+
+
+def ray_distance(p, heading, obstacles):
     """Distance (m) along a horizontal ray from p at `heading` (rad from north) to the
-    nearest cylinder, or None."""
+    nearest obstacle's surface, or None."""
     c, s = math.cos(heading), math.sin(heading)
     best = None
-    for n, e, r in cylinders:
-        fn, fe = p[0] - n, p[1] - e
-        b = fn * c + fe * s
-        disc = b * b - (fn * fn + fe * fe - r * r)
-        if disc < 0:
-            continue
-        t = -b - math.sqrt(disc)
-        if t >= 0 and (best is None or t < best):
+    for o in obstacles:
+        t = ray_to_cylinder(p, c, s, o) if len(o) == 3 else ray_to_box(p, c, s, o)
+        if t is not None and (best is None or t < best):
             best = t
     return best
 
 
-def scan(p, yaw, cylinders, min_cm, max_cm):
+def ray_to_cylinder(p, c, s, o):
+    n, e, r = o
+    fn, fe = p[0] - n, p[1] - e
+    b = fn * c + fe * s
+    disc = b * b - (fn * fn + fe * fe - r * r)
+    if disc < 0:
+        return None
+    t = -b - math.sqrt(disc)
+    return t if t >= 0 else None
+
+
+def ray_to_box(p, c, s, o):
+    """The slab test: where the ray enters the rectangle (None if it misses or starts inside)."""
+    n0, e0, n1, e1 = o
+    t_in, t_out = -math.inf, math.inf
+    for x, d, lo, hi in ((p[0], c, n0, n1), (p[1], s, e0, e1)):
+        if abs(d) < 1e-12:
+            if not lo <= x <= hi:
+                return None
+            continue
+        a, b = (lo - x) / d, (hi - x) / d
+        t_in, t_out = max(t_in, min(a, b)), min(t_out, max(a, b))
+    if t_in > t_out or t_in < 0:
+        return None
+    return t_in
+
+
+def scan(p, yaw, obstacles, min_cm, max_cm):
     """72 sector distances (cm), sector 0 straight ahead, clockwise."""
     out = []
     for i in range(SECTORS):
-        d = ray_distance(p, yaw + math.radians(i * INCREMENT_DEG), cylinders)
+        d = ray_distance(p, yaw + math.radians(i * INCREMENT_DEG), obstacles)
         if d is None or d * 100 > max_cm:
             out.append(max_cm + 1)
         else:
@@ -119,12 +158,14 @@ def main(argv=None):
     ap.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (the autopilot's)")
     ap.add_argument("--compid", type=int, default=158, help="this sensor's component id")
     ap.add_argument("--cylinder", action="append", default=[], help="N,E,RADIUS in metres (local NED); repeatable")
+    ap.add_argument("--box", action="append", default=[],
+                    help="N0,E0,N1,E1: a vertical prism over the rectangle with these corners (m, local NED); repeatable")
     ap.add_argument("--range", type=float, default=2.0, help="sensing range (m); the paper's 2")
     ap.add_argument("--rate", type=float, default=50.0,
                     help="state rate asked of the autopilot (Hz); PX4 SITL's payload link carries 4000 B/s: 20")
     ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = never)")
     args = ap.parse_args(argv)
-    cylinders = []
+    obstacles = []  # cylinders, then boxes; an index is the OBSTACLE_DISTANCE_3D id
     for c in args.cylinder:
         try:
             n, e, r = (float(x) for x in c.split(","))
@@ -132,7 +173,15 @@ def main(argv=None):
             ap.error(f"--cylinder {c!r}: expected N,E,RADIUS")
         if not (r > 0 and all(math.isfinite(v) for v in (n, e, r))):
             ap.error(f"--cylinder {c!r}: a finite position and a positive radius")
-        cylinders.append((n, e, r))
+        obstacles.append((n, e, r))
+    for b in args.box:
+        try:
+            n0, e0, n1, e1 = (float(x) for x in b.split(","))
+        except ValueError:
+            ap.error(f"--box {b!r}: expected N0,E0,N1,E1")
+        if not (all(math.isfinite(v) for v in (n0, e0, n1, e1)) and n0 != n1 and e0 != e1):
+            ap.error(f"--box {b!r}: finite corners of a rectangle with an area")
+        obstacles.append((min(n0, n1), min(e0, e1), max(n0, n1), max(e0, e1)))
     if args.to == "same":
         # One link both ways, everything sent as the sensor component of the vehicle's system.
         src = mavutil.mavlink_connection(args.autopilot, source_system=args.sysid, source_component=args.compid)
@@ -174,7 +223,7 @@ def main(argv=None):
         if q is None:
             continue
         p = (m.x, m.y, m.z)
-        for oid, v_ned in closest_points(p, cylinders, args.range):
+        for oid, v_ned in closest_points(p, obstacles, args.range):
             b = rotate_ned_to_body(q, v_ned)
             dst.mav.obstacle_distance_3d_send(m.time_boot_ms, MAV_DISTANCE_SENSOR_LASER, MAV_FRAME_BODY_FRD, oid,
                                               b[0], b[1], b[2], 0.0, args.range)
@@ -182,7 +231,7 @@ def main(argv=None):
         if now - last_scan >= 0.1:
             last_scan = now
             max_cm = int(args.range * 100)
-            dists = scan(p, yaw_of(q), cylinders, 10, max_cm)
+            dists = scan(p, yaw_of(q), obstacles, 10, max_cm)
             dst.mav.obstacle_distance_send(m.time_boot_ms * 1000, MAV_DISTANCE_SENSOR_LASER, dists, int(INCREMENT_DEG),
                                            10, max_cm, INCREMENT_DEG, 0.0, MAV_FRAME_BODY_FRD)
     print(f"proximity: {sent} OBSTACLE_DISTANCE_3D sent", file=sys.stderr)
