@@ -187,6 +187,18 @@ def param_wire(value, ptype):
     return float(value)
 
 
+def tries_for(loss, fail=1e-6):
+    """Tries of a command that must get through a link losing `loss` of the datagrams each
+    way: each try fails when the command or its ACK is lost, 1 - (1 - loss)^2 (measured through
+    tools/faultproxy.py with 5 % duplication and reordering and 2 ms delay beside 20 % loss:
+    856 of 1300 commands to the bridge acknowledged, 0.658, against 0.640), so n tries fail that to the n-th
+    power; the fewest with at most `fail` of them failing, at least MAVSDK's 3."""
+    per_try = 1.0 - (1.0 - loss) ** 2
+    if per_try <= 0.0:
+        return 3
+    return max(3, math.ceil(math.log(fail) / math.log(per_try)))
+
+
 def set_param(m, name, value, ptype=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, target=(1, 1), timeout=3.0):
     """PARAM_SET until the PARAM_VALUE echo shows `value` (3 tries within `timeout` s: the set
     or its echo can be lost); True if it did."""
@@ -199,11 +211,12 @@ def set_param(m, name, value, ptype=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, targe
     return False
 
 
-def command(m, cmd, *params, target=(1, 1), timeout=3.0):
-    """COMMAND_LONG, returns the COMMAND_ACK result (retries like MAVSDK: 3 times, each with
-    `confirmation` one higher, as the command protocol asks)."""
+def command(m, cmd, *params, target=(1, 1), timeout=3.0, tries=3):
+    """COMMAND_LONG, returns the COMMAND_ACK result (retries like MAVSDK: 3 times by default,
+    each with `confirmation` one higher, as the command protocol asks), waiting `timeout` / 3
+    for each answer."""
     p = list(params) + [math.nan] * (7 - len(params))
-    for confirmation in range(3):
+    for confirmation in range(tries):
         m.mav.command_long_send(target[0], target[1], cmd, confirmation, *p)
         ack = wait(m, "COMMAND_ACK", timeout=timeout / 3, cond=lambda a: a.command == cmd)
         if ack is not None:

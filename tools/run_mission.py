@@ -186,9 +186,14 @@ def run(a, report):
         if fpmav.upload_mission(gcs, items) != MC.MAV_MISSION_ACCEPTED:
             print("run_mission: the sim refused the mission", file=sys.stderr)
             return 1
-        result = fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE))
+        # The command and its ACK cross the fault proxy: under --loss each try fails one time in
+        # 1 / (1 - (1 - loss)^2) (10 at 5 %), so MAVSDK's three tries went unanswered about once
+        # in a thousand missions (seen twice under --loss 0.05: the first ACK and both retries
+        # lost); as many tries as that loss needs.
+        tries = fpmav.tries_for(a.loss)
+        result = fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE), tries=tries)
         if result != 0:
-            # None: no COMMAND_ACK in 3 tries (seen once in CI under --loss 0.05, cause not found yet).
+            # None: no COMMAND_ACK in `tries` tries.
             what = "did not answer MISSION_START" if result is None else f"refused MISSION_START ({result})"
             print(f"run_mission: the bridge {what}", file=sys.stderr)
             return 1
@@ -276,7 +281,7 @@ def run(a, report):
                             print("run_mission: no 'Data link regained'", file=sys.stderr)
                             return 1
                         print(f"[1:1] {back.text}")
-                        if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
+                        if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE), tries=tries) != 0:
                             return 1
                         print("run_mission: MISSION_START again")
                 if a.restart_bridge_after is not None and msg.seq == a.restart_bridge_after and bridge is not None:
@@ -298,7 +303,7 @@ def run(a, report):
                                               stderr=subprocess.STDOUT, text=True)
                     if fpmav.wait(gcs, "HEARTBEAT", timeout=10, cond=lambda h: h.get_srcComponent() == BRIDGE) is None:
                         return 1
-                    if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE)) != 0:
+                    if fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE), tries=tries) != 0:
                         return 1
                     a.restart_bridge_after = None
                 if reached >= set(range(len(items))) and not lands:

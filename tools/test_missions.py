@@ -143,6 +143,16 @@ def test_every_mission_succeeds_under_five_percent_loss(plan):
         plan, "--world", world_of(plan), "--timeout", "120", "--loss", "0.05", "--proxy-arg=--seed=3"]) == 0
 
 
+def test_a_command_across_a_lossy_link_is_tried_as_often_as_its_loss_needs():
+    # A try fails when the command or its ACK is lost: at 5 % each way, 9.75 % of tries, and
+    # three of them one mission start in a thousand.
+    assert fpmav.tries_for(0.0) == 3
+    n = fpmav.tries_for(0.05)
+    per_try = 1 - 0.95 ** 2
+    assert per_try ** n <= 1e-6 < per_try ** (n - 1)
+    assert fpmav.tries_for(0.2) > n
+
+
 @pytest.mark.parametrize("plan", MISSIONS, ids=os.path.basename)
 def test_every_mission_survives_loss_duplication_reordering_and_delay_at_once(plan):
     # 5 % lost, 5 % duplicated, 5 % reordered, every datagram delayed 2 ms, both ways. At the end
