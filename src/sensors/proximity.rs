@@ -1,7 +1,7 @@
 //! Ideal proximity: the closest point of each obstacle within the sensing range d.
 
 use crate::math::{Vec3, surely_beyond};
-use crate::world::World;
+use crate::world::{Shape, World};
 
 /// Which obstacle a reading is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -10,8 +10,12 @@ pub enum ObstacleId {
     Cylinder(usize),
     /// Box index in the world.
     Box(usize),
-    /// Prism index in the world.
+    /// Prism index in the world (its nearest point).
     Prism(usize),
+    /// Another near face or corner of a prism with a reflex corner (its index, the part of
+    /// [`Prism::local_nearest`](crate::world::Prism::local_nearest)): in the notch of an L
+    /// both faces are seen, as a range sensor sees them.
+    PrismPart(usize, usize),
     /// Vehicle index in the world.
     Vehicle(usize),
     /// The k-th obstacle clustered from a scan (not stable from one scan to the next).
@@ -168,6 +172,22 @@ pub fn ideal_proximity(world: &World, p: &Vec3, others: &[Vehicle2d], range_m: f
         if r.horizontal_distance_m <= range_m {
             out.push(r);
         }
+        if let Shape::Prism(pr) = s
+            && n.signed_m > 0.0
+            && !pr.is_convex()
+        {
+            pr.local_nearest(p.x, p.y, range_m, |part, m| {
+                let same = (m.point[0] - n.point[0]).abs() < 1e-9 && (m.point[1] - n.point[1]).abs() < 1e-9;
+                if !same {
+                    out.push(ProximityReading {
+                        id: ObstacleId::PrismPart(k - nb, part),
+                        closest_point_m: Vec3::new(m.point[0], m.point[1], p.z),
+                        horizontal_distance_m: m.signed_m,
+                        surface_radius_m: m.surface_radius_m,
+                    });
+                }
+            });
+        }
     }
     for o in others {
         if surely_beyond(p.x - o.position_m.x, p.y - o.position_m.y, o.radius_m + range_m) {
@@ -244,6 +264,18 @@ mod tests {
         assert!((out[0].closest_point_m - Vec3::new(0.0, 0.9, 2.0)).norm() < 1e-12);
         // The building's nearest point is its inner corner edge x = -1 (a face).
         assert!((out[1].horizontal_distance_m - 1.0).abs() < 1e-12, "{:?}", out[1]);
+        // In the building's notch (its reflex corner (-1.5, 0)), both faces are read: the
+        // nearest as the prism, the other as its part, each at its foot.
+        ideal_proximity(&w, &Vec3::new(-1.3, -0.3, 2.0), &[], 2.0, &mut out);
+        let mut faces: Vec<(ObstacleId, f64)> = out
+            .iter()
+            .filter(|r| matches!(r.id, ObstacleId::Prism(0) | ObstacleId::PrismPart(0, _)))
+            .map(|r| (r.id, r.horizontal_distance_m))
+            .collect();
+        faces.sort_by(|a, b| a.1.total_cmp(&b.1));
+        assert_eq!(faces.len(), 2, "{out:?}");
+        assert!(matches!(faces[0].0, ObstacleId::Prism(0)) && matches!(faces[1].0, ObstacleId::PrismPart(0, _)));
+        assert!((faces[0].1 - 0.2).abs() < 1e-12 && (faces[1].1 - 0.3).abs() < 1e-12, "{faces:?}");
         // Low enough, the crate is seen: its east face, 0.3 m away.
         ideal_proximity(&w, &Vec3::new(0.5, -0.5, 0.4), &[], 2.0, &mut out);
         let crate_reading = out.iter().find(|r| r.id == ObstacleId::Box(1)).unwrap();

@@ -243,7 +243,8 @@ pub(super) fn obstacle_distance(i: usize, sim: &Sim, ctx: &Ctx, noise: f64, rng:
 
 /// OBSTACLE_DISTANCE_3D's `obstacle_id` of a reading: the world's static obstacles numbered
 /// in file order — cylinders, then boxes, then prisms — from 0, other vehicles 1000 + their
-/// index; UINT16_MAX (unknown) past those ranges and for sensed clusters.
+/// index, a non-convex prism's other near faces and corners 2000 + 100 × its prism index +
+/// the part; UINT16_MAX (unknown) past those ranges and for sensed clusters.
 fn obstacle_id(id: crate::sensors::ObstacleId, w: &crate::world::World) -> u16 {
     use crate::sensors::ObstacleId as O;
     let k = match id {
@@ -251,6 +252,8 @@ fn obstacle_id(id: crate::sensors::ObstacleId, w: &crate::world::World) -> u16 {
         O::Box(k) => w.cylinders.len() + k,
         O::Prism(k) => w.cylinders.len() + w.boxes.len() + k,
         O::Vehicle(k) => return u16::try_from(1000 + k).unwrap_or(u16::MAX),
+        O::PrismPart(k, part) if part < 100 => return u16::try_from(2000 + 100 * k + part).unwrap_or(u16::MAX),
+        O::PrismPart(..) => return u16::MAX,
         O::Sensed(_) => return u16::MAX,
     };
     if k < 1000 { k as u16 } else { u16::MAX }

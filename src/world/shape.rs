@@ -290,6 +290,49 @@ impl Prism {
         Nearest { point: best_pt, signed_m: if inside { -best.sqrt() } else { best.sqrt() }, surface_radius_m: radius }
     }
 
+    /// Whether the footprint has no reflex corner (an L-shaped building has one).
+    pub fn is_convex(&self) -> bool {
+        self.convex.iter().all(|&c| c)
+    }
+
+    /// From outside the footprint, every local minimum of the distance from (x, y) to its
+    /// boundary within `max_m`, as (part, nearest): a face the point is in front of (its
+    /// foot inside the edge, the point on the outer side; part = the edge's index) or a convex
+    /// corner whose two edges' feet both fall on it (part = edge count + the corner's index).
+    /// A convex footprint has one, [`Self::nearest`]'s point; a reflex corner's two faces,
+    /// both near a point in the notch between them, are each one: what a range sensor sees
+    /// there, where the single nearest point hides the other face until it is the nearer.
+    pub fn local_nearest(&self, x: f64, y: f64, max_m: f64, mut f: impl FnMut(usize, Nearest)) {
+        let p = [x, y];
+        let n = self.ccw.len();
+        let foot = |i: usize| {
+            let (a, b) = (self.ccw[i], self.ccw[(i + 1) % n]);
+            let d = sub(b, a);
+            (a, d, dot(sub(p, a), d) / dot(d, d))
+        };
+        for i in 0..n {
+            let (a, d, t) = foot(i);
+            // Counter-clockwise: the outside is to the edge's right.
+            if t > 0.0 && t < 1.0 && cross(d, sub(p, a)) < 0.0 {
+                let q = [a[0] + t * d[0], a[1] + t * d[1]];
+                let dist = libm::hypot(p[0] - q[0], p[1] - q[1]);
+                if dist <= max_m {
+                    f(i, Nearest { point: q, signed_m: dist, surface_radius_m: f64::INFINITY });
+                }
+            }
+        }
+        for v in 0..n {
+            if !self.convex[v] || foot((v + n - 1) % n).2 < 1.0 || foot(v).2 > 0.0 {
+                continue;
+            }
+            let q = self.ccw[v];
+            let dist = libm::hypot(p[0] - q[0], p[1] - q[1]);
+            if dist <= max_m {
+                f(n + v, Nearest { point: q, signed_m: dist, surface_radius_m: 0.0 });
+            }
+        }
+    }
+
     /// A message naming what is wrong with it, if anything.
     pub fn check(&self) -> Result<(), String> {
         let v = &self.spec.vertices_m;
@@ -546,6 +589,58 @@ mod tests {
         let r = l.nearest(1.6, 1.6);
         assert!(close(r.signed_m, 0.6) && r.surface_radius_m.is_infinite(), "{r:?}");
         assert!(close(Shape::Prism(&l).distance_3d(&Vec3::new(-0.3, 1.0, 4.4), 0.0), 0.5));
+    }
+
+    #[test]
+    fn a_reflex_corners_two_faces_are_both_local_nearest_and_a_convex_footprint_has_one() {
+        // GIVEN the L-shaped building of the test above
+        let l = Prism::new(vec![[0.0, 0.0], [0.0, 3.0], [1.0, 3.0], [1.0, 1.0], [3.0, 1.0], [3.0, 0.0]], 4.0);
+        assert!(!l.is_convex());
+        let parts = |p: &Prism, x: f64, y: f64, max: f64| {
+            let mut v = Vec::new();
+            p.local_nearest(x, y, max, |k, n| v.push((k, n)));
+            v
+        };
+        // WHEN a point sits in the notch, 0.6 m from both faces of the reflex corner (1, 1)
+        let notch = parts(&l, 1.6, 1.6, 2.0);
+        // THEN both faces are local minima, flat, at their feet
+        assert_eq!(notch.len(), 2, "{notch:?}");
+        let mut feet: Vec<P2> = notch.iter().map(|(_, n)| n.point).collect();
+        feet.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert_eq!(feet, [[1.0, 1.6], [1.6, 1.0]]);
+        assert!(notch.iter().all(|(_, n)| close(n.signed_m, 0.6) && n.surface_radius_m.is_infinite()));
+        // AND beyond the range, none; in front of one face only that face; past an outer corner
+        // that corner alone, a point surface
+        assert!(parts(&l, 1.6, 1.6, 0.5).is_empty());
+        let face = parts(&l, -0.5, 1.5, 2.0);
+        assert_eq!(face.len(), 1);
+        assert!(close(face[0].1.signed_m, 0.5) && face[0].1.point == [0.0, 1.5]);
+        let corner = parts(&l, 3.3, 1.4, 2.0);
+        assert_eq!(corner.len(), 1);
+        assert!(corner[0].1.point == [3.0, 1.0] && corner[0].1.surface_radius_m == 0.0 && corner[0].0 >= 6);
+        // AND around a convex hexagon, from every outside point of a grid, exactly one local
+        // nearest, the nearest itself
+        let hex: Vec<P2> = (0..6)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::FRAC_PI_3 + 0.2;
+                [1.5 * a.cos(), 1.5 * a.sin()]
+            })
+            .collect();
+        let h = Prism::new(hex, 3.0);
+        assert!(h.is_convex());
+        for i in -30..=30 {
+            for j in -30..=30 {
+                let (x, y) = (f64::from(i) * 0.1, f64::from(j) * 0.1);
+                let n = h.nearest(x, y);
+                if n.signed_m <= 1e-9 {
+                    continue;
+                }
+                let all = parts(&h, x, y, 10.0);
+                assert_eq!(all.len(), 1, "at ({x}, {y}): {all:?}");
+                assert!((all[0].1.point[0] - n.point[0]).abs() < 1e-9 && (all[0].1.point[1] - n.point[1]).abs() < 1e-9);
+                assert!((all[0].1.signed_m - n.signed_m).abs() < 1e-9);
+            }
+        }
     }
 
     #[test]
