@@ -212,12 +212,8 @@ impl Bridge {
         self.takeover.restart();
         self.notices.restart();
         self.mission.handback = None;
-        self.ctrl_reset();
+        self.pilot.restart();
         self.set_state(State::Waiting, out);
-    }
-
-    fn ctrl_reset(&mut self) {
-        self.pilot.reset();
     }
 
     fn in_offboard(&self) -> bool {
@@ -329,7 +325,7 @@ impl Bridge {
         self.sent.setpoint = None;
         self.vehicle.home = None;
         self.requests.forget();
-        self.ctrl_reset();
+        self.pilot.reset();
         out.extend(statustext(m::MavSeverity::MAV_SEVERITY_WARNING, "fieldpilot: autopilot rebooted, goal cleared"));
         self.state = State::Idle;
     }
@@ -451,7 +447,7 @@ impl Bridge {
         }
         if self.state == State::Holding {
             // Fresh again: take over anew.
-            self.ctrl_reset();
+            self.pilot.restart();
             self.set_state(State::Waiting, out);
         }
         let Some(e) = self.latest.estimate.clone() else { return };

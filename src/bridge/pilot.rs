@@ -24,9 +24,17 @@ impl Pilot {
         self.ctrl.cascade().attitude().model()
     }
 
-    /// Forget the flight so far (the sensed obstacles are kept).
+    /// Forget the flight so far and the planner's map (an autopilot reboot: its local frame
+    /// may be another).
     pub(super) fn reset(&mut self) {
         self.ctrl.reset();
+        self.reference.reset();
+    }
+
+    /// Forget the flight so far, keeping what the planner mapped (a new goal, a take-over
+    /// anew after a hold): the walls of a mission's first leg are still there for its next.
+    pub(super) fn restart(&mut self) {
+        self.ctrl.reset_keeping_map();
         self.reference.reset();
     }
 }

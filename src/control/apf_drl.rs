@@ -53,6 +53,17 @@ impl ApfDrlController {
         })
     }
 
+    /// [`Controller::reset`] but for the planner's map (see
+    /// [`Planner::restart_keeping_map`]): the bridge's next goal, a take-over anew.
+    pub fn reset_keeping_map(&mut self) {
+        let planner = self.planner.take().map(|mut p| {
+            p.restart_keeping_map();
+            p
+        });
+        self.reset();
+        self.planner = planner;
+    }
+
     /// What the avoidance computed on the last update (for status messages and plots).
     pub fn last_output(&self) -> Option<&AvoidOutput> {
         self.last.as_ref()

@@ -8,7 +8,8 @@
 //! whenever the map changed under the path):
 //!
 //! 1. **Direct** while the field makes progress (the distance to the goal shrank by
-//!    `progress_m` within the last `stall_s`) or the goal is within `near_goal_m`: the subgoal
+//!    `progress_m`, or `k_std` σ of the estimate if more, within the last `stall_s`) or the
+//!    goal is within `near_goal_m`: the subgoal
 //!    is the goal itself — the method as it was, to the bit, wherever it does not stall (the
 //!    paper's forests).
 //! 2. **Detour** once it stalls: an 8-connected A* over `cell_m` cells, keeping `inflate_m`
@@ -23,7 +24,9 @@
 //! With no path within `max_nodes` (the goal enclosed in what is known, or too far), the
 //! layer goes Direct: the field alone is what it was before. A search expands at most
 //! `nodes_per_step` cells per control step and goes on at the next ones (the vehicle keeps
-//! flying what it flew meanwhile), so that no step waits for a whole search.
+//! flying what it flew meanwhile); the step that starts it checks the straight way, the next
+//! marks the search box's blocked cells, the cells begin at the one after: no step waits for
+//! a whole search, nor for two of its parts.
 
 use super::local_map::{LocalMap, MapParams};
 use crate::error::ConfigError;
@@ -50,7 +53,7 @@ pub struct PlanParams {
     /// The field stalls when the distance to the goal has not shrunk by `progress_m` for this
     /// long (s).
     pub stall_s: f64,
-    /// Progress that counts (m).
+    /// Progress that counts (m); at least `k_std` σ of the estimate.
     pub progress_m: f64,
     /// Within this of the goal, the field alone (m).
     pub near_goal_m: f64,
@@ -62,7 +65,8 @@ pub struct PlanParams {
     pub max_nodes: usize,
     /// At most this many cells expanded per control step: a longer search goes on at the
     /// next steps (the vehicle keeps what it was doing meanwhile), so no step waits for a
-    /// whole search. 0 = a search runs to its end in the step it starts.
+    /// whole search; the step that starts a search (the straight-way check) and the next
+    /// (the box's marking) expand none. 0 = a search runs to its end in the step it starts.
     pub nodes_per_step: usize,
 }
 
@@ -206,6 +210,16 @@ impl Planner {
         *self = Self::try_new(self.params).expect("validated at construction");
     }
 
+    /// [`Self::reset`] but for the map and its clock: what proximity showed is still where it
+    /// was, in the world frame, for a mission's next goal or a take-over anew after a hold
+    /// (the bridge had forgotten a mission's walls at each item).
+    pub fn restart_keeping_map(&mut self) {
+        let map = std::mem::replace(&mut self.map, LocalMap::new(self.params.map));
+        let (time_s, cleared_s) = (self.time_s, self.cleared_s);
+        self.reset();
+        (self.map, self.time_s, self.cleared_s) = (map, time_s, cleared_s);
+    }
+
     /// The map.
     pub fn map(&self) -> &LocalMap {
         &self.map
@@ -249,7 +263,11 @@ impl Planner {
             self.go_direct(dist);
             self.next_plan_s = self.time_s;
         }
-        if dist < self.best_m - self.params.progress_m || !self.best_m.is_finite() {
+        // Progress is measured beyond the estimate's own wander: PX4 SIH's 0.21 m σ kept
+        // setting new bests 0.25 m nearer while the vehicle stood at a wall, and a stall of
+        // 13 s went unplanned (issue #29, the door mission on PX4 SIH).
+        let progress = self.params.progress_m.max(self.params.k_std * std_m);
+        if dist < self.best_m - progress || !self.best_m.is_finite() {
             self.best_m = dist;
             self.best_s = self.time_s;
         }
@@ -332,13 +350,24 @@ impl Planner {
         self.replans += 1;
         self.start_search(a, b);
         self.pending = Some(self.mode);
-        self.go_on(p, goal);
+        // The step that starts a search has paid for the straight-way check: with a budget
+        // per step, the box is marked at the next step and its cells begin at the one after.
+        if self.params.nodes_per_step == 0 {
+            self.go_on(p, goal);
+        }
     }
 
     /// The pending search, for at most `nodes_per_step` more cells; once it ends, what it
     /// found decides (with the vehicle where it is now).
     fn go_on(&mut self, p: &Vec3, goal: &Vec3) {
         let Some(started_in) = self.pending else { return };
+        if !self.scratch.box_.marked {
+            self.mark_blocked();
+            self.scratch.box_.marked = true;
+            if self.params.nodes_per_step != 0 {
+                return;
+            }
+        }
         let budget = if self.params.nodes_per_step == 0 { usize::MAX } else { self.params.nodes_per_step };
         let Some(found) = self.run_search(budget) else { return };
         self.pending = None;
@@ -425,11 +454,10 @@ impl Planner {
         let rows = (hi.1 - lo.1 + 1) as usize;
         let sc = &mut self.scratch;
         sc.clear((hi.0 - lo.0 + 1) as usize * rows);
-        sc.box_ = SearchBox { s, g, lo, hi, rows, goal: b, expanded: 0 };
+        sc.box_ = SearchBox { s, g, lo, hi, rows, goal: b, expanded: 0, marked: false };
         let i = sc.box_.idx(s);
         sc.cost[i] = 0.0;
         sc.open.push(Reverse((Ord64(octile(s, g) * c), s)));
-        self.mark_blocked();
     }
 
     /// Which cells of the search box keep less than the clearance from the map: each
@@ -552,6 +580,8 @@ struct SearchBox {
     goal: (f64, f64),
     /// Cells expanded so far.
     expanded: usize,
+    /// Whether `Scratch::blocked` has been marked from the map (`Planner::mark_blocked`).
+    marked: bool,
 }
 
 impl SearchBox {

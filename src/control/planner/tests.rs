@@ -124,7 +124,8 @@ fn a_blocked_detour_is_replaced() {
     // The side it took turns out to be closed (the wall runs on to ±8 m on that side).
     let side = first.y.signum();
     let more = if side > 0.0 { wall(2.0, 3.0, 8.0) } else { wall(2.0, -8.0, -3.0) };
-    let sub = stand(&mut p, (0.0, 0.0), &more, &goal, DT);
+    // Replanned at once, the search run from the next step on (a tenth of a second here).
+    let sub = stand(&mut p, (0.0, 0.0), &more, &goal, 0.1);
     assert_eq!(sub.y.signum(), -side, "the shorter way is now the other side: {sub:?}");
     assert_eq!(p.last().unwrap().detours, 2);
 }
@@ -181,7 +182,8 @@ fn a_new_goal_restarts_the_progress_watch_and_keeps_the_map() {
     assert_eq!(stand(&mut p, (0.0, 0.0), &r, &b, 3.9), b);
     assert_eq!(mode(&p), PlanMode::Direct);
     assert!(p.map().len() >= cells, "the map is kept");
-    stand(&mut p, (0.0, 0.0), &r, &b, 0.2);
+    // Then the search: started, its box marked, then 500 cells a step.
+    stand(&mut p, (0.0, 0.0), &r, &b, 0.3);
     assert_eq!(mode(&p), PlanMode::Detour);
     // And a third goal drops that detour at once.
     let c = Vec3::new(-3.0, 0.0, 1.0);
@@ -208,6 +210,15 @@ fn a_search_spread_over_steps_finds_the_path_a_whole_one_finds_and_flies_on_mean
     }
     assert_eq!(mode(&spread), PlanMode::Direct, "40 cells are not the whole search");
     assert_eq!(spread.last().unwrap().subgoal_m, goal, "meanwhile the goal itself");
+    // The step that started it checked the straight way, the next marks the box: no cell
+    // yet; then 40 a step.
+    assert!(spread.pending.is_some());
+    assert_eq!((spread.scratch.box_.expanded, spread.scratch.box_.marked), (0, false), "the starting step");
+    stand(&mut spread, (0.0, 0.0), &r, &goal, DT);
+    assert_eq!((spread.scratch.box_.expanded, spread.scratch.box_.marked), (0, true), "the marking step");
+    stand(&mut spread, (0.0, 0.0), &r, &goal, DT);
+    assert_eq!(spread.scratch.box_.expanded, 40, "then 40 a step");
+    steps += 2;
     while mode(&spread) == PlanMode::Direct {
         stand(&mut spread, (0.0, 0.0), &r, &goal, DT);
         steps += 1;
@@ -216,4 +227,49 @@ fn a_search_spread_over_steps_finds_the_path_a_whole_one_finds_and_flies_on_mean
     assert!(steps > 1);
     assert_eq!(spread.path, whole.path);
     assert_eq!(spread.last().unwrap().replans, whole.last().unwrap().replans);
+}
+
+#[test]
+fn the_estimates_wander_is_not_progress() {
+    // A wall across the way, the vehicle stalled before it, its estimate coming 0.3 m nearer
+    // for one step every 3 s, each time a little nearer than the last (the records a noisy
+    // estimate sets while the vehicle stands still).
+    let goal = Vec3::new(6.0, 0.0, 1.0);
+    let r = wall(2.0, -3.0, 3.0);
+    let fly = |std_m: f64, secs: f64| {
+        let mut p = planner();
+        for k in 0..(secs / DT).round() as usize {
+            let x = if k % 150 == 149 { 0.3 * ((k / 150) + 1) as f64 } else { 0.0 };
+            p.step(&Vec3::new(x, 0.0, 1.0), &r, std_m, 2.0, &goal, DT);
+        }
+        mode(&p)
+    };
+    // Without a σ every record restarts the watch: still flying at the goal after 9 s.
+    assert_eq!(fly(0.0, 9.0), PlanMode::Direct);
+    // With PX4 SIH's 0.21 m, progress counts beyond 2 σ = 0.42 m: the stall is planned at 4 s.
+    assert_eq!(fly(0.21, 4.5), PlanMode::Detour);
+}
+
+#[test]
+fn a_restart_keeps_the_map_and_forgets_the_rest() {
+    // A detour round a 6 m wall, then a restart (the bridge's next mission item) where only
+    // the wall's middle is in view: the whole wall is still mapped; after a reset only what
+    // is in view is.
+    let goal = Vec3::new(6.0, 0.0, 1.0);
+    let mut kept = planner();
+    stand(&mut kept, (0.0, 0.0), &wall(2.0, -3.0, 3.0), &goal, 4.5);
+    assert_eq!(mode(&kept), PlanMode::Detour);
+    let mut wiped = kept.clone();
+    let cells = kept.map().len();
+    kept.restart_keeping_map();
+    wiped.reset();
+    assert!(kept.last().is_none() && kept.path.is_empty() && kept.pending.is_none());
+    let middle = wall(2.0, -0.5, 0.5);
+    stand(&mut kept, (0.0, 0.0), &middle, &goal, DT);
+    stand(&mut wiped, (0.0, 0.0), &middle, &goal, DT);
+    assert!(kept.map().len() >= cells, "{} of {cells}", kept.map().len());
+    assert!(wiped.map().len() < cells / 3, "{} of {cells}", wiped.map().len());
+    // And the progress watch starts afresh: flown at the goal until it stalls again.
+    assert_eq!(mode(&kept), PlanMode::Direct);
+    assert_eq!(kept.last().unwrap().replans, 0);
 }
