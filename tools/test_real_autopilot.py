@@ -9,9 +9,10 @@ SITL build directory (`make px4_sitl_default`: build/px4_sitl_default), run with
 quadrotor (PX4_SIM_MODEL=sihsim_quadx, no Gazebo). Neither is part of fieldpilot; both are
 built by hand from their public sources and talk on loopback only.
 
-Per autopilot, one start and four flights in order, each with a fresh bridge process (its
+Per autopilot, one start and six flights in order, each with a fresh bridge process (its
 output and limits chosen by profile, `--output auto`, unless FP_BRIDGE_OUTPUT says) and the
-proximity companion `tools/proximity.py` (component 158) publishing a virtual cylinder:
+proximity companion `tools/proximity.py` (component 158) publishing a virtual cylinder (the
+first four) or a wall with a door (the last two):
 
 1. a mission from the ground: take-off, 3 waypoints around the cylinder, land (the bridge
    takes the mission over when the ground station switches to AUTO, and flies it to the end);
@@ -24,7 +25,13 @@ proximity companion `tools/proximity.py` (component 158) publishing a virtual cy
 4. the bridge killed (SIGKILL) at three points of a leg past the cylinder (2.0, 1.4 and 0.9 m
    before its axis): the autopilot's own reaction (ArduCopter GUID_TIMEOUT, PX4 COM_OF_LOSS_T
    then Hold) stops the vehicle outside the cylinder, within the room there was ahead of it at
-   the kill less 0.1 m (issue #31), level and still.
+   the kill less 0.1 m (issue #31), level and still;
+5. a mission from the ground through a wall's door with the planning layer (FP_PLAN 1, issue
+   #29): a wall 2.5 m ahead across the way, 8 m long, with a door whose middle is 1.5 m aside
+   (1.4 m wide; 2 m on PX4 SIH, whose estimate's σ the planner's margins grow with); the track crosses the wall's line only in the door, never enters the wall, and the
+   bridge hands the vehicle over at the waypoint behind it;
+6. the same mission by the method alone (FP_PLAN 0), for comparison: whether it passes is
+   reported; that it never enters the wall is asserted.
 
 FP_BRIDGE_OUTPUT (attitude, position) and FP_BRIDGE_ARGS (more bridge options) change what the
 bridge is run with. Each flight prints one line of numbers (times, errors, the tilt command's step-to-step
@@ -45,6 +52,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from fpmav import ROOT, fieldpilot_binary, free_udp_port, mavutil  # noqa: E402
 import fptlog  # noqa: E402
+import proximity  # noqa: E402
 
 ARDUPILOT = os.environ.get("FP_ARDUPILOT_SITL")
 PX4 = os.environ.get("FP_PX4_SITL")
@@ -76,6 +84,8 @@ class Autopilot:
     home_item = True
     # Slower than this is hovering (m/s, horizontal).
     still_mps = 0.1
+    # The door flights' door (m): the warehouse's doorway.
+    door_m = 1.4
 
     def __init__(self, tmp):
         self.tmp = tmp
@@ -88,6 +98,7 @@ class Autopilot:
         self.armed = False
         self.landed_state = None
         self.target = None
+        self.ready = False
 
     def pump(self, dt):
         """Reads the ground-station link for `dt` seconds, keeping the latest state."""
@@ -152,7 +163,13 @@ class Autopilot:
         assert ack is not None and ack.type == 0, f"mission not accepted: {ack}"
 
     def wait_ready(self, timeout=150):
-        """Until the autopilot arms (its estimator and GPS are ready), then disarmed again."""
+        """Until the autopilot arms (its estimator and GPS are ready), then disarmed again;
+        once per start. (After a bridge has come and gone, PX4 SIH refused to arm from the
+        ground station, "Resolve system health failures first", with "Connection to mission
+        computer lost" in its log: later flights leave the arming to the bridge, as a
+        companion's mission does.)"""
+        if self.ready:
+            return
         end = time.time() + timeout
         while time.time() < end and not self.armed:
             if not isinstance(self, ArduCopter) or self.set_mode(self.guided) == 0:
@@ -161,6 +178,7 @@ class Autopilot:
         assert self.armed, f"{self.name} never armed: {self.texts[-5:]}"
         self.command(400, 0)
         self.until(lambda: not self.armed, 10, "disarmed")
+        self.ready = True
 
     def tilt_deg(self):
         return math.degrees(math.acos(max(-1.0, min(1.0, math.cos(self.att[0]) * math.cos(self.att[1])))))
@@ -183,7 +201,7 @@ class ArduCopter(Autopilot):
     name = "ArduCopter"
     # BRAKE, not LOITER, for the ground station's "hold": SITL's throttle stick rests low, and
     # LOITER reads it as a descent.
-    guided, hold, auto = 4, 17, 3
+    guided, hold, auto, land = 4, 17, 3, 9
 
     def start(self):
         self.bridge_port, gcs_port, self.sensor_port = free_udp_port(), free_udp_port(), free_udp_port()
@@ -244,10 +262,16 @@ class Px4Sih(Autopilot):
     # SIH's GPS velocity noise is 0.06-0.16 m/s per axis (`sensor_gps_sim`): its Hold's
     # estimate crosses 0.1 m/s for 20 s at a time.
     still_mps = 0.25
+    # EKF2 reports a 0.21 m position σ on SIH (ODOMETRY's covariance), and the planner keeps
+    # FP_PLAN_INFLATE 0.3 m + 2 σ = 0.72 m from every wall: more than a 1.4 m door's half-width
+    # (flown: the planner took the way round the wall's end, 5.3 m east). A 2 m door leaves
+    # 0.28 m beyond those margins either side.
+    door_m = 2.0
     # PX4 custom_mode: main mode << 16 | sub mode << 24.
     guided = 6 << 16
     hold = (4 << 16) | (3 << 24)
     auto = (4 << 16) | (4 << 24)
+    land = (4 << 16) | (6 << 24)
 
     def start(self):
         # PX4 instance 0's fixed ports: onboard link 14580 -> 14540 (the bridge), GCS 18570 ->
@@ -270,6 +294,10 @@ class Px4Sih(Autopilot):
         # (COM_OBL_RC_ACT 0), which SITL's resting virtual sticks read as a descent: Hold, as
         # the README tells PX4 users to set.
         self.param("COM_OBL_RC_ACT", 5)
+        # SIH's simulated battery drains to SIM_BAT_MIN_PCT (50 %) in SIM_BAT_DRAIN (60 s); after
+        # the first four flights PX4 refused to arm again ("Resolve system health failures
+        # first", with battery warnings): kept full, as PX4 documents the parameter for.
+        self.param("SIM_BAT_MIN_PCT", 100.0)
         self.pump(1.0)
 
     def param(self, name, value):
@@ -319,12 +347,14 @@ def bridge_supports(flag):
 class Companion:
     """The bridge and the proximity publisher, as processes."""
 
-    def __init__(self, ap, tmp, name, *bridge_args):
+    def __init__(self, ap, tmp, name, *bridge_args, obstacles=None):
+        """`obstacles`: proximity.py's obstacle options (default: the cylinder)."""
         self.tlog = os.path.join(tmp, f"{name}.tlog")
+        obstacles = obstacles or ["--cylinder", ",".join(str(x) for x in CYLINDER)]
         self.prox = subprocess.Popen(
             [sys.executable, os.path.join(ROOT, "tools", "proximity.py"), "--autopilot",
              f"udpin:127.0.0.1:{ap.sensor_port}", "--to", f"udpout:127.0.0.1:{ap.bridge_port}",
-             "--cylinder", ",".join(str(x) for x in CYLINDER), "--rate", str(ap.sensor_rate_hz)],
+             *obstacles, "--rate", str(ap.sensor_rate_hz)],
             stdout=subprocess.DEVNULL, stderr=open(os.path.join(tmp, f"{name}.proximity.log"), "w"))
         self.log = os.path.join(tmp, f"{name}.bridge.log")
         output = ("--output", OUTPUT) if OUTPUT else ()
@@ -369,25 +399,60 @@ def report(name, **kv):
     print(f"\n[{name}] " + " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in kv.items()))
 
 
-def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
-    ap.wait_ready()
+def mission_frame(ap):
+    """HOME_POSITION, and ll(n, e): (lat, lon) in 1e-7 degrees of the point n metres north and
+    e east of home."""
     ap.gcs.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)  # REQUEST_MESSAGE HOME_POSITION
     h = wait(ap.gcs, ["HOME_POSITION"], 10)
     assert h is not None, "no HOME_POSITION"
-    lat0, lon0, amsl = h.latitude * 1e-7, h.longitude * 1e-7, h.altitude * 1e-3
+    lat0, lon0 = h.latitude * 1e-7, h.longitude * 1e-7
 
     def ll(n, e):
         return (int(round((lat0 + n / 111_320.0) * 1e7)),
                 int(round((lon0 + e / (111_320.0 * math.cos(math.radians(lat0)))) * 1e7)))
 
+    return h, ll
+
+
+def fly_the_mission(ap, c, items, within_s=240, watch=lambda p: None):
+    """Uploads `items`, switches to AUTO and waits until the vehicle has flown and is landed
+    and disarmed, calling `watch` with each position above 1 m. Returns (seconds, where the
+    bridge last had the vehicle: the last armed position in its guided mode)."""
+    ap.upload(items)
+    ap.pump(1.0)
+    t0 = time.time()
+    # The bridge takes the mission over when the ground station switches to AUTO, and takes
+    # off itself (ArduCopter: GUIDED, arm, NAV_TAKEOFF; PX4: arm, AUTO.TAKEOFF).
+    ap.set_mode(ap.auto)
+    end = time.time() + within_s
+    flew = False
+    # Heartbeats come at 1 Hz, so the hand-back is seen up to a second late: the landing after
+    # it is the autopilot's own. Armed: PX4 shows OFFBOARD again once it has disarmed after its
+    # own Land.
+    handed_at = None
+    while time.time() < end:
+        ap.pump(0.2)
+        if ap.pos and -ap.pos[2] > 1.0:
+            flew = True
+            watch(ap.pos)
+        if flew and ap.armed and ap.mode == ap.guided:
+            handed_at = ap.pos
+        if flew and not ap.armed:
+            break
+    assert flew and not ap.armed, f"the mission did not end landed and disarmed: {ap.texts[-10:]} {c.log_text()[-2000:]}"
+    assert handed_at is not None, "the bridge never had the vehicle"
+    return time.time() - t0, handed_at
+
+
+def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
+    ap.wait_ready()
+    h, ll = mission_frame(ap)
     rel = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT... as MISSION_ITEM_INT frame 3 (relative alt)
-    home = (0, 16, *ll(0, 0), amsl)
+    home = (0, 16, *ll(0, 0), h.altitude * 1e-3)
     wp = 0.25
     items = [home, (rel, 22, *ll(0, 0), ALT), (rel, 16, *ll(1.2, -0.6), ALT, wp), (rel, 16, *ll(2.8, -0.6), ALT, wp),
              (rel, 16, *ll(4.0, 0.0), ALT, wp), (rel, 21, *ll(4.0, 0.0), 0.0)]
     ap.pump(10.0)  # the estimator settles (a take-off right after its origin is set can reset yaw)
-    ap.upload(items)
-    ap.pump(1.0)
     # The waypoints have a 0.25 m acceptance radius, as a mission for a real vehicle has one
     # (ArduCopter's WPNAV_RADIUS and PX4's NAV_ACC_RAD default to 2 m; param2 = 0 is the
     # paper's 0.1 m in the bridge): the first waypoint is 0.9 m from the cylinder, and the
@@ -396,34 +461,15 @@ def test_1_mission_from_the_ground_around_the_cylinder_to_the_landing(ap):
     # wobble had crossed 0.1 m by chance). The land item keeps the bridge's 0.1 m.
     c = Companion(ap, ap.tmp, "mission", "--take-over-missions")
     try:
-        t0 = time.time()
-        closest = float("inf")
-        # The bridge takes the mission over when the ground station switches to AUTO, and
-        # takes off itself (ArduCopter: GUIDED, arm, NAV_TAKEOFF; PX4: arm, AUTO.TAKEOFF).
-        ap.set_mode(ap.auto)
-        end = time.time() + 240
-        flew = False
-        # Where the vehicle was when the bridge last had it (heartbeats come at 1 Hz, so up to a
-        # second late): the landing after the hand-back is the autopilot's own. Armed: PX4
-        # shows OFFBOARD again once it has disarmed after its own Land.
-        handed_at = None
-        while time.time() < end:
-            ap.pump(0.2)
-            if ap.pos and -ap.pos[2] > 1.0:
-                flew = True
-                closest = min(closest, horizontal_to_cylinder(ap.pos))
-            if flew and ap.armed and ap.mode == ap.guided:
-                handed_at = ap.pos
-            if flew and not ap.armed:
-                break
-        took = time.time() - t0
-        assert flew and not ap.armed, f"the mission did not end landed and disarmed: {ap.texts[-10:]}"
+        closest = [float("inf")]
+        took, handed_at = fly_the_mission(
+            ap, c, items, watch=lambda p: closest.__setitem__(0, min(closest[0], horizontal_to_cylinder(p))))
+        closest = closest[0]
         # HOME_POSITION's x, y: where home is in the local frame (PX4's origin is not home).
         # The autopilot lands by itself after the hand-back, so the bridge is judged by where it
         # handed the vehicle over (within the reach radius, plus the estimate's wander); the
         # touchdown is reported (PX4 SIH's own Land drifted up to 1.1 m on the way down from
         # 2.5 m, ArduCopter's 0.1-0.2 m).
-        assert handed_at is not None, "the bridge never had the vehicle"
         handed_off = math.hypot(handed_at[0] - h.x - 4.0, handed_at[1] - h.y)
         landed_off = math.hypot(ap.pos[0] - h.x - 4.0, ap.pos[1] - h.y)
         assert handed_off < 0.75, f"handed over at {handed_at}, home at {h.x, h.y}"
@@ -647,3 +693,77 @@ def test_4_a_killed_bridge_stops_short_of_the_cylinder(ap):
             assert r["travel_m"] <= r["room_m"] - 0.1, f"ran further than the room ahead less 0.1 m: {r}"
         assert r["level_after_s"] <= (3.0 if isinstance(ap, ArduCopter) else 1.0) + 1.5, f"not level: {r}"
         assert r["end_speed_mps"] < max(ap.still_mps, 1.5 * own_still), f"still moving (own Hold p90 {own_still:.2f} m/s): {r}"
+
+
+# The door flight's wall, placed from where the vehicle landed (m, local NED offsets): across
+# the way WALL_N north, 0.2 m thick, WALL_HALF either side, with a door (the autopilot's
+# `door_m` wide) whose middle is 1.5 m east of the straight line to the goal (issue #29: "a
+# wall across the way with a door 1.5 m to the side", where the method alone escapes to the
+# wrong side); the goal GOAL_N north.
+WALL_N, WALL_T, WALL_HALF, DOOR_AT, GOAL_N = 2.5, 0.2, 4.0, 1.5, 5.0
+
+
+def door_of(ap):
+    """The door's east edges (m from the straight line)."""
+    return (DOOR_AT - ap.door_m / 2, DOOR_AT + ap.door_m / 2)
+
+
+def door_mission(ap, plan):
+    """A mission from the ground: take off, one waypoint behind the wall, land there, flown by
+    the bridge with FP_PLAN `plan` and proximity.py's two boxes. Returns what the flight did."""
+    if ap.armed:
+        ap.set_mode(ap.land)
+        ap.until(lambda: not ap.armed, 60, "landed and disarmed before the door mission")
+    ap.wait_ready()
+    p0 = ap.pos
+    door = door_of(ap)
+    boxes = [(p0[0] + WALL_N - WALL_T / 2, p0[1] - WALL_HALF, p0[0] + WALL_N + WALL_T / 2, p0[1] + door[0]),
+             (p0[0] + WALL_N - WALL_T / 2, p0[1] + door[1], p0[0] + WALL_N + WALL_T / 2, p0[1] + WALL_HALF)]
+    h, ll = mission_frame(ap)
+
+    def at(n, e):  # a point of the local frame, as (lat, lon) of the mission
+        return ll(p0[0] + n - h.x, p0[1] + e - h.y)
+
+    rel, wp = 3, 0.25
+    items = [(0, 16, *ll(0, 0), h.altitude * 1e-3), (rel, 22, *at(0, 0), ALT), (rel, 16, *at(GOAL_N, 0), ALT, wp),
+             (rel, 21, *at(GOAL_N, 0), 0.0)]
+    ap.pump(5.0)
+    name = "door" if plan else "door_alone"
+    c = Companion(ap, ap.tmp, name, "--take-over-missions", "--param", f"FP_PLAN={plan}",
+                  obstacles=[a for b in boxes for a in ("--box", ",".join(f"{x:.3f}" for x in b))])
+    track = []
+    try:
+        took, handed_at = fly_the_mission(ap, c, items, within_s=300 if plan else 150, watch=track.append)
+        ended = True
+    except AssertionError as e:
+        if plan:
+            raise
+        took, handed_at, ended = float("nan"), None, str(e)[:200]
+    finally:
+        c.stop()
+    clearance = min(math.hypot(*proximity.closest_of(p, b)[:2]) if proximity.closest_of(p, b) else 0.0
+                    for p in track for b in boxes)
+    # Where the track crossed the wall's middle line: east of the straight line by this much.
+    crossings = [a[1] + (b[1] - a[1]) * (p0[0] + WALL_N - a[0]) / (b[0] - a[0]) - p0[1]
+                 for a, b in zip(track, track[1:]) if (a[0] - p0[0] - WALL_N) * (b[0] - p0[0] - WALL_N) < 0]
+    handed_off = math.hypot(handed_at[0] - p0[0] - GOAL_N, handed_at[1] - p0[1]) if handed_at else float("nan")
+    report(f"{ap.name} {name}", seconds=took, clearance_m=clearance,
+           crossed_east_m=crossings[0] if crossings else float("nan"), crossings=len(crossings),
+           handed_over_off_m=handed_off, ended=ended)
+    return dict(clearance=clearance, crossings=crossings, handed_off=handed_off)
+
+
+def test_5_a_mission_through_a_walls_door_with_the_planner(ap):
+    r = door_mission(ap, 1)
+    assert r["clearance"] > 0.0, f"inside a wall (the estimate): {r}"
+    door = door_of(ap)
+    assert r["crossings"] and all(door[0] < x < door[1] for x in r["crossings"]), f"crossed the wall's line: {r}"
+    assert r["handed_off"] < 0.75, f"not handed over at the goal: {r}"
+
+
+def test_6_the_door_mission_by_the_method_alone_never_enters_the_wall(ap):
+    # The same mission without the planning layer, for comparison: whether it gets through is
+    # reported (the bridge hands the vehicle back in Hold after FP_STALL_HOLD_T when it does
+    # not), that it keeps out of the wall is asserted.
+    r = door_mission(ap, 0)
+    assert r["clearance"] > 0.0, f"inside a wall (the estimate): {r}"
