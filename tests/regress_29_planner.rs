@@ -42,3 +42,20 @@ fn a_u_pocket_is_backed_out_of() {
 fn an_l_pocket_is_backed_out_of() {
     check(Family::Pocket { shape: PocketShape::L }, 103);
 }
+
+#[test]
+fn in_an_l_buildings_notch_both_faces_are_read_and_nothing_is_hit() {
+    // Held-out buildings world 1 of seed 9's table (`fieldpilot world --scenario buildings
+    // --seed 5795254307287872594`): vehicle 0 entered the notch of an L-shaped building,
+    // bounced between its two faces faster each time and hit one at 14.67 s while the ideal
+    // sensor read only the nearer face. Read both, no vehicle hits anything, with the planner
+    // or without; the planner takes vehicle 0 out of the notch to its goal (alone it times out
+    // there, 8.9 m short).
+    let family = Family::Buildings { n: 8, d_min_m: 0.7 };
+    for params in [planned(), AvoidParams::fieldpilot()] {
+        let v = common::fly_family(family, 5795254307287872594, params, Realism::OFF);
+        assert!(v.iter().all(|r| r.min_clearance_m > 0.0), "{:?}", v.iter().map(|r| r.outcome).collect::<Vec<_>>());
+    }
+    let v = common::fly_family(family, 5795254307287872594, planned(), Realism::OFF);
+    assert!(v.iter().all(|r| r.outcome.is_success()), "{:?}", v.iter().map(|r| r.outcome).collect::<Vec<_>>());
+}
