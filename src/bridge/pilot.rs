@@ -1,6 +1,6 @@
 //! The bridge's pilot: the paper's APF + DRL controller, and for `Output::Position` the
-//! model of the vehicle it flies (`reference`). Reset together: a new goal, a take-over
-//! anew, a reboot.
+//! model of the vehicle it flies (`reference`). Restarted together at a new goal or a
+//! take-over anew (the planner's map kept), reset at an autopilot reboot.
 
 use super::reference::Reference;
 use crate::control::{ApfDrlController, Controller};
