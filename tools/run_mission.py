@@ -188,8 +188,8 @@ def run(a, report):
             return 1
         # The command and its ACK cross the fault proxy: under --loss each try fails one time in
         # 1 / (1 - (1 - loss)^2) (10 at 5 %), so MAVSDK's three tries went unanswered about once
-        # in a thousand missions (seen twice under --loss 0.05: the first ACK and both retries
-        # lost); as many tries as that loss needs.
+        # in a thousand missions (seen twice under --loss 0.05: none of the three answered); as
+        # many tries as that loss needs.
         tries = fpmav.tries_for(a.loss)
         result = fpmav.command(gcs, MC.MAV_CMD_MISSION_START, 0, 0, target=(1, BRIDGE), tries=tries)
         if result != 0:
