@@ -741,8 +741,8 @@ def door_mission(ap, plan):
         took, handed_at, ended = float("nan"), None, str(e)[:200]
     finally:
         c.stop()
-    clearance = min(math.hypot(*proximity.closest_of(p, b)[:2]) if proximity.closest_of(p, b) else 0.0
-                    for p in track for b in boxes)
+    clearance = min((math.hypot(*proximity.closest_of(p, b)[:2]) if proximity.closest_of(p, b) else 0.0
+                     for p in track for b in boxes), default=math.inf)
     # Where the track crossed the wall's middle line: east of the straight line by this much.
     crossings = [a[1] + (b[1] - a[1]) * (p0[0] + WALL_N - a[0]) / (b[0] - a[0]) - p0[1]
                  for a, b in zip(track, track[1:]) if (a[0] - p0[0] - WALL_N) * (b[0] - p0[0] - WALL_N) < 0]
