@@ -52,10 +52,10 @@ fn in_an_l_buildings_notch_both_faces_are_read_and_nothing_is_hit() {
     // or without; the planner takes vehicle 0 out of the notch to its goal (alone it times out
     // there, 8.9 m short).
     let family = Family::Buildings { n: 8, d_min_m: 0.7 };
-    for params in [planned(), AvoidParams::fieldpilot()] {
+    for (params, planner) in [(planned(), true), (AvoidParams::fieldpilot(), false)] {
         let v = common::fly_family(family, 5795254307287872594, params, Realism::OFF);
-        assert!(v.iter().all(|r| r.min_clearance_m > 0.0), "{:?}", v.iter().map(|r| r.outcome).collect::<Vec<_>>());
+        let outcomes: Vec<_> = v.iter().map(|r| r.outcome).collect();
+        assert!(v.iter().all(|r| r.min_clearance_m > 0.0), "{outcomes:?}");
+        assert!(!planner || outcomes.iter().all(|o| o.is_success()), "{outcomes:?}");
     }
-    let v = common::fly_family(family, 5795254307287872594, planned(), Realism::OFF);
-    assert!(v.iter().all(|r| r.outcome.is_success()), "{:?}", v.iter().map(|r| r.outcome).collect::<Vec<_>>());
 }
